@@ -1,0 +1,1 @@
+"""dvao.viewer"""
