@@ -71,7 +71,7 @@ class TransferFunction:
                 )
             if np.any(np.diff(x) < 0):
                 raise DvaoError(f"{what} point positions must be sorted in increasing order")
-            if np.any((x[2:] == x[:-2])):
+            if np.any(x[2:] == x[:-2]):
                 raise DvaoError(f"{what} points repeat one position more than twice")
             vals = arr[:, 1:]
             if vals.min() < 0 or vals.max() > 1:
