@@ -1,0 +1,44 @@
+"""Images: linear RGB in ``[0, 1]`` to 8-bit PNG (no gamma), written atomically."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from dvao.atomic import atomic_path
+from dvao.errors import DvaoError
+
+
+def to_uint8(image: np.ndarray) -> np.ndarray:
+    """``round(clip(x, 0, 1) · 255)`` as uint8, same shape."""
+    arr = np.asarray(image, dtype=np.float32)
+    if not np.all(np.isfinite(arr)):
+        raise DvaoError("image holds NaN or infinite values")
+    return np.round(np.clip(arr, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def save_png(image: np.ndarray, path: str | os.PathLike) -> None:
+    """Write an ``(H, W, 3)`` RGB or ``(H, W, 4)`` RGBA float image in ``[0, 1]`` as 8-bit PNG.
+
+    The values are written as they are (linear, no gamma); the file appears atomically.
+    """
+    from PIL import Image
+
+    arr = np.asarray(image)
+    if arr.ndim != 3 or arr.shape[2] not in (3, 4) or min(arr.shape[:2]) < 1:
+        raise DvaoError(f"an image must be (H, W, 3) or (H, W, 4), got shape {arr.shape}")
+    pixels = arr if arr.dtype == np.uint8 else to_uint8(arr)
+    with atomic_path(path) as tmp:
+        Image.fromarray(pixels, mode="RGB" if pixels.shape[2] == 3 else "RGBA").save(tmp, format="PNG")
+
+
+def read_png(path: str | os.PathLike) -> np.ndarray:
+    """Read an 8-bit PNG as float32 ``(H, W, C)`` in ``[0, 1]``."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as img:
+            return np.asarray(img, dtype=np.float32) / 255.0
+    except (UnidentifiedImageError, OSError) as exc:
+        raise DvaoError(f"cannot read PNG {path}: {exc}") from None
