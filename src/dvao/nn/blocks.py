@@ -1,0 +1,159 @@
+"""Building blocks of the DVAO network: normalisation (IN / AdaIN), ConvBlock, resampling.
+
+Instance normalisation is always computed in float32 (paper Sect. 3.5: half precision everywhere
+except instance normalisation, for numerical stability); its output goes back to the input's
+dtype so that mixed-precision activations stay small.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+EPS = 1e-5
+
+
+def instance_norm(
+    x: torch.Tensor, weight: torch.Tensor | None, bias: torch.Tensor | None, eps: float = EPS
+) -> torch.Tensor:
+    """Normalise each channel of each item over its spatial axes, then scale and shift, in float32.
+
+    Args:
+        x: ``[B, C, *spatial]``, any float dtype.
+        weight, bias: scale γ and shift β, ``[C]`` (learned, IN) or ``[B, C]`` (predicted, AdaIN),
+            or ``None`` (no affine part).
+
+    Returns:
+        ``γ · (x − μ) / sqrt(σ² + eps) + β`` with biased σ² (as :func:`torch.nn.functional.instance_norm`),
+        in ``x``'s dtype.
+    """
+    x32 = x.float()
+    dims = tuple(range(2, x.ndim))
+    var, mean = torch.var_mean(x32, dim=dims, keepdim=True, unbiased=False)
+    y = (x32 - mean) * torch.rsqrt(var + eps)
+    if weight is not None:
+        y = y * _per_channel(weight, x)
+    if bias is not None:
+        y = y + _per_channel(bias, x)
+    return y.to(x.dtype)
+
+
+def _per_channel(p: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """``[C]`` or ``[B, C]`` → broadcastable against ``[B, C, *spatial]``, float32."""
+    lead = (1, -1) if p.ndim == 1 else (p.shape[0], p.shape[1])
+    return p.float().reshape(lead + (1,) * (x.ndim - 2))
+
+
+class InstanceNorm(nn.Module):
+    """Instance normalisation with a learned per-channel affine part (γ, β), in float32."""
+
+    def __init__(self, channels: int) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(torch.ones(channels))
+        self.bias = nn.Parameter(torch.zeros(channels))
+
+    def forward(self, x: torch.Tensor, descriptor: torch.Tensor | None = None) -> torch.Tensor:
+        return instance_norm(x, self.weight, self.bias)
+
+
+class AdaptiveInstanceNorm(nn.Module):
+    """AdaIN (paper Sect. 3.4, Huang & Belongie): normalise, then ``γ(d) · x̂ + β(d)``.
+
+    A small MLP maps the TF descriptor ``d`` to per-channel scale and shift. It predicts
+    ``γ − 1`` and ``β``, with its last layer's initial weights scaled down 100×, so that an
+    untrained AdaIN starts close to a plain instance norm (γ ≈ 1, β ≈ 0) rather than a random
+    modulation, while gradients still reach the TF extractor from the first step (an exactly
+    zero last layer would block them).
+    """
+
+    def __init__(self, channels: int, descriptor_size: int, hidden: int = 64) -> None:
+        super().__init__()
+        self.mlp = nn.Sequential(
+            nn.Linear(descriptor_size, hidden), nn.Mish(), nn.Linear(hidden, 2 * channels)
+        )
+        with torch.no_grad():
+            self.mlp[-1].weight.mul_(0.01)
+            self.mlp[-1].bias.zero_()
+
+    def forward(self, x: torch.Tensor, descriptor: torch.Tensor | None = None) -> torch.Tensor:
+        if descriptor is None:
+            raise ValueError("AdaptiveInstanceNorm needs the TF descriptor")
+        scale_minus_one, shift = self.mlp(descriptor.float()).chunk(2, dim=1)
+        return instance_norm(x, 1.0 + scale_minus_one, shift)
+
+
+class ConvBlock(nn.Module):
+    """Two 3D convolutions, each with instance normalisation and Mish (paper Fig. 2b).
+
+    ``order="paper"``: conv → IN → Mish (twice). ``order="authors"``: Mish → IN → conv
+    (pre-activation, as in the released code).
+
+    At a 1³ level (``pointwise=True``) a zero-padded 3×3×3 convolution only ever multiplies its
+    centre tap with data, so it is the same function as a 1×1×1 convolution with 27× the weights;
+    we use 1×1×1 convolutions there. Instance norm over a single voxel is undefined (zero
+    variance: it would output β whatever the input), so the 1³ block has no normalisation, as in
+    the authors' code; it is conv → Mish (or Mish → conv).
+
+    With ``descriptor_size`` set, both normalisations are :class:`AdaptiveInstanceNorm`.
+    """
+
+    def __init__(
+        self,
+        in_channels: int,
+        out_channels: int,
+        order: str = "paper",
+        pointwise: bool = False,
+        descriptor_size: int | None = None,
+    ) -> None:
+        super().__init__()
+        if order not in ("paper", "authors"):
+            raise ValueError(f"unknown block order {order!r}")
+        self.order = order
+        kernel, padding = (1, 0) if pointwise else (3, 1)
+        self.conv1 = nn.Conv3d(in_channels, out_channels, kernel, padding=padding)
+        self.conv2 = nn.Conv3d(out_channels, out_channels, kernel, padding=padding)
+        norm_in = (
+            (in_channels, out_channels) if order == "authors" else (out_channels, out_channels)
+        )
+        if pointwise:
+            self.norm1 = self.norm2 = None
+        elif descriptor_size is None:
+            self.norm1, self.norm2 = (InstanceNorm(c) for c in norm_in)
+        else:
+            self.norm1, self.norm2 = (AdaptiveInstanceNorm(c, descriptor_size) for c in norm_in)
+
+    def _norm(
+        self, norm: nn.Module | None, x: torch.Tensor, d: torch.Tensor | None
+    ) -> torch.Tensor:
+        return x if norm is None else norm(x, d)
+
+    def forward(self, x: torch.Tensor, descriptor: torch.Tensor | None = None) -> torch.Tensor:
+        if self.order == "paper":
+            x = F.mish(self._norm(self.norm1, self.conv1(x), descriptor))
+            return F.mish(self._norm(self.norm2, self.conv2(x), descriptor))
+        x = self.conv1(self._norm(self.norm1, F.mish(x), descriptor))
+        return self.conv2(self._norm(self.norm2, F.mish(x), descriptor))
+
+
+def downsample(x: torch.Tensor, mode: str) -> torch.Tensor:
+    """Halve the resolution of ``[B, C, D, H, W]``.
+
+    "trilinear": trilinear interpolation at the half-resolution voxel centres, which for an exact
+    factor 2 (align_corners=False) is the mean of each 2×2×2 cell; computed as that mean.
+    "nearest": nearest-neighbour, i.e. every second voxel (indices 0, 2, 4, …).
+    """
+    if mode == "trilinear":
+        return F.avg_pool3d(x, 2)
+    if mode == "nearest":
+        return x[:, :, ::2, ::2, ::2]
+    raise ValueError(f"unknown resampling mode {mode!r}")
+
+
+def upsample(x: torch.Tensor, mode: str) -> torch.Tensor:
+    """Double the resolution of ``[B, C, D, H, W]`` (trilinear with align_corners=False, or nearest)."""
+    if mode == "trilinear":
+        return F.interpolate(x, scale_factor=2.0, mode="trilinear", align_corners=False)
+    if mode == "nearest":
+        return F.interpolate(x, scale_factor=2.0, mode="nearest")
+    raise ValueError(f"unknown resampling mode {mode!r}")
