@@ -1,0 +1,197 @@
+"""NIfTI, NRRD and MetaImage through SimpleITK, which returns ``[z, y, x]`` arrays with LPS geometry.
+
+SimpleITK handles the geometry the way 3D Slicer does (NIfTI's RAS q/s-form and NRRD's ``space``
+are converted to LPS; ``scl_slope``/``scl_inter`` are applied). Before a file reaches SimpleITK its
+header is checked by a pure-Python parser (nibabel, pynrrd, our own MetaImage header reader), so
+that random or truncated bytes fail with a clear message and the claimed size is checked before
+allocation.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from dvao.atomic import atomic_path
+from dvao.errors import DvaoError
+from dvao.volume._io_common import check_size, make_volume, one_line
+from dvao.volume.volume import Volume
+
+_IO = {"nifti": "NiftiImageIO", "nrrd": "NrrdImageIO", "metaimage": "MetaImageIO"}
+
+_MET_TYPES = {
+    "MET_CHAR": "i1", "MET_UCHAR": "u1", "MET_SHORT": "i2", "MET_USHORT": "u2",
+    "MET_INT": "i4", "MET_UINT": "u4", "MET_LONG": "i4", "MET_ULONG": "u4",
+    "MET_LONG_LONG": "i8", "MET_ULONG_LONG": "u8", "MET_FLOAT": "f4", "MET_DOUBLE": "f8",
+}
+
+
+def _sitk():
+    import SimpleITK as sitk
+
+    return sitk
+
+
+def _nifti_header(path: Path) -> tuple[np.dtype, dict]:
+    import nibabel as nib
+
+    try:
+        img = nib.load(str(path))
+        header = img.header
+        dtype = np.dtype(header.get_data_dtype())
+        shape = tuple(int(s) for s in header.get_data_shape())
+        slope, inter = img.dataobj.slope, img.dataobj.inter
+    except Exception as exc:  # nibabel raises many types for bad headers
+        raise DvaoError(f"{path.name}: not a readable NIfTI file ({one_line(exc)})") from None
+    if dtype.names is not None or dtype.kind not in "iuf":
+        raise DvaoError(f"{path.name}: NIfTI voxel type {dtype} is not a scalar number type")
+    shape3 = shape + (1,) * (3 - len(shape))
+    if len(shape3) > 3 and int(np.prod(shape3[3:])) != 1:
+        raise DvaoError(
+            f"{path.name}: NIfTI image has shape {list(shape)}; only 3D scalar volumes are supported"
+        )
+    check_size(shape3[:3], dtype.itemsize, path.name)
+    extra = {}
+    if (slope, inter) != (1.0, 0.0):
+        extra["rescale"] = {"slope": float(slope), "intercept": float(inter)}
+    return dtype, extra
+
+
+def _nrrd_header(path: Path) -> np.dtype:
+    import nrrd
+
+    try:
+        header = nrrd.read_header(str(path))
+        sizes = [int(s) for s in np.atleast_1d(header["sizes"])]
+        dtype = np.dtype(nrrd.reader._determine_datatype(header))
+    except Exception as exc:
+        raise DvaoError(f"{path.name}: not a readable NRRD file ({one_line(exc)})") from None
+    if len(sizes) != 3:
+        raise DvaoError(
+            f"{path.name}: NRRD image has sizes {sizes}; only 3D scalar volumes are supported"
+        )
+    check_size(sizes, dtype.itemsize, path.name)
+    return dtype
+
+
+def _metaimage_header(path: Path) -> np.dtype:
+    """Check a MetaImage header (``key = value`` lines up to ``ElementDataFile``)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(65536)
+    except OSError as exc:
+        raise DvaoError(f"{path.name}: cannot read ({one_line(exc)})") from None
+    fields: dict[str, str] = {}
+    for raw in head.split(b"\n"):
+        line = raw.decode("latin-1").strip()
+        if not line:
+            continue
+        key, sep, value = line.partition("=")
+        if not sep:
+            raise DvaoError(f"{path.name}: not a MetaImage header (line {line[:40]!r})")
+        fields[key.strip().lower()] = value.strip()
+        if key.strip().lower() == "elementdatafile":
+            break
+    else:
+        raise DvaoError(f"{path.name}: MetaImage header has no ElementDataFile line")
+    try:
+        ndims = int(fields.get("ndims", "0"))
+        dims = [int(v) for v in fields.get("dimsize", "").split()]
+        ncomp = int(fields.get("elementnumberofchannels", "1"))
+        dtype = np.dtype(_MET_TYPES[fields.get("elementtype", "").upper()])
+    except (ValueError, KeyError):
+        raise DvaoError(
+            f"{path.name}: MetaImage header lacks a valid NDims, DimSize or ElementType"
+        ) from None
+    if ndims != 3 or len(dims) != 3:
+        raise DvaoError(f"{path.name}: MetaImage has NDims {ndims}; only 3D volumes are supported")
+    if ncomp != 1:
+        raise DvaoError(f"{path.name}: MetaImage has {ncomp} channels; only scalar volumes work")
+    check_size(dims, dtype.itemsize, path.name)
+    return dtype
+
+
+def read_itk(path: str | os.PathLike, kind: str) -> Volume:
+    """Read a NIfTI (``kind="nifti"``), NRRD/NHDR (``"nrrd"``) or MetaImage (``"metaimage"``)."""
+    path = Path(path)
+    extra: dict = {}
+    if kind == "nifti":
+        stored, extra = _nifti_header(path)
+    elif kind == "nrrd":
+        stored = _nrrd_header(path)
+    elif kind == "metaimage":
+        stored = _metaimage_header(path)
+    else:  # pragma: no cover - programming error
+        raise ValueError(kind)
+    sitk = _sitk()
+    try:
+        reader = sitk.ImageFileReader()
+        reader.SetImageIO(_IO[kind])
+        reader.SetFileName(str(path))
+        reader.ReadImageInformation()
+        if reader.GetNumberOfComponents() != 1:
+            raise DvaoError(f"{path.name}: has {reader.GetNumberOfComponents()} components per "
+                            "voxel; only scalar volumes are supported")
+        image = reader.Execute()
+        if image.GetDimension() == 4 and image.GetSize()[3] == 1:
+            image = image[:, :, :, 0]
+        if image.GetDimension() != 3:
+            raise DvaoError(f"{path.name}: image has {image.GetDimension()} dimensions; only 3D "
+                            "volumes are supported")
+        data = sitk.GetArrayFromImage(image)
+        spacing = tuple(reversed(image.GetSpacing()))
+        origin = image.GetOrigin()
+        direction = image.GetDirection()
+    except DvaoError:
+        raise
+    except RuntimeError as exc:
+        raise DvaoError(f"{path.name}: cannot read ({one_line(exc)})") from None
+    return make_volume(data, path, spacing=spacing, origin=origin, direction=direction,
+                       stored_dtype=stored, format=kind, **extra)
+
+
+def _to_image(volume: Volume):
+    sitk = _sitk()
+    image = sitk.GetImageFromArray(volume.data)
+    image.SetSpacing(tuple(float(s) for s in reversed(volume.spacing)))
+    image.SetOrigin(tuple(volume.origin))
+    try:
+        image.SetDirection(tuple(volume.direction))
+    except RuntimeError as exc:
+        raise DvaoError(f"direction {volume.direction} is not valid: {one_line(exc)}") from None
+    return image
+
+
+def write_itk(volume: Volume, path: str | os.PathLike) -> None:
+    """Write ``volume`` as ``.nii``, ``.nii.gz``, ``.nrrd``, ``.nhdr``, ``.mha`` or ``.mhd``.
+
+    Spacing, origin and direction are kept. Two-file formats (``.mhd`` + ``.raw``, ``.nhdr`` +
+    ``.raw.gz``) are written into a temporary folder and moved into place data file first, then
+    header, each move atomic.
+    """
+    sitk = _sitk()
+    path = Path(path)
+    name = path.name.lower()
+    image = _to_image(volume)
+    compress = not name.endswith(".nii")
+    try:
+        if name.endswith((".mhd", ".nhdr")):
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(prefix=f".{path.name}.part-", dir=path.parent) as tmp:
+                sitk.WriteImage(image, str(Path(tmp) / path.name), useCompression=compress)
+                header = Path(tmp) / path.name
+                for part in sorted(Path(tmp).iterdir()):
+                    if part != header:
+                        os.replace(part, path.parent / part.name)
+                os.replace(header, path)
+        else:
+            with atomic_path(path) as tmp:
+                sitk.WriteImage(image, str(tmp), useCompression=compress)
+    except RuntimeError as exc:
+        raise DvaoError(f"cannot write {path}: {one_line(exc)}") from None
+
+
+__all__ = ["read_itk", "write_itk"]
