@@ -1,0 +1,77 @@
+"""``dvao view``: the interactive WebGL2 viewer with a TF editor and AO that follows TF edits."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "view",
+        help="open the interactive web viewer (TF editor, AO that follows TF edits)",
+        description="Start a local web server with the viewer and open it in the browser. Without "
+                    "VOLUME the built-in sample (bone_128x128x128.tif) opens.",
+    )
+    p.add_argument("volume", nargs="?", metavar="VOLUME", help="volume file (default: built-in sample)")
+    p.add_argument("--tf", metavar="TF", help="initial transfer function file")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to bind (default 127.0.0.1; anything else is reachable by others)")
+    p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
+    p.add_argument("--no-browser", action="store_true", help="only print the address")
+    p.add_argument("--window", nargs=2, type=float, metavar=("LO", "HI"),
+                   help="intensity window in data values (default: min-max of the volume)")
+    p.add_argument("--open-root", metavar="FOLDER",
+                   help="let the browser open volumes by path below FOLDER (off by default)")
+    p.add_argument("--max-upload-mib", type=int, default=512, help="largest volume upload (MiB)")
+    p.add_argument("--ao-grid", type=int, default=128,
+                   help="longest axis of the grid AO is computed on (default 128)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+    import webbrowser
+    from pathlib import Path
+
+    from dvao.errors import DvaoError
+    from dvao.viewer import server, session
+
+    if not 0 <= args.port <= 65535:
+        raise DvaoError(f"port must be 0…65535, got {args.port}")
+    if args.max_upload_mib < 1 or args.ao_grid < 8:
+        raise DvaoError("--max-upload-mib must be ≥ 1 and --ao-grid ≥ 8")
+    window = tuple(args.window) if args.window else None
+    config = server.ServerConfig(
+        host=args.host, port=args.port,
+        open_root=Path(args.open_root) if args.open_root else None,
+        max_upload=args.max_upload_mib << 20,
+        session=session.SessionConfig(max_ao=args.ao_grid, window=window),
+    )
+    if config.open_root is not None and not config.open_root.is_dir():
+        raise DvaoError(f"--open-root {args.open_root} is not a folder")
+    current = session.Session.open(args.volume, config.session)
+    initial_tf = None
+    if args.tf:
+        from dvao.tf.formats import read_tf
+
+        initial_tf = read_tf(args.tf)
+    try:
+        httpd = server.ViewerServer(current, config, initial_tf)
+    except OSError as exc:
+        current.close()
+        raise DvaoError(f"cannot listen on {args.host}:{args.port}: {exc.strerror or exc}") from None
+    if not server.is_loopback(args.host):
+        print(f"dvao: warning: listening on {args.host}: other machines can reach this viewer",
+              file=sys.stderr)
+    print(f"dvao view: {current.name} at {httpd.url}  (Ctrl-C stops)", flush=True)
+    if not args.no_browser:
+        webbrowser.open(httpd.url)
+    try:
+        httpd.serve_forever()
+    except KeyboardInterrupt:
+        print("dvao view: stopped", file=sys.stderr)
+    finally:
+        httpd.server_close()
+        current = httpd.session
+        current.close()
+    return 0

@@ -1,0 +1,364 @@
+// The viewer page: wires the renderer, the TF editor and the AO updates to the server.
+import * as api from "./api";
+import { type CameraState, defaultCamera, orbit, panBy, type Vec3, zoomBy } from "./camera";
+import { defaultSettings, Renderer, type RenderSettings } from "./renderer";
+import { TFEditor } from "./tfeditor";
+import { COLOR_MAPS, lookupTable, type TFMessage, TFModel } from "./tfmodel";
+
+const $ = <T extends HTMLElement = HTMLElement>(id: string) => document.getElementById(id) as T;
+const METHOD_NAMES: Record<string, string> = { none: "none", lao: "LAO", dvao: "DVAO", mc: "ground truth" };
+
+interface Stats {
+  aoUploads: number; // AO textures uploaded since the page opened
+  lastAO: null | { seq: number; job: number; method: string; seconds: number; latencyMs: number; uploadMs: number };
+  events: api.AOEvent[];
+  frames: number;
+}
+
+const params = new URLSearchParams(location.search);
+const size = Math.max(16, Math.min(2048, Number(params.get("size")) || 512));
+const canvas = $<HTMLCanvasElement>("canvas");
+canvas.width = size;
+canvas.height = size;
+
+const state = {
+  camera: defaultCamera() as CameraState,
+  settings: defaultSettings() as RenderSettings,
+  mode: "none",
+  refine: true,
+  job: 0,
+  editAt: new Map<number, number>(), // job -> time of the edit that started it
+  info: null as any,
+  box: [1, 1, 1] as Vec3,
+};
+const stats: Stats = { aoUploads: 0, lastAO: null, events: [], frames: 0 };
+const renderer = new Renderer(canvas);
+let editor: TFEditor;
+let dirty = false;
+
+function showError(e: unknown): void {
+  const el = $("error");
+  el.textContent = e instanceof Error ? e.message : String(e);
+  el.hidden = false;
+  setTimeout(() => (el.hidden = true), 8000);
+}
+
+function requestRender(): void {
+  if (dirty) return;
+  dirty = true;
+  requestAnimationFrame(() => {
+    dirty = false;
+    renderNow();
+  });
+}
+
+function renderNow(): number {
+  renderer.render(state.camera, state.settings);
+  stats.frames++;
+  $("frame-time").textContent = `${canvas.width}×${canvas.height}`;
+  return renderer.lastFrameMs;
+}
+
+// ------------------------------------------------------------------------------------- AO
+let submitTimer: number | undefined;
+let lastSubmit = 0;
+
+function scheduleAO(final: boolean): void {
+  const wait = final ? 0 : Math.max(0, 150 - (performance.now() - lastSubmit));
+  clearTimeout(submitTimer);
+  submitTimer = window.setTimeout(() => void submitAO(), wait);
+}
+
+async function submitAO(): Promise<void> {
+  lastSubmit = performance.now();
+  const editAt = performance.now();
+  try {
+    const job = await api.submitAO(editor.model.toMessage(), state.mode, state.refine);
+    state.job = Math.max(state.job, job);
+    state.editAt.set(job, editAt);
+    if (state.mode === "none") {
+      renderer.setAO(null);
+      $("ao-status").textContent = "AO off";
+      requestRender();
+    }
+  } catch (e) {
+    showError(e);
+  }
+}
+
+async function handleEvent(e: api.AOEvent): Promise<void> {
+  stats.events.push(e);
+  if (stats.events.length > 200) stats.events.shift();
+  if (e.job < state.job || e.method === "none") return;
+  const name = METHOD_NAMES[e.method] ?? e.method;
+  const status = $("ao-status");
+  if (e.state === "running") status.textContent = `computing ${name} AO…`;
+  else if (e.state === "unavailable") status.textContent = `${name}: ${e.message}`;
+  else if (e.state === "error") status.textContent = `${name} failed: ${e.message}`;
+  else if (e.state === "done") {
+    const t0 = performance.now();
+    const vol = await api.getVolume(`/api/ao/volume/${e.seq}`);
+    if (e.job < state.job) return; // a newer edit came while downloading
+    renderer.setAO(vol);
+    renderer.gl.finish();
+    const now = performance.now();
+    const latencyMs = now - (state.editAt.get(e.job) ?? now);
+    stats.aoUploads++;
+    stats.lastAO = { seq: e.seq, job: e.job, method: e.method, seconds: e.seconds ?? 0, latencyMs,
+      uploadMs: now - t0 };
+    status.textContent = `${name} AO: ${(e.seconds ?? 0).toFixed(2)} s to compute, on screen ` +
+      `${(latencyMs / 1000).toFixed(2)} s after the edit` + (e.final ? "" : " (ground truth follows)");
+    requestRender();
+  }
+}
+
+async function pollAO(): Promise<void> {
+  let after = 0;
+  for (;;) {
+    try {
+      const { events, last } = await api.aoEvents(after, 25);
+      after = last;
+      for (const e of events) await handleEvent(e);
+    } catch (e) {
+      showError(e);
+      await new Promise((r) => setTimeout(r, 1000));
+    }
+  }
+}
+
+// ------------------------------------------------------------------------------------- TF
+function onTFChange(final: boolean): void {
+  renderer.setLUT(lookupTable(editor.model.toMessage()));
+  requestRender();
+  if (state.mode !== "none") scheduleAO(final);
+}
+
+function setTF(message: TFMessage): void {
+  editor.model = new TFModel(api.checkTF(message));
+  editor.draw();
+  onTFChange(true);
+}
+
+// --------------------------------------------------------------------------------- volume
+function worldBox(shape: number[], spacing: number[]): Vec3 {
+  const m = Math.min(...spacing);
+  return [shape[2] * spacing[2] / m, shape[1] * spacing[1] / m, shape[0] * spacing[0] / m];
+}
+
+async function loadVolume(info: any): Promise<void> {
+  state.info = info;
+  state.box = worldBox(info.shape, info.spacing);
+  $("volume-name").textContent = info.name;
+  const [hist, vol] = await Promise.all([api.getJSON("/api/histogram"), api.getVolume("/api/volume/intensity")]);
+  renderer.setIntensity(vol, state.box);
+  renderer.setAO(null);
+  editor.histogram = hist.counts;
+  const norm = info.normalization ?? {};
+  $("volume-info").textContent = `${info.shape.join("×")} voxels (z, y, x), spacing ` +
+    `${info.spacing.map((s: number) => s.toPrecision(3)).join(" × ")} mm; TF x=0…1 ↔ data ${norm.low} … ${norm.high}`;
+  $("ao-grid").textContent = info.ao_reduced
+    ? `AO is computed on a reduced ${info.ao_shape.join("×")} grid for speed (same box).`
+    : `AO grid ${info.ao_shape.join("×")} (the volume's own).`;
+  const dvao = $<HTMLSelectElement>("ao-mode").querySelector<HTMLOptionElement>('option[value="dvao"]')!;
+  dvao.textContent = info.methods.dvao === "ok" ? "DVAO" : `DVAO (${info.methods.dvao})`;
+  setTF(await api.getJSON("/api/tf/initial"));
+}
+
+async function afterOpen(r: Response | any): Promise<void> {
+  const info = r instanceof Response ? await r.json() : r;
+  state.job = Number.MAX_SAFE_INTEGER; // events of the old volume's jobs are stale...
+  await loadVolume(info);
+  state.job = 0; // ...and the new session numbers its jobs from 1
+}
+
+// ------------------------------------------------------------------------------- controls
+function bindControls(): void {
+  const mode = $<HTMLSelectElement>("ao-mode");
+  mode.onchange = () => {
+    state.mode = mode.value;
+    void submitAO();
+  };
+  const refine = $<HTMLInputElement>("ao-refine");
+  refine.onchange = () => (state.refine = refine.checked);
+  const bindRange = (id: string, set: (v: number) => void) => {
+    const el = $<HTMLInputElement>(id);
+    el.oninput = () => {
+      set(Number(el.value));
+      requestRender();
+    };
+  };
+  const bindCheck = (id: string, set: (v: boolean) => void) => {
+    const el = $<HTMLInputElement>(id);
+    el.onchange = () => {
+      set(el.checked);
+      requestRender();
+    };
+  };
+  bindRange("ao-strength", (v) => (state.settings.aoStrength = v));
+  bindCheck("ao-only", (v) => (state.settings.aoOnly = v));
+  bindCheck("jitter", (v) => (state.settings.jitter = v));
+  bindCheck("shading", (v) => (state.settings.shading = v));
+  bindCheck("clip", (v) => (state.settings.clip.enabled = v));
+  const axis = $<HTMLSelectElement>("clip-axis");
+  const offset = $<HTMLInputElement>("clip-offset");
+  const updateClip = () => {
+    const i = "xyz".indexOf(axis.value);
+    state.settings.clip.normal = [0, 1, 2].map((k) => (k === i ? 1 : 0)) as Vec3;
+    state.settings.clip.offset = Number(offset.value) * 0.5 * state.box[i];
+    requestRender();
+  };
+  axis.onchange = updateClip;
+  offset.oninput = updateClip;
+  const step = $<HTMLSelectElement>("step");
+  step.onchange = () => {
+    state.settings.step = Number(step.value);
+    requestRender();
+  };
+  $("reset-camera").onclick = () => {
+    state.camera = defaultCamera();
+    requestRender();
+  };
+
+  const cmap = $<HTMLSelectElement>("colormap");
+  cmap.innerHTML = `<option value="">–</option>` + Object.keys(COLOR_MAPS).map((n) => `<option>${n}</option>`).join("");
+  cmap.onchange = () => {
+    if (!cmap.value) return;
+    editor.model.color = COLOR_MAPS[cmap.value].map((p) => [...p] as [number, number, number, number]);
+    editor.draw();
+    onTFChange(true);
+  };
+  const preset = $<HTMLSelectElement>("preset");
+  preset.onchange = async () => {
+    if (!preset.value) return;
+    try {
+      setTF(await api.getJSON(`/api/presets/${encodeURIComponent(preset.value)}`));
+    } catch (e) {
+      showError(e);
+    }
+  };
+  const seed = $<HTMLInputElement>("seed");
+  $("random-tf").onclick = async () => {
+    try {
+      setTF(await api.postJSON("/api/tf/random", { seed: Number(seed.value) }));
+      seed.value = String(Number(seed.value) + 1);
+    } catch (e) {
+      showError(e);
+    }
+  };
+  const tfFile = $<HTMLInputElement>("tf-import");
+  tfFile.onchange = async () => {
+    const f = tfFile.files?.[0];
+    if (!f) return;
+    try {
+      setTF(await (await api.postFile("/api/tf/import", f, f.name)).json());
+    } catch (e) {
+      showError(e);
+    }
+    tfFile.value = "";
+  };
+  $("tf-export").onclick = async () => {
+    try {
+      const format = $<HTMLSelectElement>("export-format").value;
+      const r = await fetch("/api/tf/export", {
+        method: "POST",
+        headers: { "X-Dvao-Client": "1", "Content-Type": "application/json" },
+        body: JSON.stringify({ tf: editor.model.toMessage(), format }),
+      });
+      if (!r.ok) throw new Error((await r.json()).error);
+      const name = /filename="([^"]+)"/.exec(r.headers.get("Content-Disposition") ?? "")?.[1] ?? "tf.json";
+      const a = document.createElement("a");
+      a.href = URL.createObjectURL(await r.blob());
+      a.download = name;
+      a.click();
+    } catch (e) {
+      showError(e);
+    }
+  };
+  const vfile = $<HTMLInputElement>("volume-upload");
+  vfile.onchange = async () => {
+    const f = vfile.files?.[0];
+    if (!f) return;
+    try {
+      $("volume-info").textContent = `uploading ${f.name}…`;
+      await afterOpen(await api.postFile("/api/volume/upload", f, f.name));
+    } catch (e) {
+      showError(e);
+    }
+    vfile.value = "";
+  };
+  $("open-path-button").onclick = async () => {
+    try {
+      await afterOpen(await api.postJSON("/api/volume/open", { path: $<HTMLInputElement>("open-path").value }));
+    } catch (e) {
+      showError(e);
+    }
+  };
+
+  // Camera: drag orbits, shift/right-drag pans, wheel zooms.
+  let last: [number, number] | null = null;
+  let panning = false;
+  canvas.addEventListener("contextmenu", (e) => e.preventDefault());
+  canvas.addEventListener("mousedown", (e) => {
+    last = [e.clientX, e.clientY];
+    panning = e.shiftKey || e.button === 2;
+  });
+  window.addEventListener("mouseup", () => (last = null));
+  window.addEventListener("mousemove", (e) => {
+    if (!last) return;
+    const dx = e.clientX - last[0];
+    const dy = e.clientY - last[1];
+    last = [e.clientX, e.clientY];
+    const scale = canvas.height / canvas.getBoundingClientRect().height;
+    state.camera = panning
+      ? panBy(state.camera, state.box, dx * scale, dy * scale, canvas.height)
+      : orbit(state.camera, dx, dy);
+    requestRender();
+  });
+  canvas.addEventListener("wheel", (e) => {
+    e.preventDefault();
+    state.camera = zoomBy(state.camera, e.deltaY);
+    requestRender();
+  }, { passive: false });
+}
+
+async function main(): Promise<void> {
+  const info = await api.getJSON("/api/info");
+  editor = new TFEditor($<HTMLCanvasElement>("tf-editor"), new TFModel({ opacity: [[0, 0]], color: [] }), onTFChange);
+  bindControls();
+  const preset = $<HTMLSelectElement>("preset");
+  for (const name of info.presets ?? []) preset.add(new Option(name, name));
+  const fmt = $<HTMLSelectElement>("export-format");
+  for (const name of info.export_formats ?? []) fmt.add(new Option(name, name));
+  $("open-path-row").hidden = !info.open_path;
+  await loadVolume(info);
+  void pollAO();
+}
+
+// Hooks for end-to-end tests and benchmarks (read-only use by people is harmless).
+const ready = main().catch((e) => {
+  showError(e);
+  throw e;
+});
+(window as any).dvao = {
+  ready, state, stats, renderer,
+  /** Render one frame and wait for it (a 1-pixel read-back); returns milliseconds. */
+  renderNow: () => {
+    const t0 = performance.now();
+    renderNow();
+    const gl = renderer.gl;
+    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
+    return performance.now() - t0;
+  },
+  readPixels: () => Array.from(renderer.readPixels()),
+  setCamera: (c: Partial<CameraState>) => {
+    state.camera = { ...state.camera, ...c };
+    requestRender();
+  },
+  setSettings: (s: Partial<RenderSettings>) => {
+    state.settings = { ...state.settings, ...s };
+    requestRender();
+  },
+  setTF: (m: TFMessage) => setTF(m),
+  tf: () => editor.model.toMessage(),
+  editorPixel: (x: number, a: number) => editor.toPixel(x, a),
+};

@@ -1,0 +1,187 @@
+"""AO recomputation for the viewer: one worker, newest edit wins, stale work is cancelled.
+
+Each TF edit submits a *job*: a short list of *stages* (e.g. ``["dvao", "mc"]``: the network's fast
+answer first, then the ground truth that replaces it). There is one slot, not a queue: a new job
+cancels the running one (its ``cancel()`` callable starts returning True, and the AO functions raise
+at their next check) and replaces a job that has not started yet, so edits never queue up.
+
+Every stage reports :class:`AOEvent`-shaped dicts (``protocol.schema.json``: ``$defs/AOEvent``) with
+increasing ``seq``; clients long-poll :meth:`AOJobs.events`. Results are kept for the newest few
+events so that the client can fetch the AO volume belonging to a ``done`` event.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from dvao.errors import DvaoError
+from dvao.tf.transfer_function import TransferFunction
+
+Compute = Callable[[str, TransferFunction, Callable[[], bool]], np.ndarray]
+"""``compute(method, tf, cancel) -> AO array [z, y, x]``; raises when ``cancel()`` turns True."""
+
+KEEP_EVENTS = 256
+KEEP_RESULTS = 4
+
+
+class Unavailable(DvaoError):
+    """A stage's method cannot run here (e.g. no DVAO model installed); the job goes on."""
+
+
+def stages_for(method: str, refine: bool) -> list[str]:
+    """The stages of a job: ``none`` → nothing; ``dvao``/``lao`` → themselves, then ``mc`` if ``refine``."""
+    if method == "none":
+        return []
+    if method in ("dvao", "lao") and refine:
+        return [method, "mc"]
+    return [method]
+
+
+class AOJobs:
+    """State of the viewer's AO computation: the newest job, its worker thread, events and results."""
+
+    def __init__(self, compute: Compute, *, reduced: bool = False) -> None:
+        self._compute = compute
+        self._reduced = reduced
+        self._cond = threading.Condition()
+        self._job = 0  # id of the newest job; older jobs are stale
+        self._pending: tuple[int, TransferFunction, list[str]] | None = None
+        self._events: list[dict[str, Any]] = []
+        self._results: dict[int, np.ndarray] = {}
+        self._seq = 0
+        self._closed = False
+        self._thread = threading.Thread(target=self._work, name="dvao-ao-jobs", daemon=True)
+        self._thread.start()
+
+    # ------------------------------------------------------------------ public
+    def submit(self, tf: TransferFunction, method: str, refine: bool = True) -> int:
+        """Start a job for ``tf``; every older job is cancelled. Returns the job id."""
+        with self._cond:
+            if self._closed:
+                raise DvaoError("the AO worker has stopped")
+            if self._pending is not None:  # replaced before it started
+                self._emit(self._pending[0], (self._pending[2] or ["none"])[0], "cancelled",
+                           message="superseded by a newer edit", final=True)
+            self._job += 1
+            self._pending = (self._job, tf, stages_for(method, refine))
+            if method == "none":
+                self._pending = None
+                self._emit(self._job, "none", "done", message="AO off", final=True)
+            self._cond.notify_all()
+            return self._job
+
+    def events(self, after: int = 0, timeout: float = 0.0) -> tuple[list[dict[str, Any]], int]:
+        """Events with ``seq > after``, waiting up to ``timeout`` s for one. Returns (events, last seq)."""
+        deadline = time.monotonic() + max(0.0, timeout)
+        with self._cond:
+            while self._seq <= after and not self._closed:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                self._cond.wait(left)
+            return [e for e in self._events if e["seq"] > after], self._seq
+
+    def result(self, seq: int) -> np.ndarray | None:
+        """The AO volume of ``done`` event ``seq`` (None when unknown or already dropped)."""
+        with self._cond:
+            return self._results.get(seq)
+
+    def wait_idle(self, timeout: float = 10.0) -> bool:
+        """Block until no job is running or pending (for tests and benchmarks)."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while self._pending is not None or self._busy:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cond.wait(left)
+            return True
+
+    def close(self) -> None:
+        """Cancel running work and stop the worker."""
+        with self._cond:
+            self._closed = True
+            self._job += 1
+            self._cond.notify_all()
+        self._thread.join(timeout=30)
+
+    # ----------------------------------------------------------------- worker
+    _busy = False
+
+    def _emit(self, job: int, method: str, state: str, *, seconds: float | None = None,
+              grid: Sequence[int] | None = None, message: str = "", final: bool = False,
+              result: np.ndarray | None = None) -> None:
+        """Record one event (caller holds the lock)."""
+        self._seq += 1
+        self._events.append({
+            "seq": self._seq, "job": job, "method": method, "state": state,
+            "seconds": None if seconds is None else round(float(seconds), 4),
+            "grid": None if grid is None else [int(n) for n in grid],
+            "reduced": self._reduced, "message": message, "final": final,
+        })
+        del self._events[:-KEEP_EVENTS]
+        if result is not None:
+            self._results[self._seq] = result
+            for old in sorted(self._results)[:-KEEP_RESULTS]:
+                del self._results[old]
+        self._cond.notify_all()
+
+    def _work(self) -> None:
+        while True:
+            with self._cond:
+                while self._pending is None and not self._closed:
+                    self._cond.wait()
+                if self._closed:
+                    return
+                job, tf, stages = self._pending
+                self._pending = None
+                self._busy = True
+            try:
+                self._run_job(job, tf, stages)
+            finally:
+                with self._cond:
+                    self._busy = False
+                    self._cond.notify_all()
+
+    def _run_job(self, job: int, tf: TransferFunction, stages: list[str]) -> None:
+        def cancel() -> bool:
+            return self._job != job
+
+        for i, method in enumerate(stages):
+            last = i == len(stages) - 1
+            with self._cond:
+                if cancel():
+                    self._emit(job, method, "cancelled", message="superseded by a newer edit",
+                               final=True)
+                    return
+                self._emit(job, method, "running")
+            start = time.perf_counter()
+            try:
+                ao = np.asarray(self._compute(method, tf, cancel), dtype=np.float32)
+            except Exception as exc:  # noqa: BLE001 - every failure becomes an event, never a crash
+                seconds = time.perf_counter() - start
+                with self._cond:
+                    if cancel():  # whatever it raised, it raised because a newer edit came
+                        self._emit(job, method, "cancelled", seconds=seconds,
+                                   message="superseded by a newer edit", final=True)
+                        return
+                    if isinstance(exc, Unavailable):
+                        self._emit(job, method, "unavailable", message=str(exc), final=last)
+                        continue
+                    kind = "" if isinstance(exc, DvaoError) else f"internal error {type(exc).__name__}: "
+                    self._emit(job, method, "error", seconds=seconds, message=f"{kind}{exc}",
+                               final=True)
+                    return
+            seconds = time.perf_counter() - start
+            with self._cond:
+                if cancel():
+                    self._emit(job, method, "cancelled", seconds=seconds,
+                               message="superseded by a newer edit", final=True)
+                    return
+                self._emit(job, method, "done", seconds=seconds, grid=ao.shape,
+                           message=f"{method} AO in {seconds:.2f} s", final=last, result=ao)

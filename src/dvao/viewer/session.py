@@ -1,0 +1,269 @@
+"""What one ``dvao view`` server shows: the open volume, its display and AO grids, and AO jobs.
+
+*Display grid.* The intensity texture is the normalised volume, resized (trilinear, same box) when
+an axis is longer than ``max_display`` voxels.
+
+*AO grid.* AO is computed on the volume resized so that its longest axis has at most ``max_ao``
+voxels (default 128), on the same world box, following the ground-truth spec's rules for other
+resolutions: the world unit and the ray length stay those of the original volume (``unit`` =
+min original spacing, ``diagonal`` = original box diagonal), and the ground truth's step grows to
+half an AO-grid voxel with opacity correction. The UI says when the AO grid is reduced.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dvao.errors import DvaoError
+from dvao.tf.transfer_function import TransferFunction
+from dvao.viewer import protocol
+from dvao.viewer.jobs import AOJobs, Unavailable
+from dvao.volume.resample import resize_trilinear
+from dvao.volume.volume import Volume, normalize
+
+SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "bone_128x128x128.tif"
+
+
+@dataclass(frozen=True)
+class SessionConfig:
+    """Settings of a viewer session."""
+
+    max_ao: int = 128
+    """Longest axis of the AO grid, in voxels."""
+    max_display: int = 512
+    """Longest axis of the intensity texture, in voxels."""
+    lao_preset: str = "lao-32"
+    """LAO settings (``dvao.ao.LAO_PRESETS``) used by the LAO mode."""
+    gt_rays: int = 512
+    """Rays of the ground truth computed in the background."""
+    window: tuple[float, float] | None = None
+    """Intensity window ``(low, high)`` in data values; None = min-max."""
+
+
+def fit_shape(shape: tuple[int, int, int], longest: int) -> tuple[int, int, int]:
+    """``shape`` scaled down (never up) so that no axis exceeds ``longest``; at least 2 per axis."""
+    factor = min(1.0, longest / max(shape))
+    return tuple(max(2, round(n * factor)) for n in shape)  # type: ignore[return-value]
+
+
+def load_volume(path: str | Path, window: tuple[float, float] | None = None) -> Volume:
+    """Read and normalise a volume file with :func:`dvao.volume.io.load_volume`."""
+    try:
+        from dvao.volume.io import load_volume as _load
+    except ModuleNotFoundError:  # the readers have not landed in this checkout: the sample still opens
+        _load = None
+    if _load is not None:
+        return _load(str(path), window=window)
+    path = Path(path)
+    if path.suffix in (".tif", ".tiff"):
+        import tifffile
+
+        data = tifffile.imread(path)
+    elif path.suffix == ".npy":
+        data = np.load(path, allow_pickle=False)
+    else:
+        raise DvaoError(f"cannot read {path.name}: volume readers are not installed")
+    return normalize(Volume(data, meta={"source": str(path)}), window)
+
+
+class Session:
+    """The open volume with everything derived from it; replaced whole when another volume opens."""
+
+    def __init__(self, volume: Volume, name: str, config: SessionConfig = SessionConfig()) -> None:
+        if "normalization" not in volume.meta:
+            volume = normalize(volume, config.window)
+        self.volume = volume
+        self.name = name
+        self.config = config
+        display_shape = fit_shape(volume.shape, config.max_display)
+        self.display = resize_trilinear(volume.data, display_shape)
+        ao_shape = fit_shape(volume.shape, config.max_ao)
+        self.ao_volume = Volume(
+            resize_trilinear(volume.data, ao_shape),
+            spacing=tuple(n * s / m for n, s, m in zip(volume.shape, volume.spacing, ao_shape)),
+            meta=dict(volume.meta),
+        )
+        self.reduced = ao_shape != volume.shape
+        self.unit = min(volume.spacing)
+        self.diagonal = float(math.sqrt(sum(e * e for e in volume.extent_mm)))
+        self.histogram = protocol.histogram(volume.data)
+        self.jobs = AOJobs(self.compute_ao, reduced=self.reduced)
+
+    @classmethod
+    def open(cls, path: str | Path | None, config: SessionConfig = SessionConfig()) -> Session:
+        """Open ``path`` (None = the built-in sample)."""
+        path = Path(path) if path is not None else SAMPLE
+        if not path.exists():
+            raise DvaoError(f"no such volume: {path}")
+        return cls(load_volume(path, config.window), path.name, config)
+
+    @classmethod
+    def from_upload(cls, body: bytes, filename: str, config: SessionConfig = SessionConfig()) -> Session:
+        """Open an uploaded single-file volume; the file's suffixes choose the reader."""
+        suffix = "".join(Path(filename).suffixes)[-16:]
+        if not suffix or not all(c.isalnum() or c == "." for c in suffix):
+            raise DvaoError(f"cannot tell the format of {filename!r}: name it with its extension")
+        folder = Path(tempfile.mkdtemp(prefix="dvao-upload-"))
+        try:
+            path = folder / f"upload{suffix}"
+            path.write_bytes(body)
+            volume = load_volume(path, config.window)
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
+        return cls(volume, Path(filename).name[:200], config)
+
+    def close(self) -> None:
+        self.jobs.close()
+
+    # ------------------------------------------------------------------ TFs
+    def normalized_tf(self, tf: TransferFunction) -> TransferFunction:
+        """A TF in data space (``data_range`` set) re-expressed on this volume's normalisation."""
+        if tf.data_range is None:
+            return tf
+        norm = self.volume.meta["normalization"]
+        return tf.to_normalized(norm["low"], norm["high"])
+
+    def info(self) -> dict[str, Any]:
+        norm = self.volume.meta.get("normalization", {})
+        return {
+            "name": self.name,
+            "shape": list(self.volume.shape),
+            "spacing": list(self.volume.spacing),
+            "display_shape": list(self.display.shape),
+            "ao_shape": list(self.ao_volume.shape),
+            "ao_reduced": self.reduced,
+            "normalization": {k: norm.get(k) for k in ("rule", "low", "high")},
+            "methods": available_methods(),
+        }
+
+    # ------------------------------------------------------------------- AO
+    def compute_ao(self, method: str, tf: TransferFunction, cancel) -> np.ndarray:
+        """AO of the AO grid for ``tf`` with ``method`` (``lao``, ``mc`` or ``dvao``)."""
+        if method == "dvao":
+            try:
+                from dvao.infer import predict_ao
+            except ModuleNotFoundError:
+                raise Unavailable("no model installed (dvao.infer is missing)") from None
+            try:
+                return predict_ao(self.ao_volume, tf, model="default")
+            except DvaoError as exc:
+                raise Unavailable(f"no model installed: {exc}") from None
+        try:
+            from dvao.ao import LAO_PRESETS, AOSettings, ambient_occlusion
+        except ImportError:
+            raise Unavailable("the AO engine (dvao.ao) is not installed") from None
+        if method == "lao":
+            settings = LAO_PRESETS[self.config.lao_preset]
+        elif method == "mc":
+            settings = AOSettings(rays=self.config.gt_rays)
+        else:
+            raise DvaoError(f"unknown AO method {method!r}")
+        if self.reduced:
+            voxel = min(self.ao_volume.spacing) / self.unit  # AO-grid voxel in world units
+            settings = _with_step(settings, max(settings.step, 0.5 * voxel))
+        return ambient_occlusion(self.ao_volume, tf, method=method, settings=settings,
+                                 unit=self.unit, diagonal=self.diagonal, cancel=cancel)
+
+
+def _with_step(settings, step: float):
+    import dataclasses
+
+    return dataclasses.replace(settings, step=float(step))
+
+
+def available_methods() -> dict[str, str]:
+    """Each AO mode → ``"ok"`` or why it cannot run here."""
+    import importlib.util
+
+    ao = "ok" if importlib.util.find_spec("dvao.ao.methods") or _has("dvao.ao", "ambient_occlusion") \
+        else "the AO engine is not installed"
+    dvao_ok = "ok" if importlib.util.find_spec("dvao.infer") else "no model installed"
+    return {"none": "ok", "lao": ao, "mc": ao, "dvao": dvao_ok}
+
+
+def _has(module: str, name: str) -> bool:
+    import importlib
+
+    try:
+        return hasattr(importlib.import_module(module), name)
+    except ImportError:
+        return False
+
+
+# ---------------------------------------------------------------------- TF files and generators
+EXPORT_FORMATS = {"json": ".json", "paraview": ".json", "itf": ".itf"}
+"""Export formats → file suffix (``json`` is dvao's native ParaView-compatible JSON)."""
+
+
+def default_tf() -> TransferFunction:
+    """The TF shown before the user picks one: a soft ramp over the upper intensities."""
+    return TransferFunction(
+        np.array([[0.0, 0.0], [0.35, 0.0], [0.7, 0.6], [1.0, 0.9]]),
+        np.array([[0.0, 0.9, 0.6, 0.4], [0.5, 0.95, 0.85, 0.7], [1.0, 1.0, 1.0, 1.0]]),
+        name="default",
+    )
+
+
+def preset_names() -> list[str]:
+    try:
+        from dvao.tf.presets import PRESETS
+    except ModuleNotFoundError:
+        return []
+    return sorted(PRESETS)
+
+
+def preset_tf(name: str) -> TransferFunction:
+    from dvao.tf.presets import preset
+
+    return preset(name)
+
+
+def random_tf(intensity: np.ndarray, seed: int, variant: str = "paper") -> TransferFunction:
+    try:
+        from dvao.tf.random import random_transfer_function
+    except ModuleNotFoundError:
+        raise DvaoError("the random TF generator (dvao.tf.random) is not installed") from None
+    return random_transfer_function(intensity, seed, variant=variant)
+
+
+def read_tf_bytes(body: bytes, filename: str) -> TransferFunction:
+    """Parse an uploaded TF file with :func:`dvao.tf.formats.read_tf` (suffix chooses the format)."""
+    from dvao.tf.formats import read_tf
+
+    name = Path(filename).name
+    suffix = "".join(Path(name).suffixes)[-16:]
+    if not suffix or not all(c.isalnum() or c == "." for c in suffix):
+        raise DvaoError(f"cannot tell the format of {filename!r}: name it with its extension")
+    folder = Path(tempfile.mkdtemp(prefix="dvao-tf-"))
+    try:
+        path = folder / f"tf{suffix}"
+        path.write_bytes(body)
+        tf = read_tf(path)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    return tf
+
+
+def write_tf_bytes(tf: TransferFunction, fmt: str) -> tuple[bytes, str]:
+    """The TF written by :func:`dvao.tf.formats.write_tf` in ``fmt`` → (file bytes, file name)."""
+    from dvao.tf.formats import write_tf
+
+    suffix = EXPORT_FORMATS[fmt]
+    stem = "".join(c if c.isalnum() or c in "-_" else "_" for c in (tf.name or "tf"))[:60] or "tf"
+    folder = Path(tempfile.mkdtemp(prefix="dvao-tf-"))
+    try:
+        path = folder / f"{stem}{suffix}"
+        if fmt == "paraview":
+            write_tf(tf, path, format="paraview")
+        else:
+            write_tf(tf, path)
+        return path.read_bytes(), path.name
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
