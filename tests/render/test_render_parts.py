@@ -41,7 +41,7 @@ def test_grid_sample_is_trilinear_at_voxel_centre_indices(rng, spacing):
     gz, gy, gx = np.gradient(vol.astype(np.float64), *s)
     for axis, g in enumerate((gx, gy, gz)):
         want_g = ndimage.map_coordinates(g, idx, order=1, mode="nearest")
-        np.testing.assert_allclose(got["gradient"][:, axis].numpy(), want_g, atol=1e-4)
+        np.testing.assert_allclose(got["gradient"][axis].numpy(), want_g, atol=1e-4)
 
 
 def test_occlusion_on_a_coarser_grid_covers_the_same_box(rng):
@@ -60,8 +60,8 @@ def test_occlusion_on_a_coarser_grid_covers_the_same_box(rng):
 
 def test_classification_reads_the_tf_tables_linearly(rng):
     v = np.concatenate([rng.random(1000), [0.0, 1.0, -0.2, 1.3]]).astype(np.float32)
-    lut = torch.from_numpy(np.concatenate([TF.color_table(), TF.lookup_table()[:, None]], 1))
-    rgba = classify_samples(lut, torch.from_numpy(v)).numpy()
+    lut = torch.from_numpy(np.concatenate([TF.color_table(), TF.lookup_table()[:, None]], 1).T)
+    rgba = classify_samples(lut, torch.from_numpy(v)).numpy().T
     np.testing.assert_allclose(rgba[:, 3], lookup(TF.lookup_table(), v), atol=1e-6)
     np.testing.assert_allclose(rgba[:, 3], TF.opacity(np.clip(v, 0, 1)), atol=1e-3)
     np.testing.assert_allclose(rgba[:, :3], TF.color(np.clip(v, 0, 1)), atol=1e-3)

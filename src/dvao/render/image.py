@@ -18,19 +18,27 @@ def to_uint8(image: np.ndarray) -> np.ndarray:
     return np.round(np.clip(arr, 0.0, 1.0) * 255.0).astype(np.uint8)
 
 
-def save_png(image: np.ndarray, path: str | os.PathLike) -> None:
+def save_png(image: np.ndarray, path: str | os.PathLike, metadata: dict | None = None) -> None:
     """Write an ``(H, W, 3)`` RGB or ``(H, W, 4)`` RGBA float image in ``[0, 1]`` as 8-bit PNG.
 
     The values are written as they are (linear, no gamma); the file appears atomically.
+    ``metadata`` (JSON-serialisable, e.g. the camera and render settings) is stored in a PNG text
+    chunk named ``dvao``.
     """
-    from PIL import Image
+    import json
+
+    from PIL import Image, PngImagePlugin
 
     arr = np.asarray(image)
     if arr.ndim != 3 or arr.shape[2] not in (3, 4) or min(arr.shape[:2]) < 1:
         raise DvaoError(f"an image must be (H, W, 3) or (H, W, 4), got shape {arr.shape}")
     pixels = arr if arr.dtype == np.uint8 else to_uint8(arr)
+    info = None
+    if metadata is not None:
+        info = PngImagePlugin.PngInfo()
+        info.add_text("dvao", json.dumps(metadata, default=str))
     with atomic_path(path) as tmp:
-        Image.fromarray(pixels, mode="RGB" if pixels.shape[2] == 3 else "RGBA").save(tmp, format="PNG")
+        Image.fromarray(pixels).save(tmp, format="PNG", pnginfo=info)
 
 
 def read_png(path: str | os.PathLike) -> np.ndarray:

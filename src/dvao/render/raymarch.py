@@ -27,7 +27,7 @@ Device and dtype follow the intensity tensor.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
@@ -125,23 +125,25 @@ class RenderSettings:
 
 @dataclass
 class VolumeTextures:
-    """What the ray caster samples: the textures on the world box, and the TF tables.
+    """What the ray caster samples: textures over the world box, and the TF tables.
 
     Attributes:
-        grid: ``[1, C, Z, Y, X]``: intensity, then (shading) gradient x, y, z, then (when the AO
-            is on the intensity grid) occlusion ``1 − AO``.
+        intensity: ``[1, 1, Z, Y, X]`` normalised intensity.
+        attributes: ``[1, C, Z, Y, X]`` on the intensity grid: gradient x, y, z (when shading),
+            then occlusion ``1 − AO`` (when the AO is on this grid); None when empty.
         occlusion: ``[1, 1, Z', Y', X']`` occlusion on another grid over the same box, or None.
-        lut: ``[R, 4]`` TF colour (RGB) and opacity tables.
+        lut: ``[4, R]`` TF colour (r, g, b) and opacity tables.
         box: world box size ``(Bx, By, Bz)``.
+        has_gradient, has_occlusion: which attributes exist.
     """
 
-    grid: torch.Tensor
+    intensity: torch.Tensor
+    attributes: torch.Tensor | None
     occlusion: torch.Tensor | None
     lut: torch.Tensor
     box: tuple[float, float, float]
     has_gradient: bool = False
     has_occlusion: bool = False
-    channels: dict[str, int] = field(default_factory=dict)
 
 
 def _as_volume_tensor(data, what: str) -> torch.Tensor:
@@ -183,34 +185,52 @@ def prepare_textures(
     ao: torch.Tensor | None,
     settings: RenderSettings,
 ) -> VolumeTextures:
-    """Stack the textures (gradient by central differences, occlusion = 1 − AO) and TF tables."""
+    """Build the textures (gradient by central differences, occlusion = 1 − AO) and TF tables."""
     device, dtype = intensity.device, intensity.dtype
     box = world_box(tuple(intensity.shape), spacing)
     m = min(float(s) for s in spacing)
     world_spacing = [float(s) / m for s in spacing]
-    channels = [intensity]
-    names = {"intensity": 0}
+    attributes = []
     if settings.shading:
         # Central differences inside, one-sided at the faces, per world unit.
         gz, gy, gx = torch.gradient(intensity, spacing=world_spacing, dim=(0, 1, 2), edge_order=1)
-        names.update(gx=1, gy=2, gz=3)
-        channels += [gx, gy, gz]
+        attributes += [gx, gy, gz]
     occlusion = None
     if ao is not None:
         occ = 1.0 - ao.to(device=device, dtype=dtype)
         if tuple(ao.shape) == tuple(intensity.shape):
-            names["occlusion"] = len(channels)
-            channels.append(occ)
+            attributes.append(occ)
         else:
             occlusion = occ[None, None].contiguous()
-    grid = torch.stack(channels)[None].contiguous()
     table = np.concatenate(
-        [tf.color_table(settings.texels), tf.lookup_table(settings.texels)[:, None]], axis=1
+        [tf.color_table(settings.texels).T, tf.lookup_table(settings.texels)[None]], axis=0
     )
-    lut = torch.from_numpy(table).to(device=device, dtype=dtype)
     return VolumeTextures(
-        grid, occlusion, lut, box, settings.shading, ao is not None, names
+        intensity=intensity[None, None].contiguous(),
+        attributes=torch.stack(attributes)[None].contiguous() if attributes else None,
+        occlusion=occlusion,
+        lut=torch.from_numpy(np.ascontiguousarray(table)).to(device=device, dtype=dtype),
+        box=box,
+        has_gradient=settings.shading,
+        has_occlusion=ao is not None,
     )
+
+
+def _read(texture: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:
+    """Trilinear reads ``[C, M]`` at normalised coordinates ``[M, 3]`` (box faces at ±1)."""
+    out = F.grid_sample(texture, coords.reshape(1, 1, 1, -1, 3), mode="bilinear",
+                        padding_mode="border", align_corners=False)
+    return out.reshape(texture.shape[1], -1)
+
+
+def to_texture_coords(points: torch.Tensor, box: tuple[float, float, float]) -> torch.Tensor:
+    """World points ``[..., 3]`` → ``grid_sample`` coordinates: ``2·p/B − 1``.
+
+    With ``align_corners=False`` the faces of the box are ``±1`` and voxel ``i`` of ``N`` sits at
+    ``(2i + 1)/N − 1``, i.e. at world ``(i + 0.5)·s``: the Volume convention, at any resolution.
+    """
+    b = torch.tensor(box, device=points.device, dtype=points.dtype)
+    return points * (2.0 / b) - 1.0
 
 
 def ray_box(
@@ -232,33 +252,34 @@ def ray_box(
 
 
 def sample_volume(textures: VolumeTextures, points: torch.Tensor) -> dict[str, torch.Tensor]:
-    """Trilinear reads at world points ``[..., 3]``: ``intensity``, ``gradient``, ``occlusion``."""
-    shape = points.shape[:-1]
-    b = torch.tensor(textures.box, device=points.device, dtype=points.dtype)
-    # align_corners=False: −1 and +1 are the box faces, voxel centres at (2i + 1)/N − 1.
-    coords = (points * (2.0 / b) - 1.0).reshape(1, 1, 1, -1, 3)
-    values = F.grid_sample(textures.grid, coords, mode="bilinear", padding_mode="border",
-                           align_corners=False)[0, :, 0, 0]
-    ch = textures.channels
-    out = {"intensity": values[ch["intensity"]].reshape(shape)}
-    if textures.has_gradient:
-        out["gradient"] = values[ch["gx"]: ch["gz"] + 1].T.reshape(*shape, 3)
-    if "occlusion" in ch:
-        out["occlusion"] = values[ch["occlusion"]].reshape(shape)
-    elif textures.occlusion is not None:
-        occ = F.grid_sample(textures.occlusion, coords, mode="bilinear", padding_mode="border",
-                            align_corners=False)
-        out["occlusion"] = occ.reshape(shape)
+    """Trilinear reads at world points ``[M, 3]``: ``intensity [M]``, ``gradient [3, M]``,
+    ``occlusion [M]`` (those that exist)."""
+    coords = to_texture_coords(points, textures.box)
+    out = {"intensity": _read(textures.intensity, coords)[0]}
+    out.update(_read_attributes(textures, coords))
     return out
 
 
-def classify_samples(lut: torch.Tensor, intensity: torch.Tensor) -> torch.Tensor:
-    """RGBA ``[..., 4]`` from the TF tables, read linearly at ``v·(R − 1)``, clamped."""
-    n = lut.shape[0]
+def _read_attributes(textures: VolumeTextures, coords: torch.Tensor) -> dict[str, torch.Tensor]:
+    out = {}
+    if textures.attributes is not None:
+        values = _read(textures.attributes, coords)
+        if textures.has_gradient:
+            out["gradient"] = values[:3]
+        if values.shape[0] in (1, 4):
+            out["occlusion"] = values[-1]
+    if textures.occlusion is not None:
+        out["occlusion"] = _read(textures.occlusion, coords)[0]
+    return out
+
+
+def classify_samples(table: torch.Tensor, intensity: torch.Tensor) -> torch.Tensor:
+    """Linear read of TF tables ``[C, R]`` at ``v·(R − 1)``, clamped: ``[C, ...]``."""
+    n = table.shape[-1]
     pos = torch.clamp(intensity, 0.0, 1.0) * (n - 1)
     i0 = torch.clamp(pos.long(), max=n - 2)
-    frac = (pos - i0.to(pos.dtype)).unsqueeze(-1)
-    return lut[i0] * (1 - frac) + lut[i0 + 1] * frac
+    frac = pos - i0.to(pos.dtype)
+    return table[:, i0] * (1 - frac) + table[:, i0 + 1] * frac
 
 
 def correct_opacity(alpha: torch.Tensor, ratio: float) -> torch.Tensor:
@@ -268,30 +289,39 @@ def correct_opacity(alpha: torch.Tensor, ratio: float) -> torch.Tensor:
     return 1.0 - (1.0 - alpha) ** ratio
 
 
+def transmittance_weights(
+    alpha: torch.Tensor, transmittance: torch.Tensor, early_stop: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Front-to-back weights ``T_k·α'_k`` of a block of samples, with early termination.
+
+    Args:
+        alpha: ``[R, S]`` corrected opacities; transmittance: ``[R]`` ``T`` before the block.
+        early_stop: a sample contributes only while ``T > 1 − early_stop``.
+
+    Returns:
+        ``(weights [R, S], transmittance after the block [R])``, identical to the sequential loop
+        ``if T <= 1 − early_stop: stop; w_k = T·α_k; T *= 1 − α_k``.
+    """
+    trans = torch.cumprod(torch.cat([transmittance[:, None], 1.0 - alpha], dim=1), dim=1)
+    before = trans[:, :-1]
+    live = before > 1.0 - early_stop
+    weight = torch.where(live, alpha * before, 0.0)
+    after = torch.where(live, trans[:, 1:], math.inf).amin(dim=1)
+    return weight, torch.minimum(after, transmittance)
+
+
 def composite(
     color: torch.Tensor,
     alpha: torch.Tensor,
     transmittance: torch.Tensor,
     early_stop: float,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Front-to-back emission–absorption over a block of samples.
+    """Emission–absorption of a block: ``(colour added [R, 3], transmittance after [R])``.
 
-    Args:
-        color: ``[R, S, 3]`` sample colours; alpha: ``[R, S]`` corrected opacities.
-        transmittance: ``[R]`` transmittance ``T`` before the block.
-        early_stop: a sample contributes only while ``T > 1 − early_stop``.
-
-    Returns:
-        ``(colour added [R, 3], transmittance after the block [R])``; identical to the sequential
-        loop ``if T <= 1 − early_stop: stop; C += T·α·c; T *= 1 − α``.
+    ``color`` is ``[R, S, 3]``; see :func:`transmittance_weights`.
     """
-    trans = torch.cumprod(torch.cat([transmittance[:, None], 1.0 - alpha], dim=1), dim=1)
-    before = trans[:, :-1]
-    live = before > 1.0 - early_stop
-    weight = torch.where(live, alpha * before, torch.zeros_like(before))
-    added = (weight.unsqueeze(-1) * color).sum(dim=1)
-    after = torch.where(live, trans[:, 1:], torch.full_like(before, math.inf)).amin(dim=1)
-    return added, torch.minimum(after, transmittance)
+    weight, after = transmittance_weights(alpha, transmittance, early_stop)
+    return (weight.unsqueeze(-1) * color).sum(dim=1), after
 
 
 def march(
@@ -300,7 +330,11 @@ def march(
     directions: torch.Tensor,
     settings: RenderSettings,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Cast the rays: ``(premultiplied colour [N, 3], transmittance [N])`` before the background."""
+    """Cast the rays: ``(premultiplied colour [N, 3], transmittance [N])`` before the background.
+
+    Per block of steps, only intensity and opacity are computed for every sample; colour, AO
+    and shading only for the samples that contribute (non-zero weight before termination).
+    """
     n_rays = origins.shape[0]
     device, dtype = origins.device, origins.dtype
     step = float(settings.step)
@@ -317,12 +351,15 @@ def march(
         raise DvaoError(
             f"step {step} gives more than {MAX_SAMPLES_PER_RAY} samples per ray; use a larger step"
         )
+    # March in texture coordinates: c(t) = c0 + t·dc with c0 = 2·o/B − 1, dc = 2·d/B.
+    coord0 = to_texture_coords(origins, textures.box)
+    dcoord = directions * (2.0 / torch.tensor(textures.box, device=device, dtype=dtype))
     color_out = torch.zeros(n_rays, 3, device=device, dtype=dtype)
     trans_out = torch.ones(n_rays, device=device, dtype=dtype)
     light = None
     if settings.light is not None:
         light = torch.tensor(settings.light, device=device, dtype=dtype)
-        light = light / light.norm()
+        light = (light / light.norm())[:, None]
     stop = 1.0 - float(settings.early_stop)
     ks = torch.arange(settings.block_steps, device=device, dtype=dtype)
     todo = torch.nonzero(n_samples > 0).flatten()
@@ -330,37 +367,47 @@ def march(
         active = todo[start: start + settings.chunk_rays]
         color = torch.zeros(active.numel(), 3, device=device, dtype=dtype)
         trans = torch.ones(active.numel(), device=device, dtype=dtype)
-        where = torch.arange(active.numel(), device=device)  # positions in this chunk
+        where = torch.arange(active.numel(), device=device)  # rays still marching, in this chunk
         k0 = 0
         while where.numel():
             rays = active[where]
-            o, d = origins[rays], directions[rays]
             k = ks + k0
             t = t_entry[rays, None] + (k[None, :] + offset[rays, None]) * step
             valid = k[None, :] < n_samples[rays, None]
-            samples = sample_volume(textures, o[:, None, :] + t[..., None] * d[:, None, :])
-            rgba = classify_samples(textures.lut, samples["intensity"])
-            alpha = torch.where(valid, correct_opacity(rgba[..., 3], ratio),
-                                torch.zeros_like(t))
-            ao_s = 1.0
-            if "occlusion" in samples:
-                occ = torch.clamp(samples["occlusion"], 0.0, 1.0)
-                ao_s = ambient_factor(occ, float(settings.ao_strength))
-            if settings.shading:
-                c = blinn_phong(rgba[..., :3], samples["gradient"], -d[:, None, :], light, ao_s,
-                                ambient=settings.ambient, diffuse=settings.diffuse,
-                                specular=settings.specular, shininess=settings.shininess)
-            else:
-                c = unshaded(rgba[..., :3], ao_s)
-            added, trans_new = composite(c, alpha, trans[where], settings.early_stop)
-            color[where] += added
+            coords = coord0[rays, None, :] + t[..., None] * dcoord[rays, None, :]
+            intensity = _read(textures.intensity, coords.reshape(-1, 3))[0]
+            alpha = classify_samples(textures.lut[3:], intensity)[0].reshape(t.shape)
+            alpha = torch.where(valid, correct_opacity(alpha, ratio), 0.0)
+            weight, trans_new = transmittance_weights(alpha, trans[where], settings.early_stop)
+            hits = torch.nonzero(weight.reshape(-1) > 0).flatten()
+            if hits.numel():
+                ray_of_hit = torch.div(hits, t.shape[1], rounding_mode="floor")
+                c = _sample_color(textures, settings, intensity[hits], coords.reshape(-1, 3)[hits],
+                                  -directions[rays[ray_of_hit]].T, light)
+                contrib = torch.zeros(t.numel(), 3, device=device, dtype=dtype)
+                contrib[hits] = (weight.reshape(-1)[hits] * c).T
+                color[where] += contrib.reshape(*t.shape, 3).sum(dim=1)
             trans[where] = trans_new
             k0 += settings.block_steps
-            keep = (trans_new > stop) & (n_samples[rays] > k0)
-            where = where[keep]
+            where = where[(trans_new > stop) & (n_samples[rays] > k0)]
         color_out[active] = color
         trans_out[active] = trans
     return color_out, trans_out
+
+
+def _sample_color(textures, settings, intensity, coords, view, light) -> torch.Tensor:
+    """Shaded colour ``[3, M]`` of contributing samples (TF colour, AO, Blinn–Phong)."""
+    rgb = classify_samples(textures.lut[:3], intensity)
+    attributes = _read_attributes(textures, coords)
+    ao_s = 1.0
+    if "occlusion" in attributes:
+        ao_s = ambient_factor(torch.clamp(attributes["occlusion"], 0.0, 1.0),
+                              float(settings.ao_strength))
+    if settings.shading:
+        return blinn_phong(rgb, attributes["gradient"], view, light, ao_s,
+                           ambient=settings.ambient, diffuse=settings.diffuse,
+                           specular=settings.specular, shininess=settings.shininess)
+    return unshaded(rgb, ao_s)
 
 
 def render_tensors(

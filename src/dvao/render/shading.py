@@ -29,6 +29,10 @@ def ambient_factor(occlusion: torch.Tensor | float, strength: float) -> torch.Te
     return 1.0 - strength * occlusion
 
 
+def _dot(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
 def blinn_phong(
     color: torch.Tensor,
     gradient: torch.Tensor,
@@ -43,41 +47,36 @@ def blinn_phong(
 ) -> torch.Tensor:
     """Two-sided gradient-based Blinn–Phong with AO on the ambient term.
 
+    Vectors are channel-first (fast on CPU): the first axis holds ``(x, y, z)`` or ``(r, g, b)``.
+
     Args:
-        color: TF colour ``[..., 3]``.
-        gradient: intensity gradient ``[..., 3]`` (world ``(x, y, z)``).
-        view: unit vectors towards the eye, broadcastable to ``[..., 3]``.
+        color: TF colour ``[3, ...]``.
+        gradient: intensity gradient ``[3, ...]`` (world ``(x, y, z)``).
+        view: unit vectors towards the eye, broadcastable to ``[3, ...]``.
         light: unit vectors towards the light (broadcastable), ``None`` for the headlight.
         ao_s: ambient factor ``[...]`` or a number.
 
     Returns:
-        shaded colour ``[..., 3]`` clamped to ``[0, 1]``.
+        shaded colour ``[3, ...]`` clamped to ``[0, 1]``.
     """
-    norm = gradient.norm(dim=-1, keepdim=True)
-    has_normal = norm > GRADIENT_EPS
-    normal = -gradient / torch.clamp(norm, min=GRADIENT_EPS)
-    facing = (normal * view).sum(-1, keepdim=True)
-    normal = torch.where(facing < 0, -normal, normal)
+    norm = torch.sqrt(_dot(gradient, gradient))
+    has_normal = norm >= GRADIENT_EPS
+    normal = gradient / -torch.clamp(norm, min=GRADIENT_EPS)
+    normal = torch.where(_dot(normal, view) < 0, -normal, normal)
     if light is None:
-        n_dot_l = (normal * view).sum(-1, keepdim=True)
+        n_dot_l = _dot(normal, view)
         n_dot_h = n_dot_l
     else:
         half = light + view
-        half = half / torch.clamp(half.norm(dim=-1, keepdim=True), min=1e-12)
-        n_dot_l = (normal * light).sum(-1, keepdim=True)
-        n_dot_h = (normal * half).sum(-1, keepdim=True)
-    lit = torch.where(has_normal, torch.clamp(n_dot_l, min=0.0), torch.ones_like(n_dot_l))
-    spec = torch.where(
-        has_normal, torch.clamp(n_dot_h, min=0.0) ** shininess, torch.zeros_like(n_dot_h)
-    )
-    if isinstance(ao_s, torch.Tensor):
-        ao_s = ao_s.unsqueeze(-1)
+        half = half / torch.clamp(torch.sqrt(_dot(half, half)), min=1e-12)
+        n_dot_l = _dot(normal, light)
+        n_dot_h = _dot(normal, half)
+    lit = torch.where(has_normal, torch.clamp(n_dot_l, min=0.0), 1.0)
+    spec = torch.where(has_normal, torch.clamp(n_dot_h, min=0.0) ** shininess, 0.0)
     out = color * (ambient * ao_s + diffuse * lit) + specular * spec
     return torch.clamp(out, 0.0, 1.0)
 
 
 def unshaded(color: torch.Tensor, ao_s: torch.Tensor | float) -> torch.Tensor:
-    """Shading off: ``c = TF_rgb · AO_s`` (already in ``[0, 1]``)."""
-    if isinstance(ao_s, torch.Tensor):
-        ao_s = ao_s.unsqueeze(-1)
+    """Shading off: ``c = TF_rgb · AO_s`` for ``color [3, ...]`` (already in ``[0, 1]``)."""
     return torch.clamp(color * ao_s, 0.0, 1.0)
