@@ -1,0 +1,40 @@
+"""Reading a TF file for a particular volume (shared by ``ao``, ``render``, ``predict``, ``compare``).
+
+The rule (issue 3): a TF stored in normalised space applies to the normalised volume as it is; a TF
+stored in data space (native JSON with ``"space": "data"``, Slicer files, Inviwo absolute positions)
+is re-expressed on the volume's normalisation, so that a data value keeps its opacity.
+"""
+
+from __future__ import annotations
+
+from dvao.errors import DvaoError
+
+
+def is_data_space(tf) -> bool:
+    """True when ``tf``'s positions stand for data values of some range (see module docstring)."""
+    return tf.data_range is not None and tf.meta.get("space") != "normalized"
+
+
+def tf_for_volume(path: str, volume):
+    """Read the TF at ``path`` (any format :mod:`dvao.tf.formats` reads) for a normalised ``volume``.
+
+    A name from :data:`dvao.tf.presets.PRESETS` is accepted in place of a path.
+    """
+    from pathlib import Path
+
+    from dvao.tf.formats import read_tf
+    from dvao.volume import normalization_of
+
+    if not Path(path).exists():
+        from dvao.tf import presets
+
+        if path in presets.PRESETS:
+            tf = presets.preset(path)
+        else:
+            raise DvaoError(f"{path}: no such TF file (nor a preset name: {', '.join(presets.PRESETS)})")
+    else:
+        tf = read_tf(path)
+    if is_data_space(tf):
+        norm = normalization_of(volume)
+        tf = tf.to_normalized(norm["low"], norm["high"])
+    return tf
