@@ -33,6 +33,8 @@ MAX_JSON = 1 << 20
 """Largest JSON request body (1 MiB)."""
 MAX_UPLOAD = 512 << 20
 """Default largest volume upload (512 MiB)."""
+DRAIN_LIMIT = 64 << 20
+"""Oversized bodies up to this size are read and discarded before the 413; larger ones are not."""
 LONG_POLL_MAX = 30.0
 _STATIC_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 
@@ -174,7 +176,10 @@ class Handler(BaseHTTPRequestHandler):
         if n < 0:
             raise ProtocolError(400, "Content-Length is negative")
         if n > limit:
-            self.close_connection = True  # do not read the rest of an oversized body
+            if n <= DRAIN_LIMIT:  # read it away, so the client sees the 413 and not a broken pipe
+                while n > 0:
+                    n -= len(self.rfile.read(min(n, 1 << 20)) or b"\0" * n)
+            self.close_connection = True
             raise ProtocolError(413, f"request body of {n} bytes exceeds the limit of {limit} bytes")
         return self.rfile.read(n)
 

@@ -54,23 +54,10 @@ def fit_shape(shape: tuple[int, int, int], longest: int) -> tuple[int, int, int]
 
 
 def load_volume(path: str | Path, window: tuple[float, float] | None = None) -> Volume:
-    """Read and normalise a volume file with :func:`dvao.volume.io.load_volume`."""
-    try:
-        from dvao.volume.io import load_volume as _load
-    except ModuleNotFoundError:  # the readers have not landed in this checkout: the sample still opens
-        _load = None
-    if _load is not None:
-        return _load(str(path), window=window)
-    path = Path(path)
-    if path.suffix in (".tif", ".tiff"):
-        import tifffile
+    """Read and normalise a volume file (:func:`dvao.volume.io.load_volume`)."""
+    from dvao.volume.io import load_volume as _load
 
-        data = tifffile.imread(path)
-    elif path.suffix == ".npy":
-        data = np.load(path, allow_pickle=False)
-    else:
-        raise DvaoError(f"cannot read {path.name}: volume readers are not installed")
-    return normalize(Volume(data, meta={"source": str(path)}), window)
+    return _load(path, window=window)
 
 
 class Session:
@@ -180,11 +167,14 @@ def _with_step(settings, step: float):
 
 def available_methods() -> dict[str, str]:
     """Each AO mode → ``"ok"`` or why it cannot run here."""
-    import importlib.util
+    ao = "ok" if _has("dvao.ao", "ambient_occlusion") else "the AO engine is not installed"
+    try:
+        from dvao.infer import resolve_model
 
-    ao = "ok" if importlib.util.find_spec("dvao.ao.methods") or _has("dvao.ao", "ambient_occlusion") \
-        else "the AO engine is not installed"
-    dvao_ok = "ok" if importlib.util.find_spec("dvao.infer") else "no model installed"
+        resolve_model("default")
+        dvao_ok = "ok"
+    except (ImportError, DvaoError):
+        dvao_ok = "no model installed"
     return {"none": "ok", "lao": ao, "mc": ao, "dvao": dvao_ok}
 
 

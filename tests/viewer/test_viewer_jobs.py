@@ -1,0 +1,152 @@
+"""The AO job scheduler: newest edit wins, stale work is cancelled, every job ends in a final event.
+
+The workload here is a stand-in computation that honours ``cancel`` the way the AO functions do
+(checked in small slices); the server tests exercise the real AO methods.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from dvao.errors import DvaoError
+from dvao.tf.transfer_function import TransferFunction
+from dvao.viewer.jobs import AOJobs, Unavailable, stages_for
+
+
+class Stopped(Exception):
+    pass
+
+
+def tf_with(opacity: float) -> TransferFunction:
+    return TransferFunction(np.array([[0.0, opacity]]))
+
+
+def workload(seconds: float):
+    """Returns an array of the TF's opacity after ``seconds``, checking ``cancel`` every 5 ms."""
+    calls = []
+
+    def compute(method, tf, cancel):
+        calls.append(method)
+        if method == "dvao":
+            raise Unavailable("no model installed")
+        if method == "bad":
+            raise DvaoError("bad input")
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            if cancel():
+                raise Stopped()
+            time.sleep(0.005)
+        return np.full((2, 3, 4), tf.opacity_points[0, 1], dtype=np.float32)
+
+    return compute, calls
+
+
+def wait_final(jobs: AOJobs, job: int, timeout: float = 10.0):
+    after, seen = 0, []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        events, after = jobs.events(after, timeout=0.5)
+        seen += events
+        if any(e["job"] == job and e["final"] for e in seen):
+            return seen
+    raise AssertionError(f"job {job} never finished: {seen}")
+
+
+def test_stages():
+    assert stages_for("none", True) == []
+    assert stages_for("dvao", True) == ["dvao", "mc"]
+    assert stages_for("dvao", False) == ["dvao"]
+    assert stages_for("lao", True) == ["lao", "mc"]
+    assert stages_for("mc", True) == ["mc"]
+
+
+def test_one_job_reports_running_then_done_with_its_result():
+    compute, _ = workload(0.05)
+    jobs = AOJobs(compute)
+    try:
+        job = jobs.submit(tf_with(0.25), "lao", refine=False)
+        events = wait_final(jobs, job)
+        assert [e["state"] for e in events] == ["running", "done"]
+        done = events[-1]
+        assert done["grid"] == [2, 3, 4] and done["seconds"] >= 0.04 and done["final"]
+        np.testing.assert_array_equal(jobs.result(done["seq"]), np.full((2, 3, 4), 0.25))
+    finally:
+        jobs.close()
+
+
+def test_a_second_edit_cancels_the_running_job_quickly():
+    compute, calls = workload(5.0)
+    jobs = AOJobs(compute)
+    try:
+        first = jobs.submit(tf_with(0.1), "mc")
+        time.sleep(0.2)  # the first job is running now
+        t0 = time.monotonic()
+        second = jobs.submit(tf_with(0.9), "mc")
+        events = wait_final(jobs, first)
+        cancelled = [e for e in events if e["job"] == first and e["state"] == "cancelled"]
+        assert len(cancelled) == 1 and cancelled[0]["final"]
+        assert time.monotonic() - t0 < 1.0  # not the 5 s the stale work would have taken
+        assert not any(e["job"] == first and e["state"] == "done" for e in events)
+        assert jobs.wait_idle(timeout=1.0) is False  # the second job is running
+        assert calls == ["mc", "mc"] and second == first + 1
+    finally:
+        jobs.close()
+
+
+def test_edits_never_queue_only_the_newest_pending_job_runs():
+    compute, calls = workload(0.3)
+    jobs = AOJobs(compute)
+    try:
+        ids = [jobs.submit(tf_with(k / 10), "lao", refine=False) for k in range(6)]
+        events = wait_final(jobs, ids[-1])
+        done = [e for e in events if e["state"] == "done"]
+        assert [e["job"] for e in done] == [ids[-1]]
+        np.testing.assert_array_equal(jobs.result(done[0]["seq"]), np.full((2, 3, 4), 0.5))
+        finals = {e["job"] for e in events if e["final"]}
+        assert finals == set(ids)  # every superseded job still got its final event
+        assert len(calls) <= 2  # the first may have started; the middle ones never ran
+    finally:
+        jobs.close()
+
+
+def test_unavailable_dvao_is_reported_and_the_ground_truth_follows():
+    compute, calls = workload(0.02)
+    jobs = AOJobs(compute)
+    try:
+        job = jobs.submit(tf_with(0.5), "dvao", refine=True)
+        events = wait_final(jobs, job)
+        states = [(e["method"], e["state"]) for e in events]
+        assert states == [("dvao", "running"), ("dvao", "unavailable"), ("mc", "running"),
+                          ("mc", "done")]
+        assert events[1]["message"] == "no model installed" and not events[1]["final"]
+        assert calls == ["dvao", "mc"]
+    finally:
+        jobs.close()
+
+
+@pytest.mark.parametrize("method, state", [("bad", "error"), ("none", "done")])
+def test_errors_and_none_end_the_job(method, state):
+    compute, _ = workload(0.0)
+    jobs = AOJobs(compute)
+    try:
+        job = jobs.submit(tf_with(0.5), method, refine=True)
+        events = wait_final(jobs, job)
+        assert events[-1]["state"] == state and events[-1]["final"]
+        if method == "bad":
+            assert events[-1]["message"] == "bad input"
+    finally:
+        jobs.close()
+
+
+def test_events_long_poll_waits_and_times_out():
+    compute, _ = workload(0.0)
+    jobs = AOJobs(compute)
+    try:
+        t0 = time.monotonic()
+        events, last = jobs.events(0, timeout=0.3)
+        assert events == [] and last == 0 and 0.25 < time.monotonic() - t0 < 2.0
+    finally:
+        jobs.close()

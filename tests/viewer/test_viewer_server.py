@@ -1,0 +1,288 @@
+"""The viewer's HTTP API, over real requests to a server on 127.0.0.1, port 0, in a thread."""
+
+from __future__ import annotations
+
+import http.client
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dvao.viewer import server, session
+from dvao.volume.volume import Volume, normalize
+
+TF = {"opacity": [[0.0, 0.0], [0.4, 0.0], [0.6, 0.8], [1.0, 0.8]], "color": []}
+
+
+def sphere(n: int = 20) -> np.ndarray:
+    z, y, x = np.mgrid[:n, :n, :n] - (n - 1) / 2
+    return np.clip(1.0 - np.sqrt(x * x + y * y + z * z) / (0.45 * n), 0, 1).astype(np.float32)
+
+
+class Client:
+    def __init__(self, srv: server.ViewerServer):
+        self.host, self.port = srv.server_address[:2]
+
+    def request(self, verb, path, body=None, headers=None, host=None):
+        conn = http.client.HTTPConnection(self.host, self.port, timeout=60)
+        hdrs = {"Host": host or f"127.0.0.1:{self.port}"}
+        if verb == "POST":
+            hdrs["X-Dvao-Client"] = "test"
+        hdrs.update(headers or {})
+        if isinstance(body, dict | list):
+            body = json.dumps(body).encode()
+            hdrs.setdefault("Content-Type", "application/json")
+        conn.request(verb, path, body=body, headers=hdrs)
+        r = conn.getresponse()
+        data = r.read()
+        conn.close()
+        return r.status, dict(r.getheaders()), data
+
+    def json(self, verb, path, body=None, **kw):
+        status, _, data = self.request(verb, path, body, **kw)
+        return status, json.loads(data)
+
+
+def start(tmp_path: Path, **config):
+    volume = normalize(Volume(sphere(), spacing=(1.0, 1.0, 1.0)))
+    sess = session.Session(volume, "sphere", session.SessionConfig())
+    srv, _ = server.serve_in_thread(sess, server.ServerConfig(**config))
+    return srv, Client(srv)
+
+
+@pytest.fixture
+def served(tmp_path):
+    srv, client = start(tmp_path)
+    yield srv, client
+    srv.shutdown()
+    srv.server_close()
+
+
+def test_health(served):
+    _, c = served
+    assert c.json("GET", "/api/health") == (200, {"status": "ok"})
+
+
+def test_info_and_intensity(served):
+    srv, c = served
+    status, info = c.json("GET", "/api/info")
+    assert status == 200 and info["shape"] == [20, 20, 20] and info["ao_reduced"] is False
+    status, headers, body = c.request("GET", "/api/volume/intensity")
+    assert status == 200 and headers["X-Dvao-Shape"] == "20,20,20"
+    assert headers["X-Dvao-Dtype"] == "float16"
+    got = np.frombuffer(body, dtype="<f2").reshape(20, 20, 20)
+    np.testing.assert_allclose(got, srv.session.volume.data, atol=2**-11)
+
+
+def test_histogram_matches_numpy(served):
+    srv, c = served
+    _, h = c.json("GET", "/api/histogram")
+    expected, _ = np.histogram(srv.session.volume.data, bins=h["bins"], range=(0, 1))
+    assert h["counts"] == expected.tolist() and sum(h["counts"]) == 20**3
+
+
+def test_static_assets_and_nothing_else(served):
+    _, c = served
+    status, headers, body = c.request("GET", "/")
+    assert status == 200 and b"viewer.js" in body and headers["Content-Type"].startswith("text/html")
+    assert c.request("GET", "/static/viewer.js")[0] == 200
+    for path in ["/static/", "/static/../server.py", "/static/%2e%2e/server.py", "/../server.py",
+                 "/static/..%2fserver.py", "/static/protocol.schema.json", "/server.py",
+                 "/static/.", "/etc/passwd", "/static//etc/passwd", "/api/../static/viewer.js"]:
+        status, _, body = c.request("GET", path)
+        assert status in (403, 404), path
+        assert b"import" not in body  # never a Python source
+
+
+@pytest.mark.parametrize("tf, words", [
+    ({"opacity": [[0.0, 1.5]], "color": []}, "maximum"),
+    ({"opacity": [[0.5, 0.0], [0.2, 1.0]], "color": []}, "sorted"),
+    ({"opacity": [], "color": []}, "opacity"),
+    ({"opacity": [[0, 0]], "color": [], "evil": 1}, "evil"),
+])
+def test_tf_validation_errors_are_400_with_a_message(served, tf, words):
+    _, c = served
+    status, reply = c.json("POST", "/api/ao", {"tf": tf, "method": "lao"})
+    assert status == 400 and words in reply["error"]
+
+
+def test_malformed_requests(served):
+    _, c = served
+    assert c.request("POST", "/api/ao", b"{nope", {"Content-Type": "application/json"})[0] == 400
+    status, _, _ = c.request("POST", "/api/ao", {"tf": TF, "method": "lao"},
+                             headers={"X-Dvao-Client": ""})
+    assert status == 403  # a cross-site form cannot send the client header
+    assert c.request("GET", "/api/health", host="evil.example:80")[0] == 403  # DNS rebinding
+    status, reply = c.json("POST", "/api/ao", b"x" * (server.MAX_JSON + 1),
+                           headers={"Content-Type": "application/json"})
+    assert status == 413 and "limit" in reply["error"]
+    assert c.request("GET", "/api/nothing")[0] == 404
+    assert c.request("GET", "/api/ao/volume/999")[0] == 404
+
+
+def test_upload_too_large_is_413(tmp_path):
+    srv, c = start(tmp_path, max_upload=1000)
+    try:
+        status, reply = c.json("POST", "/api/volume/upload", b"\0" * 1001,
+                               headers={"X-Dvao-Filename": "v.npy"})
+        assert status == 413 and "1000" in reply["error"]
+    finally:
+        srv.shutdown()
+        srv.server_close()
+
+
+def test_upload_opens_the_volume(served, tmp_path):
+    srv, c = served
+    path = tmp_path / "small.npy"
+    np.save(path, np.arange(4 * 5 * 6, dtype=np.float32).reshape(4, 5, 6))
+    status, info = c.json("POST", "/api/volume/upload", path.read_bytes(),
+                          headers={"X-Dvao-Filename": "small.npy"})
+    assert status == 200 and info["shape"] == [4, 5, 6] and info["name"] == "small.npy"
+    status, reply = c.json("POST", "/api/volume/upload", b"garbage",
+                           headers={"X-Dvao-Filename": "bad.npy"})
+    assert status == 400 and reply["error"]
+    assert c.json("POST", "/api/volume/upload", b"x", headers={"X-Dvao-Filename": "noext"})[0] == 400
+
+
+def test_open_path_is_off_by_default_and_confined_to_its_root(served, tmp_path):
+    _, c = served
+    status, reply = c.json("POST", "/api/volume/open", {"path": "a.npy"})
+    assert status == 403 and "--open-root" in reply["error"]
+    root = tmp_path / "root"
+    root.mkdir()
+    np.save(root / "v.npy", np.ones((3, 4, 5), dtype=np.float32))
+    np.save(tmp_path / "outside.npy", np.ones((3, 3, 3), dtype=np.float32))
+    srv2, c2 = start(tmp_path, open_root=root)
+    try:
+        for path in ["../outside.npy", str(tmp_path / "outside.npy"), "../../../../etc/passwd"]:
+            assert c2.json("POST", "/api/volume/open", {"path": path})[0] == 403, path
+        assert c2.json("POST", "/api/volume/open", {"path": "missing.npy"})[0] == 404
+        status, info = c2.json("POST", "/api/volume/open", {"path": "v.npy"})
+        assert status == 200 and info["shape"] == [3, 4, 5]
+    finally:
+        srv2.shutdown()
+        srv2.server_close()
+
+
+def test_random_tf_is_reproducible(served):
+    _, c = served
+    status, a = c.json("POST", "/api/tf/random", {"seed": 7})
+    assert status == 200 and len(a["opacity"]) >= 1
+    assert c.json("POST", "/api/tf/random", {"seed": 7}) == (200, a)
+    assert c.json("POST", "/api/tf/random", {"seed": -1})[0] == 400
+
+
+def test_initial_tf_is_a_valid_message(served):
+    _, c = served
+    status, tf = c.json("GET", "/api/tf/initial")
+    assert status == 200 and tf["opacity"]
+
+
+def test_presets_are_listed_and_served(served):
+    _, c = served
+    _, info = c.json("GET", "/api/info")
+    if not info["presets"]:
+        pytest.skip("dvao.tf.presets is not installed")
+    status, tf = c.json("GET", f"/api/presets/{info['presets'][0]}")
+    assert status == 200 and tf["opacity"]
+    assert c.request("GET", "/api/presets/no-such-preset")[0] == 404
+
+
+@pytest.mark.parametrize("fmt", ["json", "itf", "paraview"])
+def test_export_then_import_round_trips(served, fmt):
+    pytest.importorskip("dvao.tf.formats")
+    _, c = served
+    status, headers, body = c.request("POST", "/api/tf/export", {"tf": TF, "format": fmt})
+    assert status == 200, body
+    name = headers["Content-Disposition"].split('filename="')[1].rstrip('"')
+    status, back = c.json("POST", "/api/tf/import", body, headers={"X-Dvao-Filename": name})
+    assert status == 200
+    from dvao.viewer.protocol import tf_from_message
+
+    np.testing.assert_allclose(tf_from_message(back).lookup_table(),
+                               tf_from_message(TF).lookup_table(), atol=1e-6)
+
+
+def test_import_garbage_is_400(served):
+    pytest.importorskip("dvao.tf.formats")
+    _, c = served
+    status, reply = c.json("POST", "/api/tf/import", b"<not a tf", headers={"X-Dvao-Filename": "x.itf"})
+    assert status == 400 and reply["error"]
+
+
+def events_until(c: Client, job: int, timeout: float = 60.0):
+    after, seen = 0, []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        _, reply = c.json("GET", f"/api/ao/events?after={after}&timeout=5")
+        after = reply["last"]
+        seen += reply["events"]
+        if any(e["job"] == job and e["final"] for e in seen):
+            return seen
+    raise AssertionError(f"job {job} did not finish: {seen}")
+
+
+def _ao_engine():
+    try:
+        from dvao.ao import ambient_occlusion
+    except ImportError:
+        pytest.skip("dvao.ao.ambient_occlusion is not installed")
+    return ambient_occlusion
+
+
+def test_ao_job_result_equals_the_library_and_a_second_edit_cancels_the_first(served):
+    ambient_occlusion = _ao_engine()
+    srv, c = served
+    # A ground truth with many rays takes seconds here; the LAO edit right after it cancels it.
+    status, first = c.json("POST", "/api/ao", {"tf": TF, "method": "mc"})
+    assert status == 200
+    time.sleep(0.3)
+    tf2 = {"opacity": [[0.0, 0.0], [0.5, 0.0], [0.7, 1.0], [1.0, 1.0]], "color": []}
+    _, second = c.json("POST", "/api/ao", {"tf": tf2, "method": "lao", "refine": False})
+    events = events_until(c, second["job"])
+    mine = [e for e in events if e["job"] == first["job"]]
+    assert mine[-1]["state"] in ("cancelled", "done") and mine[-1]["final"]
+    done = [e for e in events if e["job"] == second["job"] and e["state"] == "done"]
+    assert len(done) == 1 and done[0]["method"] == "lao" and done[0]["seconds"] > 0
+    status, headers, body = c.request("GET", f"/api/ao/volume/{done[0]['seq']}")
+    ao = np.frombuffer(body, dtype="<f2").reshape(20, 20, 20).astype(np.float32)
+    from dvao.ao import LAO_PRESETS
+    from dvao.viewer.protocol import tf_from_message
+
+    expected = ambient_occlusion(srv.session.ao_volume, tf_from_message(tf2), method="lao",
+                                 settings=LAO_PRESETS["lao-32"])
+    np.testing.assert_allclose(ao, expected, atol=2**-10)
+    assert 0.0 <= ao.min() and ao.max() <= 1.0 and ao.min() < 0.9  # it did occlude something
+
+
+def test_cancellation_of_running_ground_truth(tmp_path):
+    _ao_engine()
+    volume = normalize(Volume(sphere(48)))
+    sess = session.Session(volume, "sphere48", session.SessionConfig(gt_rays=512))
+    srv, _ = server.serve_in_thread(sess)
+    c = Client(srv)
+    try:
+        _, first = c.json("POST", "/api/ao", {"tf": TF, "method": "mc"})
+        time.sleep(0.5)
+        t0 = time.monotonic()
+        _, second = c.json("POST", "/api/ao", {"tf": TF, "method": "none"})
+        events = events_until(c, first["job"])
+        states = [e["state"] for e in events if e["job"] == first["job"]]
+        assert states[-1] == "cancelled", states
+        assert time.monotonic() - t0 < 5.0
+    finally:
+        srv.shutdown()
+        srv.server_close()
+
+
+def test_dvao_mode_answers_or_says_no_model_installed(served):
+    _, c = served
+    _, info = c.json("GET", "/api/info")
+    _, job = c.json("POST", "/api/ao", {"tf": TF, "method": "dvao", "refine": False})
+    final = events_until(c, job["job"])[-1]
+    if info["methods"]["dvao"] == "ok":
+        assert final["state"] == "done" and final["grid"] == [20, 20, 20]
+    else:
+        assert final["state"] == "unavailable" and "no model installed" in final["message"]
