@@ -75,6 +75,9 @@ def make_volume(
     ``modality`` when known.
     """
     arr = np.asarray(stored)
+    if arr.dtype == np.bool_:  # masks load as 0/1
+        stored_dtype = stored_dtype if stored_dtype is not None else arr.dtype
+        arr = arr.astype(np.uint8)
     if arr.ndim != 3:
         raise DvaoError(f"{Path(source).name}: a volume needs 3 dimensions, got shape {arr.shape}")
     if arr.size == 0:

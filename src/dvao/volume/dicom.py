@@ -51,6 +51,11 @@ def _read_header(path: Path):
     return ds
 
 
+def is_dicom_file(path: Path) -> bool:
+    """Whether ``path`` is a DICOM image file (with or without preamble and file meta)."""
+    return path.is_file() and _read_header(path) is not None
+
+
 def is_dicom_folder(folder: Path) -> bool:
     """Whether ``folder`` holds at least one DICOM image file (checks a few files only)."""
     for i, p in enumerate(sorted(folder.iterdir())):

@@ -34,7 +34,7 @@ SUPPORTED_READ: dict[str, str] = {
     ".dat": "raw volume with QVis or Inviwo .dat header",
     ".npy": "NumPy array",
     ".npz": "NumPy archive (key 'data', the only array, or file.npz:key)",
-    ".dcm": "DICOM (reads the file's series from its folder)",
+    ".dcm": "DICOM file (any name; reads the file's series from its folder)",
     "folder/": "DICOM series, or a folder of single-page TIFFs",
 }
 """Readable formats: name ending → description."""
@@ -114,6 +114,11 @@ def _read(path: Path, key: str | None) -> Volume:
             return read_dicom(path)
         raise DvaoError(f"{path}: folder holds neither DICOM files nor TIFF slices")
     kind = _READ_KINDS.get(_ending(path, _READ_KINDS) or "")
+    if kind is None:
+        from dvao.volume.dicom import is_dicom_file
+
+        if is_dicom_file(path):  # DICOM files often have no or odd extensions (IM0001, 1.2.3)
+            kind = "dicom"
     if kind is None:
         raise DvaoError(
             f"{path.name}: unknown volume format; readable: {', '.join(SUPPORTED_READ)}"

@@ -9,7 +9,9 @@ allocation.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -35,7 +37,13 @@ def _sitk():
     return sitk
 
 
-def _nifti_header(path: Path) -> tuple[np.dtype, dict]:
+def _read_nifti_data(path: Path) -> tuple[np.ndarray, np.dtype, dict]:
+    """NIfTI voxels ``[z, y, x]`` with ``scl_slope``/``scl_inter`` applied, via nibabel.
+
+    nibabel checks that the file holds all the bytes its header promises (ITK silently fills a
+    truncated ``.nii`` with zeros); the array is in the file's index order, as ITK's is, and
+    SimpleITK supplies the geometry.
+    """
     import nibabel as nib
 
     try:
@@ -43,21 +51,25 @@ def _nifti_header(path: Path) -> tuple[np.dtype, dict]:
         header = img.header
         dtype = np.dtype(header.get_data_dtype())
         shape = tuple(int(s) for s in header.get_data_shape())
-        slope, inter = img.dataobj.slope, img.dataobj.inter
     except Exception as exc:  # nibabel raises many types for bad headers
         raise DvaoError(f"{path.name}: not a readable NIfTI file ({one_line(exc)})") from None
     if dtype.names is not None or dtype.kind not in "iuf":
         raise DvaoError(f"{path.name}: NIfTI voxel type {dtype} is not a scalar number type")
-    shape3 = shape + (1,) * (3 - len(shape))
-    if len(shape3) > 3 and int(np.prod(shape3[3:])) != 1:
+    if len(shape) < 3 or (len(shape) > 3 and int(np.prod(shape[3:])) != 1):
         raise DvaoError(
             f"{path.name}: NIfTI image has shape {list(shape)}; only 3D scalar volumes are supported"
         )
-    check_size(shape3[:3], dtype.itemsize, path.name)
+    check_size(shape[:3], dtype.itemsize, path.name)
+    try:
+        data = np.asanyarray(img.dataobj)
+        slope, inter = img.dataobj.slope, img.dataobj.inter
+    except Exception as exc:
+        raise DvaoError(f"{path.name}: cannot read the voxel data ({one_line(exc)})") from None
+    data = data.reshape(shape[:3], order="A").transpose(2, 1, 0)
     extra = {}
     if (slope, inter) != (1.0, 0.0):
         extra["rescale"] = {"slope": float(slope), "intercept": float(inter)}
-    return dtype, extra
+    return data, dtype, extra
 
 
 def _nrrd_header(path: Path) -> np.dtype:
@@ -118,8 +130,9 @@ def read_itk(path: str | os.PathLike, kind: str) -> Volume:
     """Read a NIfTI (``kind="nifti"``), NRRD/NHDR (``"nrrd"``) or MetaImage (``"metaimage"``)."""
     path = Path(path)
     extra: dict = {}
+    data = None
     if kind == "nifti":
-        stored, extra = _nifti_header(path)
+        data, stored, extra = _read_nifti_data(path)
     elif kind == "nrrd":
         stored = _nrrd_header(path)
     elif kind == "metaimage":
@@ -127,30 +140,60 @@ def read_itk(path: str | os.PathLike, kind: str) -> Volume:
     else:  # pragma: no cover - programming error
         raise ValueError(kind)
     sitk = _sitk()
-    try:
-        reader = sitk.ImageFileReader()
-        reader.SetImageIO(_IO[kind])
-        reader.SetFileName(str(path))
-        reader.ReadImageInformation()
-        if reader.GetNumberOfComponents() != 1:
-            raise DvaoError(f"{path.name}: has {reader.GetNumberOfComponents()} components per "
-                            "voxel; only scalar volumes are supported")
-        image = reader.Execute()
-        if image.GetDimension() == 4 and image.GetSize()[3] == 1:
-            image = image[:, :, :, 0]
-        if image.GetDimension() != 3:
-            raise DvaoError(f"{path.name}: image has {image.GetDimension()} dimensions; only 3D "
-                            "volumes are supported")
-        data = sitk.GetArrayFromImage(image)
-        spacing = tuple(reversed(image.GetSpacing()))
-        origin = image.GetOrigin()
-        direction = image.GetDirection()
-    except DvaoError:
-        raise
-    except RuntimeError as exc:
-        raise DvaoError(f"{path.name}: cannot read ({one_line(exc)})") from None
+    with _captured_stderr() as messages:
+        try:
+            reader = sitk.ImageFileReader()
+            reader.SetImageIO(_IO[kind])
+            reader.SetFileName(str(path))
+            reader.ReadImageInformation()
+            if reader.GetNumberOfComponents() != 1:
+                raise DvaoError(f"{path.name}: has {reader.GetNumberOfComponents()} components "
+                                "per voxel; only scalar volumes are supported")
+            ndim = reader.GetDimension()
+            if ndim not in (3, 4) or (ndim == 4 and reader.GetSize()[3] != 1):
+                raise DvaoError(f"{path.name}: image has size {list(reader.GetSize())}; only 3D "
+                                "volumes are supported")
+            spacing = tuple(reversed(reader.GetSpacing()[:3]))
+            origin = reader.GetOrigin()[:3]
+            direction = np.reshape(reader.GetDirection(), (ndim, ndim))[:3, :3].ravel()
+            if data is None:
+                image = reader.Execute()
+                if ndim == 4:
+                    image = image[:, :, :, 0]
+                data = sitk.GetArrayFromImage(image)
+        except DvaoError:
+            raise
+        except RuntimeError as exc:
+            detail = one_line(exc) + (f" ({messages()})" if messages() else "")
+            raise DvaoError(f"{path.name}: cannot read ({detail})") from None
     return make_volume(data, path, spacing=spacing, origin=origin, direction=direction,
                        stored_dtype=stored, format=kind, **extra)
+
+
+@contextlib.contextmanager
+def _captured_stderr():
+    """Keep ITK's own C++ warnings (written straight to file descriptor 2) off the terminal.
+
+    Yields a function that returns what was written so far, on one line, for error messages.
+    """
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no usable descriptor 2: nothing to capture
+        yield lambda: ""
+        return
+    with tempfile.TemporaryFile() as tmp:
+
+        def written() -> str:
+            tmp.seek(0)
+            return " ".join(tmp.read(2000).decode("utf-8", "replace").split())
+
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield written
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
 
 
 def _to_image(volume: Volume):

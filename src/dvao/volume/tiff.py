@@ -124,6 +124,9 @@ def read_tiff(path: str | os.PathLike) -> Volume:
             data = np.stack(slices)
         else:
             with tifffile.TiffFile(path) as tf:
+                if int(tf.pages[0].photometric) not in (0, 1):
+                    raise DvaoError(f"{path.name}: is a colour TIFF ({tf.pages[0].photometric.name}); "
+                                    "a volume needs grey values")
                 series = tf.series[0]
                 shape, dtype = tuple(series.shape), series.dtype
                 check_size(shape, np.dtype(dtype).itemsize, path.name)

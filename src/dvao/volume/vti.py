@@ -199,7 +199,7 @@ def _decode(array: ET.Element, count: int, dtype: np.dtype, hdt: np.dtype, codec
         if encoding == "raw":
             buf = _raw_array(appended, offset, nbytes, hdt, codec)
         elif encoding == "base64":
-            text = b"".join(appended[offset:].split(b"<", 1)[0].split())
+            text = appended[offset:].split(b"<", 1)[0]
             buf = _base64_array(text, nbytes, hdt, codec, exact=False)
         else:
             raise DvaoError(f"unknown AppendedData encoding {encoding!r}")
@@ -268,6 +268,7 @@ def _raw_array(data: bytes, offset: int, nbytes: int, hdt: np.dtype, codec: str 
 def _base64_array(text: bytes, nbytes: int, hdt: np.dtype, codec: str | None,
                   exact: bool) -> bytes:
     """Decode a base64 array, header and data encoded jointly or separately."""
+    text = b"".join(text.split())
     h = hdt.itemsize
     errors: list[str] = []
     for joint in (True, False):
