@@ -1,0 +1,113 @@
+"""Ground-truth AO: the fast kernel against the plain oracle, and the spec's analytic checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dvao.ao import AOSettings, Cancelled, monte_carlo_ao, plain_monte_carlo_ao, ray_geometry
+from dvao.errors import DvaoError
+
+TEXELS = 4096
+
+
+def random_lut(rng: np.random.Generator, knots: int = 9, top: float = 0.6) -> np.ndarray:
+    """A random piecewise-linear opacity table (some zero stretches, some steep ramps)."""
+    xs = np.sort(np.concatenate([[0.0, 1.0], rng.random(knots - 2)]))
+    ys = rng.random(knots) * top
+    ys[rng.random(knots) < 0.3] = 0.0
+    return np.interp(np.linspace(0, 1, TEXELS), xs, ys).astype(np.float32)
+
+
+@pytest.mark.parametrize("spacing", [(1.0, 1.0, 1.0), (2.5, 1.4, 1.4), (3.0, 0.84, 0.84), (0.7, 1.3, 1.0)])
+def test_fast_kernel_matches_plain_oracle(rng, spacing):
+    vol = rng.random((13, 11, 10)).astype(np.float32)
+    # Smooth a bit so the TF picks coherent structures, then keep [0, 1].
+    vol = (vol + np.roll(vol, 1, 0) + np.roll(vol, 1, 2)) / 3
+    lut = random_lut(rng)
+    st = AOSettings(rays=128, ray_length_factor=0.6)
+    fast = monte_carlo_ao(vol, lut, spacing, st)
+    plain = plain_monte_carlo_ao(vol, lut, spacing, st)
+    assert fast.dtype == np.float32 and fast.shape == vol.shape
+    assert np.abs(fast - plain).max() <= 1e-4
+    assert 0.0 < fast.min() < fast.max() < 1.0  # the case is not trivial
+
+
+def test_fast_matches_oracle_with_overrides_and_random_directions(rng):
+    vol = rng.random((9, 12, 8)).astype(np.float32)
+    lut = random_lut(rng, top=0.9)
+    st = AOSettings(rays=160, step=0.8, offset=0.9, directions="random", seed=7, early_stop=0.95)
+    kw = dict(unit=0.6, diagonal=30.0)
+    fast = monte_carlo_ao(vol, lut, (1.2, 0.9, 1.5), st, **kw)
+    plain = plain_monte_carlo_ao(vol, lut, (1.2, 0.9, 1.5), st, **kw)
+    assert np.abs(fast - plain).max() <= 1e-4
+    assert ray_geometry(vol.shape, (1.2, 0.9, 1.5), st, **kw).samples == 7  # ceil(0.1 · 50 / 0.8)
+
+
+def test_empty_volume_is_unoccluded(rng):
+    vol = rng.random((8, 9, 10)).astype(np.float32)
+    ao = monte_carlo_ao(vol, np.zeros(TEXELS, np.float32), (1.0, 2.0, 1.0), AOSettings(rays=64))
+    assert np.all(ao == 1.0)
+
+
+def test_deep_inside_opaque_solid_is_black():
+    vol = np.ones((24, 24, 24), np.float32)
+    lut = np.linspace(0, 1, TEXELS).astype(np.float32)  # α(1) = 1
+    ao = monte_carlo_ao(vol, lut, (1, 1, 1), AOSettings(rays=64, ray_length_factor=0.2))
+    # Voxels whose every first sample (1.5 units out) lies inside the box see α = 1 at once.
+    assert np.all(ao[3:-3, 3:-3, 3:-3] == 0.0)
+
+
+def test_beside_a_flat_opaque_half_space_is_half_lit():
+    # Opaque slab filling z < 40 of a 64-deep box; look at a voxel just above its face.
+    vol = np.zeros((64, 48, 48), np.float32)
+    vol[:40] = 1.0
+    lut = np.linspace(0, 1, TEXELS).astype(np.float32)
+    st = AOSettings(rays=512, ray_length_factor=0.15)
+    ao = monte_carlo_ao(vol, lut, (1, 1, 1), st)
+    # Voxel 41's centre is 1.5 above the face; the first sample is 1.5 out, so downward rays
+    # that reach the solid see α ≈ 1. Half the sphere points down, up rays see nothing.
+    a = float(ao[41, 24, 24])
+    assert 0.47 <= a <= 0.56
+    assert float(ao[60, 24, 24]) == pytest.approx(1.0)
+
+
+def test_cancel_raises_between_slabs(rng):
+    vol = rng.random((6, 6, 6)).astype(np.float32)
+    calls = []
+
+    def cancel() -> bool:
+        calls.append(1)
+        return True
+
+    with pytest.raises(Cancelled):
+        monte_carlo_ao(vol, random_lut(rng), (1, 1, 1), AOSettings(rays=8), cancel=cancel)
+    assert calls and not issubclass(Cancelled, DvaoError)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        lambda v, lut: (v[0], lut),  # 2D
+        lambda v, lut: (np.where(v > 0.5, np.nan, v), lut),
+        lambda v, lut: (v * 3, lut),  # not normalised
+        lambda v, lut: (v, lut[:1]),
+        lambda v, lut: (v, lut * 2),
+    ],
+)
+def test_bad_input_is_refused(rng, bad):
+    vol = rng.random((5, 5, 5)).astype(np.float32)
+    v, lut = bad(vol, random_lut(rng))
+    with pytest.raises(DvaoError):
+        monte_carlo_ao(v, lut, (1, 1, 1), AOSettings(rays=4))
+
+
+def test_settings_are_validated_and_recorded():
+    with pytest.raises(DvaoError):
+        AOSettings(rays=0)
+    with pytest.raises(DvaoError):
+        AOSettings(directions="random")  # no seed
+    with pytest.raises(DvaoError):
+        AOSettings(step=-1.0)
+    st = AOSettings(rays=32, seed=3, directions="random")
+    assert AOSettings.from_dict(st.to_dict()) == st
