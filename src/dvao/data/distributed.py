@@ -1,0 +1,48 @@
+"""The cluster path of dataset building: the same tasks on a Dask distributed cluster.
+
+``run_dask(tasks, address)`` connects to a running scheduler (``tcp://host:8786``), or starts a
+``LocalCluster`` of ``workers`` single-threaded processes when ``address`` is None. Workers compute
+items and send them back; only this (client) process writes files, so the workers need the volume
+paths but no shared output folder, and the atomic-write and resume guarantees of
+:mod:`dvao.data.build` hold unchanged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+from dvao.data.build import Result, Task, run_task, set_worker_threads
+from dvao.errors import DvaoError
+
+
+def run_dask(tasks: list[Task], address: str | None = None, workers: int = 1,
+             threads_per_worker: int = 1) -> Iterator[Result]:
+    """Yield one :class:`Result` per task as the cluster finishes them (in completion order)."""
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise DvaoError("the dask engine needs the 'distributed' package (pip install distributed)") from None
+
+    cluster = None
+    try:
+        if address is None:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=threads_per_worker,
+                                   processes=True, dashboard_address=None)
+            client = Client(cluster)
+        else:
+            client = Client(address, timeout=30)
+    except (OSError, TimeoutError) as exc:
+        if cluster is not None:
+            cluster.close()
+        raise DvaoError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+    try:
+        client.run(set_worker_threads, threads_per_worker)
+        # pure=False: every task runs even if two had equal arguments (they never do).
+        futures = client.map(run_task, tasks, pure=False)
+        for fut in as_completed(futures):
+            yield fut.result()
+            fut.release()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()

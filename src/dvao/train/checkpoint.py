@@ -1,0 +1,224 @@
+"""Model files and resumable training checkpoints, without pickle.
+
+*Model folder* (what ``load_model`` reads, and what ships in ``dvao/models/default``):
+``model.safetensors`` (weights; the model config is also in its metadata, key
+``"dvao_model_config"``, so the file alone is enough) and ``config.json``
+(``{"format": "dvao-model", "model": ModelConfig, "meta": {...}}``).
+
+*Run folder* (``dvao train --out RUN``)::
+
+    RUN/config.json            model + train config, dataset manifest hash, split
+    RUN/log.jsonl              one JSON object per logged step / validation
+    RUN/best/                  a model folder: the weights with the best validation loss
+    RUN/checkpoints/step-N/    model.safetensors, state.safetensors, state.json
+    RUN/last.json              {"checkpoint": "checkpoints/step-N", "step": N}
+
+A checkpoint's tensors (weights, RAdam moments, Lookahead slow weights, torch RNG state) go to
+safetensors, everything else (step, epoch, scheduler, counters, numpy/python RNG) to JSON. Every file
+is written atomically, and ``last.json`` is replaced only after its checkpoint is complete, so a run
+killed at any moment resumes from the last complete checkpoint.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from dvao.atomic import atomic_path, atomic_write_text
+from dvao.errors import DvaoError
+
+MODEL_FILE = "model.safetensors"
+CONFIG_FILE = "config.json"
+LAST_FILE = "last.json"
+CONFIG_META_KEY = "dvao_model_config"
+
+
+# --- model folders -------------------------------------------------------------------------------
+
+
+def save_model_dir(directory: str | Path, model: torch.nn.Module, model_config, meta: dict[str, Any] | None = None,
+                   dtype: torch.dtype = torch.float32) -> Path:
+    """Write ``model.safetensors`` (weights cast to ``dtype``) and ``config.json`` into ``directory``."""
+    from safetensors.torch import save_file
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    weights = {k: v.detach().to("cpu", dtype).contiguous() for k, v in model.state_dict().items()}
+    cfg = model_config.to_dict()
+    with atomic_path(directory / MODEL_FILE) as tmp:
+        save_file(weights, str(tmp), metadata={CONFIG_META_KEY: json.dumps(cfg),
+                                              "format": "dvao-model"})
+    doc = {"format": "dvao-model", "model": cfg, "weights_dtype": str(dtype).removeprefix("torch."),
+           "meta": meta or {}}
+    atomic_write_text(directory / CONFIG_FILE, json.dumps(doc, indent=2) + "\n")
+    return directory
+
+
+def _resolve_model_file(path: Path) -> Path:
+    if path.is_file():
+        return path
+    if not path.is_dir():
+        raise DvaoError(f"{path}: no such model file or folder")
+    if (path / MODEL_FILE).is_file():
+        return path / MODEL_FILE
+    if (path / "best" / MODEL_FILE).is_file():
+        return path / "best" / MODEL_FILE
+    if (path / LAST_FILE).is_file():
+        return _last_checkpoint(path) / MODEL_FILE
+    raise DvaoError(f"{path}: neither a model folder nor a training run (no {MODEL_FILE})")
+
+
+def load_model(path: str | Path, device: str | torch.device = "cpu"):
+    """Load a model from a model folder, a run folder (its best weights) or a ``.safetensors`` file.
+
+    Returns ``(model, ModelConfig, meta)``: the model in eval mode, float32, on ``device``;
+    ``meta`` is the ``config.json`` beside the weights (or ``{}``), with ``"path"`` added.
+    """
+    from safetensors import SafetensorError, safe_open
+    from safetensors.torch import load_file
+
+    from dvao.nn import ModelConfig, build_model
+
+    file = _resolve_model_file(Path(path))
+    try:
+        with safe_open(str(file), framework="pt") as f:
+            header = f.metadata() or {}
+        weights = load_file(str(file))
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise DvaoError(f"{file}: not a readable model file ({exc})") from None
+    doc: dict[str, Any] = {}
+    if (file.parent / CONFIG_FILE).is_file():
+        try:
+            doc = json.loads((file.parent / CONFIG_FILE).read_text())
+        except json.JSONDecodeError as exc:
+            raise DvaoError(f"{file.parent / CONFIG_FILE}: corrupt ({exc})") from None
+    if CONFIG_META_KEY in header:
+        cfg_dict = json.loads(header[CONFIG_META_KEY])
+    elif isinstance(doc.get("model"), dict):
+        cfg_dict = doc["model"]
+    else:
+        raise DvaoError(f"{file}: no model config (neither in the file nor in {CONFIG_FILE})")
+    config = ModelConfig.from_dict(cfg_dict)
+    model = build_model(config)
+    try:
+        model.load_state_dict({k: v.float() for k, v in weights.items()}, strict=True)
+    except RuntimeError as exc:
+        first = str(exc).strip().splitlines()[0]
+        raise DvaoError(f"{file}: weights do not fit the model config ({first})") from None
+    model.to(device).eval()
+    meta = {**doc.get("meta", {}), "path": str(file)} if doc else {"path": str(file)}
+    if doc:
+        meta["config"] = doc
+    return model, config, meta
+
+
+# --- training checkpoints ------------------------------------------------------------------------
+
+
+def _flatten_optimizer(state: dict[str, Any]) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """Split a :class:`~dvao.train.optim.Lookahead` state dict into tensors and JSON."""
+    tensors: dict[str, torch.Tensor] = {}
+    inner = state["inner"]
+    json_state: dict[str, Any] = {"param_groups": inner["param_groups"], "state": {},
+                                  "counter": state["counter"], "k": state["k"], "alpha": state["alpha"]}
+    for idx, entry in inner["state"].items():
+        json_state["state"][str(idx)] = {}
+        for key, value in entry.items():
+            if isinstance(value, torch.Tensor):
+                tensors[f"opt.{idx}.{key}"] = value.detach().cpu().contiguous()
+                json_state["state"][str(idx)][key] = {"tensor": f"opt.{idx}.{key}"}
+            else:
+                json_state["state"][str(idx)][key] = value
+    for i, s in enumerate(state["slow"]):
+        tensors[f"slow.{i}"] = s.detach().cpu().contiguous()
+    json_state["slow"] = len(state["slow"])
+    return tensors, json_state
+
+
+def _unflatten_optimizer(tensors: dict[str, torch.Tensor], js: dict[str, Any]) -> dict[str, Any]:
+    inner_state: dict[int, dict[str, Any]] = {}
+    for idx, entry in js["state"].items():
+        inner_state[int(idx)] = {
+            key: tensors[v["tensor"]] if isinstance(v, dict) and "tensor" in v else v
+            for key, v in entry.items()
+        }
+    return {"inner": {"state": inner_state, "param_groups": js["param_groups"]},
+            "counter": js["counter"], "k": js["k"], "alpha": js["alpha"],
+            "slow": [tensors[f"slow.{i}"] for i in range(js["slow"])]}
+
+
+def rng_state() -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """torch (and CUDA) RNG state as tensors. (dvao draws everything else from explicit seeds.)"""
+    tensors = {"rng.torch": torch.get_rng_state()}
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        tensors["rng.cuda"] = torch.cuda.get_rng_state()
+    return tensors, {}
+
+
+def set_rng_state(tensors: dict[str, torch.Tensor], js: dict[str, Any]) -> None:
+    torch.set_rng_state(tensors["rng.torch"])
+    if "rng.cuda" in tensors and torch.cuda.is_available():
+        torch.cuda.set_rng_state(tensors["rng.cuda"])
+
+
+def save_checkpoint(run: str | Path, step: int, model: torch.nn.Module, model_config,
+                    optimizer, state: dict[str, Any], keep: int = 2) -> Path:
+    """Write ``RUN/checkpoints/step-N`` completely, then point ``last.json`` at it.
+
+    ``state`` holds the JSON-able loop state (epoch, scheduler, best loss, counters, ...).
+    Older checkpoints beyond ``keep`` are removed.
+    """
+    from safetensors.torch import save_file
+
+    run = Path(run)
+    ckpt = run / "checkpoints" / f"step-{step:08d}"
+    save_model_dir(ckpt, model, model_config)
+    opt_tensors, opt_json = _flatten_optimizer(optimizer.state_dict())
+    rng_tensors, rng_json = rng_state()
+    with atomic_path(ckpt / "state.safetensors") as tmp:
+        save_file({**opt_tensors, **rng_tensors}, str(tmp))
+    doc = {"step": step, "optimizer": opt_json, "rng": rng_json, "loop": state}
+    atomic_write_text(ckpt / "state.json", json.dumps(doc) + "\n")
+    atomic_write_text(run / LAST_FILE, json.dumps({"checkpoint": str(ckpt.relative_to(run)),
+                                                   "step": step}) + "\n")
+    old = sorted((run / "checkpoints").glob("step-*"))
+    for d in old[:-keep] if keep > 0 else []:
+        if d != ckpt:
+            shutil.rmtree(d, ignore_errors=True)
+    return ckpt
+
+
+def _last_checkpoint(run: Path) -> Path:
+    try:
+        last = json.loads((run / LAST_FILE).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise DvaoError(f"{run / LAST_FILE}: unreadable ({exc})") from None
+    ckpt = run / last["checkpoint"]
+    if not (ckpt / "state.json").is_file():
+        raise DvaoError(f"{ckpt}: checkpoint named by {LAST_FILE} is incomplete")
+    return ckpt
+
+
+def has_checkpoint(run: str | Path) -> bool:
+    return (Path(run) / LAST_FILE).is_file()
+
+
+def load_checkpoint(run: str | Path, model: torch.nn.Module, optimizer) -> dict[str, Any]:
+    """Restore weights, optimiser and RNG state of the last checkpoint; returns its loop state."""
+    from safetensors.torch import load_file
+
+    ckpt = _last_checkpoint(Path(run))
+    weights = load_file(str(ckpt / MODEL_FILE))
+    device = next(model.parameters()).device
+    model.load_state_dict(weights, strict=True)
+    tensors = load_file(str(ckpt / "state.safetensors"))
+    doc = json.loads((ckpt / "state.json").read_text())
+    opt_state = _unflatten_optimizer({k: v.to(device) if k.startswith(("opt.", "slow.")) else v
+                                      for k, v in tensors.items()}, doc["optimizer"])
+    optimizer.load_state_dict(opt_state)
+    set_rng_state(tensors, doc["rng"])
+    return {"step": doc["step"], **doc["loop"]}

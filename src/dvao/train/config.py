@@ -1,0 +1,91 @@
+"""The typed training configuration (paper Sect. 3.5 and the authors' code)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+from dvao.errors import DvaoError
+
+AMP_MODES = ("bf16", "fp16", "off")
+
+
+@dataclass
+class TrainConfig:
+    """How a model is trained; saved with every run (``config.json``)."""
+
+    data: str = ""
+    """Dataset folder (built by ``dvao dataset build``)."""
+    loss: str = "dssim2d+mse"
+    """Loss by name (``dvao.metrics.loss_by_name``): mse, dssim2d, dssim3d, dssim2d+mse, dssim3d+mse."""
+    lr: float = 1e-3
+    """Learning rate of RAdam (paper 1e-3)."""
+    lookahead_k: int = 6
+    """Lookahead: synchronise the slow weights every k steps (Ranger's 6)."""
+    lookahead_alpha: float = 0.5
+    """Lookahead: slow-weight step size (Ranger's 0.5)."""
+    batch_size: int = 1
+    """Items per step and process (paper 1)."""
+    steps: int | None = None
+    """Stop after this many optimiser steps (None: run ``epochs``)."""
+    epochs: int = 100
+    """Stop after this many passes over the training items (if ``steps`` does not stop first)."""
+    val_every: int | None = None
+    """Validate every this many steps (None: once per epoch)."""
+    val_items: int | None = None
+    """Validate on at most this many validation items (None: all), the same ones each time."""
+    plateau_factor: float = 0.5
+    """ReduceLROnPlateau factor on the validation loss (authors' code 0.5)."""
+    plateau_patience: int = 2
+    """ReduceLROnPlateau patience, in validations (authors' code 2)."""
+    early_stop_patience: int = 5
+    """Stop when the validation loss has not improved for this many validations (authors' code 5)."""
+    amp: str = "bf16"
+    """Mixed precision: "bf16" autocast (CPU or CUDA), "fp16" autocast + GradScaler (CUDA), "off"."""
+    seed: int = 0
+    """Seed of weight initialisation, data order and augmentation."""
+    split_seed: int = 0
+    """Seed of the split by volume."""
+    val_fraction: float = 0.2
+    """Share of volumes held out for validation."""
+    augment: bool = True
+    """Random permutations and flips of the spatial axes (paper Sect. 3.1)."""
+    checkpoint_every: int = 200
+    """Write a resumable checkpoint every this many steps (and at every validation and the end)."""
+    threads: int | None = None
+    """torch intra-op threads (None: torch's default)."""
+    device: str = "cpu"
+    """"cpu" or "cuda" (chosen once, at the entry point)."""
+    max_minutes: float | None = None
+    """Wall-clock budget: stop cleanly (validate, checkpoint) after this many minutes."""
+
+    def __post_init__(self) -> None:
+        if self.amp not in AMP_MODES:
+            raise DvaoError(f"amp must be one of {AMP_MODES}, got {self.amp!r}")
+        if not (self.lr > 0):
+            raise DvaoError(f"learning rate must be positive, got {self.lr}")
+        for name in ("lookahead_k", "batch_size", "epochs", "plateau_patience",
+                     "early_stop_patience", "checkpoint_every"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise DvaoError(f"train config: {name} must be a positive integer, got {v!r}")
+        for name in ("steps", "val_every", "val_items", "threads"):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
+                raise DvaoError(f"train config: {name} must be a positive integer, got {v!r}")
+        if not 0 < self.lookahead_alpha <= 1:
+            raise DvaoError(f"lookahead alpha must be in (0, 1], got {self.lookahead_alpha}")
+        if self.device not in ("cpu", "cuda"):
+            raise DvaoError(f"device must be 'cpu' or 'cuda', got {self.device!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise DvaoError(f"train config: unknown field(s) {', '.join(unknown)}")
+        return cls(**d)

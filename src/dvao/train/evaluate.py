@@ -1,0 +1,119 @@
+"""Evaluation of a model on dataset items, beside LAO-16 and LAO-32 on the same items.
+
+For each item: the model's prediction (timed: forward pass only, after one warm-up item) and
+SSIM-2D, SSIM-3D and MSE against the item's ground truth; then LAO with 16 and 32 rays computed on
+the item's own grid with the world-space rules of its ground truth (the item's spacing, the original
+volume's unit and diagonal, the ground truth's step, offset and reach; only the ray count and the
+light model differ), scored the same way.
+
+The items are the validation items of the split that the model was trained with when its run is
+recorded beside it and matches the dataset; otherwise the split by volume with seed 0.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from dvao.data.build import read_manifest
+from dvao.data.dataset import AODataset, collate, split_by_volume
+from dvao.errors import DvaoError
+
+LAO_METHODS = ("lao-16", "lao-32")
+
+
+def evaluation_items(meta: dict[str, Any], manifest: dict[str, Any], split: str) -> tuple[list[str], str]:
+    """Names of the items to evaluate and where that choice came from."""
+    if split == "all":
+        return [it["name"] for it in manifest["items"]], "all items"
+    if split != "val":
+        raise DvaoError(f"split must be 'val' or 'all', got {split!r}")
+    run = (meta.get("config") or {}).get("meta", {}).get("run") or meta.get("run") or {}
+    names = {it["name"] for it in manifest["items"]}
+    recorded = run.get("split", {}).get("val")
+    if recorded and run.get("manifest_hash") == manifest["hash"]:
+        return list(recorded), "the model's recorded validation split"
+    if recorded and set(recorded) <= names:
+        return list(recorded), "the model's recorded validation split (dataset has grown since)"
+    seed = run.get("split", {}).get("seed", 0)
+    return list(split_by_volume(manifest, seed).val), f"split by volume, seed {seed}"
+
+
+def lao_on_item(meta: dict[str, Any], intensity: np.ndarray, lut: np.ndarray, method: str) -> np.ndarray:
+    """LAO (``lao-16``/``lao-32``, spread light) with the item's ground-truth world-space rules."""
+    from dvao.ao import LAO_PRESETS, AOSettings, local_ambient_occlusion
+
+    gt = meta["gt"]
+    preset = LAO_PRESETS[method]
+    base = AOSettings(**gt["settings"]) if isinstance(gt.get("settings"), dict) else AOSettings()
+    settings = dataclasses.replace(base, rays=preset.rays, directions=preset.directions, seed=preset.seed)
+    return local_ambient_occlusion(intensity, lut, tuple(meta["spacing"]), settings, light="spread",
+                                   unit=gt["unit_mm"], diagonal=gt["diagonal_mm"])
+
+
+def evaluate(model_path: str | Path, data_dir: str | Path, *, split: str = "val",
+             lao: tuple[str, ...] = LAO_METHODS, amp: str = "bf16", limit: int | None = None,
+             progress: bool = False) -> dict[str, Any]:
+    """Scores of the model and of each LAO variant over the chosen items (means and per item)."""
+    from dvao.metrics import ao_metrics
+    from dvao.train.checkpoint import load_model
+
+    model, config, meta = load_model(model_path)
+    manifest = read_manifest(data_dir)
+    names, source = evaluation_items(meta, manifest, split)
+    if limit:
+        names = names[:limit]
+    if not names:
+        raise DvaoError("no items to evaluate")
+    sizes = {it["size"] for it in manifest["items"] if it["name"] in set(names)}
+    if sizes != {config.size}:
+        raise DvaoError(f"items are {sorted(sizes)}³ but the model expects {config.size}³")
+    data = AODataset(data_dir, names, cache=False)
+    methods = ("model", *lao)
+    per_item: list[dict[str, Any]] = []
+    from tqdm import tqdm
+
+    autocast = torch.autocast("cpu", dtype=torch.bfloat16, enabled=amp == "bf16")
+    with torch.no_grad():
+        warm = collate([data[0]])
+        with autocast:
+            model(**{k: warm[k] for k in model.inputs})
+        for i in tqdm(range(len(data)), disable=not progress, desc="evaluate", unit="item"):
+            batch = collate([data[i]])
+            item_meta = data.meta(i)
+            target = batch["ao"][0, 0].numpy()
+            row: dict[str, Any] = {"name": names[i]}
+            t0 = time.perf_counter()
+            with autocast:
+                pred = model(**{k: batch[k] for k in model.inputs})
+            row["model"] = {**ao_metrics(pred.float()[0, 0].numpy(), target),
+                            "ms": 1e3 * (time.perf_counter() - t0)}
+            intensity = batch["intensity"][0, 0].numpy()
+            lut = batch["tf_texture"][0].numpy()
+            for method in lao:
+                t0 = time.perf_counter()
+                ao = lao_on_item(item_meta, intensity, lut, method)
+                row[method] = {**ao_metrics(ao, target), "ms": 1e3 * (time.perf_counter() - t0)}
+            per_item.append(row)
+    summary = {
+        m: {k: float(np.mean([r[m][k] for r in per_item])) for k in ("ssim2d", "ssim3d", "mse", "ms")}
+        for m in methods
+    }
+    for m in methods:
+        summary[m]["ms_median"] = float(np.median([r[m]["ms"] for r in per_item]))
+    return {"items": len(per_item), "items_from": source, "model_path": meta.get("path"),
+            "threads": torch.get_num_threads(), "summary": summary, "per_item": per_item}
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """A plain-text table of the mean scores."""
+    lines = [f"{result['items']} items ({result['items_from']}), {result['threads']} thread(s)",
+             f"{'method':<10} {'SSIM-2D':>8} {'SSIM-3D':>8} {'MSE':>10} {'ms (median)':>12}"]
+    for m, s in result["summary"].items():
+        lines.append(f"{m:<10} {s['ssim2d']:8.4f} {s['ssim3d']:8.4f} {s['mse']:10.2e} {s['ms_median']:12.1f}")
+    return "\n".join(lines)
