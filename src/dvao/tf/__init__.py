@@ -1,7 +1,9 @@
 """Transfer functions: points → lookup table, classification, bounding boxes, random
 generation (:mod:`dvao.tf.random`), presets and file formats (:mod:`dvao.tf.formats`)."""
 
+from dvao.tf.formats import read_tf, write_tf
 from dvao.tf.peaks import histogram_peaks
+from dvao.tf.presets import PRESETS, preset
 from dvao.tf.random import Trapezoid, random_transfer_function, sample_trapezoids, trapezoids_to_tf
 from dvao.tf.transfer_function import (
     TEXELS,
@@ -12,6 +14,7 @@ from dvao.tf.transfer_function import (
 )
 
 __all__ = [
+    "PRESETS",
     "TEXELS",
     "TransferFunction",
     "Trapezoid",
@@ -19,7 +22,10 @@ __all__ = [
     "histogram_peaks",
     "lookup",
     "opacity_bounding_box",
+    "preset",
     "random_transfer_function",
+    "read_tf",
     "sample_trapezoids",
     "trapezoids_to_tf",
+    "write_tf",
 ]
