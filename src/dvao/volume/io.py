@@ -13,7 +13,10 @@ failure (missing or corrupt file, unknown format, absurd sizes, NaN voxels) is a
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -96,11 +99,35 @@ def read_volume(path: str | os.PathLike, **options: Any) -> Volume:
     if key is not None and _ending(path, _READ_KINDS) != ".npz":
         raise DvaoError(f"{path.name}: an array key ({key!r}) only applies to .npz files")
     try:
-        return _read(path, key)
+        with _quiet_libraries():
+            return _read(path, key)
     except DvaoError:
         raise
-    except (OSError, ValueError, RuntimeError, EOFError) as exc:  # last line of defence
-        raise DvaoError(f"cannot read {path}: {one_line(exc)}") from None
+    except MemoryError:
+        raise DvaoError(f"{path.name}: not enough memory to load it") from None
+    except Exception as exc:  # last line of defence: the readers convert what they expect
+        raise DvaoError(
+            f"cannot read {path}: unexpected {type(exc).__name__}: {one_line(exc)}"
+        ) from None
+
+
+_CHATTY_LOGGERS = ("pydicom", "tifffile", "nibabel", "nibabel.global")
+
+
+@contextlib.contextmanager
+def _quiet_libraries():
+    """Silence the warnings and log lines readers emit for odd files (the error says enough)."""
+    loggers = [logging.getLogger(name) for name in _CHATTY_LOGGERS]
+    levels = [lg.level for lg in loggers]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for lg in loggers:
+            lg.setLevel(logging.CRITICAL)
+        try:
+            yield
+        finally:
+            for lg, level in zip(loggers, levels):
+                lg.setLevel(level)
 
 
 def _read(path: Path, key: str | None) -> Volume:

@@ -59,8 +59,7 @@ def read_numpy(path: str | os.PathLike, key: str | None = None) -> Volume:
         return _read_npz(path, key)
     except DvaoError:
         raise
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError, RuntimeError,
-            TypeError, IndexError) as exc:
+    except Exception as exc:  # numpy's header parser and zipfile raise many types
         raise DvaoError(f"{path.name}: not a readable NumPy file ({one_line(exc)})") from None
 
 

@@ -238,8 +238,8 @@ def _inflate(blocks: bytes, head: np.ndarray, nbytes: int, codec: str) -> bytes:
         chunk = blocks[pos : pos + size]
         pos += size
         d = zlib.decompressobj() if codec == "zlib" else lzma.LZMADecompressor()
-        piece = d.decompress(chunk, want)
-        if len(piece) != want:
+        piece = d.decompress(chunk, want)  # never inflates more than the header promises
+        if len(piece) != want or not d.eof:
             raise _Fail(f"block {i} unpacks to {len(piece)} bytes, expected {want}")
         out.append(piece)
     return b"".join(out)
