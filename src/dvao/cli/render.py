@@ -54,33 +54,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def load_tf(name: str, volume):
     """A TF file (or preset name) expressed on the volume's normalised intensities."""
-    from pathlib import Path
-
     from dvao.errors import DvaoError
-    from dvao.volume import normalization_of
 
-    if Path(name).exists():
-        try:
-            from dvao.tf.formats import read_tf
-        except ModuleNotFoundError as exc:
-            if exc.name != "dvao.tf.formats":
-                raise
-            raise DvaoError("reading TF files needs dvao.tf.formats, missing here") from None
-        tf = read_tf(name)
-    else:
-        try:
-            from dvao.tf.presets import PRESETS, preset
-        except ModuleNotFoundError as exc:
-            if exc.name != "dvao.tf.presets":
-                raise
-            raise DvaoError(f"no such TF file: {name}") from None
-        if name not in PRESETS:
-            raise DvaoError(f"no such TF file or preset: {name} (presets: {', '.join(PRESETS)})")
-        tf = preset(name)
-    if tf.data_range is not None:
-        norm = normalization_of(volume)
-        tf = tf.to_normalized(norm["low"], norm["high"])
-    return tf
+    try:
+        from dvao.cli._tf_args import tf_for_volume
+    except ModuleNotFoundError as exc:
+        if exc.name not in ("dvao.cli._tf_args", "dvao.tf.formats"):
+            raise
+        raise DvaoError("reading TF files needs dvao.tf.formats, missing here") from None
+    return tf_for_volume(name, volume)
 
 
 def check_same_box(ao, volume, what: str = "AO volume") -> None:

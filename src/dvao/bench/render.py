@@ -1,0 +1,155 @@
+"""Benchmark: seconds per 512 × 512 rendering of a 128³ volume, with and without AO, shading on/off.
+
+Method: the built-in 128³ micro-CT sample (``dvao/samples/bone_128x128x128.tif``, min–max
+normalised), two fixed TFs: ``translucent`` (low opacity, rays cross the whole box: ~440 samples
+at Δ = 0.5) and ``surface`` (opaque bone, early termination). AO: none, a 128³ AO on the volume's
+grid, and a 64³ AO on the same box (the AO values are a fixed-seed smooth field; they do not change
+the work). For each configuration: one warm-up render, then ``repeats`` timed renders (median, min,
+max, wall clock, ``time.perf_counter``, synchronised on CUDA). All configurations run in one process
+one after another, so the ratios (AO / no AO, shading on / off) compare like with like. Wall and
+CPU (``time.process_time``) seconds are both recorded: on a shared machine the CPU time is the
+steadier of the two. The machine (CPU model, cores, torch threads, torch and numba versions) is
+recorded in the JSON.
+
+    python -m dvao.bench.render --json OUT.json [--size 512 512] [--repeats 3] [--device cpu]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import statistics
+import time
+from pathlib import Path
+
+SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "bone_128x128x128.tif"
+
+
+def machine() -> dict:
+    import numba
+    import torch
+
+    cpu = platform.processor()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
+    except OSError:
+        pass
+    info = {"cpu": cpu, "cores": os.cpu_count(), "torch_threads": torch.get_num_threads(),
+            "torch": torch.__version__, "numba": numba.__version__,
+            "python": platform.python_version()}
+    if torch.cuda.is_available():
+        info["gpu"] = torch.cuda.get_device_name(0)
+    return info
+
+
+def transfer_functions() -> dict:
+    from dvao.tf import TransferFunction
+
+    color = [[0.0, 0.9, 0.6, 0.4], [0.5, 0.95, 0.85, 0.7], [1.0, 1.0, 1.0, 0.95]]
+    return {
+        "translucent": TransferFunction([[0, 0], [0.3, 0], [0.6, 0.02], [1, 0.05]], color),
+        "surface": TransferFunction([[0, 0], [0.45, 0], [0.55, 0.8], [1, 1]], color),
+    }
+
+
+def ao_fields(seed: int = 0) -> dict:
+    import numpy as np
+    from scipy import ndimage
+
+    rng = np.random.default_rng(seed)
+    out = {"none": None}
+    for n in (128, 64):
+        field = ndimage.gaussian_filter(rng.random((n, n, n)), n / 16)
+        field = (field - field.min()) / (field.max() - field.min())
+        out[f"ao{n}"] = field.astype(np.float32)
+    return out
+
+
+def time_render(intensity, tf, ao, camera, settings, repeats: int) -> dict:
+    import torch
+
+    from dvao.render import render_tensors
+
+    def once():
+        t0, c0 = time.perf_counter(), time.process_time()
+        rgb, alpha = render_tensors(intensity, (1.0, 1.0, 1.0), tf, ao=ao, camera=camera,
+                                    settings=settings)
+        if rgb.is_cuda:
+            torch.cuda.synchronize()
+        return time.perf_counter() - t0, time.process_time() - c0, float(alpha.mean())
+
+    once()  # warm-up
+    runs = [once() for _ in range(repeats)]
+    times = [r[0] for r in runs]
+    return {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times),
+            "cpu_median_s": statistics.median(r[1] for r in runs), "repeats": repeats,
+            "mean_alpha": runs[0][2]}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--json", required=True, help="output file")
+    p.add_argument("--size", nargs=2, type=int, default=(512, 512), metavar=("W", "H"))
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--step", type=float, default=0.5)
+    p.add_argument("--chunk-rays", type=int, default=None, help="RenderSettings.chunk_rays")
+    p.add_argument("--block-steps", type=int, default=None, help="RenderSettings.block_steps")
+    args = p.parse_args(argv)
+
+    import torch
+
+    from dvao.atomic import atomic_write_text
+    from dvao.render import Camera, RenderSettings
+    from dvao.volume.io import load_volume
+
+    volume = load_volume(SAMPLE)
+    intensity = torch.from_numpy(volume.data).to(args.device)
+    camera = Camera(azimuth=30.0, elevation=20.0)
+    results = []
+    for tf_name, tf in transfer_functions().items():
+        for shading in (True, False):
+            tuning = {k: v for k, v in (("chunk_rays", args.chunk_rays),
+                                        ("block_steps", args.block_steps)) if v is not None}
+            settings = RenderSettings(width=args.size[0], height=args.size[1], step=args.step,
+                                      shading=shading, **tuning)
+            for ao_name, ao in ao_fields().items():
+                row = {"tf": tf_name, "shading": shading, "ao": ao_name,
+                       **time_render(intensity, tf, ao, camera, settings, args.repeats)}
+                results.append(row)
+                print(f"{tf_name:12s} shading={'on ' if shading else 'off'} ao={ao_name:5s} "
+                      f"median {row['median_s']:.3f} s (min {row['min_s']:.3f}, "
+                      f"max {row['max_s']:.3f})", flush=True)
+    ratios = []
+    for r in results:
+        if r["ao"] == "none":
+            continue
+        base = next(b for b in results if b["tf"] == r["tf"] and b["shading"] == r["shading"]
+                    and b["ao"] == "none")
+        ratios.append({"tf": r["tf"], "shading": r["shading"], "ao": r["ao"],
+                       "ao_over_none": r["median_s"] / base["median_s"]})
+    for r in results:
+        if r["shading"]:
+            off = next(b for b in results if b["tf"] == r["tf"] and not b["shading"]
+                       and b["ao"] == r["ao"])
+            ratios.append({"tf": r["tf"], "ao": r["ao"],
+                           "shading_on_over_off": r["median_s"] / off["median_s"]})
+    report = {
+        "benchmark": "render",
+        "volume": {"source": SAMPLE.name, "shape": list(volume.shape)},
+        "image": list(args.size), "step": args.step, "device": args.device,
+        "camera": camera.to_dict(), "settings": settings.to_dict(), "machine": machine(), "results": results, "ratios": ratios,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+    atomic_write_text(args.json, json.dumps(report, indent=2) + "\n")
+    for r in ratios:
+        print(json.dumps(r))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
