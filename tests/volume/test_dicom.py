@@ -87,6 +87,7 @@ def test_generated_series_round_trip(tmp_path):
     assert v.meta["dtype"] == "int16"
     assert v.meta["series_uid"] == uid
     assert v.meta["value_range"] == (float(expected.min()), float(expected.max()))
+    assert v.meta["rescale"] == "per slice"
 
 
 def test_voxel_centre_formula_matches_image_position(tmp_path):

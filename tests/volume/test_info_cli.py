@@ -94,6 +94,27 @@ def test_info_errors_in_process(tmp_path, capsys):
     assert err.startswith("dvao: error: ") and err.count("\n") == 1
 
 
+def test_volume_args_helpers(tmp_path):
+    import argparse
+
+    from dvao.cli._volume_args import add_volume_arguments, volume_from_args
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("volume")
+    add_volume_arguments(parser)
+    np.savez(tmp_path / "m.npz", ct=np.arange(24, dtype=np.int16).reshape(2, 3, 4) - 4,
+             seg=np.zeros((2, 3, 4), np.uint8))
+    args = parser.parse_args([str(tmp_path / "m.npz"), "--npz-key", "ct", "--window", "0", "10"])
+    v = volume_from_args(args, args.volume)
+    expected = np.clip((np.arange(24).reshape(2, 3, 4) - 4) / 10.0, 0, 1)
+    np.testing.assert_allclose(v.data, expected, atol=1e-7)
+    assert v.meta["normalization"] == {"rule": "window", "low": 0.0, "high": 10.0}
+    assert v.meta["value_range"] == (-4.0, 19.0)
+    plain = volume_from_args(parser.parse_args([f"{tmp_path / 'm.npz'}:ct"]), f"{tmp_path / 'm.npz'}:ct")
+    assert plain.meta["normalization"]["rule"] == "minmax"
+    assert (plain.data.min(), plain.data.max()) == (0.0, 1.0)
+
+
 def _run(*args):
     return subprocess.run([sys.executable, "-m", "dvao.cli.main", "info", *args],
                           capture_output=True, text=True, timeout=120)

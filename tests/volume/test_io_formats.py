@@ -74,6 +74,24 @@ def test_nifti_written_by_nibabel(tmp_path, suffix):
     assert v.meta["rescale"] == {"slope": 2.0, "intercept": -5.0}
 
 
+def test_sheared_nifti_falls_back_to_the_affine(tmp_path):
+    """ITK refuses non-orthonormal s-forms; the affine then maps index → position exactly."""
+    ras = np.array([[1.0, 0.3, 0.0, 5.0], [0.0, 1.0, 0.0, 6.0], [0.0, 0.0, 2.0, 7.0],
+                    [0.0, 0.0, 0.0, 1.0]])
+    img = nib.Nifti1Image(_data().transpose(2, 1, 0), ras)
+    img.set_qform(None, code=0)
+    img.set_sform(ras, code=2)
+    nib.save(img, str(tmp_path / "shear.nii"))
+    v = read_volume(tmp_path / "shear.nii")
+    np.testing.assert_array_equal(v.data, _data())
+    lps = np.diag([-1.0, -1.0, 1.0, 1.0]) @ ras
+    d = np.reshape(v.direction, (3, 3))
+    dz, dy, dx = v.spacing
+    for ijk in ([0, 0, 0], [1, 0, 0], [2, 3, 1], [5, 4, 3]):
+        np.testing.assert_allclose(v.origin + d @ (np.array(ijk) * (dx, dy, dz)),
+                                   (lps @ [*ijk, 1.0])[:3], atol=1e-12)
+
+
 @pytest.mark.parametrize("detached", [False, True])
 def test_nrrd_written_by_pynrrd(tmp_path, detached):
     header = {

@@ -104,3 +104,4 @@ def test_ct_in_hounsfield_units_with_the_authors_window(shared_data):
     assert v.data.min() == pytest.approx(24 / 4095, abs=1e-6)
     assert v.meta["value_range"] == (-1000.0, 3095.0)
     assert v.meta["normalization"]["rule"] == "window"
+    assert v.meta["rescale"] == {"slope": 1.0, "intercept": -1000.0}

@@ -51,7 +51,8 @@ _MAX_HEADER = 1 << 20
 def parse_dat(path: Path) -> dict[str, str]:
     """The ``key: value`` entries of a ``.dat`` header, keys lower-cased."""
     try:
-        raw = path.read_bytes()[: _MAX_HEADER + 1]
+        with open(path, "rb") as f:
+            raw = f.read(_MAX_HEADER + 1)
     except OSError as exc:
         raise DvaoError(f"{path.name}: cannot read ({exc.strerror or exc})") from None
     if len(raw) > _MAX_HEADER or b"\x00" in raw:

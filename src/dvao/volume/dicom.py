@@ -161,7 +161,7 @@ def _assemble(folder: Path, slices: list, uid: str, n_series: int) -> Volume:
 
     data = np.empty((len(slices), rows, cols), dtype=np.float32)
     stored = None
-    rescaled = False
+    rescales = set()
     for k, idx in enumerate(order):
         p, _ = slices[idx]
         pixels, slope, intercept = _pixels(p)
@@ -169,16 +169,18 @@ def _assemble(folder: Path, slices: list, uid: str, n_series: int) -> Volume:
         if pixels.shape != (rows, cols):
             raise DvaoError(f"{p.name}: pixel data has shape {list(pixels.shape)}, the header "
                             f"says {rows}x{cols}")
+        rescales.add((slope, intercept))
         if (slope, intercept) != (1.0, 0.0):
-            rescaled = True
             data[k] = pixels.astype(np.float64) * slope + intercept
         else:
             data[k] = pixels
-    extra = {"series_uid": uid}
+    extra: dict = {"series_uid": uid}
     if n_series > 1:
         extra["series_in_folder"] = n_series
-    if rescaled:
-        extra["rescale"] = "RescaleSlope/RescaleIntercept applied"
+    if rescales != {(1.0, 0.0)}:
+        slope, intercept = next(iter(rescales))
+        extra["rescale"] = ({"slope": slope, "intercept": intercept} if len(rescales) == 1
+                            else "per slice")
     return make_volume(data, folder, spacing=(dz, dy, dx), origin=tuple(origin),
                        direction=tuple(direction.ravel()), stored_dtype=stored,
                        modality=str(first.get("Modality", "") or "") or None, format="dicom",
@@ -194,8 +196,12 @@ def _pixels(path: Path) -> tuple[np.ndarray, float, float]:
             # no file-meta header: the data set itself says how it was encoded
             from pydicom.uid import ExplicitVRLittleEndian, ImplicitVRLittleEndian
 
+            implicit, little = ds.original_encoding
+            if little is False:
+                raise DvaoError(f"{path.name}: big-endian DICOM without a file-meta header is "
+                                "not supported")
             ds.file_meta.TransferSyntaxUID = (
-                ImplicitVRLittleEndian if ds.is_implicit_VR else ExplicitVRLittleEndian
+                ImplicitVRLittleEndian if implicit else ExplicitVRLittleEndian
             )
         pixels = ds.pixel_array
         slope = float(ds.get("RescaleSlope", 1.0) or 1.0)

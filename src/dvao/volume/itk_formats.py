@@ -37,7 +37,7 @@ def _sitk():
     return sitk
 
 
-def _read_nifti_data(path: Path) -> tuple[np.ndarray, np.dtype, dict]:
+def _read_nifti_data(path: Path) -> tuple[np.ndarray, np.dtype, dict, object]:
     """NIfTI voxels ``[z, y, x]`` with ``scl_slope``/``scl_inter`` applied, via nibabel.
 
     nibabel checks that the file holds all the bytes its header promises (ITK silently fills a
@@ -69,7 +69,22 @@ def _read_nifti_data(path: Path) -> tuple[np.ndarray, np.dtype, dict]:
     extra = {}
     if (slope, inter) != (1.0, 0.0):
         extra["rescale"] = {"slope": float(slope), "intercept": float(inter)}
-    return data, dtype, extra
+    return data, dtype, extra, img
+
+
+def _nifti_geometry(img) -> tuple[tuple, tuple, tuple]:
+    """Spacing ``(dz, dy, dx)``, LPS origin and direction from nibabel's (RAS) affine.
+
+    Used when ITK refuses a file whose s-form is not a rotation times a scaling (a shear):
+    the direction then keeps the shear, its columns normalised.
+    """
+    ras_to_lps = np.diag([-1.0, -1.0, 1.0])
+    linear = ras_to_lps @ np.asarray(img.affine, dtype=np.float64)[:3, :3]
+    origin = ras_to_lps @ np.asarray(img.affine, dtype=np.float64)[:3, 3]
+    spacing_xyz = np.linalg.norm(linear, axis=0)
+    if not np.all(np.isfinite(linear)) or np.any(spacing_xyz <= 0):
+        raise DvaoError("NIfTI affine is singular or not finite")
+    return tuple(spacing_xyz[::-1]), tuple(origin), tuple((linear / spacing_xyz).ravel())
 
 
 def _nrrd_header(path: Path) -> np.dtype:
@@ -130,9 +145,9 @@ def read_itk(path: str | os.PathLike, kind: str) -> Volume:
     """Read a NIfTI (``kind="nifti"``), NRRD/NHDR (``"nrrd"``) or MetaImage (``"metaimage"``)."""
     path = Path(path)
     extra: dict = {}
-    data = None
+    data = nifti = None
     if kind == "nifti":
-        data, stored, extra = _read_nifti_data(path)
+        data, stored, extra, nifti = _read_nifti_data(path)
     elif kind == "nrrd":
         stored = _nrrd_header(path)
     elif kind == "metaimage":
@@ -164,8 +179,12 @@ def read_itk(path: str | os.PathLike, kind: str) -> Volume:
         except DvaoError:
             raise
         except RuntimeError as exc:
-            detail = one_line(exc) + (f" ({messages()})" if messages() else "")
-            raise DvaoError(f"{path.name}: cannot read ({detail})") from None
+            if nifti is not None and "orthonormal" in str(exc):
+                spacing, origin, direction = _nifti_geometry(nifti)
+                extra["geometry"] = "nibabel affine (sheared, not orthonormal)"
+            else:
+                detail = one_line(exc) + (f" ({messages()})" if messages() else "")
+                raise DvaoError(f"{path.name}: cannot read ({detail})") from None
     return make_volume(data, path, spacing=spacing, origin=origin, direction=direction,
                        stored_dtype=stored, format=kind, **extra)
 
