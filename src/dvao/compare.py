@@ -1,0 +1,156 @@
+"""Side-by-side comparison of AO methods (the paper's Fig. 4, Fig. 8 and Table 3 in one run).
+
+For one volume and TF: the ground truth (Monte Carlo, 512 rays), the DVAO prediction and LAO, each
+timed; SSIM-2D, SSIM-3D and MSE of each against the ground truth; and renders without AO, with
+each AO, AO-only views and render differences against the ground truth.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from dvao.errors import DvaoError
+from dvao.tf import TransferFunction
+from dvao.volume import Volume
+
+GROUND_TRUTH = "mc"
+
+
+@dataclass
+class MethodResult:
+    """One AO method's volume, time and agreement with the ground truth."""
+
+    name: str
+    ao: np.ndarray
+    seconds: float
+    metrics: dict[str, float] = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Comparison:
+    """AO volumes and renders of several methods for one volume and TF."""
+
+    methods: dict[str, MethodResult]
+    images: dict[str, np.ndarray]
+    notes: list[str] = field(default_factory=list)
+
+    def table(self) -> list[dict[str, Any]]:
+        """One row per method: name, seconds, ssim2d, ssim3d, mse (ground truth: itself)."""
+        return [{"method": m.name, "seconds": m.seconds, **m.metrics, **m.info}
+                for m in self.methods.values()]
+
+
+def ao_only_tf(tf: TransferFunction) -> TransferFunction:
+    """The same opacities, coloured white: rendered without shading, it shows the AO alone."""
+    return replace(tf, color_points=np.array([[0.0, 1, 1, 1], [1.0, 1, 1, 1]]))
+
+
+def compute_methods(volume: Volume, tf: TransferFunction, *, model: str = "default",
+                    lao: str = "lao-32", device: str = "cpu", progress: bool = False,
+                    notes: list[str] | None = None) -> dict[str, MethodResult]:
+    """Ground truth, DVAO (skipped with a note when no model is installed) and LAO, timed."""
+    from dvao.ao import LAO_PRESETS, ambient_occlusion
+    from dvao.metrics.evaluate import ao_metrics
+
+    notes = notes if notes is not None else []
+    if lao not in LAO_PRESETS:
+        raise DvaoError(f"unknown LAO preset {lao!r}; choose one of {', '.join(LAO_PRESETS)}")
+    results: dict[str, MethodResult] = {}
+    t0 = time.perf_counter()
+    gt = ambient_occlusion(volume, tf, method="mc", device=device, progress=progress)
+    results["ground truth"] = MethodResult("ground truth", gt, time.perf_counter() - t0,
+                                           info={"rays": 512})
+    try:
+        from dvao.infer import Predictor
+
+        predictor = Predictor(model, device=device)
+    except DvaoError as exc:
+        notes.append(f"DVAO skipped: {exc}")
+    else:
+        predictor.predict(volume, tf)  # warm-up: first-call allocations are not the method's cost
+        pred = predictor.predict(volume, tf)
+        results["DVAO"] = MethodResult("DVAO", pred.ao, pred.seconds, info={
+            "model": str(predictor.path), "size": predictor.size})
+    preset = LAO_PRESETS[lao]
+    t0 = time.perf_counter()
+    lao_ao = ambient_occlusion(volume, tf, method="lao", settings=preset, device=device)
+    results[lao.upper()] = MethodResult(lao.upper(), lao_ao, time.perf_counter() - t0,
+                                        info={"rays": preset.rays})
+    for r in results.values():
+        r.metrics = ao_metrics(r.ao, gt)
+    return results
+
+
+def compare(volume: Volume, tf: TransferFunction, *, model: str = "default", lao: str = "lao-32",
+            device: str = "cpu", camera=None, settings=None, progress: bool = False) -> Comparison:
+    """Compute every method and render: no AO, each AO, AO-only views, differences × 3."""
+    from dvao.render import Camera, RenderSettings, render
+
+    camera = camera or Camera(azimuth=30.0, elevation=20.0)
+    settings = settings or RenderSettings(width=384, height=384)
+    notes: list[str] = []
+    methods = compute_methods(volume, tf, model=model, lao=lao, device=device,
+                              progress=progress, notes=notes)
+
+    def draw(ao, tf_used, s):
+        return render(volume.data, volume.spacing, tf_used, ao=ao, camera=camera, settings=s)
+
+    images = {"no AO": draw(None, tf, settings)}
+    ao_view = replace(settings, shading=False, ao_strength=1.0)
+    white = ao_only_tf(tf)
+    for name, m in methods.items():
+        images[name] = draw(m.ao, tf, settings)
+        images[f"{name} AO only"] = draw(m.ao, white, ao_view)
+    gt_image = images["ground truth"]
+    for name in methods:
+        if name != "ground truth":
+            images[f"{name} difference ×3"] = np.clip(3 * np.abs(images[name] - gt_image), 0, 1)
+    return Comparison(methods, images, notes)
+
+
+def save_figure(comparison: Comparison, path, title: str = "") -> None:
+    """One PNG: renders (row 1), AO-only views (row 2), differences × 3 (row 3), a metrics table."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from dvao.atomic import atomic_path
+
+    names = list(comparison.methods)
+    cols = len(names) + 1
+    fig, axes = plt.subplots(3, cols, figsize=(3.2 * cols, 10.8), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    axes[0, 0].imshow(comparison.images["no AO"])
+    axes[0, 0].set_title("without AO")
+    for c, name in enumerate(names, start=1):
+        axes[0, c].imshow(comparison.images[name])
+        axes[0, c].set_title(f"with {name} AO")
+        axes[1, c].imshow(comparison.images[f"{name} AO only"])
+        axes[1, c].set_title(f"{name}: AO only")
+        diff = comparison.images.get(f"{name} difference ×3")
+        if diff is not None:
+            axes[2, c].imshow(diff)
+            axes[2, c].set_title(f"{name} − ground truth, ×3")
+    rows = [[m.name, f"{m.metrics['ssim2d']:.3f}", f"{m.metrics['ssim3d']:.3f}",
+             f"{m.metrics['mse']:.2e}", f"{m.seconds * 1000:.0f}"]
+            for m in comparison.methods.values()]
+    table = axes[1, 0].table(cellText=rows, colLabels=["method", "SSIM-2D", "SSIM-3D", "MSE", "ms"],
+                             loc="center", cellLoc="center")
+    table.auto_set_font_size(False)
+    table.set_fontsize(8)
+    table.scale(1.35, 1.6)
+    if comparison.notes:
+        axes[2, 0].text(0, 0.5, "\n".join(comparison.notes), fontsize=7, wrap=True)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)
