@@ -107,3 +107,48 @@ def test_ray_box_entry_and_exit():
     np.testing.assert_allclose(t_in.numpy()[[0, 1, 3]], [1.0, 0.0, 7.0])  # inside: entry 0
     np.testing.assert_allclose(t_out.numpy()[[0, 1, 3]], [5.0, 1.0, 10.0])
     assert t_out[2] <= t_in[2]  # passes beside the box
+
+
+def _blob_scene(rng):
+    vol = np.zeros((20, 24, 28), np.float32)
+    vol[3:8, 15:21, 4:9] = rng.random((5, 6, 5))
+    vol[12, 5, 20] = 1.0  # a lone voxel: only interpolation reaches the TF's support
+    tf = TransferFunction([[0, 0], [0.2, 0], [0.3, 0.8], [0.4, 0]], [[0, 1, 0.5, 0], [1, 0, 0.5, 1]])
+    return vol, tf
+
+
+def test_visible_box_is_conservative(rng):
+    vol, tf = _blob_scene(rng)
+    tex = prepare_textures(torch.from_numpy(vol), (1.5, 1, 1), tf, None, RenderSettings())
+    (x0, y0, z0), (x1, y1, z1) = tex.visible
+    box = np.array(tex.box)
+    assert (x1 - x0) * (y1 - y0) * (z1 - z0) < 0.7 * box.prod()  # something is skipped
+    points = rng.random((200_000, 3)) * box
+    outside = ~((points >= [x0, y0, z0]) & (points <= [x1, y1, z1])).all(axis=1)
+    values = sample_volume(tex, torch.from_numpy(points[outside].astype(np.float32)))["intensity"]
+    alpha = classify_samples(tex.lut[3:], values)[0]
+    assert outside.sum() > 10_000 and float(alpha.max()) == 0.0
+    # The lone voxel (1.0) and its empty neighbours are transparent, but samples between them
+    # (intensity 0.3) are not: the box reaches it.
+    assert tf.opacity(1.0) == 0 and tf.opacity(0.3) > 0
+    assert x0 <= 20.5 <= x1 and y0 <= 5.5 <= y1 and z0 <= 12.5 * 1.5 <= z1
+    empty = TransferFunction([[0, 0], [1, 0]])
+    assert prepare_textures(torch.from_numpy(vol), (1, 1, 1), empty, None,
+                            RenderSettings()).visible is None
+
+
+@pytest.mark.parametrize("shading", [True, False])
+def test_empty_space_skipping_changes_no_pixel(rng, shading):
+    from dvao.render import Camera, generate_rays
+    from dvao.render.raymarch import march
+
+    vol, tf = _blob_scene(rng)
+    st = RenderSettings(width=40, height=32, shading=shading, block_steps=8)
+    tex = prepare_textures(torch.from_numpy(vol), (1.5, 1, 1), tf, None, st)
+    o, d = generate_rays(Camera(azimuth=20, elevation=30, zoom=0.6), tex.box, 40, 32)
+    skipped = march(tex, o, d, st)
+    tex.visible = ((0.0, 0.0, 0.0), tex.box)
+    full = march(tex, o, d, st)
+    assert float(full[1].min()) < 0.5  # the blob is in view
+    for a, b in zip(skipped, full):
+        np.testing.assert_allclose(a.numpy(), b.numpy(), atol=1e-6)

@@ -135,6 +135,7 @@ class VolumeTextures:
         lut: ``[4, R]`` TF colour (r, g, b) and opacity tables.
         box: world box size ``(Bx, By, Bz)``.
         has_gradient, has_occlusion: which attributes exist.
+        visible: see :func:`visible_box`.
     """
 
     intensity: torch.Tensor
@@ -144,6 +145,8 @@ class VolumeTextures:
     box: tuple[float, float, float]
     has_gradient: bool = False
     has_occlusion: bool = False
+    visible: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    """World box ``(low, high)`` outside which every sample is transparent; None: nothing visible."""
 
 
 def _as_volume_tensor(data, what: str) -> torch.Tensor:
@@ -205,15 +208,50 @@ def prepare_textures(
     table = np.concatenate(
         [tf.color_table(settings.texels).T, tf.lookup_table(settings.texels)[None]], axis=0
     )
+    lut = torch.from_numpy(np.ascontiguousarray(table)).to(device=device, dtype=dtype)
     return VolumeTextures(
         intensity=intensity[None, None].contiguous(),
         attributes=torch.stack(attributes)[None].contiguous() if attributes else None,
         occlusion=occlusion,
-        lut=torch.from_numpy(np.ascontiguousarray(table)).to(device=device, dtype=dtype),
+        lut=lut,
         box=box,
         has_gradient=settings.shading,
         has_occlusion=ao is not None,
+        visible=visible_box(intensity, lut[3], box),
     )
+
+
+def visible_box(intensity: torch.Tensor, opacity_table: torch.Tensor, box):
+    """The world box outside which the TF makes every trilinear sample exactly transparent.
+
+    Trilinear values lie between the min and max of their cell's 8 voxels (edges clamped), and the
+    linear table read is 0 unless ``v`` is within one texel of a non-zero texel. Cells whose range
+    misses that interval are skipped, so empty-space skipping changes no pixel.
+
+    Returns ``((x0, y0, z0), (x1, y1, z1))`` in world units, or None when nothing is visible.
+    """
+    nonzero = torch.nonzero(opacity_table > 0).flatten()
+    if not nonzero.numel():
+        return None
+    n = opacity_table.numel()
+    first, last = int(nonzero[0]), int(nonzero[-1])
+    lo = -math.inf if first <= 1 else (first - 1) / (n - 1)
+    hi = math.inf if last >= n - 2 else (last + 1) / (n - 1)
+    padded = F.pad(intensity[None, None], (1, 1, 1, 1, 1, 1), mode="replicate")
+    cell_max = F.max_pool3d(padded, 2, stride=1)[0, 0]
+    cell_min = -F.max_pool3d(-padded, 2, stride=1)[0, 0]
+    cells = (cell_max >= lo) & (cell_min <= hi)  # cell c spans voxel indices c − 1 … c
+    if not bool(cells.any()):
+        return None
+    shape = tuple(intensity.shape)
+    low, high = [], []
+    for axis, world_axis in ((2, 0), (1, 1), (0, 2)):  # array z, y, x → world x, y, z
+        other = tuple(a for a in range(3) if a != axis)
+        idx = torch.nonzero(cells.any(dim=other[1]).any(dim=other[0])).flatten()
+        s = box[world_axis] / shape[axis]
+        low.append(max((int(idx[0]) - 0.5) * s, 0.0))
+        high.append(min((int(idx[-1]) + 0.5) * s, box[world_axis]))
+    return tuple(low), tuple(high)
 
 
 def _read(texture: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:
@@ -234,17 +272,17 @@ def to_texture_coords(points: torch.Tensor, box: tuple[float, float, float]) -> 
 
 
 def ray_box(
-    origins: torch.Tensor, directions: torch.Tensor, box: tuple[float, float, float]
+    origins: torch.Tensor, directions: torch.Tensor, box: tuple[float, float, float], low=None
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Slab test against ``(0, B)``: ``(t_entry, t_exit)`` per ray, ``t_entry ≥ 0``.
-
-    A ray misses the box when ``t_exit ≤ t_entry``.
+    """Slab test against the box ``(low, box)`` (``low`` = 0 by default): ``(t_entry, t_exit)``
+    per ray, ``t_entry ≥ 0``. A ray misses the box when ``t_exit ≤ t_entry``.
     """
     b = torch.tensor(box, device=origins.device, dtype=origins.dtype)
+    a = torch.zeros_like(b) if low is None else torch.tensor(low, device=b.device, dtype=b.dtype)
     tiny = 1e-12
     d = torch.where(directions.abs() < tiny, torch.copysign(torch.full_like(directions, tiny),
                                                             directions), directions)
-    t0 = (0.0 - origins) / d
+    t0 = (a - origins) / d
     t1 = (b - origins) / d
     t_near = torch.minimum(t0, t1).amax(dim=1)
     t_far = torch.maximum(t0, t1).amin(dim=1)
@@ -351,6 +389,18 @@ def march(
         raise DvaoError(
             f"step {step} gives more than {MAX_SAMPLES_PER_RAY} samples per ray; use a larger step"
         )
+    # Empty-space skipping: march only the samples k_first ≤ k < n_samples that can be visible
+    # (same sample positions, so the image does not change; one spare sample on each side).
+    k_first = torch.zeros_like(n_samples)
+    if textures.visible is None:
+        n_samples = torch.zeros_like(n_samples)
+    else:
+        v_in, v_out = ray_box(origins, directions, textures.visible[1], textures.visible[0])
+        k_first = torch.floor((v_in - t_entry) / step - offset).long().clamp(min=0) - 1
+        k_first = k_first.clamp(min=0)
+        k_last = torch.ceil((v_out - t_entry) / step - offset).long() + 1
+        n_samples = torch.where(v_out > v_in, torch.minimum(n_samples, k_last),
+                                torch.zeros_like(n_samples))
     # March in texture coordinates: c(t) = c0 + t·dc with c0 = 2·o/B − 1, dc = 2·d/B.
     coord0 = to_texture_coords(origins, textures.box)
     dcoord = directions * (2.0 / torch.tensor(textures.box, device=device, dtype=dtype))
@@ -362,7 +412,7 @@ def march(
         light = (light / light.norm())[:, None]
     stop = 1.0 - float(settings.early_stop)
     ks = torch.arange(settings.block_steps, device=device, dtype=dtype)
-    todo = torch.nonzero(n_samples > 0).flatten()
+    todo = torch.nonzero(n_samples > k_first).flatten()
     for start in range(0, todo.numel(), settings.chunk_rays):
         active = todo[start: start + settings.chunk_rays]
         color = torch.zeros(active.numel(), 3, device=device, dtype=dtype)
@@ -371,9 +421,9 @@ def march(
         k0 = 0
         while where.numel():
             rays = active[where]
-            k = ks + k0
-            t = t_entry[rays, None] + (k[None, :] + offset[rays, None]) * step
-            valid = k[None, :] < n_samples[rays, None]
+            k = (k_first[rays] + k0)[:, None].to(dtype) + ks[None, :]
+            t = t_entry[rays, None] + (k + offset[rays, None]) * step
+            valid = k < n_samples[rays, None]
             coords = coord0[rays, None, :] + t[..., None] * dcoord[rays, None, :]
             intensity = _read(textures.intensity, coords.reshape(-1, 3))[0]
             alpha = classify_samples(textures.lut[3:], intensity)[0].reshape(t.shape)
@@ -389,7 +439,7 @@ def march(
                 color[where] += contrib.reshape(*t.shape, 3).sum(dim=1)
             trans[where] = trans_new
             k0 += settings.block_steps
-            where = where[(trans_new > stop) & (n_samples[rays] > k0)]
+            where = where[(trans_new > stop) & (n_samples[rays] > k_first[rays] + k0)]
         color_out[active] = color
         trans_out[active] = trans
     return color_out, trans_out
