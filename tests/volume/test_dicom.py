@@ -30,7 +30,8 @@ def _slope_intercept(k: int) -> tuple[float, float]:
     return (2.0, -1024.0) if k == 3 else (1.0, -1000.0)
 
 
-def _write_slice(path, k, series_uid, position, with_meta=True, rows=ROWS, cols=COLS):
+def _write_slice(path, k, series_uid, position, with_meta=True, rows=ROWS, cols=COLS,
+                 geometry=True):
     ds = Dataset()
     ds.SOPClassUID = CTImageStorage
     ds.SOPInstanceUID = generate_uid()
@@ -38,8 +39,11 @@ def _write_slice(path, k, series_uid, position, with_meta=True, rows=ROWS, cols=
     ds.SeriesInstanceUID = series_uid
     ds.Modality = "CT"
     ds.InstanceNumber = NZ - k  # deliberately not the spatial order
-    ds.ImagePositionPatient = [f"{v:.6f}" for v in position]
-    ds.ImageOrientationPatient = [f"{v:.8f}" for v in (*ROW_DIR, *COL_DIR)]
+    if geometry:
+        ds.ImagePositionPatient = [f"{v:.6f}" for v in position]
+        ds.ImageOrientationPatient = [f"{v:.8f}" for v in (*ROW_DIR, *COL_DIR)]
+    else:
+        ds.SpacingBetweenSlices = 4.0
     ds.PixelSpacing = [DY, DX]
     ds.SliceThickness = DZ
     ds.Rows, ds.Columns = rows, cols
@@ -101,6 +105,19 @@ def test_voxel_centre_formula_matches_image_position(tmp_path):
     # voxel [0, j, i] moves along the row direction with i (columns) and the column one with j
     np.testing.assert_allclose(d @ (np.array([2, 3, 0]) * (dx, dy, dz)),
                                2 * DX * ROW_DIR + 3 * DY * COL_DIR, atol=1e-7)
+
+
+def test_series_without_position_tags_sorts_by_instance_number(tmp_path):
+    uid = generate_uid()
+    for k in range(NZ):
+        _write_slice(tmp_path / f"s{k}.dcm", k, uid, None, geometry=False)
+    v = read_volume(tmp_path)
+    # InstanceNumber = NZ - k, so the volume runs from the last written slice to the first
+    expected = np.stack([_pixels(k) * _slope_intercept(k)[0] + _slope_intercept(k)[1]
+                         for k in reversed(range(NZ))])
+    np.testing.assert_array_equal(v.data, expected)
+    np.testing.assert_allclose(v.spacing, (4.0, DY, DX))
+    assert v.origin == (0.0, 0.0, 0.0)
 
 
 def test_two_series_in_one_folder_reads_the_larger(tmp_path):

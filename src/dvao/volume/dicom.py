@@ -57,9 +57,9 @@ def is_dicom_file(path: Path) -> bool:
 
 
 def is_dicom_folder(folder: Path) -> bool:
-    """Whether ``folder`` holds at least one DICOM image file (checks a few files only)."""
+    """Whether ``folder`` holds a DICOM image file among its first 256 entries."""
     for i, p in enumerate(sorted(folder.iterdir())):
-        if i >= 16:
+        if i >= 256:
             break
         if p.is_file() and not p.name.startswith(".") and _read_header(p) is not None:
             return True
