@@ -236,6 +236,29 @@ def test_inviwo_itf():
     assert tf.data_range is None
 
 
+def test_old_inviwo_tree_data_format():
+    text = """<?xml version="1.0" ?>
+<InviwoTreeData version="1.0">
+    <!-- Don't edit the following code -->
+    <maskMin content="0" />
+    <maskMax content="1" />
+    <dataPoints>
+        <point>
+            <pos x="0.0" y="0.1" />
+            <rgba x="0.5" y="0.5" z="0.5" w="0.1" />
+        </point>
+        <point>
+            <pos x="1.0" y="0.9" />
+            <rgba x="1" y="1" z="1" w="0.9" />
+        </point>
+    </dataPoints>
+    <interpolationType_ content="0" />
+</InviwoTreeData>
+"""
+    tf = loads_tf(text, "itf")
+    np.testing.assert_allclose(tf.opacity_points, [[0, 0.1], [1, 0.9]])
+
+
 def test_inviwo_mask_and_absolute_type():
     masked = INVIWO_ITF.replace('<maskMax content="1" />', '<maskMax content="0.4" />')
     tf = loads_tf(masked, "itf")
@@ -367,10 +390,12 @@ def test_file_errors(tmp_path):
 @st.composite
 def valid_tfs(draw):
     def points(width, min_size):
-        xs = sorted(draw(st.lists(st.integers(0, 10**6), min_size=min_size, max_size=10, unique=True)))
+        # Gaps ≥ 1e-4: the core nudges repeated positions by 1e-12 per index, which moves very
+        # steep segments (slope > 1e4) by more than 1e-6 when the point count changes.
+        xs = sorted(draw(st.lists(st.integers(0, 10**4), min_size=min_size, max_size=10, unique=True)))
         vals = draw(st.lists(st.lists(st.floats(0, 1), min_size=width, max_size=width),
                              min_size=len(xs), max_size=len(xs)))
-        return [[x / 10**6, *v] for x, v in zip(xs, vals)]
+        return [[x / 10**4, *v] for x, v in zip(xs, vals)]
 
     data_range = draw(st.one_of(st.none(), st.tuples(st.floats(-5000, 5000), st.floats(1, 10000))))
     if data_range is not None:

@@ -421,9 +421,9 @@ def _read_itf(text: str, source: str) -> TransferFunction:
     except (ET.ParseError, ValueError) as exc:
         raise DvaoError(f"{source}: malformed XML ({exc})") from None
     try:
-        container = root.find("Points")
-        if container is None:
-            container = root.find("TFPrimitives")
+        # Older Inviwo (<InviwoTreeData>) used <dataPoints><point><pos x=… y=…/>.
+        container = next((c for c in (root.find(t) for t in ("Points", "TFPrimitives", "dataPoints"))
+                          if c is not None), None)
         if container is None:
             raise DvaoError(f"{source}: no <Points> element (not an Inviwo transfer function)")
         rows = []
@@ -431,7 +431,8 @@ def _read_itf(text: str, source: str) -> TransferFunction:
             pos, rgba = point.find("pos"), point.find("rgba")
             if pos is None or rgba is None:
                 raise DvaoError(f"{source}: a <{point.tag}> lacks <pos> or <rgba>")
-            rows.append([_xml_float(pos, "content", source)]
+            key = "content" if pos.get("content") is not None or pos.get("x") is None else "x"
+            rows.append([_xml_float(pos, key, source)]
                         + [_xml_float(rgba, k, source) for k in ("x", "y", "z", "w")])
         if not rows:
             raise DvaoError(f"{source}: the transfer function has no points")
