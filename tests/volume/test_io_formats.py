@@ -131,6 +131,7 @@ def test_metaimage_written_by_hand(tmp_path, compressed):
         payload = zlib.compress(payload)
     header = "\n".join([
         "ObjectType = Image", "NDims = 3", "BinaryData = True", "BinaryDataByteOrderMSB = False",
+        "Modality = MET_MOD_CT",
         f"CompressedData = {compressed}",
         *([f"CompressedDataSize = {len(payload)}"] if compressed else []),
         "TransformMatrix = " + " ".join(f"{v:.17g}" for v in ROT.T.ravel()),
@@ -145,6 +146,7 @@ def test_metaimage_written_by_hand(tmp_path, compressed):
     np.testing.assert_array_equal(v.data, data)
     _assert_geometry(v)
     assert v.meta["dtype"] == "uint16"
+    assert v.meta["modality"] == "CT"
     # the same, as one .mha file
     mha = header.replace("ElementDataFile = scan.raw", "ElementDataFile = LOCAL").encode()
     (tmp_path / "one.mha").write_bytes(mha + payload)

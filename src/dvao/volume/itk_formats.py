@@ -104,8 +104,12 @@ def _nrrd_header(path: Path) -> np.dtype:
     return dtype
 
 
-def _metaimage_header(path: Path) -> np.dtype:
-    """Check a MetaImage header (``key = value`` lines up to ``ElementDataFile``)."""
+def _metaimage_header(path: Path) -> tuple[np.dtype, dict]:
+    """Check a MetaImage header (``key = value`` lines up to ``ElementDataFile``).
+
+    Returns the stored type and, when the header names one (``Modality = MET_MOD_CT``), the
+    modality.
+    """
     try:
         with open(path, "rb") as f:
             head = f.read(65536)
@@ -138,7 +142,8 @@ def _metaimage_header(path: Path) -> np.dtype:
     if ncomp != 1:
         raise DvaoError(f"{path.name}: MetaImage has {ncomp} channels; only scalar volumes work")
     check_size(dims, dtype.itemsize, path.name)
-    return dtype
+    modality = fields.get("modality", "").upper().removeprefix("MET_MOD_")
+    return dtype, ({"modality": modality} if modality and modality != "UNKNOWN" else {})
 
 
 def read_itk(path: str | os.PathLike, kind: str) -> Volume:
@@ -151,7 +156,7 @@ def read_itk(path: str | os.PathLike, kind: str) -> Volume:
     elif kind == "nrrd":
         stored = _nrrd_header(path)
     elif kind == "metaimage":
-        stored = _metaimage_header(path)
+        stored, extra = _metaimage_header(path)
     else:  # pragma: no cover - programming error
         raise ValueError(kind)
     sitk = _sitk()
