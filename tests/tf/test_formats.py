@@ -127,8 +127,9 @@ def test_native_normalized_space_rule():
     tf = loads_tf(json.dumps(doc))
     assert tf.data_range is None
     np.testing.assert_allclose(tf.opacity_points, [[0.2, 0.0], [0.8, 1.0]])
-    doc["range"] = [0, 255]
-    assert loads_tf(json.dumps(doc)).data_range == (0.0, 255.0)
+    doc["range"] = [0, 255]  # informative only: a normalised TF applies as it is
+    tf = loads_tf(json.dumps(doc))
+    assert tf.data_range is None and tf.meta["range"] == [0.0, 255.0]
     doc["Points"][4] = 1.5
     with pytest.raises(DvaoError, match=r"\[0, 1\]"):
         loads_tf(json.dumps(doc))

@@ -24,8 +24,9 @@ reads it and ignores the extra keys)::
       "space": "normalized" | "data", "range": [low, high] | null, "dvao": {...meta...}}]
 
 The exact rule. With ``"space": "normalized"`` the ``x`` are normalised intensities in
-``[0, 1]`` and ``range`` (optional, may be ``null``) is the TF's ``data_range``: the data values
-that ``x = 0`` and ``x = 1`` stand for. With ``"space": "data"`` the ``x`` are data values,
+``[0, 1]`` and the TF applies to any normalised volume as it is (no ``data_range``); a
+``range`` there is only informative and is kept as ``meta["range"]``. With ``"space": "data"``
+the ``x`` are data values,
 ``range = [low, high]`` is required, and reading maps ``x ↦ (x − low) / (high − low)`` and sets
 ``data_range = (low, high)``, so that :meth:`TransferFunction.to_normalized` can re-express the
 TF on another volume's normalisation. Points that map outside ``[0, 1]`` are cut at 0 and 1
@@ -227,9 +228,9 @@ def tf_from_document(doc: Any, source: str = "transfer function") -> TransferFun
         meta["paraview_range"] = [lo, hi]
         data_range = None
     elif space == "normalized":
-        rng = doc.get("range")
-        data_range = None if rng is None else _range(rng, source)
-        lo, hi = 0.0, 1.0
+        if doc.get("range") is not None:
+            meta["range"] = list(_range(doc["range"], source))
+        data_range, lo, hi = None, 0.0, 1.0
     elif space == "data":
         if doc.get("range") is None:
             raise DvaoError(f"{source}: 'space': 'data' needs 'range': [low, high]")
