@@ -90,6 +90,13 @@ def test_quantised_data_is_smoothed_automatically():
     assert auto[2]["relative_persistence"] < 0.01
 
 
+def test_edges_are_excluded_and_sparse_values_stay_apart():
+    x = np.array([0.01, 0.01, 1.0, 1.0, 0.5, 0.2], dtype=np.float32)  # 0.01 and 1.0: excluded
+    peaks = histogram_peaks(x)
+    assert sorted(round(p["position"], 2) for p in peaks) == [0.2, 0.5]
+    assert peaks[0]["persistence"] == pytest.approx(peaks[1]["persistence"])
+
+
 def test_bin_centres_and_range():
     x = np.full(100, 0.5 + 1e-9)
     (p,) = histogram_peaks(x, bins=10, lo=0.0, hi=1.0)

@@ -16,8 +16,8 @@ This is implemented with a union-find over the bins.
 Quantised data. 8-bit volumes have only 256 levels, so a 1000-bin histogram is a comb with
 empty bins between the levels and every level becomes a peak. When more than half of the bins
 between the first and last occupied bin are empty (``smooth=None``, the default), the counts
-are smoothed with a Gaussian whose σ (in bins) is the median gap between occupied bins; heights
-and persistences are then in smoothed counts. ``smooth=0`` turns this off (the authors' exact
+are smoothed with a Gaussian whose σ (in bins) is the median gap between occupied bins (at
+most ``bins / 50``); heights and persistences are then in smoothed counts. ``smooth=0`` turns this off (the authors' exact
 behaviour), a positive ``smooth`` forces that σ.
 """
 
@@ -109,10 +109,12 @@ def histogram_peaks(
     if not np.issubdtype(x.dtype, np.number):
         raise DvaoError(f"intensities must be numbers, got dtype {x.dtype}")
     x = x.ravel()
-    x = x[(x > lo) & (x < hi)]
-    if x.size == 0:
-        return []
     counts, edges = np.histogram(x, bins=int(bins), range=(float(lo), float(hi)))
+    # np.histogram counts both edges; the authors' selection is strict: (lo, hi).
+    counts[0] -= np.count_nonzero(x == lo)
+    counts[-1] -= np.count_nonzero(x == hi)
+    if counts.sum() == 0:
+        return []
     counts = counts.astype(np.float64)
     sigma = _auto_sigma(counts) if smooth is None else float(smooth)
     if not (np.isfinite(sigma) and sigma >= 0):
@@ -146,4 +148,5 @@ def _auto_sigma(counts: np.ndarray) -> float:
     span = occupied[-1] - occupied[0] + 1
     if (span - len(occupied)) <= span / 2:
         return 0.0
-    return float(np.median(np.diff(occupied)))
+    # Capped at bins/50 so that a few isolated values are not blurred into one another.
+    return float(min(np.median(np.diff(occupied)), len(counts) / 50))
