@@ -12,7 +12,7 @@ from dvao.errors import DvaoError
 
 def is_data_space(tf) -> bool:
     """True when ``tf``'s positions stand for data values of some range (see module docstring)."""
-    return tf.data_range is not None and tf.meta.get("space") != "normalized"
+    return tf.data_range is not None
 
 
 def tf_for_volume(path: str, volume):
