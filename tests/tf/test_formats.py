@@ -220,6 +220,15 @@ def test_slicer_json_matches_vp():
     assert_same_function(tf, loads_tf(json.dumps(slicer_json(opacity, color))), atol=0)
 
 
+def test_format_must_match_extension(tmp_path):
+    with pytest.raises(DvaoError, match="does not match"):
+        write_tf(example_tf(), tmp_path / "x.itf", "paraview")
+    with pytest.raises(DvaoError, match="does not match"):
+        write_tf(example_tf(), tmp_path / "x.json", "itf")
+    write_tf(example_tf(), tmp_path / "x.json", "paraview")
+    assert "space" not in json.loads((tmp_path / "x.json").read_text())[0]
+
+
 def test_slicer_files_cannot_be_written(tmp_path):
     for name in ("x.vp", "x.vp.json"):
         with pytest.raises(DvaoError, match="only be imported"):

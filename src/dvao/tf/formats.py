@@ -130,7 +130,11 @@ def read_tf(path: str | os.PathLike, format: str | None = None) -> TransferFunct
 def write_tf(tf: TransferFunction, path: str | os.PathLike, format: str | None = None) -> None:
     """Write ``tf`` atomically (``.json`` → native dvao, ``.itf`` → Inviwo; ``format="paraview"``
     writes a plain ParaView preset)."""
-    fmt = format or format_for_path(path, writing=True)
+    implied = format_for_path(path, writing=True)
+    fmt = format or implied
+    if (fmt == "itf") != (implied == "itf"):
+        raise DvaoError(f"{Path(path).name}: format {fmt!r} does not match the extension "
+                        "(.json for dvao / paraview, .itf for itf)")
     atomic_write_text(path, dumps_tf(tf, fmt))
 
 

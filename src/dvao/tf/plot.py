@@ -14,8 +14,8 @@ from dvao.tf.transfer_function import TransferFunction
 def plot_tf(
     tf: TransferFunction,
     intensity: np.ndarray | None = None,
+    path: str | os.PathLike | None = None,
     *,
-    path: str | os.PathLike,
     bins: int = 256,
     title: str | None = None,
 ) -> None:
@@ -23,6 +23,8 @@ def plot_tf(
     in grey, the opacity curve on top, and a colour bar of the TF's colours (each shown at its
     opacity over white) below. Written atomically; matplotlib's Agg backend, no display needed.
     """
+    if path is None:
+        raise DvaoError("plot_tf needs an output path")
     import matplotlib
 
     matplotlib.use("Agg", force=True)
