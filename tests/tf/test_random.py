@@ -147,3 +147,23 @@ def test_bad_arguments():
         trapezoids_to_tf([Trapezoid(0.5, 0.5, 0.2, 0.01, 0.05), Trapezoid(0.55, 0.5, 0.2, 0.01, 0.05)])
     with pytest.raises(DvaoError):
         trapezoids_to_tf([])
+
+
+@pytest.mark.parametrize("name,window", [
+    ("qim3d-examples/bone_128x128x128.tif", None),
+    ("totalsegmentator-example/example_ct.nii.gz", (-1024.0, 3071.0)),
+    ("lidc2-chest-ct/LIDC2.mha", None),
+])
+def test_random_tfs_on_real_scans_make_structures_visible(shared_data, name, window):
+    from dvao.tf import classify
+    from dvao.volume.io import load_volume
+
+    volume = load_volume(shared_data / name, window=window)
+    for seed in range(8):
+        for variant in VARIANTS:
+            tf = random_transfer_function(volume.data, seed, variant)
+            opacity = classify(volume.data, tf)
+            visible = np.count_nonzero(opacity > 0) / opacity.size
+            # Every TF shows something, but never the air around the object.
+            assert 0 < visible < 0.95, (seed, variant, visible)
+            assert tf.opacity(0.0) == 0 and tf.opacity(1.0) == 0
