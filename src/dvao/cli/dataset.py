@@ -31,6 +31,8 @@ def register(subparsers) -> None:
     b.add_argument("--rays", type=int, default=512, metavar="R", help="ground-truth rays per voxel")
     b.add_argument("--step", type=float, default=0.5,
                    help="ray step in original world units (0.5 = definition; longer gets opacity correction)")
+    b.add_argument("--step-voxels", type=float, default=None, metavar="F",
+                   help="step = F × the ground-truth grid's voxel (never below --step), e.g. 0.5")
     b.add_argument("--tf-variant", choices=("paper", "authors-code"), default="paper")
     b.add_argument("--json", action="store_true", help="print a JSON summary")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -47,7 +49,8 @@ def run_build(args: argparse.Namespace) -> int:
     from dvao.data.build import BuildConfig, build_dataset
 
     config = BuildConfig(size=args.size, gt_resolution=args.gt_resolution, seed=args.seed,
-                         rays=args.rays, step=args.step, tf_variant=args.tf_variant)
+                         rays=args.rays, step=args.step,
+                         step_voxels=args.step_voxels, tf_variant=args.tf_variant)
     summary = build_dataset(args.volumes, args.out, config, args.tfs_per_volume, window=args.window,
                             workers=args.workers, engine=args.engine, address=args.address,
                             progress=not args.no_progress)

@@ -58,6 +58,9 @@ class BuildConfig:
     """Rays per voxel of the ground truth (paper 512)."""
     step: float = 0.5
     """Ray step in original world units (0.5 = the definition; longer steps get opacity correction)."""
+    step_voxels: float | None = None
+    """If set, the step is this fraction of the ground-truth grid's smallest voxel (in world units),
+    but never below ``step``: a resampled grid cannot resolve finer steps (0.5 = Nyquist)."""
     tf_variant: str = "paper"
     """Random TF generator: "paper" or "authors-code" (``dvao.tf.random``)."""
 
@@ -72,6 +75,8 @@ class BuildConfig:
             raise DvaoError(f"gt resolution must be between 2 and {4 * MAX_SIZE}, got {self.gt_resolution}")
         if not (np.isfinite(self.step) and 0 < self.step <= 64):
             raise DvaoError(f"ray step must be a positive number of world units, got {self.step}")
+        if self.step_voxels is not None and not (np.isfinite(self.step_voxels) and 0 < self.step_voxels <= 4):
+            raise DvaoError(f"step in voxels must be in (0, 4], got {self.step_voxels}")
 
     @property
     def gt_size(self) -> int:
@@ -195,7 +200,10 @@ def build_item(volume, source: VolumeSource, k: int, config: BuildConfig) -> Res
     diagonal = float(np.linalg.norm(np.multiply(volume.shape, volume.spacing)))
     gt_spacing = tuple(float(s) for s in box_spacing(box, volume.spacing, (m, m, m)))
     gt_intensity = intensity if m == n else np.clip(resize_trilinear(cropped, (m, m, m)), 0.0, 1.0)
-    settings = AOSettings(rays=config.rays, step=config.step)
+    step = config.step
+    if config.step_voxels is not None:
+        step = max(step, config.step_voxels * min(gt_spacing) / unit)
+    settings = AOSettings(rays=config.rays, step=step)
     t_gt = time.perf_counter()
     ao_m = monte_carlo_ao(gt_intensity, lut, gt_spacing, settings, unit=unit, diagonal=diagonal)
     gt_seconds = time.perf_counter() - t_gt
@@ -335,7 +343,7 @@ def resolve_sources(paths: Iterable[str | Path], window, log=print) -> list[Volu
             sources.append(VolumeSource(str(Path(p).resolve()), source_sha256(p),
                                         tuple(window) if window is not None else None))
         except (DvaoError, OSError) as exc:
-            log(f"dvao: skipping volume {p}: {exc}")
+            log(f"dvao: skipping volume: {exc}")
     return sources
 
 
@@ -464,11 +472,12 @@ def rebuild_manifest(out: str | Path) -> dict[str, Any]:
             skipped.append({"name": rec.get("name"), "reason": rec.get("reason")})
         except (OSError, json.JSONDecodeError):
             skipped.append({"name": p.name[: -len(SKIP_SUFFIX)], "reason": "unreadable skip record"})
-    content = [{k: it[k] for k in ("name", "bytes", "source_sha256", "tf_seed", "size")} for it in items]
-    digest = hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
     build = None
     if (out / BUILD_FILE).exists():
         build = json.loads((out / BUILD_FILE).read_text()).get("config")
+    # Identity of the item set: names, sources, seeds and build settings (not timings).
+    content = [{k: it[k] for k in ("name", "source_sha256", "tf_seed", "size")} for it in items]
+    digest = hashlib.sha256(json.dumps([build, content], sort_keys=True).encode()).hexdigest()
     manifest = {
         "format": "dvao-dataset-manifest",
         "build": build,
