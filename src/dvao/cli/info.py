@@ -79,8 +79,8 @@ def format_info(info: dict[str, Any]) -> str:
         ("dtype", str(info["dtype"])),
         ("range", f"{_g(info['min'])} .. {_g(info['max'])}"),
         ("origin", "(x, y, z) = (" + ", ".join(_g(o) for o in info["origin"]) + ") mm, LPS"),
-        ("direction", " ".join("[" + " ".join(_g(v) for v in d[i:i + 3]) + "]"
-                               for i in (0, 3, 6))),
+        ("direction", "rows " + " ".join("[" + " ".join(_g(v) for v in d[i:i + 3]) + "]"
+                                         for i in (0, 3, 6)) + " (columns = axes i, j, k)"),
         ("modality", info["modality"] or "unknown"),
     ]
     norm = info["normalization"]
