@@ -37,7 +37,7 @@ class SessionConfig:
 
     max_ao: int = 128
     """Longest axis of the AO grid, in voxels."""
-    max_display: int = 512
+    max_display: int = 256
     """Longest axis of the intensity texture, in voxels."""
     lao_preset: str = "lao-32"
     """LAO settings (``dvao.ao.LAO_PRESETS``) used by the LAO mode."""
@@ -142,21 +142,26 @@ class Session:
                 return predict_ao(self.ao_volume, tf, model="default")
             except DvaoError as exc:
                 raise Unavailable(f"no model installed: {exc}") from None
-        try:
-            from dvao.ao import LAO_PRESETS, AOSettings, ambient_occlusion
-        except ImportError:
-            raise Unavailable("the AO engine (dvao.ao) is not installed") from None
+        import dvao.ao as ao_engine
+
         if method == "lao":
-            settings = LAO_PRESETS[self.config.lao_preset]
+            if not hasattr(ao_engine, "LAO_PRESETS"):
+                raise Unavailable("LAO is not installed (dvao.ao has no LAO yet)")
+            settings = ao_engine.LAO_PRESETS[self.config.lao_preset]
         elif method == "mc":
-            settings = AOSettings(rays=self.config.gt_rays)
+            settings = ao_engine.AOSettings(rays=self.config.gt_rays)
         else:
             raise DvaoError(f"unknown AO method {method!r}")
         if self.reduced:
             voxel = min(self.ao_volume.spacing) / self.unit  # AO-grid voxel in world units
             settings = _with_step(settings, max(settings.step, 0.5 * voxel))
-        return ambient_occlusion(self.ao_volume, tf, method=method, settings=settings,
-                                 unit=self.unit, diagonal=self.diagonal, cancel=cancel)
+        kw = {"unit": self.unit, "diagonal": self.diagonal, "cancel": cancel}
+        if hasattr(ao_engine, "ambient_occlusion"):
+            return ao_engine.ambient_occlusion(self.ao_volume, tf, method=method,
+                                               settings=settings, **kw)
+        # Until the method interface lands: the ground-truth kernel itself.
+        return ao_engine.monte_carlo_ao(self.ao_volume.data, tf.lookup_table(),
+                                        self.ao_volume.spacing, settings, **kw)
 
 
 def _with_step(settings, step: float):
@@ -167,7 +172,8 @@ def _with_step(settings, step: float):
 
 def available_methods() -> dict[str, str]:
     """Each AO mode → ``"ok"`` or why it cannot run here."""
-    ao = "ok" if _has("dvao.ao", "ambient_occlusion") else "the AO engine is not installed"
+    mc = "ok" if _has("dvao.ao", "monte_carlo_ao") else "the AO engine is not installed"
+    lao = "ok" if _has("dvao.ao", "LAO_PRESETS") else "LAO is not installed"
     try:
         from dvao.infer import resolve_model
 
@@ -175,7 +181,7 @@ def available_methods() -> dict[str, str]:
         dvao_ok = "ok"
     except (ImportError, DvaoError):
         dvao_ok = "no model installed"
-    return {"none": "ok", "lao": ao, "mc": ao, "dvao": dvao_ok}
+    return {"none": "ok", "lao": lao, "mc": mc, "dvao": dvao_ok}
 
 
 def _has(module: str, name: str) -> bool:

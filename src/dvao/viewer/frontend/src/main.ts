@@ -86,15 +86,25 @@ async function submitAO(): Promise<void> {
   }
 }
 
+const lines = new Map<string, string>(); // status line per method of the newest job
+let linesJob = 0;
+
 async function handleEvent(e: api.AOEvent): Promise<void> {
   stats.events.push(e);
   if (stats.events.length > 200) stats.events.shift();
   if (e.job < state.job || e.method === "none") return;
   const name = METHOD_NAMES[e.method] ?? e.method;
-  const status = $("ao-status");
-  if (e.state === "running") status.textContent = `computing ${name} AO…`;
-  else if (e.state === "unavailable") status.textContent = `${name}: ${e.message}`;
-  else if (e.state === "error") status.textContent = `${name} failed: ${e.message}`;
+  if (e.job > linesJob) {
+    lines.clear();
+    linesJob = e.job;
+  }
+  const show = (text: string) => {
+    lines.set(e.method, text);
+    $("ao-status").textContent = [...lines.values()].join("\n");
+  };
+  if (e.state === "running") show(`computing ${name} AO…`);
+  else if (e.state === "unavailable") show(`${name}: ${e.message}`);
+  else if (e.state === "error") show(`${name} failed: ${e.message}`);
   else if (e.state === "done") {
     const t0 = performance.now();
     const vol = await api.getVolume(`/api/ao/volume/${e.seq}`);
@@ -106,8 +116,8 @@ async function handleEvent(e: api.AOEvent): Promise<void> {
     stats.aoUploads++;
     stats.lastAO = { seq: e.seq, job: e.job, method: e.method, seconds: e.seconds ?? 0, latencyMs,
       uploadMs: now - t0 };
-    status.textContent = `${name} AO: ${(e.seconds ?? 0).toFixed(2)} s to compute, on screen ` +
-      `${(latencyMs / 1000).toFixed(2)} s after the edit` + (e.final ? "" : " (ground truth follows)");
+    show(`${name} AO: ${(e.seconds ?? 0).toFixed(2)} s to compute, on screen ` +
+      `${(latencyMs / 1000).toFixed(2)} s after the edit` + (e.final ? "" : " (ground truth follows)"));
     requestRender();
   }
 }

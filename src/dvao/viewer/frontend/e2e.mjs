@@ -1,0 +1,140 @@
+// End-to-end run of the viewer in headless Chromium (software WebGL2 via SwiftShader).
+// Usage: node e2e.mjs URL ARTIFACTS_DIR COMPARE_TF_JSON  -> one JSON object on stdout.
+// Driven by tests/viewer/test_viewer_e2e.py, which starts the server and checks the numbers.
+import { mkdirSync, writeFileSync } from "node:fs";
+import { join } from "node:path";
+import { chromium } from "playwright-core";
+
+const [url, artifacts, compareTF] = process.argv.slice(2);
+mkdirSync(artifacts, { recursive: true });
+const ARGS = ["--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
+  "--disable-background-networking", "--disable-gpu-sandbox"];
+const AO_TIMEOUT = 90_000;
+const FAST = process.env.DVAO_E2E_FAST || "lao"; // the quick AO method (LAO; the ground truth where LAO is missing)
+const out = { errors: [], steps: {} };
+const t0 = Date.now();
+const log = (m) => process.stderr.write(`[e2e ${((Date.now() - t0) / 1000).toFixed(1)} s] ${m}\n`);
+
+const browser = await chromium.launch({ executablePath: process.env.DVAO_CHROMIUM || "/usr/bin/chromium", args: ARGS });
+try {
+  const page = await browser.newPage({ viewport: { width: 1100, height: 800 } });
+  page.on("pageerror", (e) => out.errors.push(`pageerror: ${e.message}`));
+  page.on("console", (m) => { if (m.type() === "error") out.errors.push(`console: ${m.text()}`); });
+  await page.goto(`${url}?size=256`);
+  await page.evaluate(() => window.dvao.ready);
+  const pixels = async () => page.evaluate(() => { window.dvao.renderNow(); return window.dvao.readPixels(); });
+  const meanDiff = (a, b) => { let s = 0; for (let i = 0; i < a.length; i++) s += Math.abs(a[i] - b[i]); return s / a.length; };
+  const shot = (name) => page.screenshot({ path: join(artifacts, `${name}.png`) });
+  const uploads = () => page.evaluate(() => window.dvao.stats.aoUploads);
+  const waitAO = async (before, method) => {
+    await page.waitForFunction(([n, m]) => window.dvao.stats.aoUploads > n && window.dvao.stats.lastAO.method === m,
+      [before, method], { timeout: AO_TIMEOUT, polling: 50 });
+    return page.evaluate(() => window.dvao.stats.lastAO);
+  };
+  const status = () => page.textContent("#ao-status");
+
+  const p0 = await pixels();
+  await shot("01-initial");
+  log("loaded");
+
+  // Edit the TF with the mouse: add a high-opacity point in the middle of the editor.
+  const editor = await page.$("#tf-editor");
+  // The panel's layout shifts as status lines change: measure the editor before every gesture.
+  const at = async (x, a) => {
+    const box = await editor.boundingBox();
+    const [px, py] = await page.evaluate(([x, a]) => window.dvao.editorPixel(x, a), [x, a]);
+    return [box.x + px, box.y + py];
+  };
+  const click = async (x, a, options) => {
+    const [px, py] = await at(x, a);
+    await page.mouse.click(px, py, options);
+  };
+  const before = (await page.evaluate(() => window.dvao.tf())).opacity.length;
+  await click(0.55, 0.95);
+  const p1 = await pixels();
+  out.steps.tf_edit = { points_before: before, points_after: (await page.evaluate(() => window.dvao.tf())).opacity.length,
+    canvas_change: meanDiff(p0, p1) };
+  await shot("02-tf-edited");
+
+  // LAO: the first AO arrives, the picture darkens in creases.
+  let n = await uploads();
+  await page.selectOption("#ao-mode", FAST);
+  const lao1 = await waitAO(n, FAST);
+  const p2 = await pixels();
+  out.steps.lao = { ...lao1, canvas_change: meanDiff(p1, p2), status: await status() };
+  await shot("03-lao");
+  log(`lao ${JSON.stringify(lao1)}`);
+
+  // Another TF edit (drag the new point down): AO is recomputed for it.
+  n = await uploads();
+  const [px, py] = await at(0.55, 0.95);
+  await page.mouse.move(px, py);
+  await page.mouse.down();
+  await page.mouse.move(px + 10, py + 40, { steps: 5 });
+  await page.mouse.up();
+  const lao2 = await waitAO(n, FAST);
+  out.steps.lao_after_edit = { ...lao2, canvas_change: meanDiff(p2, await pixels()) };
+  log(`lao again ${JSON.stringify(lao2)}`);
+
+  // Right click deletes the point again.
+  const count = (await page.evaluate(() => window.dvao.tf())).opacity.length;
+  const moved = (await page.evaluate(() => window.dvao.tf())).opacity.find((p) => p[0] > 0.55 && p[0] < 0.62);
+  if (moved) await click(moved[0], moved[1], { button: "right" });
+  out.steps.delete = { before: count, after: (await page.evaluate(() => window.dvao.tf())).opacity.length };
+
+  // Ground truth mode.
+  n = await uploads();
+  await page.selectOption("#ao-mode", "mc");
+  const gt = await waitAO(n, "mc");
+  out.steps.ground_truth = { ...gt, status: await status() };
+  await shot("04-ground-truth");
+  log(`gt ${JSON.stringify(gt)}`);
+
+  // AO-only view and clipping plane change the picture.
+  const p3 = await pixels();
+  await page.check("#ao-only");
+  const p4 = await pixels();
+  await shot("05-ao-only");
+  await page.uncheck("#ao-only");
+  await page.check("#clip");
+  await page.fill("#clip-offset", "0.2");
+  await page.dispatchEvent("#clip-offset", "input");
+  const p5 = await pixels();
+  await shot("06-clipped");
+  await page.uncheck("#clip");
+  out.steps.views = { ao_only_change: meanDiff(p3, p4), clip_change: meanDiff(p3, p5) };
+
+  // DVAO: answers with a model, or says that none is installed; the ground truth follows.
+  await page.selectOption("#ao-mode", "dvao");
+  await page.waitForFunction(() => /DVAO( AO:|:)/.test(document.querySelector("#ao-status").textContent), null, { timeout: AO_TIMEOUT });
+  out.steps.dvao = { status: await status() };
+  log(`dvao ${out.steps.dvao.status}`);
+
+  // The comparison image: a fixed TF, LAO, no jitter, 256 x 256, default camera and shading.
+  n = await uploads();
+  await page.selectOption("#ao-mode", FAST);
+  await page.evaluate((tf) => window.dvao.setTF(tf), JSON.parse(compareTF));
+  const cmp = await waitAO(n, FAST);
+  await page.evaluate(() => window.dvao.setSettings({ jitter: false }));
+  const pc = await pixels();
+  out.compare = { seq: cmp.seq, camera: await page.evaluate(() => window.dvao.state.camera),
+    settings: await page.evaluate(() => window.dvao.state.settings), width: 256, height: 256 };
+  writeFileSync(join(artifacts, "compare-browser.rgba"), Buffer.from(pc));
+  await shot("07-compare");
+
+  // Frame time at 512 x 512 in software WebGL (median of 5 after 1 warm-up).
+  const big = await browser.newPage({ viewport: { width: 1100, height: 800 } });
+  await big.goto(`${url}?size=512`);
+  await big.evaluate(() => window.dvao.ready);
+  const times = await big.evaluate(() => { window.dvao.renderNow(); return [0, 1, 2, 3, 4].map(() => window.dvao.renderNow()); });
+  times.sort((a, b) => a - b);
+  out.frame_ms_512 = { median: times[2], min: times[0], max: times[4], renderer: await big.evaluate(() => {
+    const gl = window.dvao.renderer.gl; return gl.getParameter(gl.RENDERER); }) };
+  await big.close();
+  log(`frame 512: ${JSON.stringify(out.frame_ms_512)}`);
+} catch (e) {
+  out.errors.push(`e2e: ${e.stack || e}`);
+} finally {
+  await browser.close();
+}
+process.stdout.write(JSON.stringify(out) + "\n");

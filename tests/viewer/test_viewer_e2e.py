@@ -1,0 +1,115 @@
+"""The viewer in headless Chromium (software WebGL2): TF edits, AO modes, and the image against
+``dvao render`` for the same volume, TF, AO and camera.
+
+Needs node, ``/usr/bin/chromium`` and ``playwright-core`` (``npm ci`` in the front-end folder);
+skipped otherwise. Screenshots and the compared images go to ``test-artifacts/viewer/``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dvao.viewer import server, session
+
+REPO = Path(__file__).resolve().parents[2]
+FRONTEND = REPO / "src" / "dvao" / "viewer" / "frontend"
+ARTIFACTS = REPO / "test-artifacts" / "viewer"
+CHROMIUM = os.environ.get("DVAO_CHROMIUM", "/usr/bin/chromium")
+COMPARE_TF = {
+    "name": "compare",
+    "opacity": [[0.0, 0.0], [0.45, 0.0], [0.65, 0.35], [0.85, 0.8], [1.0, 0.9]],
+    "color": [[0.0, 0.9, 0.5, 0.3], [0.6, 0.95, 0.8, 0.6], [1.0, 1.0, 1.0, 1.0]],
+}
+MEAN_TOL = 2 / 255
+P99_TOL = 10 / 255
+
+
+def _missing() -> str | None:
+    if shutil.which("node") is None:
+        return "node is not installed"
+    if not Path(CHROMIUM).exists():
+        return f"{CHROMIUM} is missing (apt-get install chromium)"
+    if not (FRONTEND / "node_modules" / "playwright-core").is_dir():
+        return "playwright-core is missing (npm ci in src/dvao/viewer/frontend)"
+    return None
+
+
+def write_png(path: Path, rgb: np.ndarray) -> None:
+    from dvao.render.image import save_png
+
+    save_png(rgb, path)
+
+
+@pytest.mark.e2e
+def test_viewer_end_to_end_in_headless_chromium():
+    why = _missing()
+    if why:
+        pytest.skip(why)
+    # AO on a reduced 48³ grid with a 64-ray ground truth keeps the run near a minute on two cores.
+    config = session.SessionConfig(max_ao=48, gt_rays=64)
+    sess = session.Session.open(None, config)
+    if sess.info()["methods"]["mc"] != "ok":
+        pytest.skip("the AO engine is not installed")
+    fast = "lao" if sess.info()["methods"]["lao"] == "ok" else "mc"
+    srv, _ = server.serve_in_thread(sess, server.ServerConfig(session=config))
+    try:
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        run = subprocess.run(
+            ["node", "e2e.mjs", srv.url, str(ARTIFACTS), json.dumps(COMPARE_TF)],
+            cwd=FRONTEND, capture_output=True, text=True, timeout=300,
+            env={**os.environ, "DVAO_E2E_FAST": fast},
+        )
+        (ARTIFACTS / "e2e-log.txt").write_text(run.stderr)
+        assert run.returncode == 0, run.stderr[-3000:]
+        out = json.loads(run.stdout.strip().splitlines()[-1])
+        (ARTIFACTS / "e2e.json").write_text(json.dumps(out, indent=2))
+        assert out["errors"] == [], out["errors"]
+        steps = out["steps"]
+
+        # A click in the editor added a point and changed the picture.
+        assert steps["tf_edit"]["points_after"] == steps["tf_edit"]["points_before"] + 1
+        assert steps["tf_edit"]["canvas_change"] > 0.5
+        # The AO arrived, darkened the picture, and was recomputed after the next edit.
+        assert steps["lao"]["method"] == fast and steps["lao"]["canvas_change"] > 0.5
+        assert steps["lao_after_edit"]["job"] > steps["lao"]["job"]
+        assert steps["lao_after_edit"]["canvas_change"] > 0.05
+        assert steps["delete"]["after"] == steps["delete"]["before"] - 1
+        assert steps["ground_truth"]["method"] == "mc" and "ground truth" in steps["ground_truth"]["status"]
+        assert steps["views"]["ao_only_change"] > 0.5 and steps["views"]["clip_change"] > 0.5
+        assert "DVAO" in steps["dvao"]["status"]
+
+        # The browser's image against dvao.render with the same AO (the server's result).
+        from dvao.render import Camera, RenderSettings, render
+        from dvao.viewer.protocol import tf_from_message
+
+        cmp = out["compare"]
+        ao = sess.jobs.result(cmp["seq"])
+        assert ao is not None and ao.shape == (48, 48, 48)
+        ao16 = ao.astype(np.float16).astype(np.float32)  # what the browser received
+        cam = cmp["camera"]
+        assert cam["pan"] == [0, 0]
+        camera = Camera(azimuth=cam["azimuth"], elevation=cam["elevation"], zoom=cam["zoom"],
+                        fov=cam["fov"], projection=cam["projection"])
+        reference = render(sess.display, sess.volume.spacing, tf_from_message(COMPARE_TF), ao=ao16,
+                           camera=camera, settings=RenderSettings(width=256, height=256))
+        browser = np.frombuffer((ARTIFACTS / "compare-browser.rgba").read_bytes(), dtype=np.uint8)
+        browser = browser.reshape(256, 256, 4)[..., :3].astype(np.float32) / 255
+        ref8 = np.round(reference * 255) / 255
+        diff = np.abs(browser - ref8)
+        write_png(ARTIFACTS / "compare-python.png", reference)
+        write_png(ARTIFACTS / "compare-diff-x10.png", np.clip(diff * 10, 0, 1))
+        stats = {"mean_abs": float(diff.mean()), "p99": float(np.quantile(diff, 0.99)),
+                 "max": float(diff.max())}
+        (ARTIFACTS / "compare.json").write_text(json.dumps(stats, indent=2))
+        assert stats["mean_abs"] < MEAN_TOL and stats["p99"] < P99_TOL, stats
+        assert reference.mean() > 0.02  # the view actually shows the volume
+    finally:
+        srv.shutdown()
+        srv.server_close()
