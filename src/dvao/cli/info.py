@@ -64,7 +64,7 @@ def volume_info(volume, normalised, peaks) -> dict[str, Any]:
 
 
 def _g(x: float) -> str:
-    return f"{x + 0.0:.6g}"  # no "-0"
+    return f"{(x if abs(x) > 1e-9 else 0.0) + 0.0:.6g}"  # no "-0" nor round-off like 7e-16
 
 
 def format_info(info: dict[str, Any]) -> str:
