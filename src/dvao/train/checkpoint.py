@@ -222,3 +222,24 @@ def load_checkpoint(run: str | Path, model: torch.nn.Module, optimizer) -> dict[
     optimizer.load_state_dict(opt_state)
     set_rng_state(tensors, doc["rng"])
     return {"step": doc["step"], **doc["loop"]}
+
+
+def model_info(path: str | Path) -> dict[str, Any]:
+    """A JSON-ready description of a trained model (for ``dvao model info``)."""
+    from dvao.nn import count_parameters
+
+    model, config, meta = load_model(path)
+    file = Path(meta["path"])
+    doc = meta.get("config") or {}
+    inner = doc.get("meta") or {}
+    return {
+        "path": str(file),
+        "config": config.to_dict(),
+        "parameters": count_parameters(model),
+        "weights_dtype": doc.get("weights_dtype", "float32"),
+        "file_mb": file.stat().st_size / 1e6,
+        "training": inner.get("training"),
+        "validation": inner.get("evaluation") or (
+            {"model": inner["validation"]} if isinstance(inner.get("validation"), dict) else None),
+        "dataset": inner.get("dataset"),
+    }

@@ -1,0 +1,117 @@
+"""Export a training run as a shippable model folder (half-precision weights, config, curves)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from dvao.atomic import atomic_path, atomic_write_text
+from dvao.errors import DvaoError
+from dvao.train.checkpoint import CONFIG_FILE, load_model, save_model_dir
+from dvao.train.loop import LOG_FILE
+
+
+def read_log(run: str | Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """``(training steps, validations)`` from a run's ``log.jsonl``."""
+    path = Path(run) / LOG_FILE
+    if not path.exists():
+        raise DvaoError(f"{path}: no training log")
+    steps, vals = [], []
+    for line in path.read_text().splitlines():
+        try:
+            e = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        (vals if "val" in e else steps).append(e)
+    return steps, vals
+
+
+def write_curves(run: str | Path, out_dir: str | Path, smooth: int = 50) -> None:
+    """``curves.csv`` (step, train loss, running mean, validation metrics) and ``curves.png``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps, vals = read_log(run)
+    out_dir = Path(out_dir)
+    val_at = {v["step"]: v for v in vals}
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["step", "seconds", "train_loss", "train_loss_mean", "val_loss", "val_ssim2d", "val_ssim3d",
+                "val_mse", "lr"])
+    losses = [s["loss"] for s in steps]
+    means = []
+    for i, s in enumerate(steps):
+        window = losses[max(0, i + 1 - smooth): i + 1]
+        means.append(sum(window) / len(window))
+        v = val_at.get(s["step"])
+        val_cols = ([f"{v['val'][k]:.6f}" for k in ("loss", "ssim2d", "ssim3d", "mse")] + [f"{v['lr']:.2e}"]
+                    if v else [""] * 5)
+        w.writerow([s["step"], f"{s['seconds']:.1f}", f"{s['loss']:.6f}", f"{means[-1]:.6f}", *val_cols])
+    atomic_write_text(out_dir / "curves.csv", buf.getvalue())
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.6), dpi=100)
+    ax1.plot([s["step"] for s in steps], losses, color="0.8", lw=0.5, label="train (per step)")
+    ax1.plot([s["step"] for s in steps], means, color="C0", label=f"train (mean of {smooth})")
+    ax1.plot([v["step"] for v in vals], [v["val"]["loss"] for v in vals], "o-", color="C3", label="validation")
+    ax1.set_xlabel("step")
+    ax1.set_ylabel("loss (DSSIM-2D + 5·MSE)")
+    ax1.legend(fontsize=8)
+    ax2.plot([v["step"] for v in vals], [v["val"]["ssim2d"] for v in vals], "o-", label="SSIM-2D")
+    ax2.plot([v["step"] for v in vals], [v["val"]["ssim3d"] for v in vals], "s-", label="SSIM-3D")
+    ax2.set_xlabel("step")
+    ax2.set_ylabel("validation SSIM")
+    ax2.legend(fontsize=8)
+    fig.tight_layout()
+    with atomic_path(out_dir / "curves.png") as tmp:
+        fig.savefig(tmp)
+    plt.close(fig)
+
+
+def export_model(run: str | Path, out_dir: str | Path, extra_meta: dict[str, Any] | None = None,
+                 max_mb: float = 20.0) -> Path:
+    """Write the run's best weights as float16 to ``out_dir`` with config, curves and ``extra_meta``."""
+    run = Path(run)
+    model, config, meta = load_model(run)
+    run_doc = json.loads((run / CONFIG_FILE).read_text())
+    steps, vals = read_log(run)
+    training = {
+        "steps": steps[-1]["step"] if steps else 0,
+        "minutes": (steps[-1]["seconds"] / 60) if steps else 0.0,
+        "best_step": meta.get("step"),
+        "loss": run_doc["train"]["loss"],
+        "train_items": len(run_doc["split"]["train"]),
+        "val_items": len(run_doc["split"]["val"]),
+        "validations": len(vals),
+    }
+    doc_meta = {
+        "training": training,
+        "validation": meta.get("validation"),
+        "dataset": {"manifest_hash": run_doc["manifest_hash"], "build": run_doc.get("build"),
+                    "split": run_doc["split"]},
+        "train_config": run_doc["train"],
+        "run": {"split": run_doc["split"], "manifest_hash": run_doc["manifest_hash"]},
+        **(extra_meta or {}),
+    }
+    out = save_model_dir(out_dir, model, config, meta=doc_meta, dtype=torch.float16)
+    size_mb = (out / "model.safetensors").stat().st_size / 1e6
+    if size_mb > max_mb:
+        raise DvaoError(f"exported weights are {size_mb:.1f} MB, above the {max_mb} MB limit")
+    write_curves(run, out)
+    return out
+
+
+def add_evaluation(model_dir: str | Path, evaluation: dict[str, Any]) -> None:
+    """Record ``dvao evaluate`` means (model, LAO-16, LAO-32) in the model's ``config.json``."""
+    path = Path(model_dir) / CONFIG_FILE
+    doc = json.loads(path.read_text())
+    doc.setdefault("meta", {})["evaluation"] = evaluation["summary"]
+    doc["meta"]["evaluation_items"] = {"count": evaluation["items"], "from": evaluation["items_from"],
+                                       "threads": evaluation["threads"]}
+    atomic_write_text(path, json.dumps(doc, indent=2) + "\n")
