@@ -37,9 +37,10 @@ Writing uses ``"data"`` when the TF has a ``data_range`` and ``"normalized"`` ot
 Plain ParaView presets and Slicer files carry data values without a stated normalisation. For
 ParaView, the preset's own ``x`` range (min and max over ``Points`` and ``RGBPoints``) is
 taken to map onto the volume's normalised range ``[0, 1]`` (what ParaView does when it applies
-a preset to data), so the TF has no ``data_range``. Slicer TFs are absolute data values (HU for
-CT presets): their own range becomes ``data_range``, so consumers re-express them on the
-volume's normalisation. Inviwo ``type`` 0 (relative) positions are normalised already;
+a preset to data), so the TF has no ``data_range``; a preset marked ``"AbsoluteRange": true``
+(vtk.js medical presets) holds absolute data values and is treated like Slicer's. Slicer TFs
+are absolute data values (HU for CT presets): their own range becomes ``data_range``, so
+consumers re-express them on the volume's normalisation. Inviwo ``type`` 0 (relative) positions are normalised already;
 ``type`` 1 (absolute) positions are data values, treated like Slicer's. Inviwo's
 ``maskMin``/``maskMax`` zero the opacity outside the mask on import.
 
@@ -230,7 +231,8 @@ def tf_from_document(doc: Any, source: str = "transfer function") -> TransferFun
     if space is None:  # plain ParaView: the own range maps onto [0, 1]
         lo, hi = _own_range(pts[:, 0], rgb[:, 0])
         meta["paraview_range"] = [lo, hi]
-        data_range = None
+        # "AbsoluteRange": true (vtk.js medical presets) means the x are absolute data values.
+        data_range = (lo, hi) if doc.get("AbsoluteRange") is True and hi > lo else None
     elif space == "normalized":
         if doc.get("range") is not None:
             meta["range"] = list(_range(doc["range"], source))
