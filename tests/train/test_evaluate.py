@@ -1,0 +1,48 @@
+import numpy as np
+import pytest
+import torch
+
+from dvao.data.dataset import AODataset, collate
+from dvao.metrics import ao_metrics
+from dvao.nn import ModelConfig
+from dvao.train.checkpoint import load_model
+from dvao.train.config import TrainConfig
+from dvao.train.evaluate import evaluate, format_table
+from dvao.train.loop import train
+
+
+@pytest.fixture
+def trained(synthetic_data, tmp_path):
+    run = tmp_path / "run"
+    train(ModelConfig(filters=4, max_filters=8, size=16),
+          TrainConfig(data=str(synthetic_data), steps=4, val_every=2, threads=1), run, progress=False)
+    return run
+
+
+def test_evaluate_scores_the_recorded_validation_items(synthetic_data, trained):
+    result = evaluate(trained, synthetic_data, lao=(), amp="off")
+    assert result["items_from"] == "the model's recorded validation split"
+    assert result["items"] == 2 and len({r["name"][:4] for r in result["per_item"]}) == 1
+    model, _, _ = load_model(trained)
+    data = AODataset(synthetic_data, [r["name"] for r in result["per_item"]])
+    for i, row in enumerate(result["per_item"]):
+        b = collate([data[i]])
+        with torch.no_grad():
+            pred = model(opacity=b["opacity"])
+        want = ao_metrics(pred[0, 0].numpy(), b["ao"][0, 0].numpy())
+        for k in ("ssim2d", "ssim3d", "mse"):
+            assert row["model"][k] == pytest.approx(want[k], rel=1e-6, abs=1e-9)
+    assert result["summary"]["model"]["mse"] == pytest.approx(np.mean([r["model"]["mse"] for r in result["per_item"]]))
+    assert "SSIM-2D" in format_table(result)
+    assert evaluate(trained, synthetic_data, split="all", lao=(), amp="off")["items"] == 6
+
+
+def test_lao_baselines_are_scored_on_the_same_items(synthetic_data, trained):
+    ao = pytest.importorskip("dvao.ao")
+    if not hasattr(ao, "local_ambient_occlusion"):
+        pytest.skip("LAO is not in this checkout")
+    result = evaluate(trained, synthetic_data, lao=("lao-16", "lao-32"), amp="off")
+    for row in result["per_item"]:
+        for m in ("lao-16", "lao-32"):
+            assert -1 <= row[m]["ssim2d"] <= 1 and row[m]["mse"] >= 0
+    assert set(result["summary"]) == {"model", "lao-16", "lao-32"}
