@@ -76,3 +76,24 @@ def test_resize_trilinear_cell_centred():
     down = resize_trilinear(ramp, (2, 2, 4))
     np.testing.assert_allclose(down[0, 0], [0.5, 2.5, 4.5, 6.5], atol=1e-6)
     assert resize_trilinear(ramp, ramp.shape) is not None
+
+
+def test_atomic_write_keeps_old_file_on_failure_and_uses_umask(tmp_path):
+    from dvao.atomic import atomic_path, atomic_write_text
+
+    target = tmp_path / "out.json"
+    atomic_write_text(target, "old")
+    assert oct(target.stat().st_mode & 0o777) == oct(0o666 & ~_umask())
+    with pytest.raises(RuntimeError), atomic_path(target) as tmp:
+        tmp.write_text("half")
+        raise RuntimeError("boom")
+    assert target.read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["out.json"]
+
+
+def _umask():
+    import os
+
+    m = os.umask(0)
+    os.umask(m)
+    return m
