@@ -73,3 +73,16 @@ def test_opacity_bounding_box():
     op[3, 4, 5] = 0.5
     assert opacity_bounding_box(op) == ((1, 4), (2, 5), (3, 6))
     assert opacity_bounding_box(op, threshold=0.2) == ((3, 4), (4, 5), (5, 6))
+
+
+def test_interpolation_matches_numpy_without_steps_and_is_exact_at_steps():
+    rng = np.random.default_rng(3)
+    x = np.sort(rng.random(12))
+    y = rng.random(12)
+    tf = TransferFunction(np.column_stack([x, y]))
+    v = rng.random(1000)
+    np.testing.assert_allclose(tf.opacity(v), np.interp(v, x, y), atol=1e-15)
+    step = TransferFunction([[0.0, 0.2], [0.5, 0.4], [0.5, 0.9], [1.0, 0.9]])
+    assert step.opacity(0.5) == 0.9  # right-continuous
+    assert step.opacity(0.25) == pytest.approx(0.3, abs=1e-15)
+    assert step.opacity(np.nextafter(0.5, 0)) == pytest.approx(0.4, abs=1e-12)

@@ -147,12 +147,20 @@ class TransferFunction:
 
 
 def _interp_steps(v: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """np.interp that also allows a step (two points at one ``x``), clamped at both ends."""
+    """Piecewise-linear interpolation through ``(x, y)``, clamped at both ends.
+
+    ``x`` is non-decreasing; two points at one ``x`` make a step, which is right-continuous (at the
+    step's position the value is the right-hand one).
+    """
+    v = np.asarray(v, dtype=np.float64)
     if len(x) == 1:
-        return np.full(np.shape(v), y[0], dtype=np.float64)
-    # A tiny nudge keeps np.interp's x strictly increasing; steps become near-vertical ramps.
-    xs = x + np.arange(len(x)) * 1e-12
-    return np.interp(v, xs, y)
+        return np.full(v.shape, y[0], dtype=np.float64)
+    i1 = np.clip(np.searchsorted(x, v, side="right"), 1, len(x) - 1)
+    i0 = i1 - 1
+    dx = x[i1] - x[i0]
+    t = np.where(dx > 0, (v - x[i0]) / np.where(dx > 0, dx, 1.0), 1.0)
+    t = np.clip(t, 0.0, 1.0)
+    return y[i0] + t * (y[i1] - y[i0])
 
 
 def lookup(lut: np.ndarray, intensity: np.ndarray) -> np.ndarray:
