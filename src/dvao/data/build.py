@@ -173,7 +173,7 @@ def build_item(volume, source: VolumeSource, k: int, config: BuildConfig) -> Res
     (no histogram peak, a transparent or degenerate crop box).
     """
     from dvao.ao import AOSettings, monte_carlo_ao
-    from dvao.tf import classify, opacity_bounding_box
+    from dvao.tf.crop import crop_to_tf
     from dvao.tf.random import random_transfer_function
     from dvao.volume import box_spacing, crop, resize_trilinear
 
@@ -185,21 +185,20 @@ def build_item(volume, source: VolumeSource, k: int, config: BuildConfig) -> Res
     except DvaoError as exc:
         return Result(name, skip_reason=f"no random TF: {exc}")
     lut = tf.lookup_table()
-    box = opacity_bounding_box(classify(volume.data, tf))
-    if box is None:
+    n, m = config.size, config.gt_size
+    tfc = crop_to_tf(volume.data, tf, n)  # the same rule as prediction (dvao.infer)
+    if tfc is None:
         return Result(name, skip_reason="the TF makes the whole volume transparent")
+    box, intensity, opacity = tfc.box, tfc.intensity, tfc.opacity
     extents = [hi - lo for lo, hi in box]
     if min(extents) < 2:
         return Result(name, skip_reason=f"degenerate crop box {list(map(list, box))} (extent {extents})")
-    cropped = crop(volume.data, box)
-    n, m = config.size, config.gt_size
-    intensity = np.clip(resize_trilinear(cropped, (n, n, n)), 0.0, 1.0)
-    opacity = classify(intensity, tf)
 
     unit = float(min(volume.spacing))
     diagonal = float(np.linalg.norm(np.multiply(volume.shape, volume.spacing)))
     gt_spacing = tuple(float(s) for s in box_spacing(box, volume.spacing, (m, m, m)))
-    gt_intensity = intensity if m == n else np.clip(resize_trilinear(cropped, (m, m, m)), 0.0, 1.0)
+    gt_intensity = (intensity if m == n
+                    else np.clip(resize_trilinear(crop(volume.data, box), (m, m, m)), 0.0, 1.0))
     step = config.step
     if config.step_voxels is not None:
         step = max(step, config.step_voxels * min(gt_spacing) / unit)
