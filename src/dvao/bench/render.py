@@ -1,17 +1,17 @@
 """Benchmark: seconds per 512 × 512 rendering of a 128³ volume, with and without AO, shading on/off.
 
 Method: the built-in 128³ micro-CT sample (``dvao/samples/bone_128x128x128.tif``, min–max
-normalised), two fixed TFs: ``translucent`` (low opacity, rays cross the whole box: ~440 samples
-at Δ = 0.5) and ``surface`` (opaque bone, early termination). AO: none, a 128³ AO on the volume's
+normalised), two fixed TFs: ``translucent`` (low opacity: rays cross the whole box, up to 444
+samples at Δ = 0.5 along the diagonal) and ``surface`` (opaque bone, early termination). AO: none, a 128³ AO on the volume's
 grid, and a 64³ AO on the same box (the AO values are a fixed-seed smooth field; they do not change
-the work). For each configuration: one warm-up render, then ``repeats`` timed renders (median, min,
-max, wall clock, ``time.perf_counter``, synchronised on CUDA). All configurations run in one process
-one after another, so the ratios (AO / no AO, shading on / off) compare like with like. Wall and
-CPU (``time.process_time``) seconds are both recorded: on a shared machine the CPU time is the
-steadier of the two. The machine (CPU model, cores, torch threads, torch and numba versions) is
+the work). One warm-up round, then ``repeats`` rounds; each round renders every configuration once
+(interleaved, so load from other processes spreads over all of them). Per configuration: median,
+min and max wall clock (``time.perf_counter``, synchronised on CUDA). All in one process, so the
+ratios of medians (AO / no AO, shading on / off) compare like with like. CPU seconds
+(``time.process_time``, all threads) are recorded too. The machine (CPU model, cores, torch threads, torch and numba versions) is
 recorded in the JSON.
 
-    python -m dvao.bench.render --json OUT.json [--size 512 512] [--repeats 3] [--device cpu]
+    python -m dvao.bench.render --json OUT.json [--size 512 512] [--repeats 5] [--device cpu]
 """
 
 from __future__ import annotations
@@ -69,24 +69,24 @@ def ao_fields(seed: int = 0) -> dict:
     return out
 
 
-def time_render(intensity, tf, ao, camera, settings, repeats: int) -> dict:
+def render_once(intensity, tf, ao, camera, settings) -> tuple[float, float, float]:
+    """``(wall s, CPU s, mean alpha)`` of one rendering, synchronised on CUDA."""
     import torch
 
     from dvao.render import render_tensors
 
-    def once():
-        t0, c0 = time.perf_counter(), time.process_time()
-        rgb, alpha = render_tensors(intensity, (1.0, 1.0, 1.0), tf, ao=ao, camera=camera,
-                                    settings=settings)
-        if rgb.is_cuda:
-            torch.cuda.synchronize()
-        return time.perf_counter() - t0, time.process_time() - c0, float(alpha.mean())
+    t0, c0 = time.perf_counter(), time.process_time()
+    rgb, alpha = render_tensors(intensity, (1.0, 1.0, 1.0), tf, ao=ao, camera=camera,
+                                settings=settings)
+    if rgb.is_cuda:
+        torch.cuda.synchronize()
+    return time.perf_counter() - t0, time.process_time() - c0, float(alpha.mean())
 
-    once()  # warm-up
-    runs = [once() for _ in range(repeats)]
+
+def summarise(runs: list[tuple[float, float, float]]) -> dict:
     times = [r[0] for r in runs]
     return {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times),
-            "cpu_median_s": statistics.median(r[1] for r in runs), "repeats": repeats,
+            "cpu_median_s": statistics.median(r[1] for r in runs), "repeats": len(runs),
             "mean_alpha": runs[0][2]}
 
 
@@ -94,7 +94,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--json", required=True, help="output file")
     p.add_argument("--size", nargs=2, type=int, default=(512, 512), metavar=("W", "H"))
-    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--device", default="cpu")
     p.add_argument("--step", type=float, default=0.5)
     p.add_argument("--chunk-rays", type=int, default=None, help="RenderSettings.chunk_rays")
@@ -110,20 +110,31 @@ def main(argv=None) -> int:
     volume = load_volume(SAMPLE)
     intensity = torch.from_numpy(volume.data).to(args.device)
     camera = Camera(azimuth=30.0, elevation=20.0)
-    results = []
+    configs = []
+    tuning = {k: v for k, v in (("chunk_rays", args.chunk_rays),
+                                ("block_steps", args.block_steps)) if v is not None}
     for tf_name, tf in transfer_functions().items():
         for shading in (True, False):
-            tuning = {k: v for k, v in (("chunk_rays", args.chunk_rays),
-                                        ("block_steps", args.block_steps)) if v is not None}
             settings = RenderSettings(width=args.size[0], height=args.size[1], step=args.step,
                                       shading=shading, **tuning)
             for ao_name, ao in ao_fields().items():
-                row = {"tf": tf_name, "shading": shading, "ao": ao_name,
-                       **time_render(intensity, tf, ao, camera, settings, args.repeats)}
-                results.append(row)
-                print(f"{tf_name:12s} shading={'on ' if shading else 'off'} ao={ao_name:5s} "
-                      f"median {row['median_s']:.3f} s (min {row['min_s']:.3f}, "
-                      f"max {row['max_s']:.3f})", flush=True)
+                configs.append(({"tf": tf_name, "shading": shading, "ao": ao_name},
+                                (intensity, tf, ao, camera, settings)))
+    # Rounds: every configuration once per round (the first round is the warm-up), so that load
+    # from other processes spreads over all configurations instead of biasing one.
+    runs = [[] for _ in configs]
+    for round_ in range(1 + args.repeats):
+        for i, (_, call) in enumerate(configs):
+            run = render_once(*call)
+            if round_:
+                runs[i].append(run)
+    results = []
+    for (row, _), timed in zip(configs, runs):
+        row = {**row, **summarise(timed)}
+        results.append(row)
+        print(f"{row['tf']:12s} shading={'on ' if row['shading'] else 'off'} ao={row['ao']:5s} "
+              f"median {row['median_s']:.3f} s (min {row['min_s']:.3f}, max {row['max_s']:.3f}; "
+              f"CPU {row['cpu_median_s']:.3f} s)", flush=True)
     ratios = []
     for r in results:
         if r["ao"] == "none":
@@ -142,7 +153,7 @@ def main(argv=None) -> int:
         "benchmark": "render",
         "volume": {"source": SAMPLE.name, "shape": list(volume.shape)},
         "image": list(args.size), "step": args.step, "device": args.device,
-        "camera": camera.to_dict(), "settings": settings.to_dict(), "machine": machine(), "results": results, "ratios": ratios,
+        "camera": camera.to_dict(), "settings": configs[0][1][4].to_dict(), "machine": machine(), "results": results, "ratios": ratios,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
     atomic_write_text(args.json, json.dumps(report, indent=2) + "\n")

@@ -396,8 +396,7 @@ def march(
         n_samples = torch.zeros_like(n_samples)
     else:
         v_in, v_out = ray_box(origins, directions, textures.visible[1], textures.visible[0])
-        k_first = torch.floor((v_in - t_entry) / step - offset).long().clamp(min=0) - 1
-        k_first = k_first.clamp(min=0)
+        k_first = (torch.floor((v_in - t_entry) / step - offset).long() - 1).clamp(min=0)
         k_last = torch.ceil((v_out - t_entry) / step - offset).long() + 1
         n_samples = torch.where(v_out > v_in, torch.minimum(n_samples, k_last),
                                 torch.zeros_like(n_samples))
