@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 OUT     ?= demo-out
 
-.PHONY: venv demo test test-slow lint bench clean
+.PHONY: venv demo test test-slow lint bench clean viewer
 
 venv: $(STAMP)
 
@@ -32,3 +32,9 @@ lint: $(STAMP)
 
 clean:
 	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache $(OUT)
+
+# The web viewer's front end: install its npm packages, rebuild the committed bundle, run its tests.
+viewer:
+	@if command -v node >/dev/null; then \
+	  cd src/dvao/viewer/frontend && npm ci --no-audit --no-fund && node build.mjs && npm test --silent; \
+	else echo "node is missing: keeping the committed viewer bundle in src/dvao/viewer/static"; fi

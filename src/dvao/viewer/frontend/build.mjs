@@ -1,4 +1,5 @@
 // Builds the viewer bundle into ../static (committed, so the Python package works without node).
+// `node build.mjs --out DIR` builds elsewhere (the test that the committed bundle is current);
 // `node build.mjs --tests` bundles test/*.test.ts into test-build/ for `node --test`.
 import { build } from "esbuild";
 import { copyFileSync, mkdirSync, readdirSync, rmSync } from "node:fs";
@@ -14,7 +15,8 @@ if (process.argv.includes("--tests")) {
   const entries = readdirSync(join(here, "test")).filter((f) => f.endsWith(".test.ts")).map((f) => join(here, "test", f));
   await build({ ...common, entryPoints: entries, outdir: out, platform: "node", format: "esm", outExtension: { ".js": ".mjs" } });
 } else {
-  const out = join(here, "..", "static");
+  const i = process.argv.indexOf("--out"); // default: the committed bundle in ../static
+  const out = i > 0 ? process.argv[i + 1] : join(here, "..", "static");
   mkdirSync(out, { recursive: true });
   await build({ ...common, entryPoints: [join(here, "src", "main.ts")], outfile: join(out, "viewer.js"),
     format: "iife", minify: true, sourcemap: false, legalComments: "none" });

@@ -129,7 +129,8 @@ try {
   const times = await big.evaluate(() => { window.dvao.renderNow(); return [0, 1, 2, 3, 4].map(() => window.dvao.renderNow()); });
   times.sort((a, b) => a - b);
   out.frame_ms_512 = { median: times[2], min: times[0], max: times[4], renderer: await big.evaluate(() => {
-    const gl = window.dvao.renderer.gl; return gl.getParameter(gl.RENDERER); }) };
+    const gl = window.dvao.renderer.gl; const ext = gl.getExtension("WEBGL_debug_renderer_info");
+    return gl.getParameter(ext ? ext.UNMASKED_RENDERER_WEBGL : gl.RENDERER); }) };
   await big.close();
   log(`frame 512: ${JSON.stringify(out.frame_ms_512)}`);
 } catch (e) {
