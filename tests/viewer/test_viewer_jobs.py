@@ -145,8 +145,29 @@ def test_events_long_poll_waits_and_times_out():
     compute, _ = workload(0.0)
     jobs = AOJobs(compute)
     try:
+        events, last = jobs.events(0)
+        assert events == []
         t0 = time.monotonic()
-        events, last = jobs.events(0, timeout=0.3)
-        assert events == [] and last == 0 and 0.25 < time.monotonic() - t0 < 2.0
+        assert jobs.events(last, timeout=0.3) == ([], last)
+        assert 0.25 < time.monotonic() - t0 < 2.0
+        job = jobs.submit(tf_with(0.5), "none")
+        events, last2 = jobs.events(last, timeout=5)
+        assert [e["job"] for e in events] == [job] and last2 == events[-1]["seq"] > last
     finally:
         jobs.close()
+
+
+def test_ids_keep_increasing_across_volumes():
+    # A browser keeps long-polling with the last seq it saw when another volume opens.
+    compute, _ = workload(0.0)
+    old = AOJobs(compute)
+    first = old.submit(tf_with(0.5), "none")
+    _, last = old.events(0)
+    old.close()
+    new = AOJobs(compute)
+    try:
+        job = new.submit(tf_with(0.5), "none")
+        events, _ = new.events(last, timeout=5)
+        assert [e["job"] for e in events] == [job] and job > first and events[0]["seq"] > last
+    finally:
+        new.close()

@@ -224,54 +224,67 @@ def events_until(c: Client, job: int, timeout: float = 60.0):
     raise AssertionError(f"job {job} did not finish: {seen}")
 
 
-def _ao_engine():
-    try:
-        from dvao.ao import ambient_occlusion
-    except ImportError:
-        pytest.skip("dvao.ao.ambient_occlusion is not installed")
-    return ambient_occlusion
+def _library_ao(sess, method: str, tf):
+    """The AO the library computes for the session's AO grid (the reference for the server's)."""
+    import dvao.ao as engine
+
+    if method == "lao":
+        return engine.ambient_occlusion(sess.ao_volume, tf, method="lao",
+                                        settings=engine.LAO_PRESETS["lao-32"])
+    if hasattr(engine, "ambient_occlusion"):
+        return engine.ambient_occlusion(sess.ao_volume, tf, method="mc")
+    return engine.monte_carlo_ao(sess.ao_volume.data, tf.lookup_table(), sess.ao_volume.spacing)
+
+
+def _fast_method(c: Client) -> str:
+    _, info = c.json("GET", "/api/info")
+    if info["methods"]["mc"] != "ok":
+        pytest.skip("the AO engine is not installed")
+    return "lao" if info["methods"]["lao"] == "ok" else "mc"
 
 
 def test_ao_job_result_equals_the_library_and_a_second_edit_cancels_the_first(served):
-    ambient_occlusion = _ao_engine()
     srv, c = served
-    # A ground truth with many rays takes seconds here; the LAO edit right after it cancels it.
+    fast = _fast_method(c)
     status, first = c.json("POST", "/api/ao", {"tf": TF, "method": "mc"})
     assert status == 200
-    time.sleep(0.3)
     tf2 = {"opacity": [[0.0, 0.0], [0.5, 0.0], [0.7, 1.0], [1.0, 1.0]], "color": []}
-    _, second = c.json("POST", "/api/ao", {"tf": tf2, "method": "lao", "refine": False})
+    _, second = c.json("POST", "/api/ao", {"tf": tf2, "method": fast, "refine": False})
     events = events_until(c, second["job"])
     mine = [e for e in events if e["job"] == first["job"]]
     assert mine[-1]["state"] in ("cancelled", "done") and mine[-1]["final"]
     done = [e for e in events if e["job"] == second["job"] and e["state"] == "done"]
-    assert len(done) == 1 and done[0]["method"] == "lao" and done[0]["seconds"] > 0
+    assert len(done) == 1 and done[0]["method"] == fast and done[0]["seconds"] > 0
     status, headers, body = c.request("GET", f"/api/ao/volume/{done[0]['seq']}")
+    assert status == 200 and headers["X-Dvao-Shape"] == "20,20,20"
     ao = np.frombuffer(body, dtype="<f2").reshape(20, 20, 20).astype(np.float32)
-    from dvao.ao import LAO_PRESETS
     from dvao.viewer.protocol import tf_from_message
 
-    expected = ambient_occlusion(srv.session.ao_volume, tf_from_message(tf2), method="lao",
-                                 settings=LAO_PRESETS["lao-32"])
-    np.testing.assert_allclose(ao, expected, atol=2**-10)
+    expected = _library_ao(srv.session, fast, tf_from_message(tf2))
+    np.testing.assert_allclose(ao, expected, atol=2**-10)  # float16 transport
     assert 0.0 <= ao.min() and ao.max() <= 1.0 and ao.min() < 0.9  # it did occlude something
 
 
-def test_cancellation_of_running_ground_truth(tmp_path):
-    _ao_engine()
-    volume = normalize(Volume(sphere(48)))
-    sess = session.Session(volume, "sphere48", session.SessionConfig(gt_rays=512))
+def test_a_new_edit_cancels_a_running_ground_truth(tmp_path):
+    volume = normalize(Volume(sphere(64)))
+    sess = session.Session(volume, "sphere64", session.SessionConfig(gt_rays=512))
     srv, _ = server.serve_in_thread(sess)
     c = Client(srv)
     try:
+        _fast_method(c)
         _, first = c.json("POST", "/api/ao", {"tf": TF, "method": "mc"})
-        time.sleep(0.5)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:  # wait until it runs
+            _, reply = c.json("GET", "/api/ao/events?after=0&timeout=1")
+            if any(e["job"] == first["job"] and e["state"] == "running" for e in reply["events"]):
+                break
+        time.sleep(0.3)
         t0 = time.monotonic()
-        _, second = c.json("POST", "/api/ao", {"tf": TF, "method": "none"})
+        c.json("POST", "/api/ao", {"tf": TF, "method": "none"})
         events = events_until(c, first["job"])
         states = [e["state"] for e in events if e["job"] == first["job"]]
         assert states[-1] == "cancelled", states
-        assert time.monotonic() - t0 < 5.0
+        assert time.monotonic() - t0 < 5.0  # the 512-ray 64³ ground truth takes far longer
     finally:
         srv.shutdown()
         srv.server_close()

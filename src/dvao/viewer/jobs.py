@@ -28,6 +28,22 @@ Compute = Callable[[str, TransferFunction, Callable[[], bool]], np.ndarray]
 KEEP_EVENTS = 256
 KEEP_RESULTS = 4
 
+# Job ids and event numbers are unique in the process, not per volume: a browser that long-polls
+# with the last seq it saw keeps working after another volume was opened (a new AOJobs).
+_counter_lock = threading.Lock()
+_counters = {"job": 0, "seq": 0}
+
+
+def _next(name: str) -> int:
+    with _counter_lock:
+        _counters[name] += 1
+        return _counters[name]
+
+
+def _current(name: str) -> int:
+    with _counter_lock:
+        return _counters[name]
+
 
 class Unavailable(DvaoError):
     """A stage's method cannot run here (e.g. no DVAO model installed); the job goes on."""
@@ -49,11 +65,11 @@ class AOJobs:
         self._compute = compute
         self._reduced = reduced
         self._cond = threading.Condition()
-        self._job = 0  # id of the newest job; older jobs are stale
+        self._job = _current("job")  # id of the newest job; older jobs are stale
         self._pending: tuple[int, TransferFunction, list[str]] | None = None
         self._events: list[dict[str, Any]] = []
         self._results: dict[int, np.ndarray] = {}
-        self._seq = 0
+        self._seq = _current("seq")  # the newest event's number
         self._closed = False
         self._thread = threading.Thread(target=self._work, name="dvao-ao-jobs", daemon=True)
         self._thread.start()
@@ -67,7 +83,7 @@ class AOJobs:
             if self._pending is not None:  # replaced before it started
                 self._emit(self._pending[0], (self._pending[2] or ["none"])[0], "cancelled",
                            message="superseded by a newer edit", final=True)
-            self._job += 1
+            self._job = _next("job")
             self._pending = (self._job, tf, stages_for(method, refine))
             if method == "none":
                 self._pending = None
@@ -106,7 +122,7 @@ class AOJobs:
         """Cancel running work and stop the worker."""
         with self._cond:
             self._closed = True
-            self._job += 1
+            self._job = _next("job")
             self._cond.notify_all()
         self._thread.join(timeout=30)
 
@@ -117,7 +133,7 @@ class AOJobs:
               grid: Sequence[int] | None = None, message: str = "", final: bool = False,
               result: np.ndarray | None = None) -> None:
         """Record one event (caller holds the lock)."""
-        self._seq += 1
+        self._seq = _next("seq")
         self._events.append({
             "seq": self._seq, "job": job, "method": method, "state": state,
             "seconds": None if seconds is None else round(float(seconds), 4),

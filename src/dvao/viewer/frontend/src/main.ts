@@ -175,10 +175,8 @@ async function loadVolume(info: any): Promise<void> {
 }
 
 async function afterOpen(r: Response | any): Promise<void> {
-  const info = r instanceof Response ? await r.json() : r;
-  state.job = Number.MAX_SAFE_INTEGER; // events of the old volume's jobs are stale...
-  await loadVolume(info);
-  state.job = 0; // ...and the new session numbers its jobs from 1
+  // Job ids keep increasing across volumes (server-wide), so older jobs' events stay ignored.
+  await loadVolume(r instanceof Response ? await r.json() : r);
 }
 
 // ------------------------------------------------------------------------------- controls
