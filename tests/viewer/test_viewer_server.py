@@ -299,3 +299,37 @@ def test_dvao_mode_answers_or_says_no_model_installed(served):
         assert final["state"] == "done" and final["grid"] == [20, 20, 20]
     else:
         assert final["state"] == "unavailable" and "no model installed" in final["message"]
+
+
+def test_dvao_answers_first_then_the_ground_truth_replaces_it(tmp_path):
+    """With a (small, untrained) model: the DVAO stage is done, then the ground truth follows."""
+    import torch
+
+    from dvao.nn.config import ModelConfig
+    from dvao.nn.unet import build_model
+    from dvao.train.checkpoint import save_model_dir
+
+    torch.manual_seed(0)
+    config = ModelConfig(size=16, filters=4, max_filters=16)
+    model = save_model_dir(tmp_path / "model", build_model(config), config)
+    sess = session.Session(normalize(Volume(sphere())), "sphere",
+                           session.SessionConfig(model=str(model), gt_rays=32))
+    srv, _ = server.serve_in_thread(sess)
+    c = Client(srv)
+    try:
+        _, info = c.json("GET", "/api/info")
+        if info["methods"]["mc"] != "ok":
+            pytest.skip("the AO engine is not installed")
+        assert info["methods"]["dvao"] == "ok"
+        _, job = c.json("POST", "/api/ao", {"tf": TF, "method": "dvao"})
+        events = [e for e in events_until(c, job["job"]) if e["job"] == job["job"]]
+        assert [(e["method"], e["state"], e["final"]) for e in events] == [
+            ("dvao", "running", False), ("dvao", "done", False),
+            ("mc", "running", False), ("mc", "done", True)]
+        for e in events[1], events[3]:
+            status, _, body = c.request("GET", f"/api/ao/volume/{e['seq']}")
+            ao = np.frombuffer(body, dtype="<f2")
+            assert status == 200 and ao.size == 20**3 and 0 <= ao.min() and ao.max() <= 1
+    finally:
+        srv.shutdown()
+        srv.server_close()

@@ -86,14 +86,29 @@ def scaled_tf(base: dict, k: int) -> dict:
     return {**base, "opacity": [[x, min(1.0, a * (0.9 + 0.02 * k))] for x, a in base["opacity"]]}
 
 
-def run(repeats: int, browser: bool, grids: list[int]) -> dict:
+def untrained_model(folder: Path, size: int = 128, seed: int = 0) -> str:
+    """A DVAO network with seeded random weights (default architecture): for timing only."""
+    import torch
+
+    from dvao.nn.config import ModelConfig
+    from dvao.nn.unet import build_model
+    from dvao.train.checkpoint import save_model_dir
+
+    torch.manual_seed(seed)
+    config = ModelConfig(size=size)
+    save_model_dir(folder, build_model(config), config,
+                   meta={"note": "untrained, random weights for timing", "seed": seed})
+    return str(folder)
+
+
+def run(repeats: int, browser: bool, grids: list[int], model: str = "default") -> dict:
     from dvao.viewer import server, session
     from dvao.viewer.protocol import tf_to_message
 
     base = tf_to_message(session.default_tf())
-    results: dict = {"machine": machine(), "repeats": repeats, "grids": {}}
+    results: dict = {"machine": machine(), "repeats": repeats, "model": model, "grids": {}}
     for grid in grids:
-        config = session.SessionConfig(max_ao=grid)
+        config = session.SessionConfig(max_ao=grid, model=model)
         sess = session.Session.open(None, config)
         methods = [m for m in ("lao", "dvao", "mc") if sess.info()["methods"][m] == "ok"]
         srv, _ = server.serve_in_thread(sess, server.ServerConfig(session=config))
@@ -144,8 +159,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--browser", action="store_true", help="also time the browser (Chromium)")
     p.add_argument("--grids", type=int, nargs="+", default=[64, 128])
+    p.add_argument("--model", default="default", help="DVAO model (default: the installed one)")
+    p.add_argument("--untrained-dvao", type=int, metavar="N",
+                   help="time DVAO with a seeded, untrained N³ network (speed does not depend on "
+                        "the weights) when no model is installed")
     args = p.parse_args(argv)
-    results = run(args.repeats, args.browser, args.grids)
+    model = args.model
+    if args.untrained_dvao:
+        import tempfile
+
+        model = untrained_model(Path(tempfile.mkdtemp(prefix="dvao-bench-model-")),
+                                args.untrained_dvao)
+    results = run(args.repeats, args.browser, args.grids, model)
+    if args.untrained_dvao:
+        results["model"] = f"untrained {args.untrained_dvao}³ network, seed 0 (timing only)"
     text = json.dumps(results, indent=2)
     if args.json:
         from dvao.atomic import atomic_write_text

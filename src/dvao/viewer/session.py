@@ -45,6 +45,8 @@ class SessionConfig:
     """Rays of the ground truth computed in the background."""
     window: tuple[float, float] | None = None
     """Intensity window ``(low, high)`` in data values; None = min-max."""
+    model: str = "default"
+    """DVAO model for ``dvao.infer.predict_ao``: ``"default"`` or a model folder, run or file."""
 
 
 def fit_shape(shape: tuple[int, int, int], longest: int) -> tuple[int, int, int]:
@@ -127,7 +129,7 @@ class Session:
             "ao_shape": list(self.ao_volume.shape),
             "ao_reduced": self.reduced,
             "normalization": {k: norm.get(k) for k in ("rule", "low", "high")},
-            "methods": available_methods(),
+            "methods": available_methods(self.config.model),
         }
 
     # ------------------------------------------------------------------- AO
@@ -139,7 +141,7 @@ class Session:
             except ModuleNotFoundError:
                 raise Unavailable("no model installed (dvao.infer is missing)") from None
             try:
-                return predict_ao(self.ao_volume, tf, model="default")
+                return predict_ao(self.ao_volume, tf, model=self.config.model)
             except DvaoError as exc:
                 raise Unavailable(f"no model installed: {exc}") from None
         import dvao.ao as ao_engine
@@ -170,14 +172,14 @@ def _with_step(settings, step: float):
     return dataclasses.replace(settings, step=float(step))
 
 
-def available_methods() -> dict[str, str]:
+def available_methods(model: str = "default") -> dict[str, str]:
     """Each AO mode → ``"ok"`` or why it cannot run here."""
     mc = "ok" if _has("dvao.ao", "monte_carlo_ao") else "the AO engine is not installed"
     lao = "ok" if _has("dvao.ao", "LAO_PRESETS") else "LAO is not installed"
     try:
         from dvao.infer import resolve_model
 
-        resolve_model("default")
+        resolve_model(model)
         dvao_ok = "ok"
     except (ImportError, DvaoError):
         dvao_ok = "no model installed"
