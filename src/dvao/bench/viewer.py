@@ -101,14 +101,16 @@ def untrained_model(folder: Path, size: int = 128, seed: int = 0) -> str:
     return str(folder)
 
 
-def run(repeats: int, browser: bool, grids: list[int], model: str = "default") -> dict:
+def run(repeats: int, browser: bool, grids: list[int], model: str = "default",
+        precision: str = "float32") -> dict:
     from dvao.viewer import server, session
     from dvao.viewer.protocol import tf_to_message
 
     base = tf_to_message(session.default_tf())
-    results: dict = {"machine": machine(), "repeats": repeats, "model": model, "grids": {}}
+    results: dict = {"machine": machine(), "repeats": repeats, "model": model,
+                     "dvao_precision": precision, "grids": {}}
     for grid in grids:
-        config = session.SessionConfig(max_ao=grid, model=model)
+        config = session.SessionConfig(max_ao=grid, model=model, precision=precision)
         sess = session.Session.open(None, config)
         methods = [m for m in ("lao", "dvao", "mc") if sess.info()["methods"][m] == "ok"]
         srv, _ = server.serve_in_thread(sess, server.ServerConfig(session=config))
@@ -160,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--browser", action="store_true", help="also time the browser (Chromium)")
     p.add_argument("--grids", type=int, nargs="+", default=[64, 128])
     p.add_argument("--model", default="default", help="DVAO model (default: the installed one)")
+    p.add_argument("--dvao-precision", default="float32", choices=("float32", "bf16", "fp16"))
     p.add_argument("--untrained-dvao", type=int, metavar="N",
                    help="time DVAO with a seeded, untrained N³ network (speed does not depend on "
                         "the weights) when no model is installed")
@@ -170,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
 
         model = untrained_model(Path(tempfile.mkdtemp(prefix="dvao-bench-model-")),
                                 args.untrained_dvao)
-    results = run(args.repeats, args.browser, args.grids, model)
+    results = run(args.repeats, args.browser, args.grids, model, args.dvao_precision)
     if args.untrained_dvao:
         results["model"] = f"untrained {args.untrained_dvao}³ network, seed 0 (timing only)"
     text = json.dumps(results, indent=2)

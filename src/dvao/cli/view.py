@@ -25,6 +25,8 @@ def register(subparsers) -> None:
     p.add_argument("--max-upload-mib", type=int, default=512, help="largest volume upload (MiB)")
     p.add_argument("--model", default="default",
                    help="DVAO model: default (the installed one) or a model folder, run or file")
+    p.add_argument("--dvao-precision", default="float32", choices=("float32", "bf16", "fp16"),
+                   help="DVAO inference precision (default float32)")
     p.add_argument("--ao-grid", type=int, default=128,
                    help="longest axis of the grid AO is computed on (default 128)")
     p.set_defaults(func=run)
@@ -47,7 +49,8 @@ def run(args: argparse.Namespace) -> int:
         host=args.host, port=args.port,
         open_root=Path(args.open_root) if args.open_root else None,
         max_upload=args.max_upload_mib << 20,
-        session=session.SessionConfig(max_ao=args.ao_grid, window=window, model=args.model),
+        session=session.SessionConfig(max_ao=args.ao_grid, window=window, model=args.model,
+                                      precision=args.dvao_precision),
     )
     if config.open_root is not None and not config.open_root.is_dir():
         raise DvaoError(f"--open-root {args.open_root} is not a folder")

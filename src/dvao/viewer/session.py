@@ -47,6 +47,8 @@ class SessionConfig:
     """Intensity window ``(low, high)`` in data values; None = min-max."""
     model: str = "default"
     """DVAO model for ``dvao.infer.predict_ao``: ``"default"`` or a model folder, run or file."""
+    precision: str = "float32"
+    """DVAO inference precision: ``float32``, ``bf16`` or ``fp16`` (autocast)."""
 
 
 def fit_shape(shape: tuple[int, int, int], longest: int) -> tuple[int, int, int]:
@@ -141,7 +143,8 @@ class Session:
             except ModuleNotFoundError:
                 raise Unavailable("no model installed (dvao.infer is missing)") from None
             try:
-                return predict_ao(self.ao_volume, tf, model=self.config.model)
+                return predict_ao(self.ao_volume, tf, model=self.config.model,
+                                  precision=self.config.precision)
             except DvaoError as exc:
                 raise Unavailable(f"no model installed: {exc}") from None
         import dvao.ao as ao_engine
