@@ -111,3 +111,39 @@ def test_settings_are_validated_and_recorded():
         AOSettings(step=-1.0)
     st = AOSettings(rays=32, seed=3, directions="random")
     assert AOSettings.from_dict(st.to_dict()) == st
+
+
+def test_empty_space_and_stopped_ray_skipping_is_exact(rng):
+    # Opaque-ish balls in air: most blocks are transparent (skipped), rays inside balls stop.
+    z, y, x = np.mgrid[:20, :18, :40]
+    vol = np.zeros((20, 18, 40), np.float32)
+    for c in rng.random((5, 3)) * (20, 18, 40):
+        r = np.sqrt((z - c[0]) ** 2 + (y - c[1]) ** 2 + (x - c[2]) ** 2)
+        vol = np.maximum(vol, np.clip(4.0 - r, 0, 1) * 0.9)
+    lut = np.interp(np.linspace(0, 1, TEXELS), [0, 0.2, 0.5, 1], [0, 0, 0.8, 1]).astype(np.float32)
+    st = AOSettings(rays=128, ray_length_factor=0.3)
+    fast = monte_carlo_ao(vol, lut, (1.0, 1.0, 1.0), st)
+    plain = plain_monte_carlo_ao(vol, lut, (1.0, 1.0, 1.0), st)
+    assert np.abs(fast - plain).max() <= 1e-4
+    assert fast.min() < 0.2 and fast.max() == 1.0
+
+
+def test_simd_gather_equals_plain_loop(rng):
+    from numba import njit
+
+    from dvao.ao import _simd
+
+    if not _simd.HAS_AVX512:
+        pytest.skip("CPU without AVX-512: only the plain loop is used")
+
+    @njit
+    def both(table, index, a, b):
+        for s in range(0, index.shape[0], 16):
+            _simd._gather16_avx512(table, index, a, s, 1)
+            _simd._gather16_loop(table, index, b, s, 1)
+
+    table = rng.random(4096).astype(np.float32)
+    index = rng.integers(0, 4095, 64).astype(np.int32)
+    a, b = np.zeros(64, np.float32), np.ones(64, np.float32)
+    both(table, index, a, b)
+    assert np.array_equal(a, b) and np.array_equal(a, table[index + 1])

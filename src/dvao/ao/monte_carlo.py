@@ -29,8 +29,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, uintp
 
+from dvao.ao._simd import LANES, gather16
 from dvao.ao.directions import ray_directions
 from dvao.ao.settings import (
     GROUND_TRUTH,
@@ -114,79 +115,168 @@ def ray_tables(shape: tuple[int, int, int], geo: RayGeometry, dirs: np.ndarray) 
     return RayTables(*fl, *fr, *lims, x_lo, x_hi)
 
 
+def opaque_cells(vp: np.ndarray, lut: np.ndarray) -> np.ndarray:
+    """Prefix counts, along ``x``, of the padded grid's cells where a sample can be non-transparent.
+
+    Cell ``(kz, jy, x)`` is the 2×2×2 block of padded voxels starting there; any sample
+    interpolated inside it has an intensity within the block's min…max (to rounding), so if the
+    lookup table is zero on every texel that range can read (widened by a texel each side), the
+    sample's opacity is exactly 0 and skipping it changes nothing. Returns int32
+    ``[Z + 1, Y + 1, X + 2]``: ``P[kz, jy, x]`` = such cells with index ``< x`` in that row.
+    """
+    lo = vp[:-1, :-1, :-1].copy()
+    hi = vp[:-1, :-1, :-1].copy()
+    for dz in (0, 1):
+        for dy in (0, 1):
+            for dx in (0, 1):
+                if dz or dy or dx:
+                    v = vp[dz:vp.shape[0] - 1 + dz, dy:vp.shape[1] - 1 + dy, dx:vp.shape[2] - 1 + dx]
+                    np.minimum(lo, v, out=lo)
+                    np.maximum(hi, v, out=hi)
+    top = len(lut) - 1
+    nonzero = np.concatenate([[0], np.cumsum(lut > 0)]).astype(np.int64)  # texels < t that are > 0
+    t0 = np.clip(np.floor(np.clip(lo, 0, 1) * top).astype(np.int64) - 1, 0, top)
+    t1 = np.clip(np.floor(np.clip(hi, 0, 1) * top).astype(np.int64) + 2, 0, top)
+    opaque = (nonzero[t1 + 1] - nonzero[t0]) > 0
+    out = np.zeros(opaque.shape[:2] + (opaque.shape[2] + 1,), np.int32)
+    np.cumsum(opaque, axis=2, out=out[:, :, 1:])
+    return out
+
+
+@njit(cache=True)
+def _march_run(r00, r01, r10, r11, xo, lo, hi, ax0, ax1, ay0, ay1, az0, az1, lut, es, wm, spread,
+               occ, dark, tb, fb, a0, a1):
+    """One step of the rays of voxels ``lo ≤ i < hi`` of a row; voxel ``i`` reads padded ``x = i + xo``.
+
+    Indices are unsigned (``xo`` wraps, ``i + xo ≥ 0``) so that numba emits no negative-index
+    fix-ups, which would turn the contiguous row loads into gathers.
+    """
+    uxo = uintp(xo)
+    one_u = uintp(1)
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    top = lut.shape[0] - 1
+    ftop = np.float32(top)
+    # 1. trilinear intensity → texel index and fraction (contiguous loads, SIMD)
+    for i in range(uintp(lo), uintp(hi)):
+        x = i + uxo
+        c00 = r00[x] * ax0 + r00[x + one_u] * ax1
+        c01 = r01[x] * ax0 + r01[x + one_u] * ax1
+        c10 = r10[x] * ax0 + r10[x + one_u] * ax1
+        c11 = r11[x] * ax0 + r11[x + one_u] * ax1
+        v = (c00 * ay0 + c01 * ay1) * az0 + (c10 * ay0 + c11 * ay1) * az1
+        v = v if v > zero else zero
+        v = v if v < one else one
+        pos = v * ftop
+        t = np.int32(pos)
+        t = t if t < top - 1 else np.int32(top - 1)
+        tb[i] = t
+        fb[i] = pos - np.float32(t)
+    # 2. the two texels of every sample (16-lane gathers; indices outside lo…hi are stale but valid)
+    for b in range((lo // LANES) * LANES, hi, LANES):
+        gather16(lut, tb, a0, b, 0)
+        gather16(lut, tb, a1, b, 1)
+    # 3. opacity and front-to-back accumulation, masked by early termination
+    if spread:
+        for i in range(uintp(lo), uintp(hi)):
+            f = fb[i]
+            a = a0[i] * (one - f) + a1[i] * f
+            o = occ[i]
+            delta = (one - o) * a if o < es else zero
+            occ[i] = o + delta
+            dark[i] += wm * delta
+    else:
+        for i in range(uintp(lo), uintp(hi)):
+            f = fb[i]
+            a = a0[i] * (one - f) + a1[i] * f
+            o = occ[i]
+            occ[i] = o + (one - o) * a if o < es else o
+
+
 @njit(cache=True, inline="always")
-def _alpha(r00, r01, r10, r11, xi, ax0, ax1, ay0, ay1, az0, az1, lut, top):
-    """Opacity at one sample: trilinear over 8 padded-grid values, then the linear LUT read."""
-    c00 = r00[xi] * ax0 + r00[xi + 1] * ax1
-    c01 = r01[xi] * ax0 + r01[xi + 1] * ax1
-    c10 = r10[xi] * ax0 + r10[xi + 1] * ax1
-    c11 = r11[xi] * ax0 + r11[xi + 1] * ax1
-    v = (c00 * ay0 + c01 * ay1) * az0 + (c10 * ay0 + c11 * ay1) * az1
-    pos = min(max(v, np.float32(0.0)), np.float32(1.0)) * np.float32(top)
-    t = min(np.int32(pos), np.int32(top - 1))
-    f = pos - np.float32(t)
-    return lut[t] * (np.float32(1.0) - f) + lut[t + 1] * f
+def _skippable(crow, occ, b, e, xo, es):
+    """True when voxels ``b ≤ i < e`` gain nothing this step: transparent cells or rays all stopped."""
+    if crow[e + xo] == crow[b + xo]:
+        return True
+    for i in range(b, e):
+        if occ[i] < es:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _march_row(vp, cells, lut, k, j, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo, x_hi, es, spread,
+               occ, dark, light, tb, fb, a0, a1):
+    """Sum over directions of the ray values of row ``(k, j)`` into ``light``."""
+    D, M = oz.shape
+    one = np.float32(1.0)
+    light[:] = 0.0
+    for d in range(D):
+        occ[:] = 0.0
+        dark[:] = 0.0
+        steps = min(lim_y[d, j], lim_z[d, k])
+        for m in range(steps):
+            lo = x_lo[d, m]
+            hi = x_hi[d, m]
+            if lo >= hi:
+                break
+            kz = k + oz[d, m] + 1
+            jy = j + oy[d, m] + 1
+            xo = ox[d, m] + 1
+            crow = cells[kz, jy]  # crow[i + xo]: opaque cells before voxel i's cell
+            if crow[hi + xo] == crow[lo + xo]:
+                continue  # the whole step is transparent
+            r00 = vp[kz, jy]
+            r01 = vp[kz, jy + 1]
+            r10 = vp[kz + 1, jy]
+            r11 = vp[kz + 1, jy + 1]
+            ax1 = wx[d, m]
+            ay1 = wy[d, m]
+            az1 = wz[d, m]
+            wm = np.float32((M - m) / M)
+            # Runs of 16-voxel blocks that can change; skipped blocks would add exactly 0.
+            b = lo
+            while b < hi:
+                e = min(hi, (b // LANES + 1) * LANES)
+                if _skippable(crow, occ, b, e, xo, es):
+                    b = e
+                    continue
+                start = b
+                while e < hi:
+                    e2 = min(hi, e + LANES)
+                    if _skippable(crow, occ, e, e2, xo, es):
+                        break
+                    e = e2
+                _march_run(r00, r01, r10, r11, xo, start, e, one - ax1, ax1, one - ay1, ay1,
+                           one - az1, az1, lut, es, wm, spread, occ, dark, tb, fb, a0, a1)
+                b = e
+        if spread:
+            for i in range(light.shape[0]):
+                light[i] += one - dark[i]
+        else:
+            for i in range(light.shape[0]):
+                light[i] += one - occ[i]
 
 
 @njit(parallel=True, cache=True)
-def _march_slab(vp, lut, k0, k1, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo, x_hi,
-                early_stop, spread, out):
-    """AO of rows ``k0 ≤ k < k1`` into ``out[k - k0]``; ``vp`` is the volume padded by one zero voxel."""
+def _march_slab(vp, cells, lut, k0, k1, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo, x_hi,
+                early_stop, spread, scratch, itab, out):
+    """AO of rows ``k0 ≤ k < k1`` into ``out[k - k0]``; ``vp`` is the volume padded by one zero voxel.
+
+    ``scratch`` float32 ``[rows, 6, W]`` and ``itab`` int32 ``[rows, W]`` (``W`` = X rounded up to
+    16) are per-row work buffers, allocated by the caller so that every row owns its own.
+    """
     Y = vp.shape[1] - 2
     X = vp.shape[2] - 2
-    D, M = oz.shape
-    top = lut.shape[0] - 1
     es = np.float32(early_stop)
-    one = np.float32(1.0)
+    inv = np.float32(1.0 / oz.shape[0])
     for r in prange((k1 - k0) * Y):
         kk = r // Y
         j = r - kk * Y
-        k = k0 + kk
-        occ = np.empty(X, np.float32)
-        dark = np.empty(X, np.float32)
-        light = np.zeros(X, np.float32)
-        for d in range(D):
-            occ[:] = 0.0
-            dark[:] = 0.0
-            steps = min(lim_y[d, j], lim_z[d, k])
-            for m in range(steps):
-                lo = x_lo[d, m]
-                hi = x_hi[d, m]
-                if lo >= hi:
-                    break
-                kz = k + oz[d, m] + 1
-                jy = j + oy[d, m] + 1
-                xo = ox[d, m] + 1
-                r00 = vp[kz, jy]
-                r01 = vp[kz, jy + 1]
-                r10 = vp[kz + 1, jy]
-                r11 = vp[kz + 1, jy + 1]
-                ax1 = wx[d, m]
-                ay1 = wy[d, m]
-                az1 = wz[d, m]
-                ax0 = one - ax1
-                ay0 = one - ay1
-                az0 = one - az1
-                if spread:
-                    wm = np.float32((M - m) / M)
-                    for i in range(lo, hi):
-                        o = occ[i]
-                        a = _alpha(r00, r01, r10, r11, i + xo, ax0, ax1, ay0, ay1, az0, az1, lut, top)
-                        delta = (one - o) * a if o < es else np.float32(0.0)
-                        occ[i] = o + delta
-                        dark[i] += wm * delta
-                else:
-                    for i in range(lo, hi):
-                        o = occ[i]
-                        a = _alpha(r00, r01, r10, r11, i + xo, ax0, ax1, ay0, ay1, az0, az1, lut, top)
-                        occ[i] = o + (one - o) * a if o < es else o
-            if spread:
-                for i in range(X):
-                    light[i] += one - dark[i]
-            else:
-                for i in range(X):
-                    light[i] += one - occ[i]
-        inv = np.float32(1.0 / D)
+        s = scratch[r]
+        light = s[2, :X]
+        _march_row(vp, cells, lut, k0 + kk, j, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo, x_hi,
+                   es, spread, s[0, :X], s[1, :X], light, itab[r], s[3], s[4], s[5])
         for i in range(X):
             out[kk, j, i] = light[i] * inv
 
@@ -223,6 +313,10 @@ def march(
     per_slice = float(Y) * X * settings.rays * geo.samples
     slab = max(1, min(Z, int(SLAB_SAMPLES // max(per_slice, 1.0))))
     out = np.empty((Z, Y, X), np.float32)
+    cells = opaque_cells(vp, lut)
+    width = -(-X // LANES) * LANES
+    scratch = np.zeros((slab * Y, 6, width), np.float32)
+    itab = np.zeros((slab * Y, width), np.int32)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -233,9 +327,9 @@ def march(
             if cancel is not None and cancel():
                 raise Cancelled(f"{desc} cancelled")
             k1 = min(Z, k0 + slab)
-            _march_slab(vp, lut, k0, k1, tables.oz, tables.oy, tables.ox, tables.wz, tables.wy,
-                        tables.wx, tables.lim_z, tables.lim_y, tables.x_lo, tables.x_hi,
-                        float(settings.early_stop), spread, out[k0:k1])
+            _march_slab(vp, cells, lut, k0, k1, tables.oz, tables.oy, tables.ox, tables.wz,
+                        tables.wy, tables.wx, tables.lim_z, tables.lim_y, tables.x_lo, tables.x_hi,
+                        float(settings.early_stop), spread, scratch, itab, out[k0:k1])
             if bar is not None:
                 bar.update(k1 - k0)
     finally:
