@@ -7,11 +7,13 @@ grid, and a 64³ AO on the same box (the AO values are a fixed-seed smooth field
 the work). One warm-up round, then ``repeats`` rounds; each round renders every configuration once
 (interleaved, so load from other processes spreads over all of them). Per configuration: median,
 min and max wall clock (``time.perf_counter``, synchronised on CUDA). All in one process, so the
-ratios of medians (AO / no AO, shading on / off) compare like with like. CPU seconds
+ratios of medians (AO / no AO, shading on / off) compare like with like; ratios of minima are
+given too (the least disturbed run). One torch thread by default: with two threads on two shared
+cores, one busy core stalls both. CPU seconds
 (``time.process_time``, all threads) are recorded too. The machine (CPU model, cores, torch threads, torch and numba versions) is
 recorded in the JSON.
 
-    python -m dvao.bench.render --json OUT.json [--size 512 512] [--repeats 5] [--device cpu]
+    python -m dvao.bench.render --json OUT.json [--size 512 512] [--repeats 5] [--threads 1] [--device cpu]
 """
 
 from __future__ import annotations
@@ -97,6 +99,8 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--device", default="cpu")
     p.add_argument("--step", type=float, default=0.5)
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch CPU threads (default 1: steadier on a shared machine)")
     p.add_argument("--chunk-rays", type=int, default=None, help="RenderSettings.chunk_rays")
     p.add_argument("--block-steps", type=int, default=None, help="RenderSettings.block_steps")
     args = p.parse_args(argv)
@@ -107,6 +111,7 @@ def main(argv=None) -> int:
     from dvao.render import Camera, RenderSettings
     from dvao.volume.io import load_volume
 
+    torch.set_num_threads(args.threads)
     volume = load_volume(SAMPLE)
     intensity = torch.from_numpy(volume.data).to(args.device)
     camera = Camera(azimuth=30.0, elevation=20.0)
@@ -142,13 +147,15 @@ def main(argv=None) -> int:
         base = next(b for b in results if b["tf"] == r["tf"] and b["shading"] == r["shading"]
                     and b["ao"] == "none")
         ratios.append({"tf": r["tf"], "shading": r["shading"], "ao": r["ao"],
-                       "ao_over_none": r["median_s"] / base["median_s"]})
+                       "ao_over_none": r["median_s"] / base["median_s"],
+                       "ao_over_none_min": r["min_s"] / base["min_s"]})
     for r in results:
         if r["shading"]:
             off = next(b for b in results if b["tf"] == r["tf"] and not b["shading"]
                        and b["ao"] == r["ao"])
             ratios.append({"tf": r["tf"], "ao": r["ao"],
-                           "shading_on_over_off": r["median_s"] / off["median_s"]})
+                           "shading_on_over_off": r["median_s"] / off["median_s"],
+                           "shading_on_over_off_min": r["min_s"] / off["min_s"]})
     report = {
         "benchmark": "render",
         "volume": {"source": SAMPLE.name, "shape": list(volume.shape)},
