@@ -123,3 +123,23 @@ def test_missing_volume_from_a_subprocess(tmp_path):
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and "none.nii" in proc.stderr
     assert not (tmp_path / "x.png").exists()
+
+
+def test_ao_method_lao_renders_with_the_computed_ao(files):
+    import dvao.ao
+
+    if not hasattr(dvao.ao, "ambient_occlusion"):
+        pytest.skip("dvao.ao.ambient_occlusion has not landed")
+    from dvao.volume.io import load_volume
+
+    tmp, _ = files
+    assert main(_args(tmp, "--ao-method", "lao", "--no-shading")) == 0
+    with_lao = read_png(tmp / "out.png")
+    volume = load_volume(tmp / "vol.nrrd")
+    ao = dvao.ao.ambient_occlusion(volume, TF, method="lao")
+    want = render(volume.data, volume.spacing, TF, ao=ao,
+                  camera=Camera(azimuth=40, elevation=15, zoom=0.8),
+                  settings=RenderSettings(width=24, height=20, shading=False))
+    np.testing.assert_array_equal(np.round(with_lao * 255).astype(np.uint8), to_uint8(want))
+    assert main(_args(tmp, "--no-shading")) == 0
+    assert (with_lao <= read_png(tmp / "out.png") + 1 / 255).all()  # AO only darkens
