@@ -1,15 +1,22 @@
 """Ambient occlusion: Monte Carlo ground truth, Local Ambient Occlusion, shared ray machinery."""
 
 from dvao.ao.directions import fibonacci_directions, random_directions, ray_directions
+from dvao.ao.lao import LAO_PRESETS, local_ambient_occlusion
+from dvao.ao.methods import AO_METHODS, ambient_occlusion
 from dvao.ao.monte_carlo import Cancelled, monte_carlo_ao
 from dvao.ao.reference import plain_monte_carlo_ao
-from dvao.ao.settings import AOSettings, RayGeometry, ray_geometry
+from dvao.ao.settings import GROUND_TRUTH, AOSettings, RayGeometry, ray_geometry
 
 __all__ = [
+    "AO_METHODS",
+    "GROUND_TRUTH",
+    "LAO_PRESETS",
     "AOSettings",
     "Cancelled",
     "RayGeometry",
+    "ambient_occlusion",
     "fibonacci_directions",
+    "local_ambient_occlusion",
     "monte_carlo_ao",
     "plain_monte_carlo_ao",
     "random_directions",

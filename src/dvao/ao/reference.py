@@ -51,7 +51,7 @@ def _lookup(lut, v):
 
 
 @njit(cache=True)
-def _plain_kernel(vol, lut, dirs, s, box, offset, step, n_samples, early_stop):
+def _plain_kernel(vol, lut, dirs, s, box, offset, step, n_samples, early_stop, spread):
     Z, Y, X = vol.shape
     sz, sy, sx = s
     bz, by, bx = box
@@ -66,6 +66,8 @@ def _plain_kernel(vol, lut, dirs, s, box, offset, step, n_samples, early_stop):
                 for r in range(dirs.shape[0]):
                     dx, dy, dz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
                     occ = 0.0
+                    seen = 0.0  # spread light: sum of the transmittances after each sample
+                    taken = 0
                     for m in range(n_samples):
                         if occ >= early_stop:
                             break
@@ -78,7 +80,12 @@ def _plain_kernel(vol, lut, dirs, s, box, offset, step, n_samples, early_stop):
                         v = _trilinear(vol, pz / sz - 0.5, py / sy - 0.5, px / sx - 0.5)
                         alpha = _lookup(lut, v)
                         occ = occ + (1.0 - occ) * alpha
-                    total += 1.0 - occ
+                        seen += 1.0 - occ
+                        taken += 1
+                    if spread:  # samples not taken count with the last transmittance
+                        total += (seen + (n_samples - taken) * (1.0 - occ)) / n_samples
+                    else:
+                        total += 1.0 - occ
                 out[k, j, i] = total / dirs.shape[0]
     return out
 
@@ -101,5 +108,26 @@ def plain_monte_carlo_ao(
     dirs = np.ascontiguousarray(ray_directions(settings), dtype=np.float64)
     return _plain_kernel(
         intensity, corrected_lut(lut, settings), dirs, np.array(geo.world_spacing),
+        np.array(geo.box), geo.offset, geo.step, geo.samples, float(settings.early_stop), False,
+    )
+
+
+def plain_local_ambient_occlusion(
+    intensity: np.ndarray,
+    lut: np.ndarray,
+    spacing: tuple[float, float, float],
+    settings: AOSettings,
+    *,
+    light: str = "spread",
+    unit: float | None = None,
+    diagonal: float | None = None,
+) -> np.ndarray:
+    """LAO one ray at a time: ray value = mean of the M transmittances (spread) or the last one."""
+    intensity, lut = check_inputs(intensity, lut)
+    geo = ray_geometry(intensity.shape, spacing, settings, unit, diagonal)
+    dirs = np.ascontiguousarray(ray_directions(settings), dtype=np.float64)
+    return _plain_kernel(
+        intensity, corrected_lut(lut, settings), dirs, np.array(geo.world_spacing),
         np.array(geo.box), geo.offset, geo.step, geo.samples, float(settings.early_stop),
+        light == "spread",
     )
