@@ -1,0 +1,148 @@
+"""``dvao ao VOLUME --tf TF -o OUT``: an ambient occlusion volume (ground truth or LAO).
+
+The output lies on the input's grid (shape, spacing, origin, direction), float32 in [0, 1]
+(1 = unoccluded), in the format of its extension. The settings, method, timing and input are
+recorded in a sidecar ``OUT.json`` (for every format, so that ``.npy`` outputs have it too).
+
+Refused, with the reason: zero or negative rays or steps, a working set larger than the
+available memory (with the estimate), and a TF that makes every sample transparent (AO would be
+1 everywhere: ``--allow-transparent`` writes that volume instead of failing).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from dvao.cli._volume_args import VOLUME_HELP, add_volume_arguments
+
+METHODS = ("mc", "lao", "lao-boundary")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "ao",
+        help="compute an ambient occlusion volume (Monte Carlo ground truth or LAO)",
+        description="Per-voxel ambient occlusion for a volume and a transfer function "
+                    "(docs/ao.md). Output on the input's grid, float32 in [0, 1], 1 = unoccluded; "
+                    "settings in OUT.json beside it.",
+    )
+    p.add_argument("volume", metavar="VOLUME", help=VOLUME_HELP)
+    p.add_argument("--tf", required=True, metavar="TF", help="transfer function file (or preset name)")
+    p.add_argument("-o", "--output", required=True, metavar="OUT",
+                   help="AO volume to write (.nrrd, .nii.gz, .mha, .npy, ...)")
+    p.add_argument("--method", choices=METHODS, default=None,
+                   help="mc = ground truth (default), lao = LAO with spread light, "
+                        "lao-boundary = LAO with light at the ray's end")
+    p.add_argument("--preset", default=None, metavar="NAME",
+                   help="LAO preset: lao-16, lao-32 (default for LAO) or lao-190; implies --method lao")
+    p.add_argument("--rays", type=int, default=None, help="rays per voxel (default 512 for mc)")
+    p.add_argument("--step", type=float, default=None,
+                   help="sample distance in world units (smallest voxel spacing; default 0.5); "
+                        "opacity is corrected for other steps")
+    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"),
+                   help="cpu (numba kernel, default) or cuda (PyTorch)")
+    p.add_argument("--allow-transparent", action="store_true",
+                   help="if the TF makes everything transparent, write AO = 1 instead of failing")
+    p.add_argument("--json", action="store_true", help="print one JSON object with timings")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_volume_arguments(p)
+    p.set_defaults(func=run)
+
+
+def _settings(args: argparse.Namespace):
+    from dvao.ao import GROUND_TRUTH, LAO_PRESETS
+    from dvao.errors import DvaoError
+
+    method = args.method or ("lao" if args.preset else "mc")
+    if args.preset is not None:
+        if method == "mc":
+            raise DvaoError("--preset chooses an LAO ray count; use it with --method lao or lao-boundary")
+        if args.preset not in LAO_PRESETS:
+            raise DvaoError(f"unknown preset {args.preset!r}; choose one of {', '.join(LAO_PRESETS)}")
+    base = GROUND_TRUTH if method == "mc" else LAO_PRESETS[args.preset or "lao-32"]
+    changes = {}
+    if args.rays is not None:
+        if args.rays <= 0:
+            raise DvaoError(f"--rays must be a positive number of rays, got {args.rays}")
+        changes["rays"] = args.rays
+    if args.step is not None:
+        if not args.step > 0:
+            raise DvaoError(f"--step must be a positive distance in world units, got {args.step}")
+        changes["step"] = args.step
+    return method, base.replace(**changes) if changes else base
+
+
+def available_memory() -> int | None:
+    """Bytes the system reports as available (Linux ``MemAvailable``), or None if unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        return None
+    return None
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    import time
+    from pathlib import Path
+
+    import numpy as np
+
+    from dvao.ao import AO_METHODS, ray_geometry
+    from dvao.ao.monte_carlo import estimate_bytes, nominal_samples, opaque_cells
+    from dvao.atomic import atomic_write_text
+    from dvao.cli._common import json_default, print_json
+    from dvao.cli._tf_args import tf_for_volume
+    from dvao.cli._volume_args import volume_from_args
+    from dvao.errors import DvaoError
+    from dvao.volume.io import write_volume
+
+    method, settings = _settings(args)
+    volume = volume_from_args(args, args.volume)
+    tf = tf_for_volume(args.tf, volume)
+    lut = tf.lookup_table()
+    geo = ray_geometry(volume.shape, volume.spacing, settings)
+    need = estimate_bytes(volume.shape, settings.rays, geo.samples)
+    have = available_memory()
+    if have is not None and need > have:
+        raise DvaoError(f"AO of a {list(volume.shape)} volume needs about {need / 2**30:.2f} GiB, "
+                        f"but only {have / 2**30:.2f} GiB are available; crop or resample it")
+    padded = np.pad(volume.data, 1)
+    transparent = int(opaque_cells(padded, lut)[:, :, -1].sum()) == 0
+    del padded
+    start = time.perf_counter()
+    if transparent:
+        if not args.allow_transparent:
+            raise DvaoError("the TF makes every sample of this volume transparent, so AO = 1 "
+                            "everywhere; pass --allow-transparent to write that volume")
+        ao = np.ones(volume.shape, np.float32)
+    else:
+        ao = AO_METHODS[method](volume.data, lut, volume.spacing, settings, device=args.device,
+                                progress=not args.no_progress and not args.json)
+    seconds = time.perf_counter() - start
+    samples = nominal_samples(volume.shape, settings.rays, geo.samples)
+    out = Path(args.output)
+    record = {
+        "method": method,
+        "device": args.device,
+        "rays": settings.rays,
+        "samples_per_ray": geo.samples,
+        "seconds": seconds,
+        "samples_per_second": samples / seconds if seconds > 0 else None,
+        "shape": list(volume.shape),
+        "spacing": list(volume.spacing),
+        "settings": settings.to_dict(),
+        "transparent_tf": transparent,
+        "input": str(args.volume),
+        "tf": str(args.tf),
+        "normalization": volume.meta.get("normalization"),
+        "output": str(out),
+    }
+    write_volume(volume.with_data(ao, ao=record), out)
+    atomic_write_text(str(out) + ".json", json.dumps(record, indent=2, default=json_default) + "\n")
+    if args.json:
+        print_json(record)
+    return 0
