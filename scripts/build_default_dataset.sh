@@ -3,8 +3,8 @@
 # (src/dvao/models/default/MODEL_CARD.md). Run from the repository root:
 #     scripts/build_default_dataset.sh [OUT]        (default OUT: data-build/default-64)
 # Two passes: 6 TFs per volume for every volume first, then up to K (default 10), so that a build
-# cut short still covers every volume. Each volume is one resumable call under the shared
-# heavy-job lock, so other heavy jobs can run between volumes.
+# cut short still covers every volume. Each pass is one resumable call per window group, under the
+# shared heavy-job lock (other heavy jobs run between calls).
 set -euo pipefail
 DATA=${DVAO_SHARED_DATA:-$(cd "$(dirname "$0")/../.." && pwd)/shared/data}
 OUT=${1:-data-build/default-64}
@@ -38,7 +38,7 @@ build() {  # build TFS VOLUME [options]
 }
 
 for tfs in 6 "$K"; do
-  for v in "${MINMAX[@]}"; do build "$tfs" "$v"; done
-  for v in "${HU[@]}"; do build "$tfs" "$v" --window -1024 3071; done
+  build "$tfs" "${MINMAX[@]}"
+  build "$tfs" "${HU[@]}" --window -1024 3071
 done
 "$DVAO" dataset info "$OUT"
