@@ -102,7 +102,7 @@ def untrained_model(folder: Path, size: int = 128, seed: int = 0) -> str:
 
 
 def run(repeats: int, browser: bool, grids: list[int], model: str = "default",
-        precision: str = "float32") -> dict:
+        precision: str = "float32", only: list[str] | None = None) -> dict:
     from dvao.viewer import server, session
     from dvao.viewer.protocol import tf_to_message
 
@@ -112,7 +112,8 @@ def run(repeats: int, browser: bool, grids: list[int], model: str = "default",
     for grid in grids:
         config = session.SessionConfig(max_ao=grid, model=model, precision=precision)
         sess = session.Session.open(None, config)
-        methods = [m for m in ("lao", "dvao", "mc") if sess.info()["methods"][m] == "ok"]
+        methods = [m for m in ("lao", "dvao", "mc") if sess.info()["methods"][m] == "ok"
+                   and (not only or m in only)]
         srv, _ = server.serve_in_thread(sess, server.ServerConfig(session=config))
         client = _Client(srv)
         entry: dict = {"ao_shape": sess.info()["ao_shape"], "methods": {}}
@@ -163,6 +164,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--grids", type=int, nargs="+", default=[64, 128])
     p.add_argument("--model", default="default", help="DVAO model (default: the installed one)")
     p.add_argument("--dvao-precision", default="float32", choices=("float32", "bf16", "fp16"))
+    p.add_argument("--methods", nargs="+", choices=("lao", "dvao", "mc"),
+                   help="only these AO methods (default: every installed one)")
     p.add_argument("--untrained-dvao", type=int, metavar="N",
                    help="time DVAO with a seeded, untrained N³ network (speed does not depend on "
                         "the weights) when no model is installed")
@@ -173,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
 
         model = untrained_model(Path(tempfile.mkdtemp(prefix="dvao-bench-model-")),
                                 args.untrained_dvao)
-    results = run(args.repeats, args.browser, args.grids, model, args.dvao_precision)
+    results = run(args.repeats, args.browser, args.grids, model, args.dvao_precision, args.methods)
     if args.untrained_dvao:
         results["model"] = f"untrained {args.untrained_dvao}³ network, seed 0 (timing only)"
     text = json.dumps(results, indent=2)
