@@ -85,7 +85,6 @@ def available_memory() -> int | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
     import time
     from pathlib import Path
 
@@ -93,12 +92,10 @@ def run(args: argparse.Namespace) -> int:
 
     from dvao.ao import AO_METHODS, ray_geometry
     from dvao.ao.monte_carlo import estimate_bytes, nominal_samples, opaque_cells
-    from dvao.atomic import atomic_write_text
-    from dvao.cli._common import json_default, print_json
+    from dvao.cli._common import print_json, write_ao_output
     from dvao.cli._tf_args import tf_for_volume
     from dvao.cli._volume_args import volume_from_args
     from dvao.errors import DvaoError
-    from dvao.volume.io import write_volume
 
     method, settings = _settings(args)
     volume = volume_from_args(args, args.volume)
@@ -141,8 +138,7 @@ def run(args: argparse.Namespace) -> int:
         "normalization": volume.meta.get("normalization"),
         "output": str(out),
     }
-    write_volume(volume.with_data(ao, ao=record), out)
-    atomic_write_text(str(out) + ".json", json.dumps(record, indent=2, default=json_default) + "\n")
+    write_ao_output(volume, ao, out, record)
     if args.json:
         print_json(record)
     return 0

@@ -23,7 +23,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dvao.atomic import atomic_write_text
-    from dvao.cli._common import json_default
+    from dvao.cli._common import json_default, write_ao_output
     from dvao.cli.compare import format_table
     from dvao.compare import compare, save_figure
     from dvao.render import Camera, RenderSettings
@@ -31,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     from dvao.tf.formats import read_tf, write_tf
     from dvao.tf.peaks import histogram_peaks
     from dvao.tf.random import random_transfer_function
-    from dvao.volume.io import load_volume, write_volume
+    from dvao.volume.io import load_volume
 
     t_start = time.perf_counter()
     out = Path(args.out)
@@ -55,7 +55,9 @@ def run(args: argparse.Namespace) -> int:
     save_figure(result, out / "compare.png", title="dvao demo: built-in bone micro-CT, 128³")
     for name, m in result.methods.items():
         slug = name.lower().replace(" ", "-")
-        write_volume(volume.with_data(m.ao, ao={"method": name, **m.info}), out / f"ao-{slug}.nrrd")
+        write_ao_output(volume, m.ao, out / f"ao-{slug}.nrrd",
+                        {"method": name, "seconds": m.seconds, "metrics_vs_ground_truth": m.metrics,
+                         "input": str(SAMPLE_VOLUME), "tf": str(SAMPLE_TF), **m.info})
     report = {"volume": str(SAMPLE_VOLUME), "tf": str(SAMPLE_TF), "shape": list(volume.shape),
               "methods": result.table(), "notes": result.notes,
               "total_seconds": time.perf_counter() - t_start}

@@ -31,8 +31,8 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dvao.cli._common import write_ao_output
     from dvao.infer import Predictor
-    from dvao.volume.io import write_volume
 
     t0 = time.perf_counter()
     volume = volume_from_args(args, args.volume)
@@ -48,8 +48,6 @@ def run(args: argparse.Namespace) -> int:
         "crop_box": [list(b) for b in pred.box] if pred.box else None,
         "normalization": volume.meta.get("normalization"),
     }
-    out = volume.with_data(pred.ao, ao=settings)
-    write_volume(out, args.output)
     report = {
         "seconds": pred.seconds,
         "total_seconds": time.perf_counter() - t0,
@@ -61,6 +59,8 @@ def run(args: argparse.Namespace) -> int:
     }
     if pred.box is None:
         report["note"] = "the TF makes every voxel transparent: AO is 1 everywhere"
+    write_ao_output(volume, pred.ao, args.output, {**report, "input": str(args.volume),
+                                                   "tf": str(args.tf)})
     if args.json:
         from dvao.cli._common import print_json
 
