@@ -27,8 +27,10 @@ def register(subparsers) -> None:
                    help="DVAO model: default (the installed one) or a model folder, run or file")
     p.add_argument("--dvao-precision", default="float32", choices=("float32", "bf16", "fp16"),
                    help="DVAO inference precision (default float32)")
-    p.add_argument("--ao-grid", type=int, default=128,
-                   help="longest axis of the grid AO is computed on (default 128)")
+    p.add_argument("--ao-grid", type=int, default=64,
+                   help="longest axis of the grid AO is computed on (default 64; 128 is ~14x "
+                        "slower on CPU)")
+    p.add_argument("--device", default="cpu", help="where AO and DVAO run: cpu or cuda")
     p.set_defaults(func=run)
 
 
@@ -50,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
         open_root=Path(args.open_root) if args.open_root else None,
         max_upload=args.max_upload_mib << 20,
         session=session.SessionConfig(max_ao=args.ao_grid, window=window, model=args.model,
-                                      precision=args.dvao_precision),
+                                      precision=args.dvao_precision, device=args.device),
     )
     if config.open_root is not None and not config.open_root.is_dir():
         raise DvaoError(f"--open-root {args.open_root} is not a folder")

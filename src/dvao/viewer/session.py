@@ -4,7 +4,7 @@
 an axis is longer than ``max_display`` voxels.
 
 *AO grid.* AO is computed on the volume resized so that its longest axis has at most ``max_ao``
-voxels (default 128), on the same world box, following the ground-truth spec's rules for other
+voxels (default 64), on the same world box, following the ground-truth spec's rules for other
 resolutions: the world unit and the ray length stay those of the original volume (``unit`` =
 min original spacing, ``diagonal`` = original box diagonal), and the ground truth's step grows to
 half an AO-grid voxel with opacity correction. The UI says when the AO grid is reduced.
@@ -35,8 +35,8 @@ SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "bone_128x128x128.tif
 class SessionConfig:
     """Settings of a viewer session."""
 
-    max_ao: int = 128
-    """Longest axis of the AO grid, in voxels."""
+    max_ao: int = 64
+    """Longest axis of the AO grid, in voxels (64: LAO answers in ~0.3 s on two CPU cores)."""
     max_display: int = 256
     """Longest axis of the intensity texture, in voxels."""
     lao_preset: str = "lao-32"
@@ -49,6 +49,8 @@ class SessionConfig:
     """DVAO model for ``dvao.infer.predict_ao``: ``"default"`` or a model folder, run or file."""
     precision: str = "float32"
     """DVAO inference precision: ``float32``, ``bf16`` or ``fp16`` (autocast)."""
+    device: str = "cpu"
+    """Where AO and DVAO run: ``cpu`` or ``cuda``."""
 
 
 def fit_shape(shape: tuple[int, int, int], longest: int) -> tuple[int, int, int]:
@@ -144,7 +146,7 @@ class Session:
                 raise Unavailable("no model installed (dvao.infer is missing)") from None
             try:
                 return predict_ao(self.ao_volume, tf, model=self.config.model,
-                                  precision=self.config.precision)
+                                  device=self.config.device, precision=self.config.precision)
             except DvaoError as exc:
                 raise Unavailable(f"no model installed: {exc}") from None
         import dvao.ao as ao_engine
@@ -160,7 +162,8 @@ class Session:
         if self.reduced:
             voxel = min(self.ao_volume.spacing) / self.unit  # AO-grid voxel in world units
             settings = _with_step(settings, max(settings.step, 0.5 * voxel))
-        kw = {"unit": self.unit, "diagonal": self.diagonal, "cancel": cancel}
+        kw = {"unit": self.unit, "diagonal": self.diagonal, "cancel": cancel,
+              "device": self.config.device}
         if hasattr(ao_engine, "ambient_occlusion"):
             return ao_engine.ambient_occlusion(self.ao_volume, tf, method=method,
                                                settings=settings, **kw)
