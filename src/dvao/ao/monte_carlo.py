@@ -143,7 +143,7 @@ def opaque_cells(vp: np.ndarray, lut: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"contract"})
 def _march_run(r00, r01, r10, r11, xo, lo, hi, ax0, ax1, ay0, ay1, az0, az1, lut, es, wm, spread,
                occ, dark, tb, fb, a0, a1):
     """One step of the rays of voxels ``lo ≤ i < hi`` of a row; voxel ``i`` reads padded ``x = i + xo``.

@@ -1,0 +1,113 @@
+"""The shared benchmark method: warm-up, repeats, median/min/max, machine record, JSON out.
+
+Usage::
+
+    from dvao.bench._method import machine_info, measure, write_json
+
+    timing = measure(lambda: work(), repeats=5, warmup=1)   # sync=torch.cuda.synchronize on GPU
+    write_json("out.json", {"machine": machine_info(), "work": timing.to_dict()})
+
+Rules: the warm-up runs are not counted (they pay JIT compilation and cache warm-up); the timed
+region ends with ``sync()`` so asynchronous devices are measured fully; inputs use fixed seeds;
+compare implementations as ratios of numbers measured in the same run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Wall-clock seconds of repeated runs."""
+
+    median: float
+    min: float
+    max: float
+    repeats: int
+    times: tuple[float, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def measure(fn: Callable[[], Any], *, repeats: int = 5, warmup: int = 1,
+            sync: Callable[[], Any] | None = None) -> Timing:
+    """Run ``fn`` ``warmup`` times untimed, then ``repeats`` times timed (``sync`` inside)."""
+    if repeats < 1:
+        raise ValueError("repeats must be at least 1")
+    for _ in range(warmup):
+        fn()
+        if sync is not None:
+            sync()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        if sync is not None:
+            sync()
+        times.append(time.perf_counter() - start)
+    return Timing(statistics.median(times), min(times), max(times), repeats, tuple(times))
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine_info() -> dict[str, Any]:
+    """CPU model, cores, memory, GPU (if any) and library versions."""
+    info: dict[str, Any] = {
+        "cpu": _cpu_model(),
+        "cores": os.cpu_count(),
+        "cores_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
+    }
+    for name in ("numpy", "numba", "torch", "scipy", "skimage"):
+        try:
+            module = __import__(name)
+            info[name] = getattr(module, "__version__", "?")
+        except ImportError:
+            info[name] = None
+    try:
+        import numba
+
+        info["numba_threads"] = numba.get_num_threads()
+        import llvmlite.binding as llvm
+
+        info["llvm_cpu"] = llvm.get_host_cpu_name()
+    except Exception:
+        pass
+    try:
+        import torch
+
+        info["torch_threads"] = torch.get_num_threads()
+        info["gpu"] = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+    except Exception:
+        info["gpu"] = None
+    return info
+
+
+def write_json(path: str | os.PathLike, obj: Any) -> None:
+    """Write ``obj`` as indented JSON, atomically (numpy scalars and arrays allowed)."""
+    from dvao.atomic import atomic_write_text
+    from dvao.cli._common import json_default
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps(obj, indent=2, default=json_default) + "\n")
