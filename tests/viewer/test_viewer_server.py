@@ -272,7 +272,9 @@ def test_a_new_edit_cancels_a_running_ground_truth(tmp_path):
     c = Client(srv)
     try:
         _fast_method(c)
-        _, first = c.json("POST", "/api/ao", {"tf": TF, "method": "mc"})
+        # Faint everywhere: every ray runs its full length (no early stop, nothing to skip).
+        faint = {"opacity": [[0.0, 0.02], [1.0, 0.02]], "color": []}
+        _, first = c.json("POST", "/api/ao", {"tf": faint, "method": "mc"})
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:  # wait until it runs
             _, reply = c.json("GET", "/api/ao/events?after=0&timeout=1")
