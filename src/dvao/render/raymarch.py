@@ -237,9 +237,12 @@ def visible_box(intensity: torch.Tensor, opacity_table: torch.Tensor, box):
     first, last = int(nonzero[0]), int(nonzero[-1])
     lo = -math.inf if first <= 1 else (first - 1) / (n - 1)
     hi = math.inf if last >= n - 2 else (last + 1) / (n - 1)
-    padded = F.pad(intensity[None, None], (1, 1, 1, 1, 1, 1), mode="replicate")
-    cell_max = F.max_pool3d(padded, 2, stride=1)[0, 0]
-    cell_min = -F.max_pool3d(-padded, 2, stride=1)[0, 0]
+    padded = F.pad(intensity[None, None], (1, 1, 1, 1, 1, 1), mode="replicate")[0, 0]
+    cell_max, cell_min = padded, padded
+    for axis in range(3):  # max and min over each 2 × 2 × 2 cell, one axis at a time
+        n = cell_max.shape[axis]
+        cell_max = torch.maximum(cell_max.narrow(axis, 0, n - 1), cell_max.narrow(axis, 1, n - 1))
+        cell_min = torch.minimum(cell_min.narrow(axis, 0, n - 1), cell_min.narrow(axis, 1, n - 1))
     cells = (cell_max >= lo) & (cell_min <= hi)  # cell c spans voxel indices c − 1 … c
     if not bool(cells.any()):
         return None
@@ -314,10 +317,12 @@ def _read_attributes(textures: VolumeTextures, coords: torch.Tensor) -> dict[str
 def classify_samples(table: torch.Tensor, intensity: torch.Tensor) -> torch.Tensor:
     """Linear read of TF tables ``[C, R]`` at ``v·(R − 1)``, clamped: ``[C, ...]``."""
     n = table.shape[-1]
-    pos = torch.clamp(intensity, 0.0, 1.0) * (n - 1)
+    pos = torch.clamp(intensity, 0.0, 1.0).reshape(-1) * (n - 1)
     i0 = torch.clamp(pos.long(), max=n - 2)
     frac = pos - i0.to(pos.dtype)
-    return table[:, i0] * (1 - frac) + table[:, i0 + 1] * frac
+    low = torch.index_select(table, 1, i0)  # index_select: far faster than table[:, i0] on CPU
+    high = torch.index_select(table, 1, i0 + 1)
+    return (low * (1 - frac) + high * frac).reshape(table.shape[0], *intensity.shape)
 
 
 def correct_opacity(alpha: torch.Tensor, ratio: float) -> torch.Tensor:
@@ -420,9 +425,10 @@ def march(
         k0 = 0
         while where.numel():
             rays = active[where]
-            k = (k_first[rays] + k0)[:, None].to(dtype) + ks[None, :]
+            first, last = k_first[rays], n_samples[rays]
+            k = (first + k0)[:, None].to(dtype) + ks[None, :]
             t = t_entry[rays, None] + (k + offset[rays, None]) * step
-            valid = k < n_samples[rays, None]
+            valid = k < last[:, None]
             coords = coord0[rays, None, :] + t[..., None] * dcoord[rays, None, :]
             intensity = _read(textures.intensity, coords.reshape(-1, 3))[0]
             alpha = classify_samples(textures.lut[3:], intensity)[0].reshape(t.shape)
@@ -431,14 +437,15 @@ def march(
             hits = torch.nonzero(weight.reshape(-1) > 0).flatten()
             if hits.numel():
                 ray_of_hit = torch.div(hits, t.shape[1], rounding_mode="floor")
-                c = _sample_color(textures, settings, intensity[hits], coords.reshape(-1, 3)[hits],
-                                  -directions[rays[ray_of_hit]].T, light)
+                view = -torch.index_select(directions, 0, rays[ray_of_hit]).T
+                c = _sample_color(textures, settings, torch.index_select(intensity, 0, hits),
+                                  torch.index_select(coords.reshape(-1, 3), 0, hits), view, light)
                 contrib = torch.zeros(t.numel(), 3, device=device, dtype=dtype)
-                contrib[hits] = (weight.reshape(-1)[hits] * c).T
+                contrib[hits] = (torch.index_select(weight.reshape(-1), 0, hits) * c).T
                 color[where] += contrib.reshape(*t.shape, 3).sum(dim=1)
             trans[where] = trans_new
             k0 += settings.block_steps
-            where = where[(trans_new > stop) & (n_samples[rays] > k_first[rays] + k0)]
+            where = where[(trans_new > stop) & (last > first + k0)]
         color_out[active] = color
         trans_out[active] = trans
     return color_out, trans_out
