@@ -91,7 +91,7 @@ def compare(volume: Volume, tf: TransferFunction, *, model: str = "default", lao
     """Compute every method and render: no AO, each AO, AO-only views, differences × 3."""
     from dvao.render import Camera, RenderSettings, render
 
-    camera = camera or Camera(azimuth=30.0, elevation=20.0)
+    camera = camera or Camera(azimuth=30.0, elevation=20.0, zoom=0.8)
     settings = settings or RenderSettings(width=384, height=384)
     notes: list[str] = []
     methods = compute_methods(volume, tf, model=model, lao=lao, device=device,
@@ -147,10 +147,13 @@ def save_figure(comparison: Comparison, path, title: str = "") -> None:
     table.set_fontsize(8)
     table.scale(1.35, 1.6)
     if comparison.notes:
-        axes[2, 0].text(0, 0.5, "\n".join(comparison.notes), fontsize=7, wrap=True)
+        import textwrap
+
+        text = "\n".join(textwrap.fill(n, 40) for n in comparison.notes)
+        axes[2, 0].text(0, 0.5, text, fontsize=7, va="center")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.02, right=0.98, top=0.93, bottom=0.02, wspace=0.05, hspace=0.12)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=100, format="png")
     plt.close(fig)

@@ -29,6 +29,7 @@ def register(subparsers) -> None:
                    help="size of each rendered panel")
     p.add_argument("--azimuth", type=float, default=30.0)
     p.add_argument("--elevation", type=float, default=20.0)
+    p.add_argument("--zoom", type=float, default=0.8, help="camera distance factor (1 frames the bounding sphere)")
     p.add_argument("--device", default="cpu", help="cpu or cuda")
     p.add_argument("--json", action="store_true", help="print the table as one JSON object")
     p.add_argument("--table", metavar="FILE", default=None, help="also write the table as JSON to FILE")
@@ -67,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     if args.resize:
         volume = resize_longest(volume, args.resize)
     tf = tf_for_volume(args.tf, volume)
-    camera = Camera(azimuth=args.azimuth, elevation=args.elevation)
+    camera = Camera(azimuth=args.azimuth, elevation=args.elevation, zoom=args.zoom)
     settings = RenderSettings(width=args.size[0], height=args.size[1])
     result = compare(volume, tf, model=args.model, lao=args.lao, device=args.device,
                      camera=camera, settings=settings, progress=not args.json)

@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
 
     tf = read_tf(SAMPLE_TF)
     result = compare(volume, tf, model=args.model, device=args.device,
-                     camera=Camera(azimuth=30.0, elevation=20.0),
+                     camera=Camera(azimuth=30.0, elevation=20.0, zoom=0.8),
                      settings=RenderSettings(width=384, height=384), progress=True)
     save_figure(result, out / "compare.png", title="dvao demo: built-in bone micro-CT, 128³")
     for name, m in result.methods.items():
