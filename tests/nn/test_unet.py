@@ -193,3 +193,27 @@ def test_bad_inputs():
         model(**{**x, "tf_points_mask": torch.zeros_like(x["tf_points_mask"])})
     with pytest.raises(DvaoError, match="batch"):
         model(**{**x, "intensity": torch.rand(2, 1, 16, 16, 16)})
+
+
+def test_half_precision_downsample_is_the_mean():
+    x = torch.randn(1, 3, 8, 8, 8).to(torch.bfloat16)
+    ref = F.avg_pool3d(x.float(), 2)
+    for t in (x, x.contiguous(memory_format=torch.channels_last_3d)):
+        y = downsample(t, "trilinear")
+        assert y.dtype == torch.bfloat16
+        torch.testing.assert_close(y.float(), ref, atol=0.02, rtol=0.01)
+
+
+def test_inference_leaves_inputs_and_skips_intact():
+    # Mish runs in place without autograd; it must not touch the caller's tensors.
+    model = tiny("global-concat").eval()
+    x = inputs_for(model, sample_inputs(16))
+    copies = {k: v.clone() for k, v in x.items()}
+    with torch.inference_mode():
+        a = model(**x)
+        b = model(**x)
+    for k in x:
+        assert torch.equal(x[k], copies[k])
+    torch.testing.assert_close(a, b, atol=0, rtol=0)
+    model.train()
+    torch.testing.assert_close(model(**x).detach(), a, atol=1e-6, rtol=0)

@@ -1,8 +1,8 @@
 """Building blocks of the DVAO network: normalisation (IN / AdaIN), ConvBlock, resampling.
 
 Instance normalisation is always computed in float32 (paper Sect. 3.5: half precision everywhere
-except instance normalisation, for numerical stability); its output goes back to the input's
-dtype so that mixed-precision activations stay small.
+except instance normalisation, for numerical stability); its output keeps the input's dtype so
+that mixed-precision activations stay small.
 """
 
 from __future__ import annotations
@@ -17,32 +17,39 @@ EPS = 1e-5
 def instance_norm(
     x: torch.Tensor, weight: torch.Tensor | None, bias: torch.Tensor | None, eps: float = EPS
 ) -> torch.Tensor:
-    """Normalise each channel of each item over its spatial axes, then scale and shift, in float32.
+    """Normalise each channel of each item over its spatial axes, then scale and shift.
 
     Args:
-        x: ``[B, C, *spatial]``, any float dtype.
+        x: ``[B, C, *spatial]``, any float dtype, any memory format.
         weight, bias: scale γ and shift β, ``[C]`` (learned, IN) or ``[B, C]`` (predicted, AdaIN),
             or ``None`` (no affine part).
 
     Returns:
-        ``γ · (x − μ) / sqrt(σ² + eps) + β`` with biased σ² (as :func:`torch.nn.functional.instance_norm`),
-        in ``x``'s dtype.
+        ``γ · (x − μ) / sqrt(σ² + eps) + β`` with biased σ², in ``x``'s dtype and memory format.
+
+    Instance norm is group norm with one channel per group; PyTorch's group-norm kernel
+    accumulates the statistics and normalises in float32 for bf16/fp16 input (its "opmath"
+    type) in one fused pass, so there is no float32 copy of the activations. A ``[C]`` affine
+    part goes into the kernel; a per-item ``[B, C]`` one (AdaIN) is applied after it, to the
+    already normalised values, where low precision costs no cancellation.
     """
-    x32 = x.float()
-    dims = tuple(range(2, x.ndim))
-    var, mean = torch.var_mean(x32, dim=dims, keepdim=True, unbiased=False)
-    y = (x32 - mean) * torch.rsqrt(var + eps)
-    if weight is not None:
-        y = y * _per_channel(weight, x)
-    if bias is not None:
-        y = y + _per_channel(bias, x)
-    return y.to(x.dtype)
+    channels = x.shape[1]
+    if weight is None or weight.ndim == 1:
+        if weight is not None:  # float32 parameters for half inputs (mixed-type kernel)
+            dtype = torch.float32 if x.dtype in (torch.bfloat16, torch.float16) else x.dtype
+            weight = weight.to(dtype)
+            bias = None if bias is None else bias.to(dtype)
+        with torch.autocast(x.device.type, enabled=False):
+            return F.group_norm(x, channels, weight, bias, eps)
+    with torch.autocast(x.device.type, enabled=False):
+        y = F.group_norm(x, channels, None, None, eps)
+    y = y * _per_channel(weight, x).to(y.dtype)
+    return y if bias is None else y + _per_channel(bias, x).to(y.dtype)
 
 
 def _per_channel(p: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-    """``[C]`` or ``[B, C]`` → broadcastable against ``[B, C, *spatial]``, float32."""
-    lead = (1, -1) if p.ndim == 1 else (p.shape[0], p.shape[1])
-    return p.float().reshape(lead + (1,) * (x.ndim - 2))
+    """``[B, C]`` → broadcastable against ``[B, C, *spatial]``."""
+    return p.reshape(p.shape[0], p.shape[1], *(1,) * (x.ndim - 2))
 
 
 class InstanceNorm(nn.Module):
@@ -129,21 +136,35 @@ class ConvBlock(nn.Module):
         return x if norm is None else norm(x, d)
 
     def forward(self, x: torch.Tensor, descriptor: torch.Tensor | None = None) -> torch.Tensor:
-        if self.order == "paper":
-            x = F.mish(self._norm(self.norm1, self.conv1(x), descriptor))
-            return F.mish(self._norm(self.norm2, self.conv2(x), descriptor))
+        if self.order == "paper":  # Mish acts on fresh tensors here, so in place is safe
+            x = _mish(self._norm(self.norm1, self.conv1(x), descriptor))
+            return _mish(self._norm(self.norm2, self.conv2(x), descriptor))
         x = self.conv1(self._norm(self.norm1, F.mish(x), descriptor))
         return self.conv2(self._norm(self.norm2, F.mish(x), descriptor))
+
+
+def _mish(x: torch.Tensor) -> torch.Tensor:
+    """Mish, in place when no gradient is needed (saves a full-size allocation per call)."""
+    return F.mish(x, inplace=not x.requires_grad)
 
 
 def downsample(x: torch.Tensor, mode: str) -> torch.Tensor:
     """Halve the resolution of ``[B, C, D, H, W]``.
 
     "trilinear": trilinear interpolation at the half-resolution voxel centres, which for an exact
-    factor 2 (align_corners=False) is the mean of each 2×2×2 cell; computed as that mean.
+    factor 2 (align_corners=False) is the mean of each 2×2×2 cell; computed as that mean
+    (``avg_pool3d``; for half precision, which ``avg_pool3d`` on CPU computes through a float32
+    copy, as a depthwise 2×2×2 stride-2 convolution with weights 1/8, which keeps the dtype and
+    the channels-last layout).
     "nearest": nearest-neighbour, i.e. every second voxel (indices 0, 2, 4, …).
     """
     if mode == "trilinear":
+        if x.dtype in (torch.bfloat16, torch.float16):
+            c = x.shape[1]
+            w = torch.full((c, 1, 2, 2, 2), 0.125, dtype=x.dtype, device=x.device)
+            if x.is_contiguous(memory_format=torch.channels_last_3d):
+                w = w.contiguous(memory_format=torch.channels_last_3d)
+            return F.conv3d(x, w, stride=2, groups=c)
         return F.avg_pool3d(x, 2)
     if mode == "nearest":
         return x[:, :, ::2, ::2, ::2]

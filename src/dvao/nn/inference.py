@@ -1,0 +1,64 @@
+"""Making a DVAO network fast for inference: evaluation mode, device, memory layout.
+
+Measured on this project's CPU (see BENCHMARKS.md, "Network"): with bf16 autocast the
+channels-last 3D layout (``NDHWC``) lets oneDNN use the AMX/AVX-512-BF16 convolution kernels
+and is several times faster than ``NCDHW``; in float32 the plain ``NCDHW`` layout is faster.
+So the layout follows the precision. On CUDA, half precision also prefers channels-last.
+
+On CPU, :func:`prepare_model` also tells glibc's allocator to keep freed memory for reuse
+(:func:`keep_freed_memory`): a 128³ forward pass allocates and frees tens of 64 MiB activations,
+and by default each comes fresh from the kernel through ``mmap`` and is paid for again in page
+faults on first touch (measured: about a fifth of the bf16 forward time at 128³). The price is
+that the process keeps its peak memory after the pass instead of returning it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+
+import torch
+
+from dvao.nn.unet import DVAO
+
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+
+
+def keep_freed_memory() -> bool:
+    """Make glibc malloc serve large blocks from its heap and not trim it; False if unavailable."""
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL("libc.so.6")
+        ok = libc.mallopt(_M_MMAP_THRESHOLD, 1 << 30) == 1
+        return bool(libc.mallopt(_M_TRIM_THRESHOLD, 1 << 31) == 1 and ok)
+    return False
+
+
+def use_channels_last(device: str | torch.device, dtype: str) -> bool:
+    """Whether the channels-last 3D layout is the faster one for this device and precision."""
+    return dtype in ("bf16", "fp16")
+
+
+def prepare_model(model: DVAO, device: str | torch.device = "cpu", dtype: str = "float32") -> DVAO:
+    """The model in eval mode on ``device``, in the faster memory layout for ``dtype``.
+
+    The weights stay float32 (mixed precision casts them per layer, as in training).
+    """
+    if torch.device(device).type == "cpu":
+        keep_freed_memory()
+    model = model.eval().to(device)
+    if use_channels_last(device, dtype):
+        model = model.to(memory_format=torch.channels_last_3d)
+    return model
+
+
+def prepare_inputs(
+    inputs: dict[str, torch.Tensor], device: str | torch.device = "cpu", dtype: str = "float32"
+) -> dict[str, torch.Tensor]:
+    """The inputs on ``device``, volumes in the layout :func:`prepare_model` chose."""
+    out = {}
+    for name, t in inputs.items():
+        t = t.to(device)
+        if t.ndim == 5 and use_channels_last(device, dtype):
+            t = t.contiguous(memory_format=torch.channels_last_3d)
+        out[name] = t
+    return out
