@@ -27,13 +27,17 @@ def instance_norm(
     Returns:
         ``γ · (x − μ) / sqrt(σ² + eps) + β`` with biased σ², in ``x``'s dtype and memory format.
 
-    Instance norm is group norm with one channel per group; PyTorch's group-norm kernel
+    Instance norm is group norm with one channel per group; PyTorch's CPU group-norm kernel
     accumulates the statistics and normalises in float32 for bf16/fp16 input (its "opmath"
-    type) in one fused pass, so there is no float32 copy of the activations. A ``[C]`` affine
+    type) in one fused pass, so there is no float32 copy of the activations (on CUDA there is). A ``[C]`` affine
     part goes into the kernel; a per-item ``[B, C]`` one (AdaIN) is applied after it, to the
     already normalised values, where low precision costs no cancellation.
     """
     channels = x.shape[1]
+    if x.device.type != "cpu" and x.dtype in (torch.bfloat16, torch.float16):
+        # the mixed-type (half input, float32 statistics) kernel is a CPU one; elsewhere go
+        # through a float32 copy
+        return instance_norm(x.float(), weight, bias, eps).to(x.dtype)
     if weight is None or weight.ndim == 1:
         if weight is not None:  # float32 parameters for half inputs (mixed-type kernel)
             dtype = torch.float32 if x.dtype in (torch.bfloat16, torch.float16) else x.dtype
