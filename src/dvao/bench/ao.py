@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -31,7 +32,6 @@ SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "bone_128x128x128.tif
 REAL = {  # name: (path under shared/data, window or None)
     "lidc2-chest-ct": ("lidc2-chest-ct/LIDC2.mha", None),
     "imageio-stent-ct": ("imageio-stent-ct/stent.npz", None),
-    "totalsegmentator-ct": ("totalsegmentator-example/example_ct.nii.gz", (-1024.0, 3071.0)),
 }
 
 
@@ -143,7 +143,8 @@ def bench_lao(gt_bone, repeats: int, seed: int, n: int, real: bool) -> dict:
                 def run(st=st, light=light, holder=holder, data=data, spacing=spacing, lut=lut):
                     holder["ao"] = local_ambient_occlusion(data, lut, spacing, st, light=light)
 
-                timing = measure(run, repeats=repeats, warmup=1)
+                # LAO proper (spread) is timed with repeats; boundary light once, for quality.
+                timing = measure(run, repeats=repeats if light == "spread" else 1, warmup=0)
                 rows[f"{preset}/{light}"] = {"timing": timing.to_dict(), **_quality(holder["ao"], gt)}
         out[src["volume"]] = {"source": src, "methods": rows}
     return out
@@ -164,6 +165,45 @@ def bench_convergence(n: int, seed: int, reference_rays: int, counts) -> dict:
         q["rmse"] = q["mse"] ** 0.5
         q["seconds"] = time.perf_counter() - t0
         rows["rays"][k] = q
+    return rows
+
+
+def bench_resolution(seed: int, rays: int = 64, n: int = 64, name: str = "imageio-stent-ct") -> dict:
+    """Ground truth on a resampled grid (spec "Other resolutions") vs native ground truth, resized.
+
+    Both use the same ``rays`` Fibonacci directions; the shortcut keeps the original world frame
+    (``unit`` and ``diagonal`` of the native volume) with step 0.5 original units, or one grid
+    voxel with opacity correction.
+    """
+    from dvao.ao import AOSettings, monte_carlo_ao
+    from dvao.tf.random import random_transfer_function
+    from dvao.volume.io import load_volume
+    from dvao.volume.resample import resize_trilinear
+
+    rel, window = REAL[name]
+    vol = load_volume(SHARED / rel, window=window)
+    lut = random_transfer_function(vol.data, seed=seed).lookup_table()
+    st = AOSettings(rays=rays)
+    t0 = time.perf_counter()
+    native = monte_carlo_ao(vol.data, lut, vol.spacing, st)
+    native_s = time.perf_counter() - t0
+    target = resize_trilinear(native, (n, n, n))
+    small, spacing = _grid(vol, n)
+    unit = min(vol.spacing)
+    diagonal = float(np.linalg.norm(vol.extent_mm))
+    rows = {"volume": name, "native_shape": list(vol.shape), "native_spacing": list(vol.spacing),
+            "grid": n, "grid_spacing": list(spacing), "rays": rays, "tf_seed": seed,
+            "native_seconds": native_s, "variants": {}}
+    for label, step in (("step 0.5 (original units)", 0.5), ("step 1 grid voxel, corrected", min(spacing) / unit)):
+        t0 = time.perf_counter()
+        ao = monte_carlo_ao(small, lut, spacing, st.replace(step=step), unit=unit, diagonal=diagonal)
+        q = _quality(ao, target)
+        q["seconds"] = time.perf_counter() - t0
+        q["step"] = step
+        rows["variants"][label] = q
+    # What ignoring the rule costs: the small grid's own unit and diagonal.
+    ao = monte_carlo_ao(small, lut, spacing, st)
+    rows["variants"]["own grid frame (rule ignored)"] = _quality(ao, target)
     return rows
 
 
@@ -202,10 +242,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=1, help="seed of the random TFs")
     p.add_argument("--quick", action="store_true", help="small sizes only (a smoke run)")
     p.add_argument("--no-real", action="store_true", help="skip the shared/data volumes")
-    p.add_argument("--only", choices=("gt", "lao", "convergence"), default=None)
+    p.add_argument("--only", choices=("gt", "lao", "convergence", "resolution"), default=None)
     args = p.parse_args(argv)
     sizes = (32,) if args.quick else (64, 128)
-    result: dict[str, Any] = {"machine": machine_info(), "command": "python -m dvao.bench.ao " + " ".join(argv or [])}
+    result: dict[str, Any] = {"machine": machine_info(), "command": "python -m dvao.bench.ao " + " ".join(sys.argv[1:] if argv is None else argv)}
+    if args.only == "resolution":
+        result["resolution"] = bench_resolution(args.seed)
+        write_json(args.json, result)
+        return 0
     gt, gts = bench_ground_truth(sizes, args.repeats, args.seed)
     if args.only in (None, "gt"):
         result["ground_truth"] = gt
