@@ -1,7 +1,8 @@
 """Benchmark: DVAO network inference time and memory on this machine, beside the paper's figures.
 
-Method (no shared benchmark harness existed in the repository when this was written, so the
-method lives here; the timing and memory helpers are :mod:`dvao.nn.measure`):
+Method (the shared one of :mod:`dvao.bench._method`: warm-up, median/min/max, machine record,
+JSON; the timing loop is written out here because its first timed pass also measures memory,
+with the helpers of :mod:`dvao.nn.measure`):
 
 * Networks built with ``torch.manual_seed(0)``, inputs random with a fixed seed (the time of a
   forward pass does not depend on the values), batch 1, ``torch.inference_mode``.
@@ -28,9 +29,7 @@ method lives here; the timing and memory helpers are :mod:`dvao.nn.measure`):
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import time
 from typing import Any
 
@@ -51,32 +50,24 @@ PAPER = {
 
 
 def machine() -> dict[str, Any]:
-    import numba
+    """The shared machine record (:func:`dvao.bench._method.machine_info`) plus oneDNN and AMX."""
     import torch
 
-    cpu, flags = platform.processor(), ""
+    from dvao.bench._method import machine_info
+
+    info = machine_info()
+    flags = ""
     try:
         with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                if line.startswith("flags"):
-                    flags = line
-                    break
+            flags = next((line for line in f if line.startswith("flags")), "")
     except OSError:
         pass
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "torch_threads": torch.get_num_threads(),
-        "torch": torch.__version__,
-        "numba": numba.__version__,
-        "python": platform.python_version(),
-        "onednn": torch.backends.mkldnn.is_available(),
-        "amx_bf16": "amx_bf16" in flags,
-        "avx512_bf16": "avx512_bf16" in flags,
-        "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
-    }
+    info.update(
+        onednn=torch.backends.mkldnn.is_available(),
+        amx_bf16="amx_bf16" in flags,
+        avx512_bf16="avx512_bf16" in flags,
+    )
+    return info
 
 
 def _measure(fn, device: str, warmup: int, repeats: int) -> dict[str, Any]:
@@ -104,6 +95,7 @@ def _measure(fn, device: str, warmup: int, repeats: int) -> dict[str, Any]:
         "repeats": repeats,
         "warmup": warmup,
         "peak_mib": peak,
+        "load_average": os.getloadavg()[0],
     }
 
 
@@ -207,6 +199,7 @@ def bench_encoder_cache(
         "decode_max_ms": b["max_ms"],
         "decode_over_full": b["median_ms"] / a["median_ms"],
         "repeats": repeats,
+        "load_average": b["load_average"],
     }
 
 
@@ -250,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         args.sizes, args.filters, args.repeats, args.repeats_large = [16], [8], 2, 1
 
-    from dvao.atomic import atomic_write_text
+    from dvao.bench._method import write_json
 
     t_start = time.perf_counter()
     out: dict[str, Any] = {
@@ -266,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def save():
         out["total_s"] = time.perf_counter() - t_start
-        atomic_write_text(args.json, json.dumps(out, indent=2))
+        write_json(args.json, out)
 
     def reps(size):
         return args.repeats_large if size >= 128 else args.repeats
