@@ -32,7 +32,7 @@ const state = {
   box: [1, 1, 1] as Vec3,
 };
 const stats: Stats = { aoUploads: 0, lastAO: null, events: [], frames: 0 };
-const renderer = new Renderer(canvas);
+let renderer: Renderer; // created in main(), so that a browser without WebGL2 sees the message
 let editor: TFEditor;
 let dirty = false;
 
@@ -330,6 +330,7 @@ function bindControls(): void {
 }
 
 async function main(): Promise<void> {
+  renderer = new Renderer(canvas);
   const info = await api.getJSON("/api/info");
   editor = new TFEditor($<HTMLCanvasElement>("tf-editor"), new TFModel({ opacity: [[0, 0]], color: [] }), onTFChange);
   bindControls();
@@ -348,7 +349,10 @@ const ready = main().catch((e) => {
   throw e;
 });
 (window as any).dvao = {
-  ready, state, stats, renderer,
+  ready, state, stats,
+  get renderer() {
+    return renderer;
+  },
   /** Render one frame and wait for it (a 1-pixel read-back); returns milliseconds. */
   renderNow: () => {
     const t0 = performance.now();
