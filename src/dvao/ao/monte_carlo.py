@@ -123,23 +123,28 @@ def opaque_cells(vp: np.ndarray, lut: np.ndarray) -> np.ndarray:
     lookup table is zero on every texel that range can read (widened by a texel each side), the
     sample's opacity is exactly 0 and skipping it changes nothing. Returns int32
     ``[Z + 1, Y + 1, X + 2]``: ``P[kz, jy, x]`` = such cells with index ``< x`` in that row.
+    Computed in z-chunks so that temporaries stay small.
     """
-    lo = vp[:-1, :-1, :-1].copy()
-    hi = vp[:-1, :-1, :-1].copy()
-    for dz in (0, 1):
-        for dy in (0, 1):
-            for dx in (0, 1):
-                if dz or dy or dx:
-                    v = vp[dz:vp.shape[0] - 1 + dz, dy:vp.shape[1] - 1 + dy, dx:vp.shape[2] - 1 + dx]
-                    np.minimum(lo, v, out=lo)
-                    np.maximum(hi, v, out=hi)
     top = len(lut) - 1
-    nonzero = np.concatenate([[0], np.cumsum(lut > 0)]).astype(np.int64)  # texels < t that are > 0
-    t0 = np.clip(np.floor(np.clip(lo, 0, 1) * top).astype(np.int64) - 1, 0, top)
-    t1 = np.clip(np.floor(np.clip(hi, 0, 1) * top).astype(np.int64) + 2, 0, top)
-    opaque = (nonzero[t1 + 1] - nonzero[t0]) > 0
-    out = np.zeros(opaque.shape[:2] + (opaque.shape[2] + 1,), np.int32)
-    np.cumsum(opaque, axis=2, out=out[:, :, 1:])
+    nonzero = np.concatenate([[0], np.cumsum(lut > 0)]).astype(np.int32)  # texels < t that are > 0
+    nz, ny, nx = (n - 1 for n in vp.shape)
+    out = np.zeros((nz, ny, nx + 1), np.int32)
+    chunk = max(1, (1 << 22) // max(1, ny * nx))
+    for z0 in range(0, nz, chunk):
+        z1 = min(nz, z0 + chunk)
+        lo = vp[z0:z1, :-1, :-1].copy()
+        hi = lo.copy()
+        for dz in (0, 1):
+            for dy in (0, 1):
+                for dx in (0, 1):
+                    if dz or dy or dx:
+                        v = vp[z0 + dz:z1 + dz, dy:dy + ny, dx:dx + nx]
+                        np.minimum(lo, v, out=lo)
+                        np.maximum(hi, v, out=hi)
+        t0 = np.clip(np.floor(np.clip(lo, 0, 1) * top).astype(np.int32) - 1, 0, top)
+        t1 = np.clip(np.floor(np.clip(hi, 0, 1) * top).astype(np.int32) + 2, 0, top)
+        opaque = (nonzero[t1 + 1] - nonzero[t0]) > 0
+        np.cumsum(opaque, axis=2, out=out[z0:z1, :, 1:])
     return out
 
 
@@ -282,9 +287,9 @@ def _march_slab(vp, cells, lut, k0, k1, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_
 
 
 def estimate_bytes(shape: tuple[int, int, int], rays: int, samples: int) -> int:
-    """Working-set estimate of one AO computation: padded copy, output, input and ray tables."""
+    """Working-set estimate of one AO computation: input, padded copy, cell table, output, tables."""
     z, y, x = shape
-    vol = (z + 2) * (y + 2) * (x + 2) * 4 + 2 * z * y * x * 4
+    vol = (z + 2) * (y + 2) * (x + 2) * 4 * 2 + 2 * z * y * x * 4
     tables = rays * samples * (6 * 4 + 2 * 4) + rays * (z + y + x) * 4 + rays * samples * x
     return int(vol + tables)
 
