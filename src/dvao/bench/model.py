@@ -153,6 +153,7 @@ def bench_inference(
         dtype=dtype,
         parameters=count_parameters(model),
         first_call_s=warm_s,
+        threads=__import__("torch").get_num_threads(),
         layout="channels_last_3d" if channels_last else "ncdhw",
         compiled=compiled,
     )
@@ -275,6 +276,17 @@ def main(argv: list[str] | None = None) -> int:
                 print("layout", row["dtype"], row["layout"], round(row["median_ms"]), flush=True)
                 out["layout"].append(row)
                 save()
+        if "bf16" in args.dtypes:  # one thread: immune to a busy second core, half the peak
+            import torch
+
+            threads = torch.get_num_threads()
+            torch.set_num_threads(1)
+            row = bench_inference("preclassified", big, mid, "bf16", reps(big))
+            row["threads"] = 1
+            torch.set_num_threads(threads)
+            print("layout bf16 1 thread", round(row["median_ms"]), flush=True)
+            out["layout"].append(row)
+            save()
         if args.compile:
             row = bench_inference("preclassified", big, mid, "bf16", reps(big), compiled=True)
             print("layout compiled", round(row["median_ms"]), flush=True)

@@ -10,7 +10,8 @@ Read top to bottom like Fig. 2:
 2. Injection. The strategy (:mod:`dvao.nn.injection`) adds TF information to the encoding
    and may give the decoder a TF descriptor for its AdaIN layers.
 3. Decoder. From the latent: double the resolution, concatenate the skip of that level, ConvBlock
-   with that level's filters; … up to N³.
+   with that level's filters; … up to N³. (There is no decoder block at 1³: the latent, with
+   whatever the strategy added to it, goes straight to the 2³ block.)
 4. Head. 1×1×1 convolution to one channel and a sigmoid: ambient occlusion in (0, 1), 1 = unoccluded.
 
 Mixed precision: run the model under :func:`torch.autocast` (bf16 on CPU, fp16/bf16 on CUDA);
