@@ -48,7 +48,7 @@ class Cancelled(Exception):  # noqa: N818 (the name the viewer codes against)
 
 
 SLAB_SAMPLES = 2.5e8
-"""Nominal samples per slab: ~0.1–0.3 s on two cores, so ``cancel`` is checked often enough."""
+"""Nominal samples per chunk of rows: ~0.1–0.3 s on two cores, so ``cancel`` is checked often."""
 
 
 @dataclass(frozen=True)
@@ -264,9 +264,9 @@ def _march_row(vp, cells, lut, k, j, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo,
 
 
 @njit(parallel=True, cache=True)
-def _march_slab(vp, cells, lut, k0, k1, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo, x_hi,
+def _march_rows(vp, cells, lut, r0, r1, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo, x_hi,
                 early_stop, spread, scratch, itab, out):
-    """AO of rows ``k0 ≤ k < k1`` into ``out[k - k0]``; ``vp`` is the volume padded by one zero voxel.
+    """AO of the flat rows ``r0 ≤ k·Y + j < r1`` into ``out[row − r0]``; ``vp`` is zero-padded by 1.
 
     ``scratch`` float32 ``[rows, 6, W]`` and ``itab`` int32 ``[rows, W]`` (``W`` = X rounded up to
     16) are per-row work buffers, allocated by the caller so that every row owns its own.
@@ -275,15 +275,15 @@ def _march_slab(vp, cells, lut, k0, k1, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_
     X = vp.shape[2] - 2
     es = np.float32(early_stop)
     inv = np.float32(1.0 / oz.shape[0])
-    for r in prange((k1 - k0) * Y):
-        kk = r // Y
-        j = r - kk * Y
+    for r in prange(r1 - r0):
+        k = (r0 + r) // Y
+        j = r0 + r - k * Y
         s = scratch[r]
         light = s[2, :X]
-        _march_row(vp, cells, lut, k0 + kk, j, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo, x_hi,
+        _march_row(vp, cells, lut, k, j, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo, x_hi,
                    es, spread, s[0, :X], s[1, :X], light, itab[r], s[3], s[4], s[5])
         for i in range(X):
-            out[kk, j, i] = light[i] * inv
+            out[r, i] = light[i] * inv
 
 
 def estimate_bytes(shape: tuple[int, int, int], rays: int, samples: int) -> int:
@@ -307,7 +307,7 @@ def march(
     cancel: Callable[[], bool] | None,
     desc: str,
 ) -> np.ndarray:
-    """Shared driver of the CPU kernel: validate, build tables, march slab by slab."""
+    """Shared driver of the CPU kernel: validate, build tables, march chunk by chunk of rows."""
     intensity, lut = check_inputs(intensity, lut)
     geo = ray_geometry(intensity.shape, spacing, settings, unit, diagonal)
     tables = ray_tables(intensity.shape, geo, ray_directions(settings))
@@ -315,28 +315,29 @@ def march(
     Z, Y, X = intensity.shape
     vp = np.zeros((Z + 2, Y + 2, X + 2), np.float32)
     vp[1:-1, 1:-1, 1:-1] = intensity
-    per_slice = float(Y) * X * settings.rays * geo.samples
-    slab = max(1, min(Z, int(SLAB_SAMPLES // max(per_slice, 1.0))))
+    per_row = float(X) * settings.rays * geo.samples
+    chunk = max(2, min(Z * Y, int(SLAB_SAMPLES // max(per_row, 1.0))))
     out = np.empty((Z, Y, X), np.float32)
+    rows = out.reshape(Z * Y, X)
     cells = opaque_cells(vp, lut)
     width = -(-X // LANES) * LANES
-    scratch = np.zeros((slab * Y, 6, width), np.float32)
-    itab = np.zeros((slab * Y, width), np.int32)
+    scratch = np.zeros((chunk, 6, width), np.float32)
+    itab = np.zeros((chunk, width), np.int32)
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=Z, desc=desc, unit="slice", leave=False)
+        bar = tqdm(total=Z * Y, desc=desc, unit="row", leave=False)
     try:
-        for k0 in range(0, Z, slab):
+        for r0 in range(0, Z * Y, chunk):
             if cancel is not None and cancel():
                 raise Cancelled(f"{desc} cancelled")
-            k1 = min(Z, k0 + slab)
-            _march_slab(vp, cells, lut, k0, k1, tables.oz, tables.oy, tables.ox, tables.wz,
+            r1 = min(Z * Y, r0 + chunk)
+            _march_rows(vp, cells, lut, r0, r1, tables.oz, tables.oy, tables.ox, tables.wz,
                         tables.wy, tables.wx, tables.lim_z, tables.lim_y, tables.x_lo, tables.x_hi,
-                        float(settings.early_stop), spread, scratch, itab, out[k0:k1])
+                        float(settings.early_stop), spread, scratch, itab, rows[r0:r1])
             if bar is not None:
-                bar.update(k1 - k0)
+                bar.update(r1 - r0)
     finally:
         if bar is not None:
             bar.close()
@@ -372,7 +373,7 @@ def monte_carlo_ao(
             (and may pass a larger ``settings.step``; opacities are then corrected).
         device: ``"cpu"`` (numba kernel), ``"cuda"`` or ``"torch-cpu"`` (PyTorch backend).
         progress: show a progress bar on stderr.
-        cancel: called between slabs; when it returns True, :class:`Cancelled` is raised.
+        cancel: called between chunks of rows (~0.2 s); when it returns True, :class:`Cancelled` is raised.
 
     Returns:
         float32 AO on the same grid, in ``[0, 1]``; 1 = unoccluded.
