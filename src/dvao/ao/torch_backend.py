@@ -47,7 +47,7 @@ def torch_march(
     """AO (ground truth when ``spread`` is False, LAO spread light otherwise) with PyTorch.
 
     Same arguments and result as :func:`dvao.ao.monte_carlo_ao`; ``slab_voxels`` bounds the
-    output voxels per slab (``cancel`` is checked between slabs).
+    output voxels per slab (``cancel`` is checked between slabs and every 8 directions).
     """
     import torch
 
@@ -78,6 +78,8 @@ def torch_march(
             k1 = min(Z, k0 + slab)
             light = torch.zeros((k1 - k0, Y, X), dtype=torch.float32, device=dev)
             for d in range(D):
+                if cancel is not None and d % 8 == 7 and cancel():
+                    raise Cancelled("AO cancelled")
                 count = torch.minimum(
                     torch.minimum(lim[0][d, k0:k1, None, None], lim[1][d, None, :, None]),
                     lim[2][d, None, None, :],
