@@ -19,8 +19,13 @@ from dvao.volume.volume import Volume, normalize
 
 
 def dvao(*args: str, **kw):
-    return subprocess.Popen([sys.executable, "-m", "dvao.cli.main", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "dvao.cli.main", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
 
 
 def test_view_prints_its_address_serves_and_stops_on_ctrl_c(tmp_path):
@@ -43,11 +48,14 @@ def test_view_prints_its_address_serves_and_stops_on_ctrl_c(tmp_path):
             proc.kill()
 
 
-@pytest.mark.parametrize("args, words", [
-    (["no-such-volume.nii.gz"], "no such"),
-    (["--port", "70000"], "port"),
-    (["--open-root", "/no/such/folder"], "not a folder"),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["no-such-volume.nii.gz"], "no such"),
+        (["--port", "70000"], "port"),
+        (["--open-root", "/no/such/folder"], "not a folder"),
+    ],
+)
 def test_bad_input_is_one_line_and_status_2(args, words):
     proc = dvao("view", "--no-browser", *args)
     out, err = proc.communicate(timeout=60)

@@ -63,7 +63,10 @@ def test_viewer_end_to_end_in_headless_chromium():
         ARTIFACTS.mkdir(parents=True, exist_ok=True)
         run = subprocess.run(
             ["node", "e2e.mjs", srv.url, str(ARTIFACTS), json.dumps(COMPARE_TF)],
-            cwd=FRONTEND, capture_output=True, text=True, timeout=300,
+            cwd=FRONTEND,
+            capture_output=True,
+            text=True,
+            timeout=300,
             env={**os.environ, "DVAO_E2E_FAST": fast},
         )
         (ARTIFACTS / "e2e-log.txt").write_text(run.stderr)
@@ -81,7 +84,10 @@ def test_viewer_end_to_end_in_headless_chromium():
         assert steps["lao_after_edit"]["job"] > steps["lao"]["job"]
         assert steps["lao_after_edit"]["canvas_change"] > 0.05
         assert steps["delete"]["after"] == steps["delete"]["before"] - 1
-        assert steps["ground_truth"]["method"] == "mc" and "ground truth" in steps["ground_truth"]["status"]
+        assert (
+            steps["ground_truth"]["method"] == "mc"
+            and "ground truth" in steps["ground_truth"]["status"]
+        )
         assert steps["views"]["ao_only_change"] > 0.5 and steps["views"]["clip_change"] > 0.5
         assert "DVAO" in steps["dvao"]["status"]
 
@@ -95,18 +101,32 @@ def test_viewer_end_to_end_in_headless_chromium():
         ao16 = ao.astype(np.float16).astype(np.float32)  # what the browser received
         cam = cmp["camera"]
         assert cam["pan"] == [0, 0]
-        camera = Camera(azimuth=cam["azimuth"], elevation=cam["elevation"], zoom=cam["zoom"],
-                        fov=cam["fov"], projection=cam["projection"])
-        reference = render(sess.display, sess.volume.spacing, tf_from_message(COMPARE_TF), ao=ao16,
-                           camera=camera, settings=RenderSettings(width=256, height=256))
+        camera = Camera(
+            azimuth=cam["azimuth"],
+            elevation=cam["elevation"],
+            zoom=cam["zoom"],
+            fov=cam["fov"],
+            projection=cam["projection"],
+        )
+        reference = render(
+            sess.display,
+            sess.volume.spacing,
+            tf_from_message(COMPARE_TF),
+            ao=ao16,
+            camera=camera,
+            settings=RenderSettings(width=256, height=256),
+        )
         browser = np.frombuffer((ARTIFACTS / "compare-browser.rgba").read_bytes(), dtype=np.uint8)
         browser = browser.reshape(256, 256, 4)[..., :3].astype(np.float32) / 255
         ref8 = np.round(reference * 255) / 255
         diff = np.abs(browser - ref8)
         write_png(ARTIFACTS / "compare-python.png", reference)
         write_png(ARTIFACTS / "compare-diff-x10.png", np.clip(diff * 10, 0, 1))
-        stats = {"mean_abs": float(diff.mean()), "p99": float(np.quantile(diff, 0.99)),
-                 "max": float(diff.max())}
+        stats = {
+            "mean_abs": float(diff.mean()),
+            "p99": float(np.quantile(diff, 0.99)),
+            "max": float(diff.max()),
+        }
         (ARTIFACTS / "compare.json").write_text(json.dumps(stats, indent=2))
         assert stats["mean_abs"] < MEAN_TOL and stats["p99"] < P99_TOL, stats
         assert reference.mean() > 0.02  # the view actually shows the volume

@@ -21,17 +21,24 @@ def _need_node():
 
 def test_frontend_unit_tests_pass():
     _need_node()
-    run = subprocess.run(["npm", "test", "--silent"], cwd=FRONTEND, capture_output=True, text=True,
-                         timeout=120)
+    run = subprocess.run(
+        ["npm", "test", "--silent"], cwd=FRONTEND, capture_output=True, text=True, timeout=120
+    )
     assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-2000:]
     assert "# fail 0" in run.stdout and "# pass" in run.stdout
 
 
 def test_committed_bundle_is_built_from_the_sources(tmp_path):
     _need_node()
-    run = subprocess.run(["node", "build.mjs", "--out", str(tmp_path)], cwd=FRONTEND,
-                         capture_output=True, text=True, timeout=120)
+    run = subprocess.run(
+        ["node", "build.mjs", "--out", str(tmp_path)],
+        cwd=FRONTEND,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode == 0, run.stderr
     for name in ("viewer.js", "index.html", "style.css"):
         assert (tmp_path / name).read_bytes() == (STATIC / name).read_bytes(), (
-            f"static/{name} is stale: run `make viewer` (or node build.mjs in the front-end folder)")
+            f"static/{name} is stale: run `make viewer` (or node build.mjs in the front-end folder)"
+        )

@@ -119,8 +119,12 @@ def test_unavailable_dvao_is_reported_and_the_ground_truth_follows():
         job = jobs.submit(tf_with(0.5), "dvao", refine=True)
         events = wait_final(jobs, job)
         states = [(e["method"], e["state"]) for e in events]
-        assert states == [("dvao", "running"), ("dvao", "unavailable"), ("mc", "running"),
-                          ("mc", "done")]
+        assert states == [
+            ("dvao", "running"),
+            ("dvao", "unavailable"),
+            ("mc", "running"),
+            ("mc", "done"),
+        ]
         assert events[1]["message"] == "no model installed" and not events[1]["final"]
         assert calls == ["dvao", "mc"]
     finally:

@@ -33,8 +33,11 @@ def test_examples_shared_with_the_client_validator(example):
 
 
 def test_tf_message_round_trip_keeps_the_lookup_table():
-    tf = TransferFunction(np.array([[0.0, 0.0], [0.3, 0.7], [1.0, 0.2]]),
-                          np.array([[0.0, 1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 1.0]]), name="t")
+    tf = TransferFunction(
+        np.array([[0.0, 0.0], [0.3, 0.7], [1.0, 0.2]]),
+        np.array([[0.0, 1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 1.0]]),
+        name="t",
+    )
     back = protocol.tf_from_message(json.loads(json.dumps(protocol.tf_to_message(tf))))
     np.testing.assert_array_equal(back.lookup_table(), tf.lookup_table())
     np.testing.assert_array_equal(back.color_table(), tf.color_table())

@@ -86,22 +86,37 @@ def test_histogram_matches_numpy(served):
 def test_static_assets_and_nothing_else(served):
     _, c = served
     status, headers, body = c.request("GET", "/")
-    assert status == 200 and b"viewer.js" in body and headers["Content-Type"].startswith("text/html")
+    assert (
+        status == 200 and b"viewer.js" in body and headers["Content-Type"].startswith("text/html")
+    )
     assert c.request("GET", "/static/viewer.js")[0] == 200
-    for path in ["/static/", "/static/../server.py", "/static/%2e%2e/server.py", "/../server.py",
-                 "/static/..%2fserver.py", "/static/protocol.schema.json", "/server.py",
-                 "/static/.", "/etc/passwd", "/static//etc/passwd", "/api/../static/viewer.js"]:
+    for path in [
+        "/static/",
+        "/static/../server.py",
+        "/static/%2e%2e/server.py",
+        "/../server.py",
+        "/static/..%2fserver.py",
+        "/static/protocol.schema.json",
+        "/server.py",
+        "/static/.",
+        "/etc/passwd",
+        "/static//etc/passwd",
+        "/api/../static/viewer.js",
+    ]:
         status, _, body = c.request("GET", path)
         assert status in (403, 404), path
         assert b"import" not in body  # never a Python source
 
 
-@pytest.mark.parametrize("tf, words", [
-    ({"opacity": [[0.0, 1.5]], "color": []}, "maximum"),
-    ({"opacity": [[0.5, 0.0], [0.2, 1.0]], "color": []}, "sorted"),
-    ({"opacity": [], "color": []}, "opacity"),
-    ({"opacity": [[0, 0]], "color": [], "evil": 1}, "evil"),
-])
+@pytest.mark.parametrize(
+    "tf, words",
+    [
+        ({"opacity": [[0.0, 1.5]], "color": []}, "maximum"),
+        ({"opacity": [[0.5, 0.0], [0.2, 1.0]], "color": []}, "sorted"),
+        ({"opacity": [], "color": []}, "opacity"),
+        ({"opacity": [[0, 0]], "color": [], "evil": 1}, "evil"),
+    ],
+)
 def test_tf_validation_errors_are_400_with_a_message(served, tf, words):
     _, c = served
     status, reply = c.json("POST", "/api/ao", {"tf": tf, "method": "lao"})
@@ -111,12 +126,17 @@ def test_tf_validation_errors_are_400_with_a_message(served, tf, words):
 def test_malformed_requests(served):
     _, c = served
     assert c.request("POST", "/api/ao", b"{nope", {"Content-Type": "application/json"})[0] == 400
-    status, _, _ = c.request("POST", "/api/ao", {"tf": TF, "method": "lao"},
-                             headers={"X-Dvao-Client": ""})
+    status, _, _ = c.request(
+        "POST", "/api/ao", {"tf": TF, "method": "lao"}, headers={"X-Dvao-Client": ""}
+    )
     assert status == 403  # a cross-site form cannot send the client header
     assert c.request("GET", "/api/health", host="evil.example:80")[0] == 403  # DNS rebinding
-    status, reply = c.json("POST", "/api/ao", b"x" * (server.MAX_JSON + 1),
-                           headers={"Content-Type": "application/json"})
+    status, reply = c.json(
+        "POST",
+        "/api/ao",
+        b"x" * (server.MAX_JSON + 1),
+        headers={"Content-Type": "application/json"},
+    )
     assert status == 413 and "limit" in reply["error"]
     assert c.request("GET", "/api/nothing")[0] == 404
     assert c.request("GET", "/api/ao/volume/999")[0] == 404
@@ -125,8 +145,9 @@ def test_malformed_requests(served):
 def test_upload_too_large_is_413(tmp_path):
     srv, c = start(tmp_path, max_upload=1000)
     try:
-        status, reply = c.json("POST", "/api/volume/upload", b"\0" * 1001,
-                               headers={"X-Dvao-Filename": "v.npy"})
+        status, reply = c.json(
+            "POST", "/api/volume/upload", b"\0" * 1001, headers={"X-Dvao-Filename": "v.npy"}
+        )
         assert status == 413 and "1000" in reply["error"]
     finally:
         srv.shutdown()
@@ -137,13 +158,17 @@ def test_upload_opens_the_volume(served, tmp_path):
     srv, c = served
     path = tmp_path / "small.npy"
     np.save(path, np.arange(4 * 5 * 6, dtype=np.float32).reshape(4, 5, 6))
-    status, info = c.json("POST", "/api/volume/upload", path.read_bytes(),
-                          headers={"X-Dvao-Filename": "small.npy"})
+    status, info = c.json(
+        "POST", "/api/volume/upload", path.read_bytes(), headers={"X-Dvao-Filename": "small.npy"}
+    )
     assert status == 200 and info["shape"] == [4, 5, 6] and info["name"] == "small.npy"
-    status, reply = c.json("POST", "/api/volume/upload", b"garbage",
-                           headers={"X-Dvao-Filename": "bad.npy"})
+    status, reply = c.json(
+        "POST", "/api/volume/upload", b"garbage", headers={"X-Dvao-Filename": "bad.npy"}
+    )
     assert status == 400 and reply["error"]
-    assert c.json("POST", "/api/volume/upload", b"x", headers={"X-Dvao-Filename": "noext"})[0] == 400
+    assert (
+        c.json("POST", "/api/volume/upload", b"x", headers={"X-Dvao-Filename": "noext"})[0] == 400
+    )
 
 
 def test_open_path_is_off_by_default_and_confined_to_its_root(served, tmp_path):
@@ -201,14 +226,17 @@ def test_export_then_import_round_trips(served, fmt):
     assert status == 200
     from dvao.viewer.protocol import tf_from_message
 
-    np.testing.assert_allclose(tf_from_message(back).lookup_table(),
-                               tf_from_message(TF).lookup_table(), atol=1e-6)
+    np.testing.assert_allclose(
+        tf_from_message(back).lookup_table(), tf_from_message(TF).lookup_table(), atol=1e-6
+    )
 
 
 def test_import_garbage_is_400(served):
     pytest.importorskip("dvao.tf.formats")
     _, c = served
-    status, reply = c.json("POST", "/api/tf/import", b"<not a tf", headers={"X-Dvao-Filename": "x.itf"})
+    status, reply = c.json(
+        "POST", "/api/tf/import", b"<not a tf", headers={"X-Dvao-Filename": "x.itf"}
+    )
     assert status == 400 and reply["error"]
 
 
@@ -229,8 +257,9 @@ def _library_ao(sess, method: str, tf):
     import dvao.ao as engine
 
     if method == "lao":
-        return engine.ambient_occlusion(sess.ao_volume, tf, method="lao",
-                                        settings=engine.LAO_PRESETS["lao-32"])
+        return engine.ambient_occlusion(
+            sess.ao_volume, tf, method="lao", settings=engine.LAO_PRESETS["lao-32"]
+        )
     if hasattr(engine, "ambient_occlusion"):
         return engine.ambient_occlusion(sess.ao_volume, tf, method="mc")
     return engine.monte_carlo_ao(sess.ao_volume.data, tf.lookup_table(), sess.ao_volume.spacing)
@@ -314,8 +343,9 @@ def test_dvao_answers_first_then_the_ground_truth_replaces_it(tmp_path):
     torch.manual_seed(0)
     config = ModelConfig(size=16, filters=4, max_filters=16)
     model = save_model_dir(tmp_path / "model", build_model(config), config)
-    sess = session.Session(normalize(Volume(sphere())), "sphere",
-                           session.SessionConfig(model=str(model), gt_rays=32))
+    sess = session.Session(
+        normalize(Volume(sphere())), "sphere", session.SessionConfig(model=str(model), gt_rays=32)
+    )
     srv, _ = server.serve_in_thread(sess)
     c = Client(srv)
     try:
@@ -326,8 +356,11 @@ def test_dvao_answers_first_then_the_ground_truth_replaces_it(tmp_path):
         _, job = c.json("POST", "/api/ao", {"tf": TF, "method": "dvao"})
         events = [e for e in events_until(c, job["job"]) if e["job"] == job["job"]]
         assert [(e["method"], e["state"], e["final"]) for e in events] == [
-            ("dvao", "running", False), ("dvao", "done", False),
-            ("mc", "running", False), ("mc", "done", True)]
+            ("dvao", "running", False),
+            ("dvao", "done", False),
+            ("mc", "running", False),
+            ("mc", "done", True),
+        ]
         for e in events[1], events[3]:
             status, _, body = c.request("GET", f"/api/ao/volume/{e['seq']}")
             ao = np.frombuffer(body, dtype="<f2")

@@ -43,8 +43,12 @@ def machine() -> dict:
 
 
 def summary(values: list[float]) -> dict:
-    return {"median": statistics.median(values), "min": min(values), "max": max(values),
-            "n": len(values)}
+    return {
+        "median": statistics.median(values),
+        "min": min(values),
+        "max": max(values),
+        "n": len(values),
+    }
 
 
 class _Client:
@@ -64,8 +68,9 @@ class _Client:
 def server_edit(client: _Client, tf: dict, method: str, after: int) -> tuple[dict, int]:
     """One edit: (timings, last event seq)."""
     t0 = time.perf_counter()
-    _, body = client.call("POST", "/api/ao", json.dumps({"tf": tf, "method": method,
-                                                          "refine": False}).encode())
+    _, body = client.call(
+        "POST", "/api/ao", json.dumps({"tf": tf, "method": method, "refine": False}).encode()
+    )
     job = json.loads(body)["job"]
     while True:
         _, body = client.call("GET", f"/api/ao/events?after={after}&timeout=30")
@@ -96,24 +101,42 @@ def untrained_model(folder: Path, size: int = 128, seed: int = 0) -> str:
 
     torch.manual_seed(seed)
     config = ModelConfig(size=size)
-    save_model_dir(folder, build_model(config), config,
-                   meta={"note": "untrained, random weights for timing", "seed": seed})
+    save_model_dir(
+        folder,
+        build_model(config),
+        config,
+        meta={"note": "untrained, random weights for timing", "seed": seed},
+    )
     return str(folder)
 
 
-def run(repeats: int, browser: bool, grids: list[int], model: str = "default",
-        precision: str = "float32", only: list[str] | None = None) -> dict:
+def run(
+    repeats: int,
+    browser: bool,
+    grids: list[int],
+    model: str = "default",
+    precision: str = "float32",
+    only: list[str] | None = None,
+) -> dict:
     from dvao.viewer import server, session
     from dvao.viewer.protocol import tf_to_message
 
     base = tf_to_message(session.default_tf())
-    results: dict = {"machine": machine(), "repeats": repeats, "model": model,
-                     "dvao_precision": precision, "grids": {}}
+    results: dict = {
+        "machine": machine(),
+        "repeats": repeats,
+        "model": model,
+        "dvao_precision": precision,
+        "grids": {},
+    }
     for grid in grids:
         config = session.SessionConfig(max_ao=grid, model=model, precision=precision)
         sess = session.Session.open(None, config)
-        methods = [m for m in ("lao", "dvao", "mc") if sess.info()["methods"][m] == "ok"
-                   and (not only or m in only)]
+        methods = [
+            m
+            for m in ("lao", "dvao", "mc")
+            if sess.info()["methods"][m] == "ok" and (not only or m in only)
+        ]
         srv, _ = server.serve_in_thread(sess, server.ServerConfig(session=config))
         client = _Client(srv)
         entry: dict = {"ao_shape": sess.info()["ao_shape"], "methods": {}}
@@ -135,7 +158,8 @@ def run(repeats: int, browser: bool, grids: list[int], model: str = "default",
                 entry["browser"] = browser_run(srv.url, methods, repeats)
                 for method, runs in entry["browser"]["ao"].items():
                     entry["methods"][method]["browser_edit_to_texture_s"] = summary(
-                        [r["latencyMs"] / 1000 for r in runs])
+                        [r["latencyMs"] / 1000 for r in runs]
+                    )
                 entry["frame_ms_512"] = summary(entry["browser"]["frame_ms"])
                 entry["webgl_renderer"] = entry["browser"].get("renderer")
                 del entry["browser"]
@@ -148,9 +172,16 @@ def run(repeats: int, browser: bool, grids: list[int], model: str = "default",
 
 def browser_run(url: str, methods: list[str], repeats: int) -> dict:
     if shutil.which("node") is None or not (FRONTEND / "node_modules" / "playwright-core").is_dir():
-        raise SystemExit("--browser needs node and playwright-core (npm ci in the front-end folder)")
-    out = subprocess.run(["node", "bench.mjs", url, "512", ",".join(methods), str(repeats)],
-                         cwd=FRONTEND, capture_output=True, text=True, timeout=3600)
+        raise SystemExit(
+            "--browser needs node and playwright-core (npm ci in the front-end folder)"
+        )
+    out = subprocess.run(
+        ["node", "bench.mjs", url, "512", ",".join(methods), str(repeats)],
+        cwd=FRONTEND,
+        capture_output=True,
+        text=True,
+        timeout=3600,
+    )
     if out.returncode:
         raise SystemExit(f"browser benchmark failed: {out.stderr[-2000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -164,18 +195,27 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--grids", type=int, nargs="+", default=[64, 128])
     p.add_argument("--model", default="default", help="DVAO model (default: the installed one)")
     p.add_argument("--dvao-precision", default="float32", choices=("float32", "bf16", "fp16"))
-    p.add_argument("--methods", nargs="+", choices=("lao", "dvao", "mc"),
-                   help="only these AO methods (default: every installed one)")
-    p.add_argument("--untrained-dvao", type=int, metavar="N",
-                   help="time DVAO with a seeded, untrained N³ network (speed does not depend on "
-                        "the weights) when no model is installed")
+    p.add_argument(
+        "--methods",
+        nargs="+",
+        choices=("lao", "dvao", "mc"),
+        help="only these AO methods (default: every installed one)",
+    )
+    p.add_argument(
+        "--untrained-dvao",
+        type=int,
+        metavar="N",
+        help="time DVAO with a seeded, untrained N³ network (speed does not depend on "
+        "the weights) when no model is installed",
+    )
     args = p.parse_args(argv)
     model = args.model
     if args.untrained_dvao:
         import tempfile
 
-        model = untrained_model(Path(tempfile.mkdtemp(prefix="dvao-bench-model-")),
-                                args.untrained_dvao)
+        model = untrained_model(
+            Path(tempfile.mkdtemp(prefix="dvao-bench-model-")), args.untrained_dvao
+        )
     results = run(args.repeats, args.browser, args.grids, model, args.dvao_precision, args.methods)
     if args.untrained_dvao:
         results["model"] = f"untrained {args.untrained_dvao}³ network, seed 0 (timing only)"

@@ -10,26 +10,49 @@ def register(subparsers) -> None:
         "view",
         help="open the interactive web viewer (TF editor, AO that follows TF edits)",
         description="Start a local web server with the viewer and open it in the browser. Without "
-                    "VOLUME the built-in sample (bone_128x128x128.tif) opens.",
+        "VOLUME the built-in sample (bone_128x128x128.tif) opens.",
     )
-    p.add_argument("volume", nargs="?", metavar="VOLUME", help="volume file (default: built-in sample)")
+    p.add_argument(
+        "volume", nargs="?", metavar="VOLUME", help="volume file (default: built-in sample)"
+    )
     p.add_argument("--tf", metavar="TF", help="initial transfer function file")
-    p.add_argument("--host", default="127.0.0.1",
-                   help="address to bind (default 127.0.0.1; anything else is reachable by others)")
+    p.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="address to bind (default 127.0.0.1; anything else is reachable by others)",
+    )
     p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
     p.add_argument("--no-browser", action="store_true", help="only print the address")
-    p.add_argument("--window", nargs=2, type=float, metavar=("LO", "HI"),
-                   help="intensity window in data values (default: min-max of the volume)")
-    p.add_argument("--open-root", metavar="FOLDER",
-                   help="let the browser open volumes by path below FOLDER (off by default)")
+    p.add_argument(
+        "--window",
+        nargs=2,
+        type=float,
+        metavar=("LO", "HI"),
+        help="intensity window in data values (default: min-max of the volume)",
+    )
+    p.add_argument(
+        "--open-root",
+        metavar="FOLDER",
+        help="let the browser open volumes by path below FOLDER (off by default)",
+    )
     p.add_argument("--max-upload-mib", type=int, default=512, help="largest volume upload (MiB)")
-    p.add_argument("--model", default="default",
-                   help="DVAO model: default (the installed one) or a model folder, run or file")
-    p.add_argument("--dvao-precision", default="float32", choices=("float32", "bf16", "fp16"),
-                   help="DVAO inference precision (default float32)")
-    p.add_argument("--ao-grid", type=int, default=64,
-                   help="longest axis of the grid AO is computed on (default 64; 128 is ~14x "
-                        "slower on CPU)")
+    p.add_argument(
+        "--model",
+        default="default",
+        help="DVAO model: default (the installed one) or a model folder, run or file",
+    )
+    p.add_argument(
+        "--dvao-precision",
+        default="float32",
+        choices=("float32", "bf16", "fp16"),
+        help="DVAO inference precision (default float32)",
+    )
+    p.add_argument(
+        "--ao-grid",
+        type=int,
+        default=64,
+        help="longest axis of the grid AO is computed on (default 64; 128 is ~14x slower on CPU)",
+    )
     p.add_argument("--device", default="cpu", help="where AO and DVAO run: cpu or cuda")
     p.set_defaults(func=run)
 
@@ -48,11 +71,17 @@ def run(args: argparse.Namespace) -> int:
         raise DvaoError("--max-upload-mib must be ≥ 1 and --ao-grid ≥ 8")
     window = tuple(args.window) if args.window else None
     config = server.ServerConfig(
-        host=args.host, port=args.port,
+        host=args.host,
+        port=args.port,
         open_root=Path(args.open_root) if args.open_root else None,
         max_upload=args.max_upload_mib << 20,
-        session=session.SessionConfig(max_ao=args.ao_grid, window=window, model=args.model,
-                                      precision=args.dvao_precision, device=args.device),
+        session=session.SessionConfig(
+            max_ao=args.ao_grid,
+            window=window,
+            model=args.model,
+            precision=args.dvao_precision,
+            device=args.device,
+        ),
     )
     if config.open_root is not None and not config.open_root.is_dir():
         raise DvaoError(f"--open-root {args.open_root} is not a folder")
@@ -66,10 +95,14 @@ def run(args: argparse.Namespace) -> int:
         httpd = server.ViewerServer(current, config, initial_tf)
     except OSError as exc:
         current.close()
-        raise DvaoError(f"cannot listen on {args.host}:{args.port}: {exc.strerror or exc}") from None
+        raise DvaoError(
+            f"cannot listen on {args.host}:{args.port}: {exc.strerror or exc}"
+        ) from None
     if not server.is_loopback(args.host):
-        print(f"dvao: warning: listening on {args.host}: other machines can reach this viewer",
-              file=sys.stderr)
+        print(
+            f"dvao: warning: listening on {args.host}: other machines can reach this viewer",
+            file=sys.stderr,
+        )
     print(f"dvao view: {current.name} at {httpd.url}  (Ctrl-C stops)", flush=True)
     if not args.no_browser:
         webbrowser.open(httpd.url)

@@ -81,8 +81,13 @@ class AOJobs:
             if self._closed:
                 raise DvaoError("the AO worker has stopped")
             if self._pending is not None:  # replaced before it started
-                self._emit(self._pending[0], (self._pending[2] or ["none"])[0], "cancelled",
-                           message="superseded by a newer edit", final=True)
+                self._emit(
+                    self._pending[0],
+                    (self._pending[2] or ["none"])[0],
+                    "cancelled",
+                    message="superseded by a newer edit",
+                    final=True,
+                )
             self._job = _next("job")
             self._pending = (self._job, tf, stages_for(method, refine))
             if method == "none":
@@ -129,17 +134,33 @@ class AOJobs:
     # ----------------------------------------------------------------- worker
     _busy = False
 
-    def _emit(self, job: int, method: str, state: str, *, seconds: float | None = None,
-              grid: Sequence[int] | None = None, message: str = "", final: bool = False,
-              result: np.ndarray | None = None) -> None:
+    def _emit(
+        self,
+        job: int,
+        method: str,
+        state: str,
+        *,
+        seconds: float | None = None,
+        grid: Sequence[int] | None = None,
+        message: str = "",
+        final: bool = False,
+        result: np.ndarray | None = None,
+    ) -> None:
         """Record one event (caller holds the lock)."""
         self._seq = _next("seq")
-        self._events.append({
-            "seq": self._seq, "job": job, "method": method, "state": state,
-            "seconds": None if seconds is None else round(float(seconds), 4),
-            "grid": None if grid is None else [int(n) for n in grid],
-            "reduced": self._reduced, "message": message, "final": final,
-        })
+        self._events.append(
+            {
+                "seq": self._seq,
+                "job": job,
+                "method": method,
+                "state": state,
+                "seconds": None if seconds is None else round(float(seconds), 4),
+                "grid": None if grid is None else [int(n) for n in grid],
+                "reduced": self._reduced,
+                "message": message,
+                "final": final,
+            }
+        )
         del self._events[:-KEEP_EVENTS]
         if result is not None:
             self._results[self._seq] = result
@@ -172,8 +193,9 @@ class AOJobs:
             last = i == len(stages) - 1
             with self._cond:
                 if cancel():
-                    self._emit(job, method, "cancelled", message="superseded by a newer edit",
-                               final=True)
+                    self._emit(
+                        job, method, "cancelled", message="superseded by a newer edit", final=True
+                    )
                     return
                 self._emit(job, method, "running")
             start = time.perf_counter()
@@ -183,21 +205,46 @@ class AOJobs:
                 seconds = time.perf_counter() - start
                 with self._cond:
                     if cancel():  # whatever it raised, it raised because a newer edit came
-                        self._emit(job, method, "cancelled", seconds=seconds,
-                                   message="superseded by a newer edit", final=True)
+                        self._emit(
+                            job,
+                            method,
+                            "cancelled",
+                            seconds=seconds,
+                            message="superseded by a newer edit",
+                            final=True,
+                        )
                         return
                     if isinstance(exc, Unavailable):
                         self._emit(job, method, "unavailable", message=str(exc), final=last)
                         continue
-                    kind = "" if isinstance(exc, DvaoError) else f"internal error {type(exc).__name__}: "
-                    self._emit(job, method, "error", seconds=seconds, message=f"{kind}{exc}",
-                               final=True)
+                    kind = (
+                        ""
+                        if isinstance(exc, DvaoError)
+                        else f"internal error {type(exc).__name__}: "
+                    )
+                    self._emit(
+                        job, method, "error", seconds=seconds, message=f"{kind}{exc}", final=True
+                    )
                     return
             seconds = time.perf_counter() - start
             with self._cond:
                 if cancel():
-                    self._emit(job, method, "cancelled", seconds=seconds,
-                               message="superseded by a newer edit", final=True)
+                    self._emit(
+                        job,
+                        method,
+                        "cancelled",
+                        seconds=seconds,
+                        message="superseded by a newer edit",
+                        final=True,
+                    )
                     return
-                self._emit(job, method, "done", seconds=seconds, grid=ao.shape,
-                           message=f"{method} AO in {seconds:.2f} s", final=last, result=ao)
+                self._emit(
+                    job,
+                    method,
+                    "done",
+                    seconds=seconds,
+                    grid=ao.shape,
+                    message=f"{method} AO in {seconds:.2f} s",
+                    final=last,
+                    result=ao,
+                )

@@ -60,8 +60,12 @@ class ViewerServer(ThreadingHTTPServer):
 
     daemon_threads = True
 
-    def __init__(self, viewer_session: session.Session, config: ServerConfig = ServerConfig(),
-                 initial_tf=None) -> None:
+    def __init__(
+        self,
+        viewer_session: session.Session,
+        config: ServerConfig = ServerConfig(),
+        initial_tf=None,
+    ) -> None:
         self.config = config
         self.session = viewer_session
         self.initial_tf = initial_tf
@@ -92,7 +96,9 @@ class Handler(BaseHTTPRequestHandler):
     server_version = "dvao-view"
     sys_version = ""
 
-    def log_message(self, format: str, *args: Any) -> None:  # quiet: the terminal shows the URL only
+    def log_message(
+        self, format: str, *args: Any
+    ) -> None:  # quiet: the terminal shows the URL only
         pass
 
     # ---------------------------------------------------------------- dispatch
@@ -147,15 +153,22 @@ class Handler(BaseHTTPRequestHandler):
             raise ProtocolError(403, "requests must address this server as 127.0.0.1 or localhost")
 
     # --------------------------------------------------------------- replies
-    def send_bytes(self, body: bytes, content_type: str, status: int = 200,
-                   headers: dict[str, str] | None = None) -> None:
+    def send_bytes(
+        self,
+        body: bytes,
+        content_type: str,
+        status: int = 200,
+        headers: dict[str, str] | None = None,
+    ) -> None:
         self.send_response(status)
         self.send_header("Content-Type", content_type)
         self.send_header("Content-Length", str(len(body)))
         self.send_header("Cache-Control", "no-store")
         self.send_header("X-Content-Type-Options", "nosniff")
-        self.send_header("Content-Security-Policy",
-                         "default-src 'self'; img-src 'self' data: blob:; style-src 'self' 'unsafe-inline'")
+        self.send_header(
+            "Content-Security-Policy",
+            "default-src 'self'; img-src 'self' data: blob:; style-src 'self' 'unsafe-inline'",
+        )
         for key, value in (headers or {}).items():
             self.send_header(key, value)
         self.end_headers()
@@ -180,7 +193,9 @@ class Handler(BaseHTTPRequestHandler):
                 while n > 0:
                     n -= len(self.rfile.read(min(n, 1 << 20)) or b"\0" * n)
             self.close_connection = True
-            raise ProtocolError(413, f"request body of {n} bytes exceeds the limit of {limit} bytes")
+            raise ProtocolError(
+                413, f"request body of {n} bytes exceeds the limit of {limit} bytes"
+            )
         return self.rfile.read(n)
 
     def read_json(self, name: str) -> Any:
@@ -188,7 +203,7 @@ class Handler(BaseHTTPRequestHandler):
 
     # ----------------------------------------------------------------- routes
     def static(self, path: str) -> None:
-        name = "index.html" if path == "/" else path[len("/static/"):]
+        name = "index.html" if path == "/" else path[len("/static/") :]
         file = self.server.static_files.get(name) if _STATIC_NAME.match(name) else None
         if file is None:
             raise ProtocolError(404, "not found")
@@ -254,7 +269,9 @@ class Handler(BaseHTTPRequestHandler):
     def tf_random(self, query) -> None:
         request = self.read_json("RandomTFRequest")
         current = self.server.session
-        tf = session.random_tf(current.volume.data, request["seed"], request.get("variant", "paper"))
+        tf = session.random_tf(
+            current.volume.data, request["seed"], request.get("variant", "paper")
+        )
         self.send_json(protocol.tf_to_message(current.normalized_tf(tf)))
 
     def tf_import(self, query) -> None:
@@ -270,15 +287,19 @@ class Handler(BaseHTTPRequestHandler):
         if norm.get("high", 0) > norm.get("low", 0):  # lets data-space formats export data values
             tf = dataclasses.replace(tf, data_range=(float(norm["low"]), float(norm["high"])))
         body, filename = session.write_tf_bytes(tf, request["format"])
-        self.send_bytes(body, "application/octet-stream",
-                        headers={"Content-Disposition": f'attachment; filename="{filename}"'})
+        self.send_bytes(
+            body,
+            "application/octet-stream",
+            headers={"Content-Disposition": f'attachment; filename="{filename}"'},
+        )
 
     def volume_open(self, query) -> None:
         request = self.read_json("OpenPathRequest")
         root = self.server.config.open_root
         if root is None:
-            raise ProtocolError(403, "opening server-side paths is off; start dvao view with "
-                                     "--open-root FOLDER")
+            raise ProtocolError(
+                403, "opening server-side paths is off; start dvao view with --open-root FOLDER"
+            )
         root = root.resolve()
         target = (root / request["path"]).resolve()
         if not target.is_relative_to(root):
@@ -312,8 +333,9 @@ ROUTES = {
 }
 
 
-def serve_in_thread(viewer_session: session.Session, config: ServerConfig = ServerConfig(),
-                    initial_tf=None) -> tuple[ViewerServer, threading.Thread]:
+def serve_in_thread(
+    viewer_session: session.Session, config: ServerConfig = ServerConfig(), initial_tf=None
+) -> tuple[ViewerServer, threading.Thread]:
     """Start a server on a background thread (tests, benchmarks); stop it with ``server.shutdown()``."""
     server = ViewerServer(viewer_session, config, initial_tf)
     thread = threading.Thread(target=server.serve_forever, name="dvao-view", daemon=True)
@@ -332,4 +354,11 @@ def is_loopback(host: str) -> bool:
         return False
 
 
-__all__ = ["MAX_JSON", "MAX_UPLOAD", "ServerConfig", "ViewerServer", "is_loopback", "serve_in_thread"]
+__all__ = [
+    "MAX_JSON",
+    "MAX_UPLOAD",
+    "ServerConfig",
+    "ViewerServer",
+    "is_loopback",
+    "serve_in_thread",
+]

@@ -98,7 +98,9 @@ class Session:
         return cls(load_volume(path, config.window), path.name, config)
 
     @classmethod
-    def from_upload(cls, body: bytes, filename: str, config: SessionConfig = SessionConfig()) -> Session:
+    def from_upload(
+        cls, body: bytes, filename: str, config: SessionConfig = SessionConfig()
+    ) -> Session:
         """Open an uploaded single-file volume; the file's suffixes choose the reader."""
         suffix = "".join(Path(filename).suffixes)[-16:]
         if not suffix or not all(c.isalnum() or c == "." for c in suffix):
@@ -145,8 +147,13 @@ class Session:
             except ModuleNotFoundError:
                 raise Unavailable("no model installed (dvao.infer is missing)") from None
             try:
-                return predict_ao(self.ao_volume, tf, model=self.config.model,
-                                  device=self.config.device, precision=self.config.precision)
+                return predict_ao(
+                    self.ao_volume,
+                    tf,
+                    model=self.config.model,
+                    device=self.config.device,
+                    precision=self.config.precision,
+                )
             except DvaoError as exc:
                 raise Unavailable(f"no model installed: {exc}") from None
         import dvao.ao as ao_engine
@@ -162,14 +169,20 @@ class Session:
         if self.reduced:
             voxel = min(self.ao_volume.spacing) / self.unit  # AO-grid voxel in world units
             settings = _with_step(settings, max(settings.step, 0.5 * voxel))
-        kw = {"unit": self.unit, "diagonal": self.diagonal, "cancel": cancel,
-              "device": self.config.device}
+        kw = {
+            "unit": self.unit,
+            "diagonal": self.diagonal,
+            "cancel": cancel,
+            "device": self.config.device,
+        }
         if hasattr(ao_engine, "ambient_occlusion"):
-            return ao_engine.ambient_occlusion(self.ao_volume, tf, method=method,
-                                               settings=settings, **kw)
+            return ao_engine.ambient_occlusion(
+                self.ao_volume, tf, method=method, settings=settings, **kw
+            )
         # Until the method interface lands: the ground-truth kernel itself.
-        return ao_engine.monte_carlo_ao(self.ao_volume.data, tf.lookup_table(),
-                                        self.ao_volume.spacing, settings, **kw)
+        return ao_engine.monte_carlo_ao(
+            self.ao_volume.data, tf.lookup_table(), self.ao_volume.spacing, settings, **kw
+        )
 
 
 def _with_step(settings, step: float):
