@@ -8,9 +8,9 @@ the work). One warm-up round, then ``repeats`` rounds; each round renders every 
 (interleaved, so load from other processes spreads over all of them). Per configuration: median,
 min and max wall clock (``time.perf_counter``, synchronised on CUDA). All in one process, so the
 ratios of medians (AO / no AO, shading on / off) compare like with like; ratios of minima are
-given too (the least disturbed run). One torch thread by default: with two threads on two shared
-cores, one busy core stalls both. CPU seconds
-(``time.process_time``, all threads) are recorded too. The machine (CPU model, cores, torch threads, torch and numba versions) is
+given too (the least disturbed run), and ratios of median CPU seconds (``time.process_time``: with
+one thread, the time the process computed, without the time other jobs held the core). One torch
+thread by default: with two threads on two shared cores, one busy core stalls both. The machine (CPU model, cores, torch threads, torch and numba versions) is
 recorded in the JSON.
 
     python -m dvao.bench.render --json OUT.json [--size 512 512] [--repeats 5] [--threads 1] [--device cpu]
@@ -88,7 +88,8 @@ def render_once(intensity, tf, ao, camera, settings) -> tuple[float, float, floa
 def summarise(runs: list[tuple[float, float, float]]) -> dict:
     times = [r[0] for r in runs]
     return {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times),
-            "cpu_median_s": statistics.median(r[1] for r in runs), "repeats": len(runs),
+            "cpu_median_s": statistics.median(r[1] for r in runs),
+            "cpu_min_s": min(r[1] for r in runs), "repeats": len(runs),
             "mean_alpha": runs[0][2]}
 
 
@@ -148,14 +149,16 @@ def main(argv=None) -> int:
                     and b["ao"] == "none")
         ratios.append({"tf": r["tf"], "shading": r["shading"], "ao": r["ao"],
                        "ao_over_none": r["median_s"] / base["median_s"],
-                       "ao_over_none_min": r["min_s"] / base["min_s"]})
+                       "ao_over_none_min": r["min_s"] / base["min_s"],
+                       "ao_over_none_cpu": r["cpu_median_s"] / base["cpu_median_s"]})
     for r in results:
         if r["shading"]:
             off = next(b for b in results if b["tf"] == r["tf"] and not b["shading"]
                        and b["ao"] == r["ao"])
             ratios.append({"tf": r["tf"], "ao": r["ao"],
                            "shading_on_over_off": r["median_s"] / off["median_s"],
-                           "shading_on_over_off_min": r["min_s"] / off["min_s"]})
+                           "shading_on_over_off_min": r["min_s"] / off["min_s"],
+                           "shading_on_over_off_cpu": r["cpu_median_s"] / off["cpu_median_s"]})
     report = {
         "benchmark": "render",
         "volume": {"source": SAMPLE.name, "shape": list(volume.shape)},
