@@ -2,16 +2,17 @@
 
 Method: the built-in 128³ micro-CT sample (``dvao/samples/bone_128x128x128.tif``, min–max
 normalised), two fixed TFs: ``translucent`` (low opacity: rays cross the whole box, up to 444
-samples at Δ = 0.5 along the diagonal) and ``surface`` (opaque bone, early termination). AO: none, a 128³ AO on the volume's
-grid, and a 64³ AO on the same box (the AO values are a fixed-seed smooth field; they do not change
-the work). One warm-up round, then ``repeats`` rounds; each round renders every configuration once
-(interleaved, so load from other processes spreads over all of them). Per configuration: median,
-min and max wall clock (``time.perf_counter``, synchronised on CUDA). All in one process, so the
-ratios of medians (AO / no AO, shading on / off) compare like with like; ratios of minima are
-given too (the least disturbed run), and ratios of median CPU seconds (``time.process_time``: with
-one thread, the time the process computed, without the time other jobs held the core). One torch
-thread by default: with two threads on two shared cores, one busy core stalls both. The machine (CPU model, cores, torch threads, torch and numba versions) is
-recorded in the JSON.
+samples at Δ = 0.5 along the diagonal) and ``surface`` (opaque bone, early termination). AO: none,
+a 128³ AO on the volume's grid, and a 64³ AO on the same box (the AO values are a fixed-seed smooth
+field; they do not change the work). One warm-up round, then ``repeats`` rounds; each round renders
+every configuration once (interleaved, so load from other processes spreads over all of them). Per
+configuration: median, min and max wall clock (``time.perf_counter``, synchronised on CUDA). All in
+one process, so the ratios of medians (AO / no AO, shading on / off) compare like with like; ratios
+of minima are given too (the least disturbed run), and ratios of median CPU seconds
+(``time.process_time``: with one thread, the time the process computed, without the time other jobs
+held the core). One torch thread by default: with two threads on two shared cores, one busy core
+stalls both. The machine (CPU model, cores, torch threads, torch and numba versions) is recorded in
+the JSON.
 
     python -m dvao.bench.render --json OUT.json [--size 512 512] [--repeats 5] [--threads 1] [--device cpu]
 """
