@@ -208,4 +208,6 @@ def run_summary(args: argparse.Namespace) -> int:
     return 0
 
 
-ACTIONS = (_register_summary,)
+from dvao.cli.model_info import register_info  # noqa: E402  (``model info``, dataset/training side)
+
+ACTIONS = (_register_summary, register_info)
