@@ -235,12 +235,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--injections", nargs="+", default=list(INJECTIONS))
     ap.add_argument("--repeats", type=int, default=5, help="timed passes at sizes below 128")
     ap.add_argument("--repeats-large", type=int, default=2, help="timed passes at 128³ and above")
+    ap.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="torch threads for every row (default: torch's, the core count)",
+    )
     ap.add_argument("--compile", action="store_true", help="also time bf16 under torch.compile")
     ap.add_argument(
         "--skip", nargs="*", default=[], choices=["inference", "layout", "cache", "size"]
     )
     ap.add_argument("--quick", action="store_true", help="tiny run to check the script (16³, F=8)")
     args = ap.parse_args(argv)
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
     if args.quick:
         args.sizes, args.filters, args.repeats, args.repeats_large = [16], [8], 2, 1
 
