@@ -182,13 +182,13 @@ def bench_resolution(seed: int, rays: int = 64, n: int = 64, name: str = "imagei
 
     rel, window = REAL[name]
     vol = load_volume(SHARED / rel, window=window)
-    lut = random_transfer_function(vol.data, seed=seed).lookup_table()
+    small, spacing = _grid(vol, n)
+    lut = random_transfer_function(small, seed=seed).lookup_table()  # native histogram: no usable peak
     st = AOSettings(rays=rays)
     t0 = time.perf_counter()
     native = monte_carlo_ao(vol.data, lut, vol.spacing, st)
     native_s = time.perf_counter() - t0
     target = resize_trilinear(native, (n, n, n))
-    small, spacing = _grid(vol, n)
     unit = min(vol.spacing)
     diagonal = float(np.linalg.norm(vol.extent_mm))
     rows = {"volume": name, "native_shape": list(vol.shape), "native_spacing": list(vol.spacing),
