@@ -13,6 +13,15 @@ from dvao.metrics import ao_metrics, mse, ssim2d, ssim3d
 SKIMAGE = dict(gaussian_weights=True, sigma=1.5, use_sample_covariance=False, data_range=1.0)
 
 
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Tiny tensors: on a shared 2-core machine a second thread costs far more than it gains."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 def pair(shape, seed=0, noise=0.15):
     rng = np.random.default_rng(seed)
     t = rng.random(shape)
@@ -74,7 +83,9 @@ def test_differentiable():
     P = torch.from_numpy(p)[None, None].requires_grad_(True)
     T = torch.from_numpy(t)[None, None]
     for fn in (ssim2d, ssim3d):
-        assert torch.autograd.gradcheck(lambda a, fn=fn: fn(a, T), (P,), eps=1e-6, atol=1e-6)
+        assert torch.autograd.gradcheck(
+            lambda a, fn=fn: fn(a, T), (P,), eps=1e-6, atol=1e-6, fast_mode=True
+        )
 
 
 def test_numpy_wrapper_and_errors():

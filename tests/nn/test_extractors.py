@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import torch
+from nn_inputs import one_torch_thread  # noqa: F401
 
 from dvao.nn.extractors import PointExtractor, TextureExtractor
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from nn_inputs import one_torch_thread  # noqa: F401
 
 from dvao.cli.main import main
 from dvao.nn import ModelConfig, build_model, count_parameters

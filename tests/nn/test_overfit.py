@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
-from nn_inputs import inputs_for, sample_inputs
+from nn_inputs import inputs_for, one_torch_thread, sample_inputs  # noqa: F401
 
 from dvao.metrics import loss_by_name
 from dvao.nn import ModelConfig, build_model

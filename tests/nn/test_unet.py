@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 import torch.nn.functional as F
-from nn_inputs import inputs_for, sample_inputs
+from nn_inputs import inputs_for, one_torch_thread, sample_inputs  # noqa: F401
 
 from dvao.errors import DvaoError
 from dvao.nn import INJECTIONS, ModelConfig, build_model, count_parameters
