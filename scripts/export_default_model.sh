@@ -2,19 +2,20 @@
 # Export the trained default model into the package and score it (the exact commands used).
 #     scripts/export_default_model.sh [DATA] [RUN]
 # 1. best validation weights → float16 src/dvao/models/default/ (+ config.json, curves.csv/png);
-# 2. dvao evaluate on the recorded validation items: model, LAO-16, LAO-32 (one thread);
+# 2. dvao evaluate on the recorded validation items: model, LAO-16, LAO-32 (one torch and one
+#    numba thread, so that the times compare);
 # 3. the evaluation means are recorded in config.json (shown by `dvao model info`).
 set -euo pipefail
 DATA=${1:-data-build/default-64}
 RUN=${2:-runs/default-64}
-OUT=src/dvao/models/default
+OUT=${OUT:-src/dvao/models/default}
 PY=${PY:-.venv/bin/python}
 $PY - "$RUN" "$OUT" <<'PYEOF'
 import sys
 from dvao.train.export import export_model
 print(export_model(sys.argv[1], sys.argv[2]))
 PYEOF
-$PY -m dvao.cli.main evaluate --data "$DATA" --model "$OUT" --threads 1 --json > "$RUN/evaluation.json"
+NUMBA_NUM_THREADS=1 $PY -m dvao.cli.main evaluate --data "$DATA" --model "$OUT" --threads 1 --json > "$RUN/evaluation.json"
 $PY - "$RUN/evaluation.json" "$OUT" <<'PYEOF'
 import json, sys
 from dvao.train.evaluate import format_table
