@@ -16,11 +16,13 @@ from dvao.train.export import export_model
 print(export_model(sys.argv[1], sys.argv[2]))
 PYEOF
 NUMBA_NUM_THREADS=1 $PY -m dvao.cli.main evaluate --data "$DATA" --model "$OUT" --threads 1 --json > "$RUN/evaluation.json"
-$PY - "$RUN/evaluation.json" "$OUT" <<'PYEOF'
+$PY - "$RUN/evaluation.json" "$OUT" "$RUN" <<'PYEOF'
 import json, sys
 from dvao.train.evaluate import format_table
-from dvao.train.export import add_evaluation
+from dvao.train.export import add_evaluation, write_curves
 result = json.load(open(sys.argv[1]))
 add_evaluation(sys.argv[2], result)
+refs = {m.upper(): s["ssim2d"] for m, s in result["summary"].items() if m != "model"}
+write_curves(sys.argv[3], sys.argv[2], references=refs)
 print(format_table(result))
 PYEOF

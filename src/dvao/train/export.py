@@ -31,8 +31,12 @@ def read_log(run: str | Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]
     return steps, vals
 
 
-def write_curves(run: str | Path, out_dir: str | Path, smooth: int = 50) -> None:
-    """``curves.csv`` (step, train loss, running mean, validation metrics) and ``curves.png``."""
+def write_curves(run: str | Path, out_dir: str | Path, smooth: int = 50,
+                 references: dict[str, float] | None = None) -> None:
+    """``curves.csv`` (step, train loss, running mean, validation metrics) and ``curves.png``.
+
+    ``references`` (e.g. ``{"LAO-16": 0.65}``) are drawn as horizontal SSIM-2D lines.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -65,6 +69,8 @@ def write_curves(run: str | Path, out_dir: str | Path, smooth: int = 50) -> None
     ax1.legend(fontsize=8)
     ax2.plot([v["step"] for v in vals], [v["val"]["ssim2d"] for v in vals], "o-", label="SSIM-2D")
     ax2.plot([v["step"] for v in vals], [v["val"]["ssim3d"] for v in vals], "s-", label="SSIM-3D")
+    for i, (name, value) in enumerate((references or {}).items()):
+        ax2.axhline(value, color=f"C{i + 4}", ls="--", lw=1, label=f"{name} SSIM-2D")
     ax2.set_xlabel("step")
     ax2.set_ylabel("validation SSIM")
     ax2.legend(fontsize=8)
