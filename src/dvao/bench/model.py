@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 from typing import Any
 
@@ -261,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
         "benchmark": "dvao.bench.model",
         "machine": machine(),
         "paper": PAPER,
-        "command": "python -m dvao.bench.model " + " ".join(argv or []),
+        "command": "python -m dvao.bench.model " + " ".join(sys.argv[1:] if argv is None else argv),
         "inference": [],
         "layout": [],
         "encoder_cache": [],
