@@ -36,7 +36,7 @@ def model_dirs(tmp_path_factory):
 
 def test_prediction_is_the_network_on_the_crop_placed_back(model_dirs):
     vol = sphere_volume()
-    p = Predictor(model_dirs["preclassified"])
+    p = Predictor(model_dirs["preclassified"], precision="float32")
     pred = p.predict(vol, TF)
     tfc = crop_to_tf(vol.data, TF, 16)
     assert pred.box == tfc.box and pred.box != ((0, 24), (0, 24), (0, 24))
@@ -60,13 +60,13 @@ def test_transparent_tf_gives_ao_one(model_dirs):
 @pytest.mark.parametrize("injection", ["latent-concat-texture", "global-concat"])
 def test_encoder_cache_reused_only_while_the_crop_is_unchanged(model_dirs, injection):
     vol = sphere_volume()
-    p = Predictor(model_dirs[injection])
+    p = Predictor(model_dirs[injection], precision="float32")
     first = p.predict(vol, TF)
     # Same box, other opacities: the cached encoding must give what a fresh predictor gives.
     tf2 = TransferFunction([[0.0, 0.0], [0.3, 0.0], [0.5, 0.2], [1.0, 0.6]])
     second = p.predict(vol, tf2)
     assert not first.encoder_cached and second.encoder_cached
-    fresh = Predictor(model_dirs[injection]).predict(vol, tf2)
+    fresh = Predictor(model_dirs[injection], precision="float32").predict(vol, tf2)
     np.testing.assert_allclose(second.ao, fresh.ao, atol=1e-6)
     # Another box: the encoder runs again.
     tf3 = TransferFunction([[0.0, 0.0], [0.7, 0.0], [0.9, 1.0], [1.0, 1.0]])
@@ -81,3 +81,11 @@ def test_bad_model_and_device_are_one_line_errors(tmp_path, model_dirs):
             Predictor(model_dirs["preclassified"], device="cuda")
     with pytest.raises(DvaoError, match="not normalised"):
         Predictor(model_dirs["preclassified"]).predict(Volume(np.zeros((4, 4, 4))), TF)
+
+
+def test_bf16_default_is_close_to_float32(model_dirs):
+    vol = sphere_volume()
+    low = Predictor(model_dirs["preclassified"]).predict(vol, TF)
+    full = Predictor(model_dirs["preclassified"], precision="float32").predict(vol, TF)
+    assert low.info["precision"] == "bf16"
+    assert np.abs(low.ao - full.ao).max() < 0.02

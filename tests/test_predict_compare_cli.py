@@ -34,7 +34,7 @@ def case(tmp_path_factory):
 def test_predict_writes_the_prediction_on_the_input_grid(case, capsys):
     out = case / "ao.nii.gz"
     rc = main(["predict", str(case / "vol.nrrd"), "--tf", str(case / "tf.json"), "--model",
-               str(case / "model"), "-o", str(out), "--json"])
+               str(case / "model"), "-o", str(out), "--json", "--precision", "float32"])
     assert rc == 0
     report = json.loads(capsys.readouterr().out)
     assert report["device"] == "cpu" and report["seconds"] > 0
@@ -42,7 +42,7 @@ def test_predict_writes_the_prediction_on_the_input_grid(case, capsys):
     src = read_volume(case / "vol.nrrd")
     assert ao.shape == src.shape and ao.spacing == pytest.approx(src.spacing)
     assert ao.origin == pytest.approx(src.origin)
-    expected = Predictor(case / "model").predict(load_volume(case / "vol.nrrd"), TransferFunction(
+    expected = Predictor(case / "model", precision="float32").predict(load_volume(case / "vol.nrrd"), TransferFunction(
         [[0.0, 0.0], [0.3, 0.0], [0.6, 0.9], [1.0, 0.9]])).ao
     np.testing.assert_allclose(ao.data, expected, atol=1e-6)
     sidecar = json.loads((case / "ao.nii.gz.json").read_text())

@@ -81,16 +81,19 @@ class Prediction:
 class Predictor:
     """A loaded DVAO model that predicts AO volumes (state: the model and the encoder cache)."""
 
-    def __init__(self, model: str | Path = "default", device: str = "cpu", precision: str = "float32"):
+    def __init__(self, model: str | Path = "default", device: str = "cpu", precision: str = "bf16"):
         import torch
 
+        from dvao.nn.inference import prepare_model
         from dvao.train.checkpoint import load_model
 
         if precision not in ("float32", "bf16", "fp16"):
             raise DvaoError(f"unknown precision {precision!r}; use float32, bf16 or fp16")
         self.device = resolve_device(device)
         self.path = resolve_model(model)
-        self.model, self.config, self.meta = load_model(self.path, device=self.device)
+        model_, self.config, self.meta = load_model(self.path, device=self.device)
+        # Mixed precision as in training (normalisation stays float32); the memory layout follows.
+        self.model = prepare_model(model_, self.device, precision)
         self.precision = precision
         self._dtype = {"bf16": torch.bfloat16, "fp16": torch.float16}.get(precision)
         self._cache_key: tuple | None = None
@@ -112,6 +115,8 @@ class Predictor:
         """AO for a normalised ``volume`` and a normalised-space ``tf``, on the volume's grid."""
         import torch
 
+        from dvao.nn.inference import prepare_inputs
+
         normalization_of(volume)  # refuses volumes that were never normalised
         info = {"model": str(self.path), "size": self.size, "device": self.device,
                 "precision": self.precision, "injection": self.config.injection}
@@ -126,7 +131,7 @@ class Predictor:
             "tf_points": torch.from_numpy(tf.opacity_points.astype(np.float32))[None],
             "tf_points_mask": torch.ones(1, len(tf.opacity_points), dtype=torch.bool),
         }
-        inputs = {k: tensors[k].to(dev) for k in self.model.inputs}
+        inputs = prepare_inputs({k: tensors[k] for k in self.model.inputs}, dev, self.precision)
         # Strategies whose encoder reads the intensity alone (all but Preclassified) can reuse the
         # encoding while the volume and the crop box stay the same.
         cacheable = self.model.injection.encoder_input == "intensity"
@@ -168,6 +173,6 @@ def _predictor(model: str, device: str, precision: str) -> Predictor:
 
 
 def predict_ao(volume: Volume, tf: TransferFunction, model: str | Path = "default",
-               device: str = "cpu", precision: str = "float32") -> np.ndarray:
+               device: str = "cpu", precision: str = "bf16") -> np.ndarray:
     """Predicted AO (float32, volume's grid, 1 = unoccluded); the model stays loaded between calls."""
     return _predictor(str(model), device, precision).predict(volume, tf).ao

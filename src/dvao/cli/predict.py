@@ -23,8 +23,9 @@ def register(subparsers) -> None:
                    help="'default' (the shipped model), a model folder, a training run or a .safetensors file")
     p.add_argument("-o", "--output", required=True, help="AO volume to write (.nrrd, .nii.gz, .mha, .npy, ...)")
     p.add_argument("--device", default="cpu", help="cpu or cuda")
-    p.add_argument("--precision", default="float32", choices=("float32", "bf16", "fp16"),
-                   help="network arithmetic (normalisation layers stay float32)")
+    p.add_argument("--precision", default="bf16", choices=("float32", "bf16", "fp16"),
+                   help="network arithmetic, as in training (normalisation layers stay float32); "
+                   "default bf16")
     p.add_argument("--json", action="store_true", help="print one JSON object with timings and settings")
     add_volume_arguments(p)
     p.set_defaults(func=run)
