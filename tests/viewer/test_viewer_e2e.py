@@ -96,40 +96,47 @@ def test_viewer_end_to_end_in_headless_chromium():
         from dvao.viewer.protocol import tf_from_message
 
         cmp = out["compare"]
-        ao = sess.jobs.result(cmp["seq"])
-        assert ao is not None and ao.shape == (48, 48, 48)
-        ao16 = ao.astype(np.float16).astype(np.float32)  # what the browser received
-        cam = cmp["camera"]
-        assert cam["pan"] == [0, 0]
-        camera = Camera(
-            azimuth=cam["azimuth"],
-            elevation=cam["elevation"],
-            zoom=cam["zoom"],
-            fov=cam["fov"],
-            projection=cam["projection"],
-        )
-        reference = render(
-            sess.display,
-            sess.volume.spacing,
-            tf_from_message(COMPARE_TF),
-            ao=ao16,
-            camera=camera,
-            settings=RenderSettings(width=256, height=256),
-        )
-        browser = np.frombuffer((ARTIFACTS / "compare-browser.rgba").read_bytes(), dtype=np.uint8)
-        browser = browser.reshape(256, 256, 4)[..., :3].astype(np.float32) / 255
-        ref8 = np.round(reference * 255) / 255
-        diff = np.abs(browser - ref8)
-        write_png(ARTIFACTS / "compare-python.png", reference)
-        write_png(ARTIFACTS / "compare-diff-x10.png", np.clip(diff * 10, 0, 1))
-        stats = {
-            "mean_abs": float(diff.mean()),
-            "p99": float(np.quantile(diff, 0.99)),
-            "max": float(diff.max()),
-        }
-        (ARTIFACTS / "compare.json").write_text(json.dumps(stats, indent=2))
-        assert stats["mean_abs"] < MEAN_TOL and stats["p99"] < P99_TOL, stats
-        assert reference.mean() > 0.02  # the view actually shows the volume
+        tf = tf_from_message(COMPARE_TF)
+        results = {}
+        for name, view in (("compare", cmp), ("compare2", out["compare2"])):
+            assert view["seq"] == cmp["seq"]  # the same AO in both views
+            ao = sess.jobs.result(view["seq"])
+            assert ao is not None and ao.shape == (48, 48, 48)
+            ao16 = ao.astype(np.float16).astype(np.float32)  # what the browser received
+            cam, s = view["camera"], view["settings"]
+            assert cam["pan"] == [0, 0] and not s["jitter"] and not s["clip"]["enabled"]
+            camera = Camera(
+                azimuth=cam["azimuth"],
+                elevation=cam["elevation"],
+                zoom=cam["zoom"],
+                fov=cam["fov"],
+                projection=cam["projection"],
+            )
+            settings = RenderSettings(
+                width=256,
+                height=256,
+                step=s["step"],
+                shading=s["shading"],
+                ao_strength=s["aoStrength"],
+            )
+            reference = render(
+                sess.display, sess.volume.spacing, tf, ao=ao16, camera=camera, settings=settings
+            )
+            raw = (ARTIFACTS / f"{name}-browser.rgba").read_bytes()
+            browser = np.frombuffer(raw, dtype=np.uint8).reshape(256, 256, 4)[..., :3]
+            diff = np.abs(browser.astype(np.float32) / 255 - np.round(reference * 255) / 255)
+            write_png(ARTIFACTS / f"{name}-python.png", reference)
+            write_png(ARTIFACTS / f"{name}-diff-x10.png", np.clip(diff * 10, 0, 1))
+            results[name] = {
+                "mean_abs": float(diff.mean()),
+                "p99": float(np.quantile(diff, 0.99)),
+                "max": float(diff.max()),
+                "reference_mean": float(reference.mean()),
+            }
+        (ARTIFACTS / "compare.json").write_text(json.dumps(results, indent=2))
+        for stats in results.values():
+            assert stats["mean_abs"] < MEAN_TOL and stats["p99"] < P99_TOL, results
+            assert stats["reference_mean"] > 0.02  # the view actually shows the volume
     finally:
         srv.shutdown()
         srv.server_close()

@@ -111,6 +111,8 @@ try {
   log(`dvao ${out.steps.dvao.status}`);
 
   // The comparison image: a fixed TF, LAO, no jitter, 256 x 256, default camera and shading.
+  // No ground truth behind it: the AO must stay the one the comparison renders with.
+  await page.uncheck("#ao-refine");
   n = await uploads();
   await page.selectOption("#ao-mode", FAST);
   await page.evaluate((tf) => window.dvao.setTF(tf), JSON.parse(compareTF));
@@ -121,6 +123,16 @@ try {
     settings: await page.evaluate(() => window.dvao.state.settings), width: 256, height: 256 };
   writeFileSync(join(artifacts, "compare-browser.rgba"), Buffer.from(pc));
   await shot("07-compare");
+  // A second view: orthographic from below, shading off, half AO strength.
+  await page.evaluate(() => {
+    window.dvao.setCamera({ azimuth: 120, elevation: -30, zoom: 1.0, projection: "orthographic" });
+    window.dvao.setSettings({ shading: false, aoStrength: 0.5 });
+  });
+  writeFileSync(join(artifacts, "compare2-browser.rgba"), Buffer.from(await pixels()));
+  out.compare2 = { seq: await page.evaluate(() => window.dvao.stats.lastAO.seq),
+    camera: await page.evaluate(() => window.dvao.state.camera),
+    settings: await page.evaluate(() => window.dvao.state.settings) };
+  await shot("08-compare2");
 
   // Frame time at 512 x 512 in software WebGL (median of 5 after 1 warm-up).
   const big = await browser.newPage({ viewport: { width: 1100, height: 800 } });
