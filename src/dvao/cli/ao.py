@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 
 from dvao.cli._volume_args import VOLUME_HELP, add_volume_arguments
+from dvao.resources import available_memory
 
 METHODS = ("mc", "lao", "lao-boundary")
 
@@ -70,18 +71,6 @@ def _settings(args: argparse.Namespace):
             raise DvaoError(f"--step must be a positive distance in world units, got {args.step}")
         changes["step"] = args.step
     return method, base.replace(**changes) if changes else base
-
-
-def available_memory() -> int | None:
-    """Bytes the system reports as available (Linux ``MemAvailable``), or None if unknown."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        return None
-    return None
 
 
 def run(args: argparse.Namespace) -> int:

@@ -10,25 +10,11 @@ from typing import Any
 import numpy as np
 
 from dvao.errors import DvaoError
+from dvao.resources import available_memory
 from dvao.volume.volume import IDENTITY_DIRECTION, Volume, check_finite
 
 MAX_VOXELS = 2**31
 """Largest voxel count a reader accepts (a header claiming more is refused before allocating)."""
-
-
-def available_memory() -> int | None:
-    """Bytes of memory available now (Linux ``MemAvailable``), or ``None`` when unknown."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
 
 
 def check_size(shape: tuple[int, ...], itemsize: int, what: str) -> None:
