@@ -142,10 +142,10 @@ def save_figure(comparison: Comparison, path, title: str = "") -> None:
              f"{m.metrics['mse']:.2e}", f"{m.seconds * 1000:.0f}"]
             for m in comparison.methods.values()]
     table = axes[1, 0].table(cellText=rows, colLabels=["method", "SSIM-2D", "SSIM-3D", "MSE", "ms"],
-                             loc="center", cellLoc="center")
+                             cellLoc="center", bbox=[0.0, 0.3, 1.0, 0.12 * (len(rows) + 1)],
+                             colWidths=[0.32, 0.17, 0.17, 0.19, 0.15])
     table.auto_set_font_size(False)
-    table.set_fontsize(8)
-    table.scale(1.35, 1.6)
+    table.set_fontsize(7)
     if comparison.notes:
         import textwrap
 
