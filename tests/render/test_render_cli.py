@@ -97,7 +97,7 @@ def test_npy_ao_of_the_volume_shape_is_accepted(files):
         (["--size", "0", "10"], "width"),
         (["--background", "0", "0", "5"], "background"),
         (["--zoom", "-1"], "zoom"),
-        (["--ao-method", "dvao"], "model"),
+        (["--ao-method", "dvao", "--model", "/nonexistent/model"], "model"),
     ],
 )
 def test_bad_options_give_one_error_line(files, capsys, extra, needle):

@@ -32,6 +32,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     help="AO volume in [0, 1] (1 = unoccluded) covering the volume's box")
     ao.add_argument("--ao-method", choices=AO_METHODS, default="none",
                     help="compute the AO: none (default), lao, mc (ground truth), dvao (network)")
+    p.add_argument("--model", default="default",
+                   help="DVAO model for --ao-method dvao ('default', a folder, run or file)")
     p.add_argument("--azimuth", type=float, default=30.0, help="degrees around +z (default 30)")
     p.add_argument("--elevation", type=float, default=20.0, help="degrees above xy (default 20)")
     p.add_argument("--zoom", type=float, default=1.0,
@@ -80,7 +82,7 @@ def check_same_box(ao, volume, what: str = "AO volume") -> None:
             )
 
 
-def compute_ao(volume, tf, method: str, device: str):
+def compute_ao(volume, tf, method: str, device: str, model: str = "default"):
     """AO in ``[0, 1]`` for ``method`` (``lao``, ``mc`` or ``dvao``) as a numpy array."""
     import numpy as np
 
@@ -95,7 +97,9 @@ def compute_ao(volume, tf, method: str, device: str):
                 raise
             raise DvaoError("--ao-method dvao needs a trained model (dvao.infer), which is not "
                             "installed; use --ao-method lao or mc, or --ao FILE") from None
-        ao = predict_ao(volume, tf, model="default", device=device)
+        from dvao.infer import resolve_model
+
+        ao = predict_ao(volume, tf, model=str(resolve_model(model)), device=device)
     else:
         try:
             from dvao.ao import ambient_occlusion
@@ -134,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
         check_same_box(ao_volume, volume)
         ao = ao_volume.data
     elif args.ao_method != "none":
-        ao = compute_ao(volume, tf, args.ao_method, args.device)
+        ao = compute_ao(volume, tf, args.ao_method, args.device, args.model)
     ao_seconds = time.perf_counter() - start
     intensity = torch.from_numpy(volume.data).to(args.device)
     start = time.perf_counter()
