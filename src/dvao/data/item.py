@@ -33,6 +33,7 @@ import numpy as np
 
 from dvao.atomic import atomic_path
 from dvao.errors import DvaoError
+from dvao.serialize import json_default
 
 ITEM_SUFFIX = ".safetensors"
 SKIP_SUFFIX = ".skip.json"
@@ -73,7 +74,7 @@ def write_item(path: str | Path, item: Item) -> None:
     tensors["tf_points"] = np.ascontiguousarray(item.tf_points, dtype=np.float32)
     meta = {"format_version": FORMAT_VERSION, **item.meta}
     with atomic_path(path) as tmp:
-        save_file(tensors, str(tmp), metadata={META_KEY: json.dumps(meta, default=_json_default)})
+        save_file(tensors, str(tmp), metadata={META_KEY: json.dumps(meta, default=json_default)})
 
 
 def read_item(path: str | Path) -> Item:
@@ -112,15 +113,3 @@ def read_item_meta(path: str | Path) -> dict[str, Any]:
     if not isinstance(meta, dict):
         raise DvaoError(f"{path}: item metadata is not a JSON object")
     return meta
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    if isinstance(o, tuple):
-        return list(o)
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
