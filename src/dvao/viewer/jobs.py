@@ -134,6 +134,11 @@ class AOJobs:
     # ----------------------------------------------------------------- worker
     _busy = False
 
+    def _emit_superseded(self, job: int, method: str, seconds: float) -> None:
+        """The final event of a job that a newer edit cancelled (caller holds the lock)."""
+        self._emit(job, method, "cancelled", seconds=seconds,
+                   message="superseded by a newer edit", final=True)
+
     def _emit(
         self,
         job: int,
@@ -205,14 +210,7 @@ class AOJobs:
                 seconds = time.perf_counter() - start
                 with self._cond:
                     if cancel():  # whatever it raised, it raised because a newer edit came
-                        self._emit(
-                            job,
-                            method,
-                            "cancelled",
-                            seconds=seconds,
-                            message="superseded by a newer edit",
-                            final=True,
-                        )
+                        self._emit_superseded(job, method, seconds)
                         return
                     if isinstance(exc, Unavailable):
                         self._emit(job, method, "unavailable", message=str(exc), final=last)
@@ -229,14 +227,7 @@ class AOJobs:
             seconds = time.perf_counter() - start
             with self._cond:
                 if cancel():
-                    self._emit(
-                        job,
-                        method,
-                        "cancelled",
-                        seconds=seconds,
-                        message="superseded by a newer edit",
-                        final=True,
-                    )
+                    self._emit_superseded(job, method, seconds)
                     return
                 self._emit(
                     job,
