@@ -128,22 +128,82 @@ def test_empty_space_and_stopped_ray_skipping_is_exact(rng):
     assert fast.min() < 0.2 and fast.max() == 1.0
 
 
-def test_simd_gather_equals_plain_loop(rng):
+def test_simd_tile_step_equals_portable_lane_loop(rng):
+    """The AVX-512 paired-gather tile step and the lane-by-lane fallback agree bit for bit."""
     from numba import njit
 
     from dvao.ao import _simd
 
     if not _simd.HAS_AVX512:
-        pytest.skip("CPU without AVX-512: only the plain loop is used")
+        pytest.skip("CPU without AVX-512: only the portable step is compiled for this host")
+    rows, width = _simd.ROWS, 48
 
     @njit
-    def both(table, index, a, b):
-        for s in range(0, index.shape[0], 16):
-            _simd._gather16_avx512(table, index, a, s, 1)
-            _simd._gather16_loop(table, index, b, s, 1)
+    def run(vp, lut, occ, dark, es):
+        masks = np.zeros(6, np.int64)
+        for n in range(6):  # six consecutive samples through the same tile, as the marcher does
+            masks[n] = _simd.tile_step_spread(vp, 60 + 3 * n, 70, 70 * 9, np.float32(0.1 * n), np.float32(0.7),
+                              np.float32(0.35), lut, occ, dark, width, 16, 19, 30, 0b1011, es,
+                              np.float32(1 - n / 6))
+        return masks
 
-    table = rng.random(4096).astype(np.float32)
-    index = rng.integers(0, 4095, 64).astype(np.int32)
-    a, b = np.zeros(64, np.float32), np.ones(64, np.float32)
-    both(table, index, a, b)
-    assert np.array_equal(a, b) and np.array_equal(a, table[index + 1])
+    @njit
+    def run_portable(vp, lut, occ, dark, es):
+        masks = np.zeros(6, np.int64)
+        for n in range(6):
+            masks[n] = _simd.portable_tile_step_spread(
+                vp, 60 + 3 * n, 70, 70 * 9, np.float32(0.1 * n), np.float32(0.7), np.float32(0.35),
+                lut, occ, dark, width, 16, 19, 30, 0b1011, es, np.float32(1 - n / 6))
+        return masks
+
+    vp = rng.random(70 * 9 * 3).astype(np.float32)
+    lut = rng.random(4096).astype(np.float32) * 0.6
+    occ = rng.random(rows * width).astype(np.float32) * 0.995
+    state = [(occ.copy(), np.zeros_like(occ)) for _ in range(2)]
+    m1 = run(vp, lut, *state[0], np.float32(0.99))
+    m2 = run_portable(vp, lut, *state[1], np.float32(0.99))
+    assert np.array_equal(m1, m2)
+    assert np.array_equal(state[0][0], state[1][0]) and np.array_equal(state[0][1], state[1][1])
+    # Only lanes 19…29 of rows 0, 1 and 3 may change; row 2 is off.
+    changed = (state[0][0] != occ).reshape(rows, width)
+    assert changed[[0, 1, 3]][:, 19:30].any() and not changed[2].any()
+    assert not changed[:, :19].any() and not changed[:, 30:].any()
+    assert m1[0] != 0 and (m1[0] >> 32) & 0xFFFF == 0  # row 2's bits stay clear
+
+
+@pytest.mark.parametrize("shape", [(5, 1, 37), (3, 6, 50), (4, 9, 17)])
+def test_fast_kernel_matches_oracle_on_ragged_tiles(rng, shape):
+    """Rows not a multiple of the tile height, x not a multiple of 16 lanes, a single row."""
+    vol = rng.random(shape).astype(np.float32)
+    lut = random_lut(rng, top=0.8)
+    st = AOSettings(rays=96, ray_length_factor=0.5)
+    for spacing in ((1.0, 1.0, 1.0), (1.7, 0.6, 1.1)):
+        fast = monte_carlo_ao(vol, lut, spacing, st)
+        plain = plain_monte_carlo_ao(vol, lut, spacing, st)
+        assert np.abs(fast - plain).max() <= 1e-4
+
+
+def test_portable_path_matches_oracle_end_to_end(tmp_path):
+    """The whole marcher compiled without AVX-512 (as on such hosts) against the plain oracle."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np\n"
+        "from dvao.ao import _simd, AOSettings, monte_carlo_ao, local_ambient_occlusion, plain_monte_carlo_ao\n"
+        "assert not _simd.HAS_AVX512\n"
+        "rng = np.random.default_rng(5)\n"
+        "v = rng.random((6, 7, 21)).astype(np.float32)\n"
+        "lut = np.interp(np.linspace(0, 1, 4096), [0, .3, .6, 1], [0, .5, 0, .9]).astype(np.float32)\n"
+        "st = AOSettings(rays=40, ray_length_factor=0.5)\n"
+        "d = np.abs(monte_carlo_ao(v, lut, (1.2, 1, 0.8), st) - plain_monte_carlo_ao(v, lut, (1.2, 1, 0.8), st))\n"
+        "assert d.max() <= 1e-4, d.max()\n"
+        "a = local_ambient_occlusion(v, lut, (1, 1, 1), st)\n"
+        "assert 0 < a.min() and a.max() <= 1\n"
+        "print('ok')\n"
+    )
+    env = dict(os.environ, DVAO_NO_AVX512="1", NUMBA_CACHE_DIR=str(tmp_path))
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.strip() == "ok"

@@ -1,23 +1,49 @@
-"""A 16-lane table gather for the numba kernels.
+"""The inner step of the AO ray marcher, written as explicit 16-lane LLVM vector code.
 
-LLVM's loop vectoriser will not emit gathers on current x86 tunings (they were marked slow after
-the 2023 "Downfall" microcode), so the lookup-table read of :mod:`dvao.ao.monte_carlo` would run
-one lane at a time. :func:`gather16` issues the AVX-512 ``vgatherdps`` directly where the CPU has
-it and falls back to a plain loop elsewhere; both give identical results.
+:func:`tile_step` advances the rays of a *tile* of voxels by one sample: ``ROWS`` neighbouring
+rows ``j … j+ROWS−1`` of one z-slice, 16 consecutive voxels ``i`` of each. Every voxel of the
+tile uses the same (direction, step), hence the same neighbour offsets and trilinear weights
+(:func:`dvao.ao.monte_carlo.ray_tables`), so the tile needs
+
+* ``2 · (ROWS + 1)`` pairs of contiguous 16-float loads: padded rows ``jy … jy+ROWS`` of planes
+  ``kz`` and ``kz + 1``, each at ``x`` and ``x + 1``. Output row ``j`` interpolates padded rows
+  ``jy+r`` and ``jy+r+1``, so neighbouring output rows share the x-interpolated rows;
+* one table read per voxel for the two texels ``lut[t]`` and ``lut[t+1]`` at once: a 64-bit
+  gather (``vpgatherdq``, scale 4) of 8 lanes, twice, then a de-interleave;
+* the masked front-to-back update ``occ ← occ + (1 − occ)·α`` for lanes whose ray is inside the
+  box along ``x`` (``lo ≤ i < hi``), whose row is still inside along ``y`` (bit ``r`` of ``rows``)
+  and which have not terminated (``occ < early_stop``). LAO's spread light also adds
+  ``w·δ`` to ``dark``.
+
+It returns a 64-bit mask with bit ``16·r + l`` set when lane ``l`` of row ``r`` is still live
+after the step; a tile whose mask is 0 is done for this direction (all three conditions only
+ever switch lanes off as the ray advances).
+
+Why hand-written: LLVM's loop vectoriser splits short runs into scalar remainders and will not
+emit gathers on current x86 tunings, so the numba loops it replaced ran at a third of this
+speed. Off AVX-512 the gathers become lane-by-lane loads (same results, bit for bit: a test
+compares both on this machine).
 """
 
 from __future__ import annotations
 
+import os
+
 import llvmlite.binding as llvm
 from llvmlite import ir
-from numba import njit, types
+from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
 LANES = 16
+"""Voxels per tile row (one 512-bit float32 vector)."""
+ROWS = 4
+"""Output rows per tile: ``ROWS · LANES`` live bits fit the returned 64-bit mask."""
 
 
 def _host_has_avx512() -> bool:
+    if os.environ.get("DVAO_NO_AVX512"):
+        return False
     try:
         return bool(llvm.get_host_cpu_features().get("avx512f", False))
     except Exception:  # unknown host: take the portable path
@@ -26,39 +52,137 @@ def _host_has_avx512() -> bool:
 
 HAS_AVX512 = _host_has_avx512()
 
+_f32 = ir.FloatType()
+_i1, _i32, _i64 = ir.IntType(1), ir.IntType(32), ir.IntType(64)
+_vf = ir.VectorType(_f32, LANES)
+_vi = ir.VectorType(_i32, LANES)
+_vi8 = ir.VectorType(_i32, 8)
+_vq8 = ir.VectorType(_i64, 8)
+_vm8 = ir.VectorType(_i1, 8)
 
-@intrinsic
-def _gather16_avx512(typingctx, table, index, out, start, shift):
-    """``out[start:start+16] = table[index[start:start+16] + shift]`` with one vgatherdps."""
-    sig = types.void(table, index, out, start, shift)
 
-    def codegen(context, builder, signature, args):
-        tab = context.make_array(signature.args[0])(context, builder, args[0])
-        idx = context.make_array(signature.args[1])(context, builder, args[1])
-        dst = context.make_array(signature.args[2])(context, builder, args[2])
-        s = context.cast(builder, args[3], signature.args[3], types.intp)
-        sh = context.cast(builder, args[4], signature.args[4], types.intp)
+def _splat(builder: ir.IRBuilder, value: ir.Value) -> ir.Value:
+    vt = ir.VectorType(value.type, LANES)
+    v = builder.insert_element(ir.Constant(vt, None), value, ir.Constant(_i32, 0))
+    return builder.shuffle_vector(v, ir.Constant(vt, None), ir.Constant(_vi, [0] * LANES))
+
+
+def _texel_pairs(builder: ir.IRBuilder, lut: ir.Value, t: ir.Value, avx512: bool) -> tuple[ir.Value, ir.Value]:
+    """``(lut[t], lut[t + 1])`` for 16 lanes of ``t``."""
+    if avx512:
         i8p = ir.IntType(8).as_pointer()
-        vi = ir.VectorType(ir.IntType(32), LANES)
-        vf = ir.VectorType(ir.FloatType(), LANES)
-        vm = ir.VectorType(ir.IntType(1), LANES)
-        fnty = ir.FunctionType(vf, [vf, i8p, vi, vm, ir.IntType(32)])
-        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.x86.avx512.mask.gather.dps.512")
-        lanes = builder.load(builder.bitcast(builder.gep(idx.data, [s]), vi.as_pointer()), align=4)
-        base = builder.bitcast(builder.gep(tab.data, [sh]), i8p)
-        got = builder.call(fn, [ir.Constant(vf, None), base, lanes,
-                                ir.Constant(vm, [1] * LANES), ir.Constant(ir.IntType(32), 4)])
-        builder.store(got, builder.bitcast(builder.gep(dst.data, [s]), vf.as_pointer()), align=4)
-        return context.get_dummy_value()
+        fnty = ir.FunctionType(_vq8, [_vq8, i8p, _vi8, _vm8, _i32])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.x86.avx512.mask.gather.dpq.512")
+        base = builder.bitcast(lut, i8p)
+        halves = []
+        for h in (0, 8):
+            idx = builder.shuffle_vector(t, t, ir.Constant(_vi8, list(range(h, h + 8))))
+            q = builder.call(fn, [ir.Constant(_vq8, None), base, idx, ir.Constant(_vm8, [1] * 8),
+                                  ir.Constant(_i32, 4)])
+            halves.append(builder.bitcast(q, _vf))  # lanes (lut[t], lut[t+1]) interleaved
+        a0 = builder.shuffle_vector(halves[0], halves[1], ir.Constant(_vi, list(range(0, 32, 2))))
+        a1 = builder.shuffle_vector(halves[0], halves[1], ir.Constant(_vi, list(range(1, 32, 2))))
+        return a0, a1
+    a0 = a1 = ir.Constant(_vf, None)
+    for lane in range(LANES):
+        at = ir.Constant(_i32, lane)
+        p = builder.gep(lut, [builder.extract_element(t, at)])
+        a0 = builder.insert_element(a0, builder.load(p), at)
+        a1 = builder.insert_element(a1, builder.load(builder.gep(p, [ir.Constant(_i32, 1)])), at)
+    return a0, a1
 
-    return sig, codegen
+
+def _make_tile_step(spread: bool, avx512: bool):
+    @intrinsic
+    def tile_step(typingctx, vp, base, sy, sz, wx, wy, wz, lut, occ, dark, width, b, lo, hi, rows, es, wm):
+        """Advance one tile by one sample; see the module docstring.
+
+        ``vp``: the flat zero-padded volume (with a margin so that masked lanes read in bounds);
+        ``base``: flat index of voxel ``i = 0``'s lower neighbour in padded row ``jy`` of plane
+        ``kz``; ``sy``/``sz``: row and plane strides; ``wx, wy, wz``: upper-neighbour weights;
+        ``occ``/``dark``: flat ``[ROWS, width]`` per-voxel state; ``b``: the tile's first voxel.
+        """
+        sig = types.int64(vp, base, sy, sz, wx, wy, wz, lut, occ, dark, width, b, lo, hi, rows, es, wm)
+
+        def codegen(context, builder, signature, args):
+            def array(k):
+                return context.make_array(signature.args[k])(context, builder, args[k])
+
+            def arg(k, ty=types.intp):
+                return context.cast(builder, args[k], signature.args[k], ty)
+
+            avp, alut, aocc, adark = array(0), array(7), array(8), array(9)
+            base_, sy_, sz_, width_, b_ = arg(1), arg(2), arg(3), arg(10), arg(11)
+            ax1, ay1, az1, es_, wm_ = (arg(k, types.float32) for k in (4, 5, 6, 15, 16))
+            rows_ = arg(14, types.int64)
+            one = ir.Constant(_f32, 1.0)
+            vzero = ir.Constant(_vf, [0.0] * LANES)
+            vone = ir.Constant(_vf, [1.0] * LANES)
+            vax0, vax1 = _splat(builder, builder.fsub(one, ax1)), _splat(builder, ax1)
+            vay0, vay1 = _splat(builder, builder.fsub(one, ay1)), _splat(builder, ay1)
+            vaz0, vaz1 = _splat(builder, builder.fsub(one, az1)), _splat(builder, az1)
+            fma = cgutils.get_or_insert_function(
+                builder.module, ir.FunctionType(_vf, [_vf, _vf, _vf]), "llvm.fma.v16f32")
+
+            def lerp(a, c, w0, w1):  # a·w0 + c·w1, as the plain oracle's (1 − w)·a + w·c
+                return builder.call(fma, [a, w0, builder.fmul(c, w1)])
+
+            vfp = _vf.as_pointer()
+            p0 = builder.add(base_, b_)
+
+            def x_lerped(offset):
+                ptr = builder.gep(avp.data, [builder.add(p0, offset)])
+                lo_ = builder.load(builder.bitcast(ptr, vfp), align=4)
+                hi_ = builder.load(builder.bitcast(builder.gep(ptr, [ir.Constant(_i64, 1)]), vfp), align=4)
+                return lerp(lo_, hi_, vax0, vax1)
+
+            near = [x_lerped(builder.mul(ir.Constant(_i64, r), sy_)) for r in range(ROWS + 1)]
+            far = [x_lerped(builder.add(sz_, builder.mul(ir.Constant(_i64, r), sy_))) for r in range(ROWS + 1)]
+
+            n_tex = context.cast(builder, builder.extract_value(alut.shape, 0), types.intp, types.int32)
+            top = builder.sub(n_tex, ir.Constant(_i32, 1))
+            vftop = _splat(builder, builder.sitofp(top, _f32))
+            vtmax = _splat(builder, builder.sub(top, ir.Constant(_i32, 1)))
+            lane = builder.add(_splat(builder, arg(11, types.int32)), ir.Constant(_vi, list(range(LANES))))
+            inside_x = builder.and_(builder.icmp_signed(">=", lane, _splat(builder, arg(12, types.int32))),
+                                    builder.icmp_signed("<", lane, _splat(builder, arg(13, types.int32))))
+            ves, vwm = _splat(builder, es_), _splat(builder, wm_)
+            result = ir.Constant(_i64, 0)
+            for r in range(ROWS):
+                v = lerp(lerp(near[r], near[r + 1], vay0, vay1), lerp(far[r], far[r + 1], vay0, vay1), vaz0, vaz1)
+                v = builder.select(builder.fcmp_ordered(">", v, vzero), v, vzero)
+                v = builder.select(builder.fcmp_ordered("<", v, vone), v, vone)
+                pos = builder.fmul(v, vftop)
+                t = builder.fptosi(pos, _vi)
+                t = builder.select(builder.icmp_signed("<", t, vtmax), t, vtmax)
+                f = builder.fsub(pos, builder.sitofp(t, _vf))
+                a0, a1 = _texel_pairs(builder, alut.data, t, avx512)
+                alpha = lerp(a0, a1, builder.fsub(vone, f), f)
+                at = builder.add(builder.mul(ir.Constant(_i64, r), width_), b_)
+                optr = builder.bitcast(builder.gep(aocc.data, [at]), vfp)
+                o = builder.load(optr, align=4)
+                row_on = _splat(builder, builder.trunc(builder.lshr(rows_, ir.Constant(_i64, r)), _i1))
+                active = builder.and_(inside_x, row_on)
+                live = builder.and_(active, builder.fcmp_ordered("<", o, ves))
+                delta = builder.select(live, builder.fmul(builder.fsub(vone, o), alpha), vzero)
+                o2 = builder.fadd(o, delta)
+                builder.store(o2, optr, align=4)
+                if spread:
+                    dptr = builder.bitcast(builder.gep(adark.data, [at]), vfp)
+                    builder.store(builder.call(fma, [vwm, delta, builder.load(dptr, align=4)]), dptr, align=4)
+                still = builder.and_(active, builder.fcmp_ordered("<", o2, ves))
+                bits = builder.zext(builder.bitcast(still, ir.IntType(LANES)), _i64)
+                result = builder.or_(result, builder.shl(bits, ir.Constant(_i64, LANES * r)))
+            return result
+
+        return sig, codegen
+
+    return tile_step
 
 
-@njit(cache=True, inline="always")
-def _gather16_loop(table, index, out, start, shift):
-    for i in range(start, start + LANES):
-        out[i] = table[index[i] + shift]
-
-
-gather16 = _gather16_avx512 if HAS_AVX512 else _gather16_loop
-"""``out[start:start+16] = table[index[start:start+16] + shift]``; arrays must hold 16 from ``start``."""
+tile_step_occlusion = _make_tile_step(spread=False, avx512=HAS_AVX512)
+"""Ground-truth update (light at the ray's end): ``occ`` only."""
+tile_step_spread = _make_tile_step(spread=True, avx512=HAS_AVX512)
+"""LAO's spread light: ``occ`` and the light-weighted ``dark``."""
+portable_tile_step_spread = _make_tile_step(spread=True, avx512=False)
+"""The lane-by-lane gather variant (what hosts without AVX-512 run); tested against the above."""

@@ -29,9 +29,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange, uintp
+from numba import njit, prange, set_parallel_chunksize
 
-from dvao.ao._simd import LANES, gather16
+from dvao.ao._simd import LANES, ROWS, tile_step_occlusion, tile_step_spread
 from dvao.ao.directions import ray_directions
 from dvao.ao.settings import (
     GROUND_TRUTH,
@@ -47,8 +47,8 @@ class Cancelled(Exception):  # noqa: N818 (the name the viewer codes against)
     """Raised when a ``cancel`` callback asked an AO computation to stop."""
 
 
-SLAB_SAMPLES = 2.5e8
-"""Nominal samples per chunk of rows: ~0.1–0.3 s on two cores, so ``cancel`` is checked often."""
+SLAB_SAMPLES = 1e9
+"""Nominal samples per chunk of rows: ~0.1–0.4 s on two cores, so ``cancel`` is checked often."""
 
 
 @dataclass(frozen=True)
@@ -148,142 +148,105 @@ def opaque_cells(vp: np.ndarray, lut: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True, fastmath={"contract"})
-def _march_run(r00, r01, r10, r11, xo, lo, hi, ax0, ax1, ay0, ay1, az0, az1, lut, es, wm, spread,
-               occ, dark, tb, fb, a0, a1):
-    """One step of the rays of voxels ``lo ≤ i < hi`` of a row; voxel ``i`` reads padded ``x = i + xo``.
-
-    Indices are unsigned (``xo`` wraps, ``i + xo ≥ 0``) so that numba emits no negative-index
-    fix-ups, which would turn the contiguous row loads into gathers.
-    """
-    uxo = uintp(xo)
-    one_u = uintp(1)
-    one = np.float32(1.0)
-    zero = np.float32(0.0)
-    top = lut.shape[0] - 1
-    ftop = np.float32(top)
-    # 1. trilinear intensity → texel index and fraction (contiguous loads, SIMD)
-    for i in range(uintp(lo), uintp(hi)):
-        x = i + uxo
-        c00 = r00[x] * ax0 + r00[x + one_u] * ax1
-        c01 = r01[x] * ax0 + r01[x + one_u] * ax1
-        c10 = r10[x] * ax0 + r10[x + one_u] * ax1
-        c11 = r11[x] * ax0 + r11[x + one_u] * ax1
-        v = (c00 * ay0 + c01 * ay1) * az0 + (c10 * ay0 + c11 * ay1) * az1
-        v = v if v > zero else zero
-        v = v if v < one else one
-        pos = v * ftop
-        t = np.int32(pos)
-        t = t if t < top - 1 else np.int32(top - 1)
-        tb[i] = t
-        fb[i] = pos - np.float32(t)
-    # 2. the two texels of every sample (16-lane gathers; indices outside lo…hi are stale but valid)
-    for b in range((lo // LANES) * LANES, hi, LANES):
-        gather16(lut, tb, a0, b, 0)
-        gather16(lut, tb, a1, b, 1)
-    # 3. opacity and front-to-back accumulation, masked by early termination
-    if spread:
-        for i in range(uintp(lo), uintp(hi)):
-            f = fb[i]
-            a = a0[i] * (one - f) + a1[i] * f
-            o = occ[i]
-            delta = (one - o) * a if o < es else zero
-            occ[i] = o + delta
-            dark[i] += wm * delta
-    else:
-        for i in range(uintp(lo), uintp(hi)):
-            f = fb[i]
-            a = a0[i] * (one - f) + a1[i] * f
-            o = occ[i]
-            occ[i] = o + (one - o) * a if o < es else o
-
-
-@njit(cache=True, inline="always")
-def _skippable(crow, occ, b, e, xo, es):
-    """True when voxels ``b ≤ i < e`` gain nothing this step: transparent cells or rays all stopped."""
-    if crow[e + xo] == crow[b + xo]:
-        return True
-    for i in range(b, e):
-        if occ[i] < es:
-            return False
-    return True
-
-
 @njit(cache=True)
-def _march_row(vp, cells, lut, k, j, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo, x_hi, es, spread,
-               occ, dark, light, tb, fb, a0, a1):
-    """Sum over directions of the ray values of row ``(k, j)`` into ``light``."""
+def _march_group(vp, margin, cells, lut, Y, X, k, j0, ng, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo, x_hi,
+                 es, spread, occ, dark, light, dead):
+    """Sum over directions of the ray values of rows ``(k, j0 … j0+ng−1)`` into ``light[:ng]``.
+
+    ``occ``, ``dark``, ``light``: float32 ``[ROWS, W]`` work rows; ``dead``: uint8 ``[W / 16]``.
+    """
     D, M = oz.shape
+    W = occ.shape[1]
+    X2 = X + 2
+    P = (Y + 2) * X2
     one = np.float32(1.0)
+    occ_flat = occ.reshape(-1)
+    dark_flat = dark.reshape(-1)
     light[:] = 0.0
     for d in range(D):
         occ[:] = 0.0
-        dark[:] = 0.0
-        steps = min(lim_y[d, j], lim_z[d, k])
+        if spread:
+            dark[:] = 0.0
+        dead[:] = 0
+        reach = 0
+        for g in range(ng):
+            reach = max(reach, lim_y[d, j0 + g])
+        steps = min(reach, lim_z[d, k])
         for m in range(steps):
             lo = x_lo[d, m]
             hi = x_hi[d, m]
             if lo >= hi:
                 break
+            rows = 0
+            for g in range(ng):
+                if m < lim_y[d, j0 + g]:
+                    rows |= 1 << g
             kz = k + oz[d, m] + 1
-            jy = j + oy[d, m] + 1
+            jy = j0 + oy[d, m] + 1
             xo = ox[d, m] + 1
-            crow = cells[kz, jy]  # crow[i + xo]: opaque cells before voxel i's cell
-            if crow[hi + xo] == crow[lo + xo]:
-                continue  # the whole step is transparent
-            r00 = vp[kz, jy]
-            r01 = vp[kz, jy + 1]
-            r10 = vp[kz + 1, jy]
-            r11 = vp[kz + 1, jy + 1]
-            ax1 = wx[d, m]
-            ay1 = wy[d, m]
-            az1 = wz[d, m]
+            base = margin + (kz * (Y + 2) + jy) * X2 + xo
             wm = np.float32((M - m) / M)
-            # Runs of 16-voxel blocks that can change; skipped blocks would add exactly 0.
-            b = lo
-            while b < hi:
-                e = min(hi, (b // LANES + 1) * LANES)
-                if _skippable(crow, occ, b, e, xo, es):
-                    b = e
+            alive = False
+            for blk in range(lo // LANES, (hi + LANES - 1) // LANES):
+                if dead[blk]:
                     continue
-                start = b
-                while e < hi:
-                    e2 = min(hi, e + LANES)
-                    if _skippable(crow, occ, e, e2, xo, es):
+                alive = True
+                b = blk * LANES
+                s = max(b, lo)
+                e = min(b + LANES, hi)
+                # Skip the tile when every cell its samples lie in is transparent (adds exactly 0).
+                opaque = False
+                for g in range(ng):
+                    if not (rows >> g) & 1:
+                        continue
+                    crow = cells[kz, jy + g]
+                    if crow[e + xo] != crow[s + xo]:
+                        opaque = True
                         break
-                    e = e2
-                _march_run(r00, r01, r10, r11, xo, start, e, one - ax1, ax1, one - ay1, ay1,
-                           one - az1, az1, lut, es, wm, spread, occ, dark, tb, fb, a0, a1)
-                b = e
+                if not opaque:
+                    continue
+                if spread:
+                    live = tile_step_spread(vp, base, X2, P, wx[d, m], wy[d, m], wz[d, m], lut, occ_flat,
+                                            dark_flat, W, b, lo, hi, rows, es, wm)
+                else:
+                    live = tile_step_occlusion(vp, base, X2, P, wx[d, m], wy[d, m], wz[d, m], lut,
+                                               occ_flat, dark_flat, W, b, lo, hi, rows, es, wm)
+                if live == 0:
+                    dead[blk] = 1  # every lane stopped or left the box: nothing more to add
+            if not alive:
+                break
         if spread:
-            for i in range(light.shape[0]):
-                light[i] += one - dark[i]
+            for g in range(ng):
+                for i in range(X):
+                    light[g, i] += one - dark[g, i]
         else:
-            for i in range(light.shape[0]):
-                light[i] += one - occ[i]
+            for g in range(ng):
+                for i in range(X):
+                    light[g, i] += one - occ[g, i]
 
 
 @njit(parallel=True, cache=True)
-def _march_rows(vp, cells, lut, r0, r1, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo, x_hi,
-                early_stop, spread, scratch, itab, out):
-    """AO of the flat rows ``r0 ≤ k·Y + j < r1`` into ``out[row − r0]``; ``vp`` is zero-padded by 1.
+def _march_groups(vp, margin, cells, lut, Z, Y, X, q0, q1, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo,
+                  x_hi, early_stop, spread, scratch, dead, out):
+    """AO of the row groups ``q0 ≤ q < q1`` (group ``q``: slice ``q // G``, rows ``ROWS·(q % G) …``).
 
-    ``scratch`` float32 ``[rows, 6, W]`` and ``itab`` int32 ``[rows, W]`` (``W`` = X rounded up to
-    16) are per-row work buffers, allocated by the caller so that every row owns its own.
+    ``vp``: the flat zero-padded volume after ``margin`` floats; ``scratch`` float32
+    ``[q1 − q0, 3, ROWS, W]`` and ``dead`` uint8 ``[q1 − q0, W / 16]`` are per-group buffers.
     """
-    Y = vp.shape[1] - 2
-    X = vp.shape[2] - 2
     es = np.float32(early_stop)
     inv = np.float32(1.0 / oz.shape[0])
-    for r in prange(r1 - r0):
-        k = (r0 + r) // Y
-        j = r0 + r - k * Y
+    gy = (Y + ROWS - 1) // ROWS
+    for r in prange(q1 - q0):
+        q = q0 + r
+        k = q // gy
+        j0 = (q - k * gy) * ROWS
+        ng = min(ROWS, Y - j0)
         s = scratch[r]
-        light = s[2, :X]
-        _march_row(vp, cells, lut, k, j, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo, x_hi,
-                   es, spread, s[0, :X], s[1, :X], light, itab[r], s[3], s[4], s[5])
-        for i in range(X):
-            out[r, i] = light[i] * inv
+        _march_group(vp, margin, cells, lut, Y, X, k, j0, ng, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo,
+                     x_hi, es, spread, s[0], s[1], s[2], dead[r])
+        for g in range(ng):
+            for i in range(X):
+                out[k, j0 + g, i] = s[2, g, i] * inv
 
 
 def estimate_bytes(shape: tuple[int, int, int], rays: int, samples: int) -> int:
@@ -313,32 +276,39 @@ def march(
     tables = ray_tables(intensity.shape, geo, ray_directions(settings))
     lut = corrected_lut(lut, settings)
     Z, Y, X = intensity.shape
-    vp = np.zeros((Z + 2, Y + 2, X + 2), np.float32)
-    vp[1:-1, 1:-1, 1:-1] = intensity
-    per_row = float(X) * settings.rays * geo.samples
-    chunk = max(2, min(Z * Y, int(SLAB_SAMPLES // max(per_row, 1.0))))
+    vp_grid = np.zeros((Z + 2, Y + 2, X + 2), np.float32)
+    vp_grid[1:-1, 1:-1, 1:-1] = intensity
+    cells = opaque_cells(vp_grid, lut)
+    # Flat copy with a margin: masked lanes of edge tiles may read up to ROWS + 1 rows outside.
+    margin = (ROWS + 2) * (X + 2) + 2 * LANES
+    vp = np.zeros(vp_grid.size + 2 * margin, np.float32)
+    vp[margin:margin + vp_grid.size] = vp_grid.reshape(-1)
+    del vp_grid
+    groups = Z * (-(-Y // ROWS))
+    per_group = float(ROWS * X) * settings.rays * geo.samples
+    chunk = max(2, min(groups, int(SLAB_SAMPLES // max(per_group, 1.0))))
     out = np.empty((Z, Y, X), np.float32)
-    rows = out.reshape(Z * Y, X)
-    cells = opaque_cells(vp, lut)
     width = -(-X // LANES) * LANES
-    scratch = np.zeros((chunk, 6, width), np.float32)
-    itab = np.zeros((chunk, width), np.int32)
+    scratch = np.zeros((chunk, 3, ROWS, width), np.float32)
+    dead = np.zeros((chunk, width // LANES), np.uint8)
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=Z * Y, desc=desc, unit="row", leave=False)
+    previous_chunksize = set_parallel_chunksize(1)  # dynamic: groups differ widely in work
     try:
-        for r0 in range(0, Z * Y, chunk):
+        for q0 in range(0, groups, chunk):
             if cancel is not None and cancel():
                 raise Cancelled(f"{desc} cancelled")
-            r1 = min(Z * Y, r0 + chunk)
-            _march_rows(vp, cells, lut, r0, r1, tables.oz, tables.oy, tables.ox, tables.wz,
-                        tables.wy, tables.wx, tables.lim_z, tables.lim_y, tables.x_lo, tables.x_hi,
-                        float(settings.early_stop), spread, scratch, itab, rows[r0:r1])
+            q1 = min(groups, q0 + chunk)
+            _march_groups(vp, margin, cells, lut, Z, Y, X, q0, q1, tables.oz, tables.oy, tables.ox,
+                          tables.wz, tables.wy, tables.wx, tables.lim_z, tables.lim_y, tables.x_lo,
+                          tables.x_hi, float(settings.early_stop), spread, scratch, dead, out)
             if bar is not None:
-                bar.update(r1 - r0)
+                bar.update(sum(min(ROWS, Y - (q % -(-Y // ROWS)) * ROWS) for q in range(q0, q1)))
     finally:
+        set_parallel_chunksize(previous_chunksize)
         if bar is not None:
             bar.close()
     if cancel is not None and cancel():
