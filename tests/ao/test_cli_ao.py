@@ -39,6 +39,7 @@ def test_mc_writes_the_kernels_result_on_the_input_grid(case, capsys):
     want = monte_carlo_ao(norm, TF.lookup_table(), vol.spacing, AOSettings(rays=24))
     assert np.abs(ao.data - want).max() <= 1e-5
     assert record["rays"] == 24 and record["method"] == "mc" and record["device"] == "cpu"
+    assert record["backend"] == "numba"
     assert record["seconds"] > 0 and record["samples_per_second"] > 0
     assert json.loads((tmp / "ao.nrrd.json").read_text())["settings"] == AOSettings(rays=24).to_dict()
 

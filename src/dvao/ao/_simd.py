@@ -147,7 +147,8 @@ def _make_tile_step(spread: bool, avx512: bool):
             inside_x = builder.and_(builder.icmp_signed(">=", lane, _splat(builder, arg(12, types.int32))),
                                     builder.icmp_signed("<", lane, _splat(builder, arg(13, types.int32))))
             ves, vwm = _splat(builder, es_), _splat(builder, wm_)
-            result = ir.Constant(_i64, 0)
+            # Three phases over the rows, so that the four rows' table gathers are in flight together.
+            texel = []
             for r in range(ROWS):
                 v = lerp(lerp(near[r], near[r + 1], vay0, vay1), lerp(far[r], far[r + 1], vay0, vay1), vaz0, vaz1)
                 v = builder.select(builder.fcmp_ordered(">", v, vzero), v, vzero)
@@ -155,8 +156,12 @@ def _make_tile_step(spread: bool, avx512: bool):
                 pos = builder.fmul(v, vftop)
                 t = builder.fptosi(pos, _vi)
                 t = builder.select(builder.icmp_signed("<", t, vtmax), t, vtmax)
-                f = builder.fsub(pos, builder.sitofp(t, _vf))
-                a0, a1 = _texel_pairs(builder, alut.data, t, avx512)
+                texel.append((t, builder.fsub(pos, builder.sitofp(t, _vf))))
+            pairs = [_texel_pairs(builder, alut.data, t, avx512) for t, _ in texel]
+            result = ir.Constant(_i64, 0)
+            for r in range(ROWS):
+                f = texel[r][1]
+                a0, a1 = pairs[r]
                 alpha = lerp(a0, a1, builder.fsub(vone, f), f)
                 at = builder.add(builder.mul(ir.Constant(_i64, r), width_), b_)
                 optr = builder.bitcast(builder.gep(aocc.data, [at]), vfp)

@@ -55,9 +55,9 @@ def local_ambient_occlusion(
         raise DvaoError(f"light must be one of {LIGHTS}, got {light!r}")
     spread = light == "spread"
     if device != "cpu":
-        from dvao.ao.torch_backend import torch_march
+        from dvao.ao.devices import march_on_device
 
-        return torch_march(intensity, lut, spacing, settings, spread=spread, unit=unit,
-                           diagonal=diagonal, device=device, progress=progress, cancel=cancel)
+        return march_on_device(intensity, lut, spacing, settings, spread=spread, unit=unit,
+                               diagonal=diagonal, device=device, progress=progress, cancel=cancel)
     return march(intensity, lut, spacing, settings, spread=spread, unit=unit, diagonal=diagonal,
                  progress=progress, cancel=cancel, desc=f"LAO ({light})")

@@ -148,9 +148,26 @@ def opaque_cells(vp: np.ndarray, lut: np.ndarray) -> np.ndarray:
     return out
 
 
+def tile_cells(cells: np.ndarray) -> np.ndarray:
+    """Opaque-cell prefix counts summed over ``ROWS`` consecutive rows, flat, for the tile check.
+
+    ``W[kz, jy + ROWS, x] = Σ_{g < ROWS} cells[kz, jy + g, x]`` (rows outside the grid count 0,
+    which is exact: their lanes are masked) for ``−ROWS ≤ jy ≤ Y``, so one pair of reads tells
+    whether any cell of a tile's ROWS rows in ``[s, e)`` is opaque. Returns the flat int32 array
+    of shape ``[Z + 1, Y + 1 + 2·ROWS, X + 2]``.
+    """
+    nz, ny, nx = cells.shape
+    padded = np.zeros((nz, ny + 3 * ROWS, nx), np.int64)
+    padded[:, ROWS:ROWS + ny] = cells
+    run = np.zeros((nz, ny + 3 * ROWS + 1, nx), np.int64)  # run[:, r] = Σ padded[:, < r]
+    np.cumsum(padded, axis=1, out=run[:, 1:])
+    window = run[:, ROWS:ROWS + ny + 2 * ROWS] - run[:, :ny + 2 * ROWS]  # padded rows jp … jp+ROWS−1
+    return np.ascontiguousarray(window, dtype=np.int32).reshape(-1)
+
+
 @njit(cache=True)
-def _march_group(vp, margin, cells, lut, Y, X, k, j0, ng, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo, x_hi,
-                 es, spread, occ, dark, light, dead):
+def _march_group(vp, margin, wcells, lut, Y, X, k, j0, ng, oz, oy, ox, wz, wy, wx, wm_tab, lim_z, lim_y,
+                 x_lo, x_hi, es, spread, occ, dark, light, dead):
     """Sum over directions of the ray values of rows ``(k, j0 … j0+ng−1)`` into ``light[:ng]``.
 
     ``occ``, ``dark``, ``light``: float32 ``[ROWS, W]`` work rows; ``dead``: uint8 ``[W / 16]``.
@@ -185,7 +202,8 @@ def _march_group(vp, margin, cells, lut, Y, X, k, j0, ng, oz, oy, ox, wz, wy, wx
             jy = j0 + oy[d, m] + 1
             xo = ox[d, m] + 1
             base = margin + (kz * (Y + 2) + jy) * X2 + xo
-            wm = np.float32((M - m) / M)
+            cbase = (kz * (Y + 1 + 2 * ROWS) + jy + ROWS) * X2 + xo
+            wm = wm_tab[m]
             alive = False
             for blk in range(lo // LANES, (hi + LANES - 1) // LANES):
                 if dead[blk]:
@@ -195,15 +213,7 @@ def _march_group(vp, margin, cells, lut, Y, X, k, j0, ng, oz, oy, ox, wz, wy, wx
                 s = max(b, lo)
                 e = min(b + LANES, hi)
                 # Skip the tile when every cell its samples lie in is transparent (adds exactly 0).
-                opaque = False
-                for g in range(ng):
-                    if not (rows >> g) & 1:
-                        continue
-                    crow = cells[kz, jy + g]
-                    if crow[e + xo] != crow[s + xo]:
-                        opaque = True
-                        break
-                if not opaque:
+                if wcells[cbase + e] == wcells[cbase + s]:
                     continue
                 if spread:
                     live = tile_step_spread(vp, base, X2, P, wx[d, m], wy[d, m], wz[d, m], lut, occ_flat,
@@ -226,8 +236,8 @@ def _march_group(vp, margin, cells, lut, Y, X, k, j0, ng, oz, oy, ox, wz, wy, wx
 
 
 @njit(parallel=True, cache=True)
-def _march_groups(vp, margin, cells, lut, Z, Y, X, q0, q1, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo,
-                  x_hi, early_stop, spread, scratch, dead, out):
+def _march_groups(vp, margin, wcells, lut, Z, Y, X, q0, q1, oz, oy, ox, wz, wy, wx, wm_tab, lim_z, lim_y,
+                  x_lo, x_hi, early_stop, spread, scratch, dead, out):
     """AO of the row groups ``q0 ≤ q < q1`` (group ``q``: slice ``q // G``, rows ``ROWS·(q % G) …``).
 
     ``vp``: the flat zero-padded volume after ``margin`` floats; ``scratch`` float32
@@ -242,8 +252,8 @@ def _march_groups(vp, margin, cells, lut, Z, Y, X, q0, q1, oz, oy, ox, wz, wy, w
         j0 = (q - k * gy) * ROWS
         ng = min(ROWS, Y - j0)
         s = scratch[r]
-        _march_group(vp, margin, cells, lut, Y, X, k, j0, ng, oz, oy, ox, wz, wy, wx, lim_z, lim_y, x_lo,
-                     x_hi, es, spread, s[0], s[1], s[2], dead[r])
+        _march_group(vp, margin, wcells, lut, Y, X, k, j0, ng, oz, oy, ox, wz, wy, wx, wm_tab, lim_z, lim_y,
+                     x_lo, x_hi, es, spread, s[0], s[1], s[2], dead[r])
         for g in range(ng):
             for i in range(X):
                 out[k, j0 + g, i] = s[2, g, i] * inv
@@ -278,13 +288,15 @@ def march(
     Z, Y, X = intensity.shape
     vp_grid = np.zeros((Z + 2, Y + 2, X + 2), np.float32)
     vp_grid[1:-1, 1:-1, 1:-1] = intensity
-    cells = opaque_cells(vp_grid, lut)
+    wcells = tile_cells(opaque_cells(vp_grid, lut))
     # Flat copy with a margin: masked lanes of edge tiles may read up to ROWS + 1 rows outside.
     margin = (ROWS + 2) * (X + 2) + 2 * LANES
     vp = np.zeros(vp_grid.size + 2 * margin, np.float32)
     vp[margin:margin + vp_grid.size] = vp_grid.reshape(-1)
     del vp_grid
     groups = Z * (-(-Y // ROWS))
+    M = geo.samples
+    wm_tab = ((M - np.arange(M, dtype=np.float64)) / M).astype(np.float32)  # spread-light weights
     per_group = float(ROWS * X) * settings.rays * geo.samples
     chunk = max(2, min(groups, int(SLAB_SAMPLES // max(per_group, 1.0))))
     out = np.empty((Z, Y, X), np.float32)
@@ -302,8 +314,8 @@ def march(
             if cancel is not None and cancel():
                 raise Cancelled(f"{desc} cancelled")
             q1 = min(groups, q0 + chunk)
-            _march_groups(vp, margin, cells, lut, Z, Y, X, q0, q1, tables.oz, tables.oy, tables.ox,
-                          tables.wz, tables.wy, tables.wx, tables.lim_z, tables.lim_y, tables.x_lo,
+            _march_groups(vp, margin, wcells, lut, Z, Y, X, q0, q1, tables.oz, tables.oy, tables.ox,
+                          tables.wz, tables.wy, tables.wx, wm_tab, tables.lim_z, tables.lim_y, tables.x_lo,
                           tables.x_hi, float(settings.early_stop), spread, scratch, dead, out)
             if bar is not None:
                 bar.update(sum(min(ROWS, Y - (q % -(-Y // ROWS)) * ROWS) for q in range(q0, q1)))
@@ -341,7 +353,8 @@ def monte_carlo_ao(
             dataset builder that computes AO on a cropped, resampled grid passes the original
             volume's ``unit = min(original spacing)`` and ``diagonal = original full diagonal``
             (and may pass a larger ``settings.step``; opacities are then corrected).
-        device: ``"cpu"`` (numba kernel), ``"cuda"`` or ``"torch-cpu"`` (PyTorch backend).
+        device: ``"cpu"`` (numba kernel), ``"cuda"`` (Triton kernel, or PyTorch without Triton)
+            or ``"torch-cpu"`` (:mod:`dvao.ao.devices`).
         progress: show a progress bar on stderr.
         cancel: called between chunks of rows (~0.2 s); when it returns True, :class:`Cancelled` is raised.
 
@@ -349,10 +362,10 @@ def monte_carlo_ao(
         float32 AO on the same grid, in ``[0, 1]``; 1 = unoccluded.
     """
     if device != "cpu":
-        from dvao.ao.torch_backend import torch_march  # noqa: PLC0415 (torch only when asked)
+        from dvao.ao.devices import march_on_device  # noqa: PLC0415 (torch only when asked)
 
-        return torch_march(intensity, lut, spacing, settings, spread=False, unit=unit,
-                           diagonal=diagonal, device=device, progress=progress, cancel=cancel)
+        return march_on_device(intensity, lut, spacing, settings, spread=False, unit=unit,
+                               diagonal=diagonal, device=device, progress=progress, cancel=cancel)
     return march(intensity, lut, spacing, settings, spread=False, unit=unit, diagonal=diagonal,
                  progress=progress, cancel=cancel, desc="ground-truth AO")
 

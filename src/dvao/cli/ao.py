@@ -41,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="sample distance in world units (smallest voxel spacing; default 0.5); "
                         "opacity is corrected for other steps")
     p.add_argument("--device", default="cpu", choices=("cpu", "cuda"),
-                   help="cpu (numba kernel, default) or cuda (PyTorch)")
+                   help="cpu (numba kernel, default) or cuda (Triton kernel; PyTorch without Triton)")
     p.add_argument("--allow-transparent", action="store_true",
                    help="if the TF makes everything transparent, write AO = 1 instead of failing")
     p.add_argument("--json", action="store_true", help="print one JSON object with timings")
@@ -80,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from dvao.ao import AO_METHODS, ray_geometry
+    from dvao.ao.devices import backend_for
     from dvao.ao.monte_carlo import estimate_bytes, nominal_samples, opaque_cells
     from dvao.cli._common import print_json, write_ao_output
     from dvao.cli._tf_args import tf_for_volume
@@ -114,6 +115,7 @@ def run(args: argparse.Namespace) -> int:
     record = {
         "method": method,
         "device": args.device,
+        "backend": backend_for(args.device),
         "rays": settings.rays,
         "samples_per_ray": geo.samples,
         "seconds": seconds,

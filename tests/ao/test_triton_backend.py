@@ -1,0 +1,69 @@
+"""The fused Triton marcher: run by Triton's CPU interpreter against the plain oracles; on CUDA when present."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dvao.ao import AOSettings, monte_carlo_ao
+from dvao.ao.devices import backend_for
+from dvao.errors import DvaoError
+
+INTERPRETED = """
+import numpy as np
+from dvao.ao import AOSettings, plain_monte_carlo_ao
+from dvao.ao.reference import plain_local_ambient_occlusion
+from dvao.ao.triton_backend import triton_march
+rng = np.random.default_rng(5)
+v = rng.random((3, 4, 9)).astype(np.float32)
+lut = np.interp(np.linspace(0, 1, 4096), [0, .3, .6, 1], [0, .5, 0, .9]).astype(np.float32)
+st = AOSettings(rays=12, ray_length_factor=0.6)
+spacing = (1.2, 1.0, 0.8)
+gt = triton_march(v, lut, spacing, st, spread=False, device="cpu", slab_voxels=40)
+lao = triton_march(v, lut, spacing, st, spread=True, device="cpu")
+d1 = np.abs(gt - plain_monte_carlo_ao(v, lut, spacing, st)).max()
+d2 = np.abs(lao - plain_local_ambient_occlusion(v, lut, spacing, st, light="spread")).max()
+assert gt.shape == v.shape and 0 < gt.min() < gt.max() < 1, (gt.min(), gt.max())
+print(f"{d1:.3g} {d2:.3g}")
+"""
+
+
+def test_triton_kernel_matches_oracles_in_the_interpreter():
+    pytest.importorskip("triton")
+    env = dict(os.environ, TRITON_INTERPRET="1")
+    res = subprocess.run([sys.executable, "-c", INTERPRETED], env=env, capture_output=True, text=True,
+                         timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    d_gt, d_lao = (float(x) for x in res.stdout.split())
+    assert d_gt <= 1e-4 and d_lao <= 1e-4
+
+
+def test_backend_names(monkeypatch):
+    assert backend_for("cpu") == "numba"
+    assert backend_for("torch-cpu") == "torch"
+    monkeypatch.setenv("DVAO_AO_BACKEND", "torch")
+    assert backend_for("cuda") == "torch"
+    with pytest.raises(DvaoError):
+        backend_for("tpu")
+
+
+@pytest.mark.gpu
+@pytest.mark.parametrize("backend", ["triton", "torch"])
+def test_cuda_backends_match_cpu_kernel(rng, monkeypatch, backend):
+    torch = pytest.importorskip("torch")
+    if not torch.cuda.is_available():
+        pytest.skip("no CUDA GPU")
+    if backend == "triton":
+        pytest.importorskip("triton")
+    monkeypatch.setenv("DVAO_AO_BACKEND", backend)
+    assert backend_for("cuda") == backend
+    vol = rng.random((40, 33, 150)).astype(np.float32)  # x spans two programs, one partial
+    lut = np.interp(np.linspace(0, 1, 4096), [0, 0.3, 0.6, 1], [0, 0, 0.6, 0.3]).astype(np.float32)
+    st = AOSettings(rays=64)
+    got = monte_carlo_ao(vol, lut, (2.5, 1.4, 1.4), st, device="cuda")
+    want = monte_carlo_ao(vol, lut, (2.5, 1.4, 1.4), st)
+    assert np.abs(got - want).max() <= 1e-4
