@@ -82,25 +82,33 @@ def _quality(ao: np.ndarray, gt: np.ndarray) -> dict[str, Any]:
             "max_abs": float(np.abs(ao - gt).max()), "ssim_by": how}
 
 
-def bench_ground_truth(sizes, repeats: int, seed: int) -> tuple[dict, dict]:
+def bench_ground_truth(sizes, repeats: int, seed: int, device: str = "cpu") -> tuple[dict, dict]:
     from dvao.ao import AOSettings, monte_carlo_ao, plain_monte_carlo_ao, ray_geometry
+    from dvao.ao.devices import backend_for
 
     st = AOSettings()
-    results, gts = {}, {}
+    results, gts = {"device": device, "backend": backend_for(device)}, {}
     for n in sizes:
         data, spacing, lut, src = _inputs(n, seed)
         samples = ray_geometry(data.shape, spacing, st).samples
         holder = {}
 
         def run(data=data, spacing=spacing, lut=lut, holder=holder):
-            holder["ao"] = monte_carlo_ao(data, lut, spacing, st)
+            holder["ao"] = monte_carlo_ao(data, lut, spacing, st, device=device)
 
-        timing = measure(run, repeats=repeats if n <= 64 else max(1, repeats - 1), warmup=1 if n <= 64 else 0)
+        # On the CPU the 128³ case is too slow for a warm-up (numba compiled at 64³); a GPU
+        # backend compiles per shape, so it warms up at every size.
+        warm = 1 if (n <= 64 or device != "cpu") else 0
+        timing = measure(run, repeats=repeats if (n <= 64 or device != "cpu") else max(1, repeats - 1), warmup=warm)
         nominal = data.size * st.rays * samples
         gts[n] = (data, spacing, lut, holder["ao"], src)
         results[f"{n}^3"] = {"timing": timing.to_dict(), "rays": st.rays, "samples_per_ray": samples,
                              "nominal_samples": nominal,
                              "samples_per_second": nominal / timing.median, **src}
+        if device != "cpu":  # the device result against the CPU kernel on the same input
+            cpu = monte_carlo_ao(data, lut, spacing, st)
+            results[f"{n}^3"]["max_abs_vs_cpu_kernel"] = float(np.abs(holder["ao"] - cpu).max())
+            gts[n] = (data, spacing, lut, cpu, src)
     # Plain vs fast on one input: the 64³ (or first) volume cropped to 32³, 128 rays.
     data, spacing, lut, _, _ = gts[min(sizes)]
     small = np.ascontiguousarray(data[:32, :32, :32])
@@ -243,6 +251,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true", help="small sizes only (a smoke run)")
     p.add_argument("--no-real", action="store_true", help="skip the shared/data volumes")
     p.add_argument("--only", choices=("gt", "lao", "convergence", "resolution"), default=None)
+    p.add_argument("--device", default="cpu", help="where the ground truth is timed: cpu or cuda (with --only gt)")
     args = p.parse_args(argv)
     sizes = (32,) if args.quick else (64, 128)
     result: dict[str, Any] = {"machine": machine_info(), "command": "python -m dvao.bench.ao " + " ".join(sys.argv[1:] if argv is None else argv)}
@@ -250,7 +259,9 @@ def main(argv: list[str] | None = None) -> int:
         result["resolution"] = bench_resolution(args.seed)
         write_json(args.json, result)
         return 0
-    gt, gts = bench_ground_truth(sizes, args.repeats, args.seed)
+    if args.device != "cpu" and args.only != "gt":
+        p.error("--device other than cpu needs --only gt")
+    gt, gts = bench_ground_truth(sizes, args.repeats, args.seed, args.device)
     if args.only in (None, "gt"):
         result["ground_truth"] = gt
     if args.only in (None, "lao"):

@@ -157,6 +157,7 @@ def bench_inference(
         threads=__import__("torch").get_num_threads(),
         layout="channels_last_3d" if channels_last else "ncdhw",
         compiled=compiled,
+        device=device,
     )
     del first
     return result
@@ -247,6 +248,7 @@ def main(argv: list[str] | None = None) -> int:
         "--skip", nargs="*", default=[], choices=["inference", "layout", "cache", "size"]
     )
     ap.add_argument("--quick", action="store_true", help="tiny run to check the script (16³, F=8)")
+    ap.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     args = ap.parse_args(argv)
     if args.threads:
         import torch
@@ -283,7 +285,8 @@ def main(argv: list[str] | None = None) -> int:
     if "layout" not in args.skip:
         for dtype in args.dtypes:
             for cl in (False, True):
-                row = bench_inference("preclassified", big, mid, dtype, reps(big), channels_last=cl)
+                row = bench_inference("preclassified", big, mid, dtype, reps(big), channels_last=cl,
+                                      device=args.device)
                 print("layout", row["dtype"], row["layout"], round(row["median_ms"]), flush=True)
                 out["layout"].append(row)
                 save()
@@ -292,14 +295,15 @@ def main(argv: list[str] | None = None) -> int:
 
             threads = torch.get_num_threads()
             torch.set_num_threads(1)
-            row = bench_inference("preclassified", big, mid, "bf16", reps(big))
+            row = bench_inference("preclassified", big, mid, "bf16", reps(big), device=args.device)
             row["threads"] = 1
             torch.set_num_threads(threads)
             print("layout bf16 1 thread", round(row["median_ms"]), flush=True)
             out["layout"].append(row)
             save()
         if args.compile:
-            row = bench_inference("preclassified", big, mid, "bf16", reps(big), compiled=True)
+            row = bench_inference("preclassified", big, mid, "bf16", reps(big), compiled=True,
+                                  device=args.device)
             print("layout compiled", round(row["median_ms"]), flush=True)
             out["layout"].append(row)
             save()
@@ -310,7 +314,8 @@ def main(argv: list[str] | None = None) -> int:
                     model = _model(injection, size, filters)
                     for dtype in args.dtypes:
                         row = bench_inference(
-                            injection, size, filters, dtype, reps(size), model=model
+                            injection, size, filters, dtype, reps(size), model=model,
+                            device=args.device,
                         )
                         print(
                             "inference",
@@ -335,6 +340,7 @@ def main(argv: list[str] | None = None) -> int:
                 mid,
                 "bf16" if "bf16" in args.dtypes else args.dtypes[0],
                 reps(big) + 1,
+                device=args.device,
             )
             print("cache", injection, round(row["full_ms"]), round(row["decode_ms"]), flush=True)
             out["encoder_cache"].append(row)
