@@ -207,3 +207,27 @@ def test_portable_path_matches_oracle_end_to_end(tmp_path):
     res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-2000:]
     assert res.stdout.strip() == "ok"
+
+
+def test_opaque_cells_and_tile_windows_against_brute_force(rng):
+    from dvao.ao.monte_carlo import ROWS, opaque_bits, opaque_cells, tile_cells
+
+    vp = np.pad(rng.random((5, 7, 9)).astype(np.float32), 1)
+    lut = np.zeros(TEXELS, np.float32)
+    lut[1800:2300] = 0.5  # only intensities near 0.44 … 0.56 are visible
+    bits = opaque_bits(vp, lut)
+    # brute force: a cell is opaque if the TF is non-zero anywhere in its min…max (± a texel)
+    want = np.zeros_like(bits)
+    for idx in np.ndindex(*bits.shape):
+        block = vp[idx[0]:idx[0] + 2, idx[1]:idx[1] + 2, idx[2]:idx[2] + 2]
+        t0 = max(int(np.floor(block.min() * 4095)) - 1, 0)
+        t1 = min(int(np.floor(block.max() * 4095)) + 2, 4095)
+        want[idx] = lut[t0:t1 + 1].max() > 0
+    assert np.array_equal(bits, want) and 0 < bits.mean() < 1
+    cells = opaque_cells(vp, lut)
+    assert np.array_equal(cells[:, :, -1], bits.sum(-1))
+    w = tile_cells(bits).reshape(bits.shape[0], bits.shape[1] + 2 * ROWS, bits.shape[2] + 1)
+    for jy in range(-ROWS, bits.shape[1]):
+        rows = [r for r in range(jy, jy + ROWS) if 0 <= r < bits.shape[1]]
+        expect = cells[:, rows].sum(1) if rows else 0
+        assert np.array_equal(w[:, jy + ROWS], expect + np.zeros_like(w[:, 0]))

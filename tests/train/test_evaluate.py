@@ -3,11 +3,12 @@ import pytest
 import torch
 
 from dvao.data.dataset import AODataset, collate
+from dvao.errors import DvaoError
 from dvao.metrics import ao_metrics
 from dvao.nn import ModelConfig
 from dvao.train.checkpoint import load_model
 from dvao.train.config import TrainConfig
-from dvao.train.evaluate import evaluate, format_table
+from dvao.train.evaluate import LAO_METHODS, evaluate, format_table
 from dvao.train.loop import train
 
 
@@ -46,3 +47,24 @@ def test_lao_baselines_are_scored_on_the_same_items(synthetic_data, trained):
         for m in ("lao-16", "lao-32"):
             assert -1 <= row[m]["ssim2d"] <= 1 and row[m]["mse"] >= 0
     assert set(result["summary"]) == {"model", "lao-16", "lao-32"}
+
+
+def test_boundary_lao_is_the_ground_truth_with_fewer_rays(synthetic_data, trained):
+    from dvao.ao import AOSettings, monte_carlo_ao
+
+    result = evaluate(trained, synthetic_data, lao=LAO_METHODS, amp="off")
+    assert set(result["summary"]) == {"model", *LAO_METHODS}
+    names = [r["name"] for r in result["per_item"]]
+    data = AODataset(synthetic_data, names, cache=False)
+    for i, row in enumerate(result["per_item"]):
+        b, meta = collate([data[i]]), data.meta(i)
+        gt = meta["gt"]
+        st = AOSettings(**gt["settings"]).replace(rays=16)
+        ao = monte_carlo_ao(b["intensity"][0, 0].numpy(), b["tf_texture"][0].numpy(), tuple(meta["spacing"]),
+                            st, unit=gt["unit_mm"], diagonal=gt["diagonal_mm"])
+        want = ao_metrics(ao, b["ao"][0, 0].numpy())
+        assert row["lao-16/boundary"]["mse"] == pytest.approx(want["mse"], rel=1e-6, abs=1e-12)
+        # spread light is never darker than the light at the ray's end
+        assert row["lao-16"]["mse"] != row["lao-16/boundary"]["mse"]
+    with pytest.raises(DvaoError):
+        evaluate(trained, synthetic_data, lao=("lao-16/sideways",), amp="off")

@@ -115,54 +115,83 @@ def ray_tables(shape: tuple[int, int, int], geo: RayGeometry, dirs: np.ndarray) 
     return RayTables(*fl, *fr, *lims, x_lo, x_hi)
 
 
-def opaque_cells(vp: np.ndarray, lut: np.ndarray) -> np.ndarray:
-    """Prefix counts, along ``x``, of the padded grid's cells where a sample can be non-transparent.
+@njit(parallel=True, cache=True)
+def _opaque_bits(vp, nonzero, out):
+    """``out[kz, jy, x] = 1`` where cell (kz, jy, x) of the padded grid can be non-transparent."""
+    nz, ny, nx = out.shape
+    top = nonzero.shape[0] - 2
+    ftop = np.float32(top)
+    for kz in prange(nz):
+        for jy in range(ny):
+            for x in range(nx):
+                lo = vp[kz, jy, x]
+                hi = lo
+                for dz in range(2):
+                    for dy in range(2):
+                        for dx in range(2):
+                            v = vp[kz + dz, jy + dy, x + dx]
+                            lo = min(lo, v)
+                            hi = max(hi, v)
+                lo = min(max(lo, np.float32(0.0)), np.float32(1.0))
+                hi = min(max(hi, np.float32(0.0)), np.float32(1.0))
+                t0 = min(max(np.int64(np.floor(lo * ftop)) - 1, 0), top)
+                t1 = min(max(np.int64(np.floor(hi * ftop)) + 2, 0), top)
+                out[kz, jy, x] = 1 if nonzero[t1 + 1] - nonzero[t0] > 0 else 0
+
+
+def opaque_bits(vp: np.ndarray, lut: np.ndarray) -> np.ndarray:
+    """uint8 ``[Z + 1, Y + 1, X + 1]``: 1 where a cell of the padded grid can be non-transparent.
 
     Cell ``(kz, jy, x)`` is the 2×2×2 block of padded voxels starting there; any sample
     interpolated inside it has an intensity within the block's min…max (to rounding), so if the
     lookup table is zero on every texel that range can read (widened by a texel each side), the
-    sample's opacity is exactly 0 and skipping it changes nothing. Returns int32
-    ``[Z + 1, Y + 1, X + 2]``: ``P[kz, jy, x]`` = such cells with index ``< x`` in that row.
-    Computed in z-chunks so that temporaries stay small.
+    sample's opacity is exactly 0 and skipping it changes nothing.
     """
-    top = len(lut) - 1
-    nonzero = np.concatenate([[0], np.cumsum(lut > 0)]).astype(np.int32)  # texels < t that are > 0
-    nz, ny, nx = (n - 1 for n in vp.shape)
-    out = np.zeros((nz, ny, nx + 1), np.int32)
-    chunk = max(1, (1 << 22) // max(1, ny * nx))
-    for z0 in range(0, nz, chunk):
-        z1 = min(nz, z0 + chunk)
-        lo = vp[z0:z1, :-1, :-1].copy()
-        hi = lo.copy()
-        for dz in (0, 1):
-            for dy in (0, 1):
-                for dx in (0, 1):
-                    if dz or dy or dx:
-                        v = vp[z0 + dz:z1 + dz, dy:dy + ny, dx:dx + nx]
-                        np.minimum(lo, v, out=lo)
-                        np.maximum(hi, v, out=hi)
-        t0 = np.clip(np.floor(np.clip(lo, 0, 1) * top).astype(np.int32) - 1, 0, top)
-        t1 = np.clip(np.floor(np.clip(hi, 0, 1) * top).astype(np.int32) + 2, 0, top)
-        opaque = (nonzero[t1 + 1] - nonzero[t0]) > 0
-        np.cumsum(opaque, axis=2, out=out[z0:z1, :, 1:])
+    nonzero = np.concatenate([[0], np.cumsum(np.asarray(lut) > 0)]).astype(np.int64)  # texels < t that are > 0
+    out = np.empty(tuple(n - 1 for n in vp.shape), np.uint8)
+    _opaque_bits(np.ascontiguousarray(vp, dtype=np.float32), nonzero, out)
     return out
 
 
-def tile_cells(cells: np.ndarray) -> np.ndarray:
+def opaque_cells(vp: np.ndarray, lut: np.ndarray) -> np.ndarray:
+    """Prefix counts, along ``x``, of :func:`opaque_bits`: int32 ``[Z + 1, Y + 1, X + 2]``.
+
+    ``P[kz, jy, x]`` = cells of that row with index ``< x`` that can be non-transparent.
+    """
+    bits = opaque_bits(vp, lut)
+    out = np.zeros((bits.shape[0], bits.shape[1], bits.shape[2] + 1), np.int32)
+    np.cumsum(bits, axis=2, dtype=np.int32, out=out[:, :, 1:])
+    return out
+
+
+@njit(parallel=True, cache=True)
+def _tile_cells(bits, rows, out):
+    nz, ny, nx = bits.shape
+    ny_out = out.shape[1]
+    for kz in prange(nz):
+        for jp in range(ny_out):
+            acc = 0
+            out[kz, jp, 0] = 0
+            for x in range(nx):
+                for g in range(rows):
+                    r = jp - rows + g
+                    if 0 <= r < ny:
+                        acc += bits[kz, r, x]
+                out[kz, jp, x + 1] = acc
+
+
+def tile_cells(bits: np.ndarray) -> np.ndarray:
     """Opaque-cell prefix counts summed over ``ROWS`` consecutive rows, flat, for the tile check.
 
-    ``W[kz, jy + ROWS, x] = Σ_{g < ROWS} cells[kz, jy + g, x]`` (rows outside the grid count 0,
-    which is exact: their lanes are masked) for ``−ROWS ≤ jy ≤ Y``, so one pair of reads tells
-    whether any cell of a tile's ROWS rows in ``[s, e)`` is opaque. Returns the flat int32 array
-    of shape ``[Z + 1, Y + 1 + 2·ROWS, X + 2]``.
+    ``W[kz, jy + ROWS, x] = Σ_{g < ROWS} (cells with index < x in row jy + g)`` of
+    :func:`opaque_bits` (rows outside the grid count 0, which is exact: their lanes are masked),
+    for ``−ROWS ≤ jy ≤ Y``, so one pair of reads tells whether any cell of a tile's ROWS rows in
+    ``[s, e)`` can be opaque. Returns the flat int32 array of shape ``[Z + 1, Y + 1 + 2·ROWS, X + 2]``.
     """
-    nz, ny, nx = cells.shape
-    padded = np.zeros((nz, ny + 3 * ROWS, nx), np.int64)
-    padded[:, ROWS:ROWS + ny] = cells
-    run = np.zeros((nz, ny + 3 * ROWS + 1, nx), np.int64)  # run[:, r] = Σ padded[:, < r]
-    np.cumsum(padded, axis=1, out=run[:, 1:])
-    window = run[:, ROWS:ROWS + ny + 2 * ROWS] - run[:, :ny + 2 * ROWS]  # padded rows jp … jp+ROWS−1
-    return np.ascontiguousarray(window, dtype=np.int32).reshape(-1)
+    nz, ny, nx = bits.shape
+    out = np.empty((nz, ny + 2 * ROWS, nx + 1), np.int32)
+    _tile_cells(bits, ROWS, out)
+    return out.reshape(-1)
 
 
 @njit(cache=True)
@@ -288,7 +317,7 @@ def march(
     Z, Y, X = intensity.shape
     vp_grid = np.zeros((Z + 2, Y + 2, X + 2), np.float32)
     vp_grid[1:-1, 1:-1, 1:-1] = intensity
-    wcells = tile_cells(opaque_cells(vp_grid, lut))
+    wcells = tile_cells(opaque_bits(vp_grid, lut))
     # Flat copy with a margin: masked lanes of edge tiles may read up to ROWS + 1 rows outside.
     margin = (ROWS + 2) * (X + 2) + 2 * LANES
     vp = np.zeros(vp_grid.size + 2 * margin, np.float32)

@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
 
     from dvao.ao import AO_METHODS, ray_geometry
     from dvao.ao.devices import backend_for
-    from dvao.ao.monte_carlo import estimate_bytes, nominal_samples, opaque_cells
+    from dvao.ao.monte_carlo import estimate_bytes, nominal_samples, opaque_bits
     from dvao.cli._common import print_json, write_ao_output
     from dvao.cli._tf_args import tf_for_volume
     from dvao.cli._volume_args import volume_from_args
@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
         raise DvaoError(f"AO of a {list(volume.shape)} volume needs about {need / 2**30:.2f} GiB, "
                         f"but only {have / 2**30:.2f} GiB are available; crop or resample it")
     padded = np.pad(volume.data, 1)
-    transparent = int(opaque_cells(padded, lut)[:, :, -1].sum()) == 0
+    transparent = not opaque_bits(padded, lut).any()
     del padded
     start = time.perf_counter()
     if transparent:

@@ -9,7 +9,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "evaluate", help="score a model on dataset items, beside LAO-16 and LAO-32",
         description="SSIM-2D, SSIM-3D, MSE and inference time of a model over the validation items of "
-                    "a dataset (or all), and the same for LAO-16 and LAO-32 on the same items.")
+                    "a dataset (or all), and the same for LAO-16 and LAO-32 on the same items (Hernell's "
+                    "spread light and the light at the ray's end, 'boundary').")
     p.add_argument("--data", required=True, metavar="DIR", help="dataset folder")
     p.add_argument("--model", required=True, metavar="RUN",
                    help="run folder, model folder or .safetensors file ('default' = the shipped model)")

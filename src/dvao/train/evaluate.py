@@ -24,7 +24,9 @@ from dvao.data.build import read_manifest
 from dvao.data.dataset import AODataset, collate, split_by_volume
 from dvao.errors import DvaoError
 
-LAO_METHODS = ("lao-16", "lao-32")
+LAO_METHODS = ("lao-16", "lao-32", "lao-16/boundary", "lao-32/boundary")
+"""``lao-K``: Hernell's spread light; ``lao-K/boundary``: light at the ray's end (the ground truth's
+model with K rays, the variant whose numbers track the paper's Table 3, docs/ao.md)."""
 
 
 def evaluation_items(meta: dict[str, Any], manifest: dict[str, Any], split: str) -> tuple[list[str], str]:
@@ -45,14 +47,17 @@ def evaluation_items(meta: dict[str, Any], manifest: dict[str, Any], split: str)
 
 
 def lao_on_item(meta: dict[str, Any], intensity: np.ndarray, lut: np.ndarray, method: str) -> np.ndarray:
-    """LAO (``lao-16``/``lao-32``, spread light) with the item's ground-truth world-space rules."""
+    """LAO (``lao-16``, ``lao-32/boundary``, ...) with the item's ground-truth world-space rules."""
     from dvao.ao import LAO_PRESETS, AOSettings, local_ambient_occlusion
 
     gt = meta["gt"]
-    preset = LAO_PRESETS[method]
+    name, _, light = method.partition("/")
+    if name not in LAO_PRESETS or light not in ("", "spread", "boundary"):
+        raise DvaoError(f"unknown LAO method {method!r}; use e.g. lao-32 or lao-32/boundary")
+    preset = LAO_PRESETS[name]
     base = AOSettings(**gt["settings"]) if isinstance(gt.get("settings"), dict) else AOSettings()
     settings = dataclasses.replace(base, rays=preset.rays, directions=preset.directions, seed=preset.seed)
-    return local_ambient_occlusion(intensity, lut, tuple(meta["spacing"]), settings, light="spread",
+    return local_ambient_occlusion(intensity, lut, tuple(meta["spacing"]), settings, light=light or "spread",
                                    unit=gt["unit_mm"], diagonal=gt["diagonal_mm"])
 
 
@@ -113,7 +118,7 @@ def evaluate(model_path: str | Path, data_dir: str | Path, *, split: str = "val"
 def format_table(result: dict[str, Any]) -> str:
     """A plain-text table of the mean scores."""
     lines = [f"{result['items']} items ({result['items_from']}), {result['threads']} thread(s)",
-             f"{'method':<10} {'SSIM-2D':>8} {'SSIM-3D':>8} {'MSE':>10} {'ms (median)':>12}"]
+             f"{'method':<16} {'SSIM-2D':>8} {'SSIM-3D':>8} {'MSE':>10} {'ms (median)':>12}"]
     for m, s in result["summary"].items():
-        lines.append(f"{m:<10} {s['ssim2d']:8.4f} {s['ssim3d']:8.4f} {s['mse']:10.2e} {s['ms_median']:12.1f}")
+        lines.append(f"{m:<16} {s['ssim2d']:8.4f} {s['ssim3d']:8.4f} {s['mse']:10.2e} {s['ms_median']:12.1f}")
     return "\n".join(lines)
