@@ -231,3 +231,23 @@ def test_opaque_cells_and_tile_windows_against_brute_force(rng):
         rows = [r for r in range(jy, jy + ROWS) if 0 <= r < bits.shape[1]]
         expect = cells[:, rows].sum(1) if rows else 0
         assert np.array_equal(w[:, jy + ROWS], expect + np.zeros_like(w[:, 0]))
+
+
+def test_peak_memory_stays_within_the_estimate(rng):
+    """Working memory (numpy allocations) of one run stays under a few volumes, as estimated."""
+    import tracemalloc
+
+    from dvao.ao.monte_carlo import estimate_bytes
+
+    vol = rng.random((40, 44, 48)).astype(np.float32)
+    lut = random_lut(rng)
+    st = AOSettings(rays=16, ray_length_factor=0.3)
+    monte_carlo_ao(vol[:8, :8, :8].copy(), lut, (1, 1, 1), st)  # compile outside the trace
+    tracemalloc.start()
+    try:
+        monte_carlo_ao(vol, lut, (1, 1, 1), st)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak + vol.nbytes <= estimate_bytes(vol.shape, st.rays, 20)
+    assert peak <= 4.5 * vol.nbytes

@@ -49,6 +49,8 @@ class Cancelled(Exception):  # noqa: N818 (the name the viewer codes against)
 
 SLAB_SAMPLES = 1e9
 """Nominal samples per chunk of rows: ~0.1–0.4 s on two cores, so ``cancel`` is checked often."""
+GROUPS_PER_CHUNK = 256
+"""At most this many row groups per chunk: bounds the per-group work buffers (~48·X bytes each)."""
 
 
 @dataclass(frozen=True)
@@ -289,9 +291,12 @@ def _march_groups(vp, margin, wcells, lut, Z, Y, X, q0, q1, oz, oy, ox, wz, wy, 
 
 
 def estimate_bytes(shape: tuple[int, int, int], rays: int, samples: int) -> int:
-    """Working-set estimate of one AO computation: input, padded copy, cell table, output, tables."""
+    """Working-set estimate of one AO computation: input, padded copy, skip tables, output, tables.
+
+    Per voxel: float32 input 4 B, padded copy 4, opaque bits 1 and tile windows 4 (int32), output 4.
+    """
     z, y, x = shape
-    vol = (z + 2) * (y + 2) * (x + 2) * 4 * 2 + 2 * z * y * x * 4
+    vol = (z + 2) * (y + 2 + 8) * (x + 2) * (4 + 1 + 4) + 2 * z * y * x * 4
     tables = rays * samples * (6 * 4 + 2 * 4) + rays * (z + y + x) * 4 + rays * samples * x
     return int(vol + tables)
 
@@ -315,19 +320,19 @@ def march(
     tables = ray_tables(intensity.shape, geo, ray_directions(settings))
     lut = corrected_lut(lut, settings)
     Z, Y, X = intensity.shape
-    vp_grid = np.zeros((Z + 2, Y + 2, X + 2), np.float32)
-    vp_grid[1:-1, 1:-1, 1:-1] = intensity
-    wcells = tile_cells(opaque_bits(vp_grid, lut))
-    # Flat copy with a margin: masked lanes of edge tiles may read up to ROWS + 1 rows outside.
+    # Zero-padded volume, flat with a margin: masked lanes of edge tiles may read up to ROWS + 1
+    # rows outside the padded grid. ``grid`` is a view of it.
+    padded = (Z + 2) * (Y + 2) * (X + 2)
     margin = (ROWS + 2) * (X + 2) + 2 * LANES
-    vp = np.zeros(vp_grid.size + 2 * margin, np.float32)
-    vp[margin:margin + vp_grid.size] = vp_grid.reshape(-1)
-    del vp_grid
+    vp = np.zeros(padded + 2 * margin, np.float32)
+    grid = vp[margin:margin + padded].reshape(Z + 2, Y + 2, X + 2)
+    grid[1:-1, 1:-1, 1:-1] = intensity
+    wcells = tile_cells(opaque_bits(grid, lut))
     groups = Z * (-(-Y // ROWS))
     M = geo.samples
     wm_tab = ((M - np.arange(M, dtype=np.float64)) / M).astype(np.float32)  # spread-light weights
     per_group = float(ROWS * X) * settings.rays * geo.samples
-    chunk = max(2, min(groups, int(SLAB_SAMPLES // max(per_group, 1.0))))
+    chunk = max(2, min(groups, GROUPS_PER_CHUNK, int(SLAB_SAMPLES // max(per_group, 1.0))))
     out = np.empty((Z, Y, X), np.float32)
     width = -(-X // LANES) * LANES
     scratch = np.zeros((chunk, 3, ROWS, width), np.float32)
