@@ -234,20 +234,22 @@ def test_opaque_cells_and_tile_windows_against_brute_force(rng):
 
 
 def test_peak_memory_stays_within_the_estimate(rng):
-    """Working memory (numpy allocations) of one run stays under a few volumes, as estimated."""
+    """Working memory (numpy allocations) of one run stays under the estimate, ~4 volumes at 64³."""
     import tracemalloc
 
     from dvao.ao.monte_carlo import estimate_bytes
 
-    vol = rng.random((40, 44, 48)).astype(np.float32)
     lut = random_lut(rng)
     st = AOSettings(rays=16, ray_length_factor=0.3)
-    monte_carlo_ao(vol[:8, :8, :8].copy(), lut, (1, 1, 1), st)  # compile outside the trace
-    tracemalloc.start()
-    try:
-        monte_carlo_ao(vol, lut, (1, 1, 1), st)
-        _, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
-    assert peak + vol.nbytes <= estimate_bytes(vol.shape, st.rays, 20)
+    monte_carlo_ao(rng.random((8, 8, 8)).astype(np.float32), lut, (1, 1, 1), st)  # compile first
+    for shape in ((12, 20, 30), (64, 64, 64)):
+        vol = rng.random(shape).astype(np.float32)
+        tracemalloc.start()
+        try:
+            monte_carlo_ao(vol, lut, (1, 1, 1), st)
+            _, peak = tracemalloc.get_traced_memory()
+        finally:
+            tracemalloc.stop()
+        samples = ray_geometry(shape, (1, 1, 1), st).samples
+        assert peak + vol.nbytes <= estimate_bytes(shape, st.rays, samples)
     assert peak <= 4.5 * vol.nbytes

@@ -293,12 +293,16 @@ def _march_groups(vp, margin, wcells, lut, Z, Y, X, q0, q1, oz, oy, ox, wz, wy, 
 def estimate_bytes(shape: tuple[int, int, int], rays: int, samples: int) -> int:
     """Working-set estimate of one AO computation: input, padded copy, skip tables, output, tables.
 
-    Per voxel: float32 input 4 B, padded copy 4, opaque bits 1 and tile windows 4 (int32), output 4.
+    Per voxel: float32 input 4 B, padded copy 4, opaque bits 1 and tile windows 4 (int32), output 4;
+    plus the per-chunk work buffers and the ray tables with their float64 temporaries.
     """
     z, y, x = shape
-    vol = (z + 2) * (y + 2 + 8) * (x + 2) * (4 + 1 + 4) + 2 * z * y * x * 4
-    tables = rays * samples * (6 * 4 + 2 * 4) + rays * (z + y + x) * 4 + rays * samples * x
-    return int(vol + tables)
+    vol = (z + 2) * (y + 2 + 2 * ROWS) * (x + 2) * (4 + 1 + 4) + 2 * z * y * x * 4
+    width = -(-x // LANES) * LANES
+    buffers = GROUPS_PER_CHUNK * (3 * ROWS * width * 4 + width // LANES)
+    tables = rays * samples * (6 * 4 + 2 * 4) + rays * (z + y + x) * 4 + rays * samples * x * 2
+    temporaries = min(2e7, rays * max(shape) * samples) * 10  # _axis_limits' chunks
+    return int(vol + buffers + tables + temporaries)
 
 
 def march(
