@@ -12,6 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from dvao.ao._slabs import slabs
 from dvao.ao.directions import ray_directions
 from dvao.ao.monte_carlo import Cancelled, ray_tables
 from dvao.ao.settings import AOSettings, check_inputs, corrected_lut, ray_geometry
@@ -66,54 +67,40 @@ def torch_march(
     out = np.empty((Z, Y, X), np.float32)
     slab = max(1, min(Z, slab_voxels // max(1, Y * X)))
     es = float(settings.early_stop)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=Z, desc="AO (torch)", unit="slice", leave=False)
-    try:
-        for k0 in range(0, Z, slab):
-            if cancel is not None and cancel():
+    for k0, k1 in slabs(Z, slab, desc="AO (torch)", progress=progress, cancel=cancel):
+        light = torch.zeros((k1 - k0, Y, X), dtype=torch.float32, device=dev)
+        for d in range(D):
+            if cancel is not None and d % 8 == 7 and cancel():
                 raise Cancelled("AO cancelled")
-            k1 = min(Z, k0 + slab)
-            light = torch.zeros((k1 - k0, Y, X), dtype=torch.float32, device=dev)
-            for d in range(D):
-                if cancel is not None and d % 8 == 7 and cancel():
-                    raise Cancelled("AO cancelled")
-                count = torch.minimum(
-                    torch.minimum(lim[0][d, k0:k1, None, None], lim[1][d, None, :, None]),
-                    lim[2][d, None, None, :],
-                )
-                steps = int(count.max())
-                occ = torch.zeros_like(light)
-                dark = torch.zeros_like(light)
-                for m in range(min(steps, M)):
-                    z0 = k0 + int(tab.oz[d, m]) + pz
-                    y0 = int(tab.oy[d, m]) + py
-                    x0 = int(tab.ox[d, m]) + px
-                    fz, fy, fx = (float(w[d, m]) for w in (tab.wz, tab.wy, tab.wx))
-                    nz = k1 - k0
+            count = torch.minimum(
+                torch.minimum(lim[0][d, k0:k1, None, None], lim[1][d, None, :, None]),
+                lim[2][d, None, None, :],
+            )
+            steps = int(count.max())
+            occ = torch.zeros_like(light)
+            dark = torch.zeros_like(light)
+            for m in range(min(steps, M)):
+                z0 = k0 + int(tab.oz[d, m]) + pz
+                y0 = int(tab.oy[d, m]) + py
+                x0 = int(tab.ox[d, m]) + px
+                fz, fy, fx = (float(w[d, m]) for w in (tab.wz, tab.wy, tab.wx))
+                nz = k1 - k0
 
-                    def view(a, b, c, z0=z0, y0=y0, x0=x0, nz=nz):
-                        return vp[z0 + a:z0 + a + nz, y0 + b:y0 + b + Y, x0 + c:x0 + c + X]
+                def view(a, b, c, z0=z0, y0=y0, x0=x0, nz=nz):
+                    return vp[z0 + a:z0 + a + nz, y0 + b:y0 + b + Y, x0 + c:x0 + c + X]
 
-                    cx = [[view(a, b, 0) * (1 - fx) + view(a, b, 1) * fx for b in (0, 1)] for a in (0, 1)]
-                    v = (cx[0][0] * (1 - fy) + cx[0][1] * fy) * (1 - fz) + (cx[1][0] * (1 - fy) + cx[1][1] * fy) * fz
-                    pos = v.clamp(0.0, 1.0) * top
-                    t = pos.long().clamp(max=top - 1)
-                    f = pos - t.to(pos.dtype)
-                    alpha = lut_t[t] * (1 - f) + lut_t[t + 1] * f
-                    alive = (count > m) & (occ < es)
-                    delta = torch.where(alive, (1 - occ) * alpha, torch.zeros_like(alpha))
-                    occ += delta
-                    if spread:
-                        dark += delta * ((M - m) / M)
-                light += 1 - (dark if spread else occ)
-            out[k0:k1] = (light / D).clamp(0.0, 1.0).cpu().numpy()
-            if bar is not None:
-                bar.update(k1 - k0)
-    finally:
-        if bar is not None:
-            bar.close()
+                cx = [[view(a, b, 0) * (1 - fx) + view(a, b, 1) * fx for b in (0, 1)] for a in (0, 1)]
+                v = (cx[0][0] * (1 - fy) + cx[0][1] * fy) * (1 - fz) + (cx[1][0] * (1 - fy) + cx[1][1] * fy) * fz
+                pos = v.clamp(0.0, 1.0) * top
+                t = pos.long().clamp(max=top - 1)
+                f = pos - t.to(pos.dtype)
+                alpha = lut_t[t] * (1 - f) + lut_t[t + 1] * f
+                alive = (count > m) & (occ < es)
+                delta = torch.where(alive, (1 - occ) * alpha, torch.zeros_like(alpha))
+                occ += delta
+                if spread:
+                    dark += delta * ((M - m) / M)
+            light += 1 - (dark if spread else occ)
+        out[k0:k1] = (light / D).clamp(0.0, 1.0).cpu().numpy()
     return out
 

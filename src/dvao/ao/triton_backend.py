@@ -21,8 +21,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+from dvao.ao._slabs import slabs
 from dvao.ao.directions import ray_directions
-from dvao.ao.monte_carlo import Cancelled, ray_tables
+from dvao.ao.monte_carlo import ray_tables
 from dvao.ao.settings import AOSettings, check_inputs, corrected_lut, ray_geometry
 from dvao.errors import DvaoError
 
@@ -145,24 +146,10 @@ def triton_march(
     kernel = _kernel()
     slab = max(1, min(Z, slab_voxels // max(1, Y * X)))
     out = np.empty((Z, Y, X), np.float32)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=Z, desc="AO (triton)", unit="slice", leave=False)
-    try:
-        for k0 in range(0, Z, slab):
-            if cancel is not None and cancel():
-                raise Cancelled("AO cancelled")
-            k1 = min(Z, k0 + slab)
-            res = torch.empty(((k1 - k0) * Y, X), dtype=torch.float32, device=dev)
-            grid = ((k1 - k0) * Y, -(-X // BLOCK))
-            kernel[grid](vp, lut_t, *tables, res, k0, Z, Y, X, D, M, lut_t.numel(),
-                         float(settings.early_stop), SPREAD=bool(spread), BLOCK=BLOCK)
-            out[k0:k1] = res.reshape(k1 - k0, Y, X).clamp(0.0, 1.0).cpu().numpy()
-            if bar is not None:
-                bar.update(k1 - k0)
-    finally:
-        if bar is not None:
-            bar.close()
+    for k0, k1 in slabs(Z, slab, desc="AO (triton)", progress=progress, cancel=cancel):
+        res = torch.empty(((k1 - k0) * Y, X), dtype=torch.float32, device=dev)
+        grid = ((k1 - k0) * Y, -(-X // BLOCK))
+        kernel[grid](vp, lut_t, *tables, res, k0, Z, Y, X, D, M, lut_t.numel(),
+                     float(settings.early_stop), SPREAD=bool(spread), BLOCK=BLOCK)
+        out[k0:k1] = res.reshape(k1 - k0, Y, X).clamp(0.0, 1.0).cpu().numpy()
     return out
