@@ -63,6 +63,8 @@ def test_lao_preset_and_npy_output(case):
         (["--step", "-1"], "--step must be a positive"),
         (["--preset", "lao-7"], "unknown preset"),
         (["--method", "mc", "--preset", "lao-16"], "use it with --method lao"),
+        (["--device", "tpu"], "unknown device"),
+        (["--device", "cuda:x"], "unknown device"),
     ],
 )
 def test_bad_options_fail_with_one_line(case, capsys, extra, message):

@@ -210,7 +210,7 @@ def test_portable_path_matches_oracle_end_to_end(tmp_path):
 
 
 def test_opaque_cells_and_tile_windows_against_brute_force(rng):
-    from dvao.ao.monte_carlo import ROWS, opaque_bits, opaque_cells, tile_cells
+    from dvao.ao.monte_carlo import ROWS, opaque_bits, tile_cells
 
     vp = np.pad(rng.random((5, 7, 9)).astype(np.float32), 1)
     lut = np.zeros(TEXELS, np.float32)
@@ -224,8 +224,7 @@ def test_opaque_cells_and_tile_windows_against_brute_force(rng):
         t1 = min(int(np.floor(block.max() * 4095)) + 2, 4095)
         want[idx] = lut[t0:t1 + 1].max() > 0
     assert np.array_equal(bits, want) and 0 < bits.mean() < 1
-    cells = opaque_cells(vp, lut)
-    assert np.array_equal(cells[:, :, -1], bits.sum(-1))
+    cells = np.concatenate([np.zeros(bits.shape[:2] + (1,), np.int64), np.cumsum(bits, axis=2)], axis=2)
     w = tile_cells(bits).reshape(bits.shape[0], bits.shape[1] + 2 * ROWS, bits.shape[2] + 1)
     for jy in range(-ROWS, bits.shape[1]):
         rows = [r for r in range(jy, jy + ROWS) if 0 <= r < bits.shape[1]]

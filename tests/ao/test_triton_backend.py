@@ -23,12 +23,15 @@ v = rng.random((3, 4, 9)).astype(np.float32)
 lut = np.interp(np.linspace(0, 1, 4096), [0, .3, .6, 1], [0, .5, 0, .9]).astype(np.float32)
 st = AOSettings(rays=12, ray_length_factor=0.6)
 spacing = (1.2, 1.0, 0.8)
-gt = triton_march(v, lut, spacing, st, spread=False, device="cpu", slab_voxels=40)
+gt = triton_march(v, lut, spacing, st, spread=False, device="cpu", slab_samples=1)
 lao = triton_march(v, lut, spacing, st, spread=True, device="cpu")
 d1 = np.abs(gt - plain_monte_carlo_ao(v, lut, spacing, st)).max()
 d2 = np.abs(lao - plain_local_ambient_occlusion(v, lut, spacing, st, light="spread")).max()
 assert gt.shape == v.shape and 0 < gt.min() < gt.max() < 1, (gt.min(), gt.max())
-print(f"{d1:.3g} {d2:.3g}")
+one = AOSettings(rays=1, ray_length_factor=0.6)  # D = 1 reaches the kernel as a constant
+d3 = np.abs(triton_march(v, lut, spacing, one, spread=True, device="cpu")
+            - plain_local_ambient_occlusion(v, lut, spacing, one, light="spread")).max()
+print(f"{d1:.3g} {max(d2, d3):.3g}")
 """
 
 

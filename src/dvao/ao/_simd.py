@@ -23,6 +23,9 @@ Why hand-written: LLVM's loop vectoriser splits short runs into scalar remainder
 emit gathers on current x86 tunings, so the numba loops it replaced ran at a third of this
 speed. Off AVX-512 the gathers become lane-by-lane loads (same results, bit for bit: a test
 compares both on this machine).
+
+Numba's on-disk cache keys the marcher on ``monte_carlo.py`` only: after editing this file, delete
+the cached builds (``find src -name '*.nbi' -o -name '*.nbc' | xargs rm``).
 """
 
 from __future__ import annotations
@@ -42,7 +45,14 @@ ROWS = 4
 
 
 def _host_has_avx512() -> bool:
+    """Whether numba compiles for a target with AVX-512F (host CPU, or NUMBA_CPU_NAME/FEATURES)."""
     if os.environ.get("DVAO_NO_AVX512"):
+        return False
+    from numba.core import config
+
+    if config.CPU_FEATURES:  # an explicit feature string decides
+        return "+avx512f" in config.CPU_FEATURES.split(",")
+    if config.CPU_NAME and config.CPU_NAME != "host":  # a named (e.g. generic) target: stay portable
         return False
     try:
         return bool(llvm.get_host_cpu_features().get("avx512f", False))

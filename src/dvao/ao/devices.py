@@ -23,13 +23,13 @@ def backend_for(device: str) -> str:
         return "numba"
     if device == "torch-cpu":
         return "torch"
-    if device.startswith("cuda"):
+    if device == "cuda" or (device.startswith("cuda:") and device[5:].isdigit()):
         from dvao.ao import triton_backend
 
         if os.environ.get("DVAO_AO_BACKEND", "") != "torch" and triton_backend.available():
             return "triton"
         return "torch"
-    raise DvaoError(f"unknown device {device!r}; use cpu, cuda or torch-cpu")
+    raise DvaoError(f"unknown device {device!r}; use cpu, cuda, cuda:N or torch-cpu")
 
 
 def march_on_device(

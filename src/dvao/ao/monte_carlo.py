@@ -6,15 +6,20 @@ Every voxel casts the same directions with the same steps, so the offset of samp
 direction ``d`` from the voxel centre is the same for every voxel: in index space it is
 ``u = t_m · d / s`` (``t_m = offset + m·step``), whose integer part picks the eight neighbours and
 whose fraction gives the eight trilinear weights. :func:`ray_tables` computes these once per
-direction and step. The kernel then walks the volume row by row (``prange`` over rows), and for
-each (direction, step) reads eight *contiguous* rows of the zero-padded volume with constant
-weights: a gather-free, SIMD-friendly inner loop over ``x``.
+direction and step. The kernel runs ``prange`` (dynamic scheduling) over groups of
+``ROWS = 4`` neighbouring rows ``(k, j … j+3)``; for each (direction, step) it advances tiles of
+4 rows × 16 voxels with one call of :mod:`dvao.ao._simd`'s vector step: contiguous loads of
+the zero-padded rows with constant weights (neighbouring output rows share them), one paired
+gather for the two texels of each sample, a masked update and a live mask back.
 
 The box is convex, so how many samples of a ray lie strictly inside it splits per axis: a ray
 from voxel ``(k, j, i)`` keeps ``min(lim_z[d, k], lim_y[d, j], lim_x[d, i])`` samples, where each
 ``lim`` is computed with the very float64 expression the plain implementation uses. In the kernel
-the ``y``/``z`` limits bound the step loop of a row and the ``x`` limit becomes a contiguous range
-of ``i`` per (direction, step). Early termination at ``occ ≥ early_stop`` is a per-voxel mask.
+the ``z`` limit and the largest ``y`` limit of a group bound its step loop, each row's ``y`` limit
+is a bit of the tile's row mask, and the ``x`` limit becomes a contiguous range of ``i`` per
+(direction, step). Early termination at ``occ ≥ early_stop`` is a per-voxel mask; a tile whose
+lanes have all stopped or left the box drops out, and a tile whose cells are all transparent
+(:func:`opaque_bits`, :func:`tile_cells`) is skipped: both are exact.
 
 Samples are accumulated as opacity increments ``δ_m = (1 − occ)·α_m`` with a per-step light
 weight ``w_m``: the ground truth (light at the ray's end, ``w ≡ 1``) gives ``1 − occ``; LAO's
@@ -25,6 +30,7 @@ after the ray's end counted at the last transmittance (:mod:`dvao.ao.lao`).
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -47,8 +53,11 @@ class Cancelled(Exception):  # noqa: N818 (the name the viewer codes against)
     """Raised when a ``cancel`` callback asked an AO computation to stop."""
 
 
+_CACHE = not os.environ.get("DVAO_NO_AVX512")
+"""Numba's cache does not see the build choice of :mod:`dvao.ao._simd`; the override compiles afresh."""
+
 SLAB_SAMPLES = 1e9
-"""Nominal samples per chunk of rows: ~0.1–0.4 s on two cores, so ``cancel`` is checked often."""
+"""Nominal samples per chunk of row groups (~0.1–0.4 s on two cores), so ``cancel`` is checked often."""
 GROUPS_PER_CHUNK = 256
 """At most this many row groups per chunk: bounds the per-group work buffers (~48·X bytes each)."""
 
@@ -155,17 +164,6 @@ def opaque_bits(vp: np.ndarray, lut: np.ndarray) -> np.ndarray:
     return out
 
 
-def opaque_cells(vp: np.ndarray, lut: np.ndarray) -> np.ndarray:
-    """Prefix counts, along ``x``, of :func:`opaque_bits`: int32 ``[Z + 1, Y + 1, X + 2]``.
-
-    ``P[kz, jy, x]`` = cells of that row with index ``< x`` that can be non-transparent.
-    """
-    bits = opaque_bits(vp, lut)
-    out = np.zeros((bits.shape[0], bits.shape[1], bits.shape[2] + 1), np.int32)
-    np.cumsum(bits, axis=2, dtype=np.int32, out=out[:, :, 1:])
-    return out
-
-
 @njit(parallel=True, cache=True)
 def _tile_cells(bits, rows, out):
     nz, ny, nx = bits.shape
@@ -196,7 +194,7 @@ def tile_cells(bits: np.ndarray) -> np.ndarray:
     return out.reshape(-1)
 
 
-@njit(cache=True)
+@njit(cache=_CACHE)
 def _march_group(vp, margin, wcells, lut, Y, X, k, j0, ng, oz, oy, ox, wz, wy, wx, wm_tab, lim_z, lim_y,
                  x_lo, x_hi, es, spread, occ, dark, light, dead):
     """Sum over directions of the ray values of rows ``(k, j0 … j0+ng−1)`` into ``light[:ng]``.
@@ -266,7 +264,7 @@ def _march_group(vp, margin, wcells, lut, Y, X, k, j0, ng, oz, oy, ox, wz, wy, w
                     light[g, i] += one - occ[g, i]
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=_CACHE)
 def _march_groups(vp, margin, wcells, lut, Z, Y, X, q0, q1, oz, oy, ox, wz, wy, wx, wm_tab, lim_z, lim_y,
                   x_lo, x_hi, early_stop, spread, scratch, dead, out):
     """AO of the row groups ``q0 ≤ q < q1`` (group ``q``: slice ``q // G``, rows ``ROWS·(q % G) …``).

@@ -1,4 +1,5 @@
-"""The ray marcher in PyTorch: the GPU path (``device="cuda"``), also runnable on the CPU.
+"""The ray marcher in PyTorch: the CUDA fallback where Triton is missing (or ``DVAO_AO_BACKEND=torch``)
+and, as ``device="torch-cpu"``, a cross-check on the CPU (:mod:`dvao.ao.devices`).
 
 It uses the same :class:`~dvao.ao.monte_carlo.RayTables` as the numba kernel. For one
 (direction, step) every voxel's sample sits at the same index offset, so the eight trilinear

@@ -16,6 +16,7 @@ on a GPU by ``pytest -m gpu``.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 from collections.abc import Callable
 
@@ -47,7 +48,9 @@ def _kernel():
 
     @triton.jit
     def march_kernel(vp, lut, oz, oy, ox, wz, wy, wx, lim_z, lim_y, lim_x, out, k0, Z, Y, X, D, M,
-                     n_tex, es, SPREAD: tl.constexpr, BLOCK: tl.constexpr):
+                     n_tex, es, inv_d, inv_m, SPREAD: tl.constexpr, BLOCK: tl.constexpr):
+        # D, M, Y, ... may arrive as compile-time constants (Triton specialises integers equal to 1):
+        # only tensor arithmetic below, no methods on them.
         row = tl.program_id(0)
         k = k0 + row // Y
         j = row % Y
@@ -56,7 +59,7 @@ def _kernel():
         X2 = X + 2
         P = (Y + 2) * X2
         top = n_tex - 1
-        ftop = top.to(tl.float32)
+        ftop = (top + 0.0).to(tl.float32)
         light = tl.zeros((BLOCK,), dtype=tl.float32)
         for d in range(0, D):
             lyz = tl.minimum(tl.load(lim_y + d * Y + j), tl.load(lim_z + d * Z + k))
@@ -92,14 +95,14 @@ def _kernel():
                 delta = tl.where(act, (1.0 - occ) * alpha, 0.0)
                 occ += delta
                 if SPREAD:
-                    dark += delta * ((M - m).to(tl.float32) / M.to(tl.float32))
+                    dark += delta * ((M - m).to(tl.float32) * inv_m)
                 m += 1
                 live = tl.max(((m < n) & (occ < es)).to(tl.int32), axis=0) > 0
             if SPREAD:
                 light += 1.0 - dark
             else:
                 light += 1.0 - occ
-        tl.store(out + row * X + i, light / D.to(tl.float32), mask=in_row)
+        tl.store(out + row * X + i, light * inv_d, mask=in_row)
 
     return march_kernel
 
@@ -116,13 +119,13 @@ def triton_march(
     device: str = "cuda",
     progress: bool = False,
     cancel: Callable[[], bool] | None = None,
-    slab_voxels: int = 1 << 21,
+    slab_samples: float = 4e9,
 ) -> np.ndarray:
     """AO (ground truth when ``spread`` is False, LAO spread light otherwise) with Triton.
 
     Same arguments and result as :func:`dvao.ao.monte_carlo_ao`; ``device`` is a CUDA device
-    (or ``"cpu"`` under ``TRITON_INTERPRET=1``); ``cancel`` is checked between slabs of about
-    ``slab_voxels`` output voxels.
+    (or ``"cpu"`` under ``TRITON_INTERPRET=1``); ``cancel`` is checked between slabs of z-slices
+    of about ``slab_samples`` nominal samples (at least one slice).
     """
     import torch
 
@@ -144,12 +147,13 @@ def triton_march(
     tables += [put(getattr(tab, n), np.int32) for n in ("lim_z", "lim_y", "lim_x")]
     D, M = tab.oz.shape
     kernel = _kernel()
-    slab = max(1, min(Z, slab_voxels // max(1, Y * X)))
+    slab = max(1, min(Z, int(slab_samples // max(1, Y * X * D * M))))
     out = np.empty((Z, Y, X), np.float32)
-    for k0, k1 in slabs(Z, slab, desc="AO (triton)", progress=progress, cancel=cancel):
-        res = torch.empty(((k1 - k0) * Y, X), dtype=torch.float32, device=dev)
-        grid = ((k1 - k0) * Y, -(-X // BLOCK))
-        kernel[grid](vp, lut_t, *tables, res, k0, Z, Y, X, D, M, lut_t.numel(),
-                     float(settings.early_stop), SPREAD=bool(spread), BLOCK=BLOCK)
-        out[k0:k1] = res.reshape(k1 - k0, Y, X).clamp(0.0, 1.0).cpu().numpy()
+    with torch.cuda.device(dev) if dev.type == "cuda" else contextlib.nullcontext():  # launch on that GPU
+        for k0, k1 in slabs(Z, slab, desc="AO (triton)", progress=progress, cancel=cancel):
+            res = torch.empty(((k1 - k0) * Y, X), dtype=torch.float32, device=dev)
+            grid = ((k1 - k0) * Y, -(-X // BLOCK))
+            kernel[grid](vp, lut_t, *tables, res, k0, Z, Y, X, D, M, lut_t.numel(),
+                         float(settings.early_stop), 1.0 / D, 1.0 / M, SPREAD=bool(spread), BLOCK=BLOCK)
+            out[k0:k1] = res.reshape(k1 - k0, Y, X).clamp(0.0, 1.0).cpu().numpy()
     return out

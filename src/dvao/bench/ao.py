@@ -5,7 +5,8 @@ Run (heavy: minutes on two cores)::
     flock /tmp/dvao-heavy.lock python -m dvao.bench.ao --json bench-ao.json --plot docs/convergence.png
 
 Method (:mod:`dvao.bench._method`): one untimed warm-up (numba compilation), then repeats; the
-median with min and max. Inputs are fixed: the bundled micro-CT sample (``bone``), real volumes
+median with min and max. The CPU ground truth at 128³ has no warm-up (compiled at 64³) and one
+repeat fewer; LAO runs without warm-up (same kernel), boundary light once (for its scores). Inputs are fixed: the bundled micro-CT sample (``bone``), real volumes
 from ``shared/data`` when present, random TFs from :func:`dvao.tf.random.random_transfer_function`
 with fixed seeds. ``samples_per_second`` is *nominal*: voxels × rays × samples per ray / seconds
 (the work a plain marcher without skipping would do). The plain implementation is measured on
@@ -125,8 +126,9 @@ def bench_ground_truth(sizes, repeats: int, seed: int, device: str = "cpu") -> t
         "speedup_same_input": t_plain.median / t_fast.median,
         "max_abs_difference": diff,
     }
-    big = results[f"{max(sizes)}^3"]
-    results["rate_ratio_largest_vs_plain"] = big["samples_per_second"] / (nominal / t_plain.median)
+    if device == "cpu":  # the fast CPU kernel's per-sample rate at the largest size over the oracle's
+        big = results[f"{max(sizes)}^3"]
+        results["rate_ratio_largest_vs_plain"] = big["samples_per_second"] / (nominal / t_plain.median)
     return results, gts
 
 

@@ -40,8 +40,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--step", type=float, default=None,
                    help="sample distance in world units (smallest voxel spacing; default 0.5); "
                         "opacity is corrected for other steps")
-    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"),
-                   help="cpu (numba kernel, default) or cuda (Triton kernel; PyTorch without Triton)")
+    p.add_argument("--device", default="cpu",
+                   help="cpu (numba kernel, default), cuda or cuda:N (Triton kernel; PyTorch without "
+                        "Triton), or torch-cpu (the PyTorch path on the CPU, a slow cross-check)")
     p.add_argument("--allow-transparent", action="store_true",
                    help="if the TF makes everything transparent, write AO = 1 instead of failing")
     p.add_argument("--json", action="store_true", help="print one JSON object with timings")
@@ -88,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
     from dvao.errors import DvaoError
 
     method, settings = _settings(args)
+    backend = backend_for(args.device)  # refuses an unknown device before any work
     volume = volume_from_args(args, args.volume)
     tf = tf_for_volume(args.tf, volume)
     lut = tf.lookup_table()
@@ -115,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     record = {
         "method": method,
         "device": args.device,
-        "backend": backend_for(args.device),
+        "backend": backend,
         "rays": settings.rays,
         "samples_per_ray": geo.samples,
         "seconds": seconds,

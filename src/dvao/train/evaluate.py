@@ -1,7 +1,8 @@
 """Evaluation of a model on dataset items, beside LAO-16 and LAO-32 on the same items.
 
 For each item: the model's prediction (timed: forward pass only, after one warm-up item) and
-SSIM-2D, SSIM-3D and MSE against the item's ground truth; then LAO with 16 and 32 rays computed on
+SSIM-2D, SSIM-3D and MSE against the item's ground truth; then LAO with 16 and 32 rays, with
+Hernell's spread light and with the light at the ray's end (``/boundary``), computed on
 the item's own grid with the world-space rules of its ground truth (the item's spacing, the original
 volume's unit and diagonal, the ground truth's step, offset and reach; only the ray count and the
 light model differ), scored the same way.
