@@ -49,9 +49,10 @@ def test_backend_names(monkeypatch):
     assert backend_for("cpu") == "numba"
     assert backend_for("torch-cpu") == "torch"
     monkeypatch.setenv("DVAO_AO_BACKEND", "torch")
-    assert backend_for("cuda") == "torch"
-    with pytest.raises(DvaoError):
-        backend_for("tpu")
+    assert backend_for("cuda") == "torch" and backend_for("cuda:1") == "torch"
+    for bad in ("tpu", "cuda:", "cuda:x", "cudax"):
+        with pytest.raises(DvaoError):
+            backend_for(bad)
 
 
 @pytest.mark.gpu
