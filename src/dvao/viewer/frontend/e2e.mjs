@@ -26,12 +26,29 @@ try {
   const meanDiff = (a, b) => { let s = 0; for (let i = 0; i < a.length; i++) s += Math.abs(a[i] - b[i]); return s / a.length; };
   const shot = (name) => page.screenshot({ path: join(artifacts, `${name}.png`) });
   const uploads = () => page.evaluate(() => window.dvao.stats.aoUploads);
+  // Wait until `method` has answered the latest edit and its AO is on screen, with no newer edit
+  // for 0.4 s (a drag sends several throttled edits). Events, not the last upload, decide: LAO
+  // mode sends the ground truth right after LAO, which may replace it within one poll.
+  const doneFor = (m) => page.evaluate((m) => {
+    const d = window.dvao;
+    const e = [...d.stats.events].reverse().find((x) => x.state === "done" && x.method === m && x.job === d.state.job);
+    return e && d.stats.lastAO && d.stats.lastAO.job === e.job ? { seq: e.seq, job: e.job, method: e.method, seconds: e.seconds } : null;
+  }, m);
   const waitAO = async (before, method) => {
-    await page.waitForFunction(([n, m]) => window.dvao.stats.aoUploads > n && window.dvao.stats.lastAO.method === m,
-      [before, method], { timeout: AO_TIMEOUT, polling: 50 });
-    return page.evaluate(() => window.dvao.stats.lastAO);
+    for (;;) {
+      await page.waitForFunction(([n, m]) => {
+        const d = window.dvao;
+        return d.stats.aoUploads > n && d.stats.lastAO && d.stats.lastAO.job === d.state.job
+          && d.stats.events.some((e) => e.state === "done" && e.method === m && e.job === d.state.job);
+      }, [before, method], { timeout: AO_TIMEOUT, polling: 50 });
+      const first = await doneFor(method);
+      await new Promise((r) => setTimeout(r, 400));
+      const again = await doneFor(method);
+      if (first && again && again.job === first.job) return { ...(await page.evaluate(() => window.dvao.stats.lastAO)), ...first };
+    }
   };
   const status = () => page.textContent("#ao-status");
+
 
   const p0 = await pixels();
   await shot("01-initial");
