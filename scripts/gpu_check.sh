@@ -19,7 +19,12 @@ try:
 except ImportError:
     print("triton missing: the PyTorch path runs")
 PY
-timeout 240 python3 -m pytest -q -m gpu tests -p no:cacheprovider 2>&1 | tee "$OUT/pytest-gpu.log"
+if [ -d .whl ]; then  # wheels carried for packages the image lacks (see the device tool's notes)
+  python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .whl/*.whl && export PYTHONPATH="/tmp/site:$PYTHONPATH"
+fi
+# Only the files with GPU tests: the others import readers (SimpleITK, nibabel, ...) the image may lack.
+timeout 240 python3 -m pytest -q -m gpu -p no:cacheprovider tests/ao/test_torch_backend.py \
+  tests/ao/test_triton_backend.py tests/nn/test_unet_cuda.py tests/render/test_render_gpu.py 2>&1 | tee "$OUT/pytest-gpu.log"
 timeout 150 python3 -m dvao.bench.ao --only gt --device cuda --repeats 5 --json "$OUT/bench-ao-cuda.json" 2>&1 | tail -5
 timeout 120 python3 -m dvao.bench.model --json "$OUT/bench-model-cuda.json" --sizes 128 --filters 16 \
   --injections preclassified --dtypes float32 bf16 --repeats-large 10 --skip size cache --device cuda 2>&1 | tail -5
