@@ -17,19 +17,13 @@ from dvao.ao._slabs import slabs
 from dvao.ao.directions import ray_directions
 from dvao.ao.monte_carlo import Cancelled, ray_tables
 from dvao.ao.settings import AOSettings, check_inputs, corrected_lut, ray_geometry
-from dvao.errors import DvaoError
 
 
 def _device(name: str):
+    """The torch device of a device name that :func:`dvao.ao.devices.backend_for` accepted."""
     import torch
 
-    if name in ("torch-cpu", "cpu"):
-        return torch.device("cpu")
-    if name.startswith("cuda"):
-        if not torch.cuda.is_available():
-            raise DvaoError(f"device {name!r} asked for, but PyTorch sees no CUDA GPU; use --device cpu")
-        return torch.device(name)
-    raise DvaoError(f"unknown device {name!r}; use cpu, torch-cpu or cuda")
+    return torch.device("cpu" if name in ("torch-cpu", "cpu") else name)
 
 
 def torch_march(
