@@ -8,14 +8,7 @@ import torch
 from dvao.errors import DvaoError
 from dvao.metrics import LOSSES, loss_by_name, mse, ssim2d, ssim3d
 
-
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """Tiny tensors: on a shared 2-core machine a second thread costs far more than it gains."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_losses_by_name_compose():

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import torch
 
 from dvao.tf.transfer_function import TransferFunction, classify
@@ -43,10 +42,3 @@ def inputs_for(model, inputs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor
     return {k: inputs[k] for k in model.inputs}
 
 
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """Tiny tensors: on a shared 2-core machine a second thread costs far more than it gains."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
-from nn_inputs import one_torch_thread  # noqa: F401
 
 from dvao.nn.extractors import PointExtractor, TextureExtractor
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_point_extractor_permutation_and_padding_invariant():

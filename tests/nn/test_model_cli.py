@@ -5,10 +5,11 @@ from __future__ import annotations
 import json
 
 import pytest
-from nn_inputs import one_torch_thread  # noqa: F401
 
 from dvao.cli.main import main
 from dvao.nn import ModelConfig, build_model, count_parameters
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 TINY = ["--filters", "4", "--size", "16", "--max-filters", "16", "--repeats", "1"]
 

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import pytest
 import torch
-from nn_inputs import inputs_for, one_torch_thread, sample_inputs  # noqa: F401
+from nn_inputs import inputs_for, sample_inputs
 
 from dvao.metrics import loss_by_name
 from dvao.nn import ModelConfig, build_model
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def overfit(injection: str, steps: int) -> tuple[float, float]:

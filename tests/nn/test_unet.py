@@ -5,11 +5,13 @@ from __future__ import annotations
 import pytest
 import torch
 import torch.nn.functional as F
-from nn_inputs import inputs_for, one_torch_thread, sample_inputs  # noqa: F401
+from nn_inputs import inputs_for, sample_inputs
 
 from dvao.errors import DvaoError
 from dvao.nn import INJECTIONS, ModelConfig, build_model, count_parameters
 from dvao.nn.blocks import ConvBlock, downsample
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def tiny(injection: str, size: int = 16, **kw) -> torch.nn.Module:
