@@ -72,32 +72,9 @@ def machine() -> dict[str, Any]:
 
 
 def _measure(fn, device: str, warmup: int, repeats: int) -> dict[str, Any]:
-    import statistics
+    from dvao.nn.measure import time_call
 
-    from dvao.nn.measure import _sync, peak_memory_mib
-
-    for _ in range(warmup):
-        fn()
-    times: list[float] = []
-
-    def timed():
-        t0 = time.perf_counter()
-        fn()
-        _sync(__import__("torch").device(device))
-        times.append((time.perf_counter() - t0) * 1e3)
-
-    peak = peak_memory_mib(timed, device)
-    for _ in range(repeats - 1):
-        timed()
-    return {
-        "median_ms": statistics.median(times),
-        "min_ms": min(times),
-        "max_ms": max(times),
-        "repeats": repeats,
-        "warmup": warmup,
-        "peak_mib": peak,
-        "load_average": os.getloadavg()[0],
-    }
+    return {**time_call(fn, device, warmup, repeats, peak=True), "load_average": os.getloadavg()[0]}
 
 
 def _model(injection: str, size: int, filters: int, max_filters: int = 512):

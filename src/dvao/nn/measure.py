@@ -64,26 +64,39 @@ def _sync(device: torch.device) -> None:
 
 
 def time_call(
-    fn: Callable[[], object], device: str | torch.device = "cpu", warmup: int = 1, repeats: int = 5
+    fn: Callable[[], object], device: str | torch.device = "cpu", warmup: int = 1, repeats: int = 5,
+    *, peak: bool = False,
 ) -> dict[str, float | int]:
-    """Wall time of ``fn()`` in ms: ``{"median_ms", "min_ms", "max_ms", "repeats", "warmup"}``."""
+    """Wall time of ``fn()`` in ms: ``{"median_ms", "min_ms", "max_ms", "repeats", "warmup"}``.
+
+    With ``peak``, the first timed call also measures peak memory (:func:`peak_memory_mib`), added
+    as ``"peak_mib"``.
+    """
     device = torch.device(device)
     for _ in range(warmup):
         fn()
     _sync(device)
     times = []
-    for _ in range(repeats):
+
+    def timed():
         t0 = time.perf_counter()
         fn()
         _sync(device)
         times.append((time.perf_counter() - t0) * 1e3)
-    return {
+
+    first = peak_memory_mib(timed, device) if peak else timed()
+    for _ in range(repeats - 1):
+        timed()
+    result = {
         "median_ms": statistics.median(times),
         "min_ms": min(times),
         "max_ms": max(times),
         "repeats": repeats,
         "warmup": warmup,
     }
+    if peak:
+        result["peak_mib"] = first
+    return result
 
 
 def _status_kib(field: str) -> int | None:
