@@ -33,8 +33,21 @@ def case(tmp_path_factory):
 
 def test_predict_writes_the_prediction_on_the_input_grid(case, capsys):
     out = case / "ao.nii.gz"
-    rc = main(["predict", str(case / "vol.nrrd"), "--tf", str(case / "tf.json"), "--model",
-               str(case / "model"), "-o", str(out), "--json", "--precision", "float32"])
+    rc = main(
+        [
+            "predict",
+            str(case / "vol.nrrd"),
+            "--tf",
+            str(case / "tf.json"),
+            "--model",
+            str(case / "model"),
+            "-o",
+            str(out),
+            "--json",
+            "--precision",
+            "float32",
+        ]
+    )
     assert rc == 0
     report = json.loads(capsys.readouterr().out)
     assert report["device"] == "cpu" and report["seconds"] > 0
@@ -42,16 +55,30 @@ def test_predict_writes_the_prediction_on_the_input_grid(case, capsys):
     src = read_volume(case / "vol.nrrd")
     assert ao.shape == src.shape and ao.spacing == pytest.approx(src.spacing)
     assert ao.origin == pytest.approx(src.origin)
-    expected = Predictor(case / "model", precision="float32").predict(load_volume(case / "vol.nrrd"), TransferFunction(
-        [[0.0, 0.0], [0.3, 0.0], [0.6, 0.9], [1.0, 0.9]])).ao
+    expected = (
+        Predictor(case / "model", precision="float32")
+        .predict(
+            load_volume(case / "vol.nrrd"),
+            TransferFunction([[0.0, 0.0], [0.3, 0.0], [0.6, 0.9], [1.0, 0.9]]),
+        )
+        .ao
+    )
     np.testing.assert_allclose(ao.data, expected, atol=1e-6)
     sidecar = json.loads((case / "ao.nii.gz.json").read_text())
     assert sidecar["method"] == "dvao" and sidecar["model_config"]["size"] == 16
 
 
 def test_predict_bad_input_is_one_line(case, capsys):
-    rc = main(["predict", str(case / "missing.nrrd"), "--tf", str(case / "tf.json"), "-o",
-               str(case / "x.nrrd")])
+    rc = main(
+        [
+            "predict",
+            str(case / "missing.nrrd"),
+            "--tf",
+            str(case / "tf.json"),
+            "-o",
+            str(case / "x.nrrd"),
+        ]
+    )
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("dvao: error:")
@@ -60,9 +87,24 @@ def test_predict_bad_input_is_one_line(case, capsys):
 def test_compare_table_and_figure(case, capsys):
     fig = case / "cmp.png"
     table = case / "cmp.json"
-    rc = main(["compare", str(case / "vol.nrrd"), "--tf", str(case / "tf.json"), "--model",
-               str(case / "model"), "-o", str(fig), "--size", "48", "48", "--json",
-               "--table", str(table)])
+    rc = main(
+        [
+            "compare",
+            str(case / "vol.nrrd"),
+            "--tf",
+            str(case / "tf.json"),
+            "--model",
+            str(case / "model"),
+            "-o",
+            str(fig),
+            "--size",
+            "48",
+            "48",
+            "--json",
+            "--table",
+            str(table),
+        ]
+    )
     assert rc == 0
     report = json.loads(capsys.readouterr().out)
     rows = {r["method"]: r for r in report["methods"]}
@@ -76,8 +118,22 @@ def test_compare_table_and_figure(case, capsys):
 
 
 def test_compare_without_a_model_says_so(case, capsys, tmp_path):
-    rc = main(["compare", str(case / "vol.nrrd"), "--tf", str(case / "tf.json"), "--model",
-               str(tmp_path / "none"), "-o", str(tmp_path / "c.png"), "--size", "32", "32", "--json"])
+    rc = main(
+        [
+            "compare",
+            str(case / "vol.nrrd"),
+            "--tf",
+            str(case / "tf.json"),
+            "--model",
+            str(tmp_path / "none"),
+            "-o",
+            str(tmp_path / "c.png"),
+            "--size",
+            "32",
+            "32",
+            "--json",
+        ]
+    )
     assert rc == 0
     report = json.loads(capsys.readouterr().out)
     assert [r["method"] for r in report["methods"]] == ["ground truth", "LAO-32"]

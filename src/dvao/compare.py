@@ -41,8 +41,10 @@ class Comparison:
 
     def table(self) -> list[dict[str, Any]]:
         """One row per method: name, seconds, ssim2d, ssim3d, mse (ground truth: itself)."""
-        return [{"method": m.name, "seconds": m.seconds, **m.metrics, **m.info}
-                for m in self.methods.values()]
+        return [
+            {"method": m.name, "seconds": m.seconds, **m.metrics, **m.info}
+            for m in self.methods.values()
+        ]
 
 
 def ao_only_tf(tf: TransferFunction) -> TransferFunction:
@@ -50,9 +52,16 @@ def ao_only_tf(tf: TransferFunction) -> TransferFunction:
     return replace(tf, color_points=np.array([[0.0, 1, 1, 1], [1.0, 1, 1, 1]]))
 
 
-def compute_methods(volume: Volume, tf: TransferFunction, *, model: str = "default",
-                    lao: str = "lao-32", device: str = "cpu", progress: bool = False,
-                    notes: list[str] | None = None) -> dict[str, MethodResult]:
+def compute_methods(
+    volume: Volume,
+    tf: TransferFunction,
+    *,
+    model: str = "default",
+    lao: str = "lao-32",
+    device: str = "cpu",
+    progress: bool = False,
+    notes: list[str] | None = None,
+) -> dict[str, MethodResult]:
     """Ground truth, DVAO (skipped with a note when no model is installed) and LAO, timed."""
     from dvao.ao import LAO_PRESETS, ambient_occlusion
     from dvao.metrics.evaluate import ao_metrics
@@ -63,8 +72,9 @@ def compute_methods(volume: Volume, tf: TransferFunction, *, model: str = "defau
     results: dict[str, MethodResult] = {}
     t0 = time.perf_counter()
     gt = ambient_occlusion(volume, tf, method="mc", device=device, progress=progress)
-    results["ground truth"] = MethodResult("ground truth", gt, time.perf_counter() - t0,
-                                           info={"rays": 512})
+    results["ground truth"] = MethodResult(
+        "ground truth", gt, time.perf_counter() - t0, info={"rays": 512}
+    )
     try:
         from dvao.infer import Predictor
 
@@ -74,28 +84,43 @@ def compute_methods(volume: Volume, tf: TransferFunction, *, model: str = "defau
     else:
         predictor.predict(volume, tf)  # warm-up: first-call allocations are not the method's cost
         pred = predictor.predict(volume, tf)
-        results["DVAO"] = MethodResult("DVAO", pred.ao, pred.seconds, info={
-            "model": str(predictor.path), "size": predictor.size})
+        results["DVAO"] = MethodResult(
+            "DVAO",
+            pred.ao,
+            pred.seconds,
+            info={"model": str(predictor.path), "size": predictor.size},
+        )
     preset = LAO_PRESETS[lao]
     t0 = time.perf_counter()
     lao_ao = ambient_occlusion(volume, tf, method="lao", settings=preset, device=device)
-    results[lao.upper()] = MethodResult(lao.upper(), lao_ao, time.perf_counter() - t0,
-                                        info={"rays": preset.rays})
+    results[lao.upper()] = MethodResult(
+        lao.upper(), lao_ao, time.perf_counter() - t0, info={"rays": preset.rays}
+    )
     for r in results.values():
         r.metrics = ao_metrics(r.ao, gt)
     return results
 
 
-def compare(volume: Volume, tf: TransferFunction, *, model: str = "default", lao: str = "lao-32",
-            device: str = "cpu", camera=None, settings=None, progress: bool = False) -> Comparison:
+def compare(
+    volume: Volume,
+    tf: TransferFunction,
+    *,
+    model: str = "default",
+    lao: str = "lao-32",
+    device: str = "cpu",
+    camera=None,
+    settings=None,
+    progress: bool = False,
+) -> Comparison:
     """Compute every method and render: no AO, each AO, AO-only views, differences × 3."""
     from dvao.render import Camera, RenderSettings, render
 
     camera = camera or Camera(azimuth=30.0, elevation=20.0, zoom=0.8)
     settings = settings or RenderSettings(width=384, height=384)
     notes: list[str] = []
-    methods = compute_methods(volume, tf, model=model, lao=lao, device=device,
-                              progress=progress, notes=notes)
+    methods = compute_methods(
+        volume, tf, model=model, lao=lao, device=device, progress=progress, notes=notes
+    )
 
     def draw(ao, tf_used, s):
         return render(volume.data, volume.spacing, tf_used, ao=ao, camera=camera, settings=s)
@@ -138,12 +163,23 @@ def save_figure(comparison: Comparison, path, title: str = "") -> None:
         if diff is not None:
             axes[2, c].imshow(diff)
             axes[2, c].set_title(f"{name} − ground truth, ×3")
-    rows = [[m.name, f"{m.metrics['ssim2d']:.3f}", f"{m.metrics['ssim3d']:.3f}",
-             f"{m.metrics['mse']:.2e}", f"{m.seconds * 1000:.0f}"]
-            for m in comparison.methods.values()]
-    table = axes[1, 0].table(cellText=rows, colLabels=["method", "SSIM-2D", "SSIM-3D", "MSE", "ms"],
-                             cellLoc="center", bbox=[0.0, 0.3, 1.0, 0.12 * (len(rows) + 1)],
-                             colWidths=[0.32, 0.17, 0.17, 0.19, 0.15])
+    rows = [
+        [
+            m.name,
+            f"{m.metrics['ssim2d']:.3f}",
+            f"{m.metrics['ssim3d']:.3f}",
+            f"{m.metrics['mse']:.2e}",
+            f"{m.seconds * 1000:.0f}",
+        ]
+        for m in comparison.methods.values()
+    ]
+    table = axes[1, 0].table(
+        cellText=rows,
+        colLabels=["method", "SSIM-2D", "SSIM-3D", "MSE", "ms"],
+        cellLoc="center",
+        bbox=[0.0, 0.3, 1.0, 0.12 * (len(rows) + 1)],
+        colWidths=[0.32, 0.17, 0.17, 0.19, 0.15],
+    )
     table.auto_set_font_size(False)
     table.set_fontsize(7)
     if comparison.notes:

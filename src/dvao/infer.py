@@ -118,8 +118,13 @@ class Predictor:
         from dvao.nn.inference import prepare_inputs
 
         normalization_of(volume)  # refuses volumes that were never normalised
-        info = {"model": str(self.path), "size": self.size, "device": self.device,
-                "precision": self.precision, "injection": self.config.injection}
+        info = {
+            "model": str(self.path),
+            "size": self.size,
+            "device": self.device,
+            "precision": self.precision,
+            "injection": self.config.injection,
+        }
         tfc = crop_to_tf(volume.data, tf, self.size)
         if tfc is None:
             return Prediction(np.ones(volume.shape, np.float32), 0.0, None, info=info)
@@ -172,7 +177,12 @@ def _predictor(model: str, device: str, precision: str) -> Predictor:
     return Predictor(model, device, precision)
 
 
-def predict_ao(volume: Volume, tf: TransferFunction, model: str | Path = "default",
-               device: str = "cpu", precision: str = "bf16") -> np.ndarray:
+def predict_ao(
+    volume: Volume,
+    tf: TransferFunction,
+    model: str | Path = "default",
+    device: str = "cpu",
+    precision: str = "bf16",
+) -> np.ndarray:
     """Predicted AO (float32, volume's grid, 1 = unoccluded); the model stays loaded between calls."""
     return _predictor(str(model), device, precision).predict(volume, tf).ao

@@ -24,6 +24,8 @@ def test_measure_counts_warmup_apart_and_summarises_repeats():
 def test_machine_record_and_json_round_trip(tmp_path):
     info = machine_info()
     assert info["cores"] >= 1 and info["numpy"] == np.__version__ and "numba" in info
-    write_json(tmp_path / "b" / "out.json", {"machine": info, "x": np.float32(1.5), "a": np.arange(3)})
+    write_json(
+        tmp_path / "b" / "out.json", {"machine": info, "x": np.float32(1.5), "a": np.arange(3)}
+    )
     back = json.loads((tmp_path / "b" / "out.json").read_text())
     assert back["x"] == 1.5 and back["a"] == [0, 1, 2] and back["machine"]["cpu"] == info["cpu"]

@@ -28,8 +28,19 @@ def case(tmp_path, rng):
 
 def test_mc_writes_the_kernels_result_on_the_input_grid(case, capsys):
     tmp, vol = case
-    rc = main(["ao", str(tmp / "vol.nrrd"), "--tf", str(tmp / "tf.json"), "-o", str(tmp / "ao.nrrd"),
-               "--rays", "24", "--json"])
+    rc = main(
+        [
+            "ao",
+            str(tmp / "vol.nrrd"),
+            "--tf",
+            str(tmp / "tf.json"),
+            "-o",
+            str(tmp / "ao.nrrd"),
+            "--rays",
+            "24",
+            "--json",
+        ]
+    )
     assert rc == 0
     record = json.loads(capsys.readouterr().out)
     ao = read_volume(tmp / "ao.nrrd")
@@ -41,13 +52,26 @@ def test_mc_writes_the_kernels_result_on_the_input_grid(case, capsys):
     assert record["rays"] == 24 and record["method"] == "mc" and record["device"] == "cpu"
     assert record["backend"] == "numba"
     assert record["seconds"] > 0 and record["samples_per_second"] > 0
-    assert json.loads((tmp / "ao.nrrd.json").read_text())["settings"] == AOSettings(rays=24).to_dict()
+    assert (
+        json.loads((tmp / "ao.nrrd.json").read_text())["settings"] == AOSettings(rays=24).to_dict()
+    )
 
 
 def test_lao_preset_and_npy_output(case):
     tmp, vol = case
-    rc = main(["ao", str(tmp / "vol.nrrd"), "--tf", str(tmp / "tf.json"), "-o", str(tmp / "lao.npy"),
-               "--preset", "lao-16", "--no-progress"])
+    rc = main(
+        [
+            "ao",
+            str(tmp / "vol.nrrd"),
+            "--tf",
+            str(tmp / "tf.json"),
+            "-o",
+            str(tmp / "lao.npy"),
+            "--preset",
+            "lao-16",
+            "--no-progress",
+        ]
+    )
     assert rc == 0
     got = np.load(tmp / "lao.npy")
     norm = (vol.data - vol.data.min()) / (vol.data.max() - vol.data.min())
@@ -69,8 +93,17 @@ def test_lao_preset_and_npy_output(case):
 )
 def test_bad_options_fail_with_one_line(case, capsys, extra, message):
     tmp, _ = case
-    rc = main(["ao", str(tmp / "vol.nrrd"), "--tf", str(tmp / "tf.json"), "-o", str(tmp / "x.npy"),
-               *extra])
+    rc = main(
+        [
+            "ao",
+            str(tmp / "vol.nrrd"),
+            "--tf",
+            str(tmp / "tf.json"),
+            "-o",
+            str(tmp / "x.npy"),
+            *extra,
+        ]
+    )
     err = capsys.readouterr().err
     assert rc == 2 and message in err and err.count("\n") == 1
     assert not (tmp / "x.npy").exists()
@@ -79,7 +112,14 @@ def test_bad_options_fail_with_one_line(case, capsys, extra, message):
 def test_transparent_tf_is_refused_unless_allowed(case, capsys):
     tmp, vol = case
     write_tf(TransferFunction([[0.0, 0.0], [1.0, 0.0]]), tmp / "clear.json")
-    args = ["ao", str(tmp / "vol.nrrd"), "--tf", str(tmp / "clear.json"), "-o", str(tmp / "one.npy")]
+    args = [
+        "ao",
+        str(tmp / "vol.nrrd"),
+        "--tf",
+        str(tmp / "clear.json"),
+        "-o",
+        str(tmp / "one.npy"),
+    ]
     assert main(args) == 2 and "AO = 1 everywhere" in capsys.readouterr().err
     assert main([*args, "--allow-transparent"]) == 0
     assert np.all(np.load(tmp / "one.npy") == 1.0)

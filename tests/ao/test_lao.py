@@ -22,7 +22,11 @@ def ramp_lut(lo=0.35, hi=0.7, top=0.7):
 
 
 def test_presets_are_the_papers_ray_counts():
-    assert {k: v.rays for k, v in LAO_PRESETS.items()} == {"lao-16": 16, "lao-32": 32, "lao-190": 190}
+    assert {k: v.rays for k, v in LAO_PRESETS.items()} == {
+        "lao-16": 16,
+        "lao-32": 32,
+        "lao-190": 190,
+    }
     assert LAO_PRESETS["lao-32"].step == 0.5 and LAO_PRESETS["lao-32"].ray_length_factor == 0.1
 
 
@@ -41,8 +45,12 @@ def test_empty_volume_is_one_and_deep_solid_is_zero(rng):
     vol = rng.random((10, 10, 10)).astype(np.float32)
     assert np.all(local_ambient_occlusion(vol, np.zeros(TEXELS, np.float32), (1, 1, 1)) == 1.0)
     solid = np.ones((24, 24, 24), np.float32)
-    lao = local_ambient_occlusion(solid, np.linspace(0, 1, TEXELS, dtype=np.float32), (1, 1, 1),
-                                  AOSettings(rays=16, ray_length_factor=0.2))
+    lao = local_ambient_occlusion(
+        solid,
+        np.linspace(0, 1, TEXELS, dtype=np.float32),
+        (1, 1, 1),
+        AOSettings(rays=16, ray_length_factor=0.2),
+    )
     assert np.all(lao[3:-3, 3:-3, 3:-3] == 0.0)
 
 

@@ -19,7 +19,9 @@ def random_lut(rng: np.random.Generator, knots: int = 9, top: float = 0.6) -> np
     return np.interp(np.linspace(0, 1, TEXELS), xs, ys).astype(np.float32)
 
 
-@pytest.mark.parametrize("spacing", [(1.0, 1.0, 1.0), (2.5, 1.4, 1.4), (3.0, 0.84, 0.84), (0.7, 1.3, 1.0)])
+@pytest.mark.parametrize(
+    "spacing", [(1.0, 1.0, 1.0), (2.5, 1.4, 1.4), (3.0, 0.84, 0.84), (0.7, 1.3, 1.0)]
+)
 def test_fast_kernel_matches_plain_oracle(rng, spacing):
     vol = rng.random((13, 11, 10)).astype(np.float32)
     # Smooth a bit so the TF picks coherent structures, then keep [0, 1].
@@ -142,9 +144,25 @@ def test_simd_tile_step_equals_portable_lane_loop(rng):
     def run(vp, lut, occ, dark, es):
         masks = np.zeros(6, np.int64)
         for n in range(6):  # six consecutive samples through the same tile, as the marcher does
-            masks[n] = _simd.tile_step_spread(vp, 60 + 3 * n, 70, 70 * 9, np.float32(0.1 * n), np.float32(0.7),
-                              np.float32(0.35), lut, occ, dark, width, 16, 19, 30, 0b1011, es,
-                              np.float32(1 - n / 6))
+            masks[n] = _simd.tile_step_spread(
+                vp,
+                60 + 3 * n,
+                70,
+                70 * 9,
+                np.float32(0.1 * n),
+                np.float32(0.7),
+                np.float32(0.35),
+                lut,
+                occ,
+                dark,
+                width,
+                16,
+                19,
+                30,
+                0b1011,
+                es,
+                np.float32(1 - n / 6),
+            )
         return masks
 
     @njit
@@ -152,8 +170,24 @@ def test_simd_tile_step_equals_portable_lane_loop(rng):
         masks = np.zeros(6, np.int64)
         for n in range(6):
             masks[n] = _simd.portable_tile_step_spread(
-                vp, 60 + 3 * n, 70, 70 * 9, np.float32(0.1 * n), np.float32(0.7), np.float32(0.35),
-                lut, occ, dark, width, 16, 19, 30, 0b1011, es, np.float32(1 - n / 6))
+                vp,
+                60 + 3 * n,
+                70,
+                70 * 9,
+                np.float32(0.1 * n),
+                np.float32(0.7),
+                np.float32(0.35),
+                lut,
+                occ,
+                dark,
+                width,
+                16,
+                19,
+                30,
+                0b1011,
+                es,
+                np.float32(1 - n / 6),
+            )
         return masks
 
     vp = rng.random(70 * 9 * 3).astype(np.float32)
@@ -204,7 +238,9 @@ def test_portable_path_matches_oracle_end_to_end(tmp_path):
         "print('ok')\n"
     )
     env = dict(os.environ, DVAO_NO_AVX512="1", NUMBA_CACHE_DIR=str(tmp_path))
-    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    res = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600
+    )
     assert res.returncode == 0, res.stderr[-2000:]
     assert res.stdout.strip() == "ok"
 
@@ -219,12 +255,14 @@ def test_opaque_cells_and_tile_windows_against_brute_force(rng):
     # brute force: a cell is opaque if the TF is non-zero anywhere in its min…max (± a texel)
     want = np.zeros_like(bits)
     for idx in np.ndindex(*bits.shape):
-        block = vp[idx[0]:idx[0] + 2, idx[1]:idx[1] + 2, idx[2]:idx[2] + 2]
+        block = vp[idx[0] : idx[0] + 2, idx[1] : idx[1] + 2, idx[2] : idx[2] + 2]
         t0 = max(int(np.floor(block.min() * 4095)) - 1, 0)
         t1 = min(int(np.floor(block.max() * 4095)) + 2, 4095)
-        want[idx] = lut[t0:t1 + 1].max() > 0
+        want[idx] = lut[t0 : t1 + 1].max() > 0
     assert np.array_equal(bits, want) and 0 < bits.mean() < 1
-    cells = np.concatenate([np.zeros(bits.shape[:2] + (1,), np.int64), np.cumsum(bits, axis=2)], axis=2)
+    cells = np.concatenate(
+        [np.zeros(bits.shape[:2] + (1,), np.int64), np.cumsum(bits, axis=2)], axis=2
+    )
     w = tile_cells(bits).reshape(bits.shape[0], bits.shape[1] + 2 * ROWS, bits.shape[2] + 1)
     for jy in range(-ROWS, bits.shape[1]):
         rows = [r for r in range(jy, jy + ROWS) if 0 <= r < bits.shape[1]]

@@ -38,8 +38,9 @@ print(f"{d1:.3g} {max(d2, d3):.3g}")
 def test_triton_kernel_matches_oracles_in_the_interpreter():
     pytest.importorskip("triton")
     env = dict(os.environ, TRITON_INTERPRET="1")
-    res = subprocess.run([sys.executable, "-c", INTERPRETED], env=env, capture_output=True, text=True,
-                         timeout=600)
+    res = subprocess.run(
+        [sys.executable, "-c", INTERPRETED], env=env, capture_output=True, text=True, timeout=600
+    )
     assert res.returncode == 0, res.stderr[-3000:]
     d_gt, d_lao = (float(x) for x in res.stdout.split())
     assert d_gt <= 1e-4 and d_lao <= 1e-4

@@ -59,12 +59,21 @@ def test_build_item_follows_the_world_space_rules():
     assert meta["gt"]["unit_mm"] == unit and meta["gt"]["diagonal_mm"] == pytest.approx(diagonal)
     step = max(0.5, 0.5 * min(gt_spacing) / unit)
     assert meta["gt"]["settings"]["step"] == pytest.approx(step)
-    ao16 = monte_carlo_ao(np.clip(resize_trilinear(cropped, (16,) * 3), 0, 1), tf.lookup_table(), gt_spacing,
-                          AOSettings(rays=16, step=step), unit=unit, diagonal=diagonal)
+    ao16 = monte_carlo_ao(
+        np.clip(resize_trilinear(cropped, (16,) * 3), 0, 1),
+        tf.lookup_table(),
+        gt_spacing,
+        AOSettings(rays=16, step=step),
+        unit=unit,
+        diagonal=diagonal,
+    )
     d = np.abs(item.ao - np.clip(resize_trilinear(ao16, (12,) * 3), 0, 1))
     assert d.max() <= 1e-3
     assert 0 <= item.ao.min() and item.ao.max() <= 1
-    assert meta["source"]["sha256"] == "f" * 64 and meta["tf"]["opacity_points"] == tf.opacity_points.tolist()
+    assert (
+        meta["source"]["sha256"] == "f" * 64
+        and meta["tf"]["opacity_points"] == tf.opacity_points.tolist()
+    )
 
 
 def test_degenerate_crop_is_skipped_with_a_reason(tmp_path):
@@ -97,16 +106,22 @@ def test_build_is_deterministic_idempotent_and_manifest_matches_files(tmp_path, 
     manifest = json.loads((tmp_path / "a" / "manifest.json").read_text())
     assert sorted(it["file"] for it in manifest["items"]) == sorted(ia)
     sha = source_sha256(volume_files[0])
-    assert {it["source_sha256"] for it in manifest["items"]} == {sha, source_sha256(volume_files[1])}
+    assert {it["source_sha256"] for it in manifest["items"]} == {
+        sha,
+        source_sha256(volume_files[1]),
+    }
     with pytest.raises(DvaoError, match="other settings"):
-        build_dataset(volume_files[:1], tmp_path / "a", BuildConfig(size=16, rays=16), 1, progress=False)
+        build_dataset(
+            volume_files[:1], tmp_path / "a", BuildConfig(size=16, rays=16), 1, progress=False
+        )
 
 
 def test_unreadable_volume_is_reported_in_one_line(tmp_path, volume_files, capsys):
     bad = tmp_path / "broken.npy"
     bad.write_bytes(b"not numpy")
-    s = build_dataset([volume_files[0], tmp_path / "missing.npy", bad], tmp_path / "ds", TINY, 1,
-                      progress=False)
+    s = build_dataset(
+        [volume_files[0], tmp_path / "missing.npy", bad], tmp_path / "ds", TINY, 1, progress=False
+    )
     assert s["items"] == 1 and s["failed_volumes"] == 1
     err = capsys.readouterr().err
     assert err.count("dvao: skipping volume") == 2 and "Traceback" not in err
@@ -114,9 +129,28 @@ def test_unreadable_volume_is_reported_in_one_line(tmp_path, volume_files, capsy
 
 def test_sigkill_mid_build_loses_nothing_finished_and_resumes(tmp_path, volume_files):
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "dvao.cli.main", "dataset", "build", str(volume_files[0]), "--out", str(out),
-           "--tfs-per-volume", "10", "--size", "12", "--rays", "16", "--seed", "5", "--no-progress"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    cmd = [
+        sys.executable,
+        "-m",
+        "dvao.cli.main",
+        "dataset",
+        "build",
+        str(volume_files[0]),
+        "--out",
+        str(out),
+        "--tfs-per-volume",
+        "10",
+        "--size",
+        "12",
+        "--rays",
+        "16",
+        "--seed",
+        "5",
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+    )
     try:
         deadline = time.time() + 120
         while time.time() < deadline and len(list(out.glob("*.safetensors"))) < 2:
@@ -140,21 +174,38 @@ def test_sigkill_mid_build_loses_nothing_finished_and_resumes(tmp_path, volume_f
 
 def test_dask_local_cluster_gives_the_same_items(tmp_path, volume_files):
     pytest.importorskip("distributed")
-    d = build_dataset(volume_files[:2], tmp_path / "dask", TINY, 2, engine="dask", workers=2, progress=False)
+    d = build_dataset(
+        volume_files[:2], tmp_path / "dask", TINY, 2, engine="dask", workers=2, progress=False
+    )
     lo = build_dataset(volume_files[:2], tmp_path / "local", TINY, 2, progress=False)
     assert d["built"] == 4 and d["manifest_hash"] == lo["manifest_hash"]
 
 
 def test_cli_build_errors_exit_2(tmp_path, volume_files):
-    r = subprocess.run([sys.executable, "-m", "dvao.cli.main", "dataset", "build", str(volume_files[0]),
-                        "--out", str(tmp_path / "x"), "--size", "4096"], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "dvao.cli.main",
+            "dataset",
+            "build",
+            str(volume_files[0]),
+            "--out",
+            str(tmp_path / "x"),
+            "--size",
+            "4096",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2 and r.stderr.startswith("dvao: error:") and "Traceback" not in r.stderr
 
 
 def test_one_real_volume(shared_data, tmp_path):
     path = shared_data / "qim3d-examples" / "bone_128x128x128.tif"
-    s = build_dataset([path], tmp_path / "real", BuildConfig(size=16, rays=8, step_voxels=1.0), 1,
-                      progress=False)
+    s = build_dataset(
+        [path], tmp_path / "real", BuildConfig(size=16, rays=8, step_voxels=1.0), 1, progress=False
+    )
     assert s["items"] + s["skipped"] == 1
     if s["items"]:
         item = next(iter(items_of(tmp_path / "real").values()))

@@ -4,8 +4,13 @@ from dvao.data.dataset import Augmentation, augment, sample_augmentation, split_
 
 
 def manifest(volumes=10, tfs=3):
-    return {"items": [{"name": f"v{v}-tf{k}", "source_sha256": f"{v:064x}", "source_path": f"/v{v}"}
-                      for v in range(volumes) for k in range(tfs)]}
+    return {
+        "items": [
+            {"name": f"v{v}-tf{k}", "source_sha256": f"{v:064x}", "source_path": f"/v{v}"}
+            for v in range(volumes)
+            for k in range(tfs)
+        ]
+    }
 
 
 def test_split_is_by_volume_deterministic_and_about_80_20():

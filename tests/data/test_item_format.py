@@ -26,4 +26,10 @@ def test_corrupt_and_mismatched_items_are_refused(tmp_path):
     with pytest.raises(DvaoError, match="not a readable dataset item"):
         read_item(tmp_path / "bad.safetensors")
     with pytest.raises(DvaoError, match="one 3-D shape"):
-        Item(np.zeros((4, 4, 4)), np.zeros((4, 4, 4)), np.zeros((4, 4, 5)), np.zeros(4096), np.zeros((2, 2)))
+        Item(
+            np.zeros((4, 4, 4)),
+            np.zeros((4, 4, 4)),
+            np.zeros((4, 4, 5)),
+            np.zeros(4096),
+            np.zeros((2, 2)),
+        )

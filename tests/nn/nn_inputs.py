@@ -40,5 +40,3 @@ def sample_inputs(
 
 def inputs_for(model, inputs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     return {k: inputs[k] for k in model.inputs}
-
-

@@ -85,8 +85,9 @@ def _centroid(alpha):
 def test_asymmetric_blob_lands_where_projected(cam):
     centre = (24.0, 10.0, 22.0)  # +x, −y, +z of the box centre (16, 16, 16)
     st = RenderSettings(width=48, height=40, shading=False, step=0.25)
-    _, alpha = render(_blob_volume(centre), (1, 1, 1), TF, camera=cam, settings=st,
-                      return_alpha=True)
+    _, alpha = render(
+        _blob_volume(centre), (1, 1, 1), TF, camera=cam, settings=st, return_alpha=True
+    )
     col, row = _centroid(alpha)
     want_col, want_row = _project(centre, cam, 48, 40)
     assert abs(col - want_col) < 0.5 and abs(row - want_row) < 0.5
@@ -95,15 +96,18 @@ def test_asymmetric_blob_lands_where_projected(cam):
 def test_named_views_put_the_blob_on_the_expected_side():
     st = RenderSettings(width=32, height=32, shading=False)
     vol = _blob_volume((26.0, 16.0, 16.0))  # on the +x side
-    _, a0 = render(vol, (1, 1, 1), TF, camera=Camera(azimuth=0, zoom=0.6), settings=st,
-                   return_alpha=True)
-    _, a90 = render(vol, (1, 1, 1), TF, camera=Camera(azimuth=90, zoom=0.6), settings=st,
-                    return_alpha=True)
+    _, a0 = render(
+        vol, (1, 1, 1), TF, camera=Camera(azimuth=0, zoom=0.6), settings=st, return_alpha=True
+    )
+    _, a90 = render(
+        vol, (1, 1, 1), TF, camera=Camera(azimuth=90, zoom=0.6), settings=st, return_alpha=True
+    )
     assert _centroid(a0)[0] > 20  # azimuth 0 looks along +y: +x is on the right
     assert abs(_centroid(a90)[0] - 15.5) < 0.5  # azimuth 90 looks along −x: blob in the middle
     top = _blob_volume((16.0, 26.0, 16.0))  # on the +y side
-    _, at = render(top, (1, 1, 1), TF, camera=Camera(elevation=90, zoom=0.6), settings=st,
-                   return_alpha=True)
+    _, at = render(
+        top, (1, 1, 1), TF, camera=Camera(elevation=90, zoom=0.6), settings=st, return_alpha=True
+    )
     assert _centroid(at)[1] < 11  # seen from above, +y is up in the image
 
 

@@ -16,8 +16,9 @@ from dvao.tf.formats import write_tf
 from dvao.volume import Volume
 from dvao.volume.io import write_volume
 
-TF = TransferFunction([[0, 0], [0.4, 0], [0.6, 0.7], [1, 0.9]],
-                      [[0, 0.9, 0.4, 0.2], [1, 1, 0.9, 0.8]])
+TF = TransferFunction(
+    [[0, 0], [0.4, 0], [0.6, 0.7], [1, 0.9]], [[0, 0.9, 0.4, 0.2], [1, 1, 0.9, 0.8]]
+)
 
 
 @pytest.fixture
@@ -31,8 +32,22 @@ def files(tmp_path):
 
 def _args(tmp, *extra):
     return [
-        "render", str(tmp / "vol.nrrd"), "--tf", str(tmp / "tf.json"), "-o", str(tmp / "out.png"),
-        "--size", "24", "20", "--azimuth", "40", "--elevation", "15", "--zoom", "0.8", *extra,
+        "render",
+        str(tmp / "vol.nrrd"),
+        "--tf",
+        str(tmp / "tf.json"),
+        "-o",
+        str(tmp / "out.png"),
+        "--size",
+        "24",
+        "20",
+        "--azimuth",
+        "40",
+        "--elevation",
+        "15",
+        "--zoom",
+        "0.8",
+        *extra,
     ]
 
 
@@ -47,10 +62,13 @@ def test_render_writes_the_same_image_as_the_library(files):
     assert main(_args(tmp, "--background", "0.1", "0.2", "0.3", "--step", "0.7")) == 0
     image = read_png(tmp / "out.png")
     assert image.shape == (20, 24, 3)
-    want = render(vol, (2.0, 1.5, 1.5), TF,
-                  camera=Camera(azimuth=40, elevation=15, zoom=0.8),
-                  settings=RenderSettings(width=24, height=20, step=0.7,
-                                          background=(0.1, 0.2, 0.3)))
+    want = render(
+        vol,
+        (2.0, 1.5, 1.5),
+        TF,
+        camera=Camera(azimuth=40, elevation=15, zoom=0.8),
+        settings=RenderSettings(width=24, height=20, step=0.7, background=(0.1, 0.2, 0.3)),
+    )
     np.testing.assert_array_equal(np.round(image * 255).astype(np.uint8), to_uint8(want))
     from PIL import Image
 
@@ -62,8 +80,9 @@ def test_render_writes_the_same_image_as_the_library(files):
 def test_ao_file_on_a_coarser_grid_of_the_same_box(files, tmp_path):
     tmp, vol = files
     # 6 x 8 x 8 voxels of 4 x 3 x 3 mm cover the volume's 24 x 24 x 24 mm.
-    write_volume(Volume(np.full((6, 8, 8), 0.5, np.float32), spacing=(4.0, 3.0, 3.0)),
-                 tmp / "ao.nrrd")
+    write_volume(
+        Volume(np.full((6, 8, 8), 0.5, np.float32), spacing=(4.0, 3.0, 3.0)), tmp / "ao.nrrd"
+    )
     assert main(_args(tmp, "--ao", str(tmp / "ao.nrrd"), "--no-shading")) == 0
     dim = read_png(tmp / "out.png")
     assert main(_args(tmp, "--no-shading")) == 0
@@ -116,9 +135,20 @@ def test_ao_values_outside_the_unit_range_are_refused(files, capsys):
 def test_missing_volume_from_a_subprocess(tmp_path):
     write_tf(TF, tmp_path / "tf.json")
     proc = subprocess.run(
-        [sys.executable, "-m", "dvao.cli.main", "render", str(tmp_path / "none.nii"), "--tf",
-         str(tmp_path / "tf.json"), "-o", str(tmp_path / "x.png")],
-        capture_output=True, text=True, timeout=120,
+        [
+            sys.executable,
+            "-m",
+            "dvao.cli.main",
+            "render",
+            str(tmp_path / "none.nii"),
+            "--tf",
+            str(tmp_path / "tf.json"),
+            "-o",
+            str(tmp_path / "x.png"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and "none.nii" in proc.stderr
@@ -137,9 +167,14 @@ def test_ao_method_lao_renders_with_the_computed_ao(files):
     with_lao = read_png(tmp / "out.png")
     volume = load_volume(tmp / "vol.nrrd")
     ao = dvao.ao.ambient_occlusion(volume, TF, method="lao")
-    want = render(volume.data, volume.spacing, TF, ao=ao,
-                  camera=Camera(azimuth=40, elevation=15, zoom=0.8),
-                  settings=RenderSettings(width=24, height=20, shading=False))
+    want = render(
+        volume.data,
+        volume.spacing,
+        TF,
+        ao=ao,
+        camera=Camera(azimuth=40, elevation=15, zoom=0.8),
+        settings=RenderSettings(width=24, height=20, shading=False),
+    )
     np.testing.assert_array_equal(np.round(with_lao * 255).astype(np.uint8), to_uint8(want))
     assert main(_args(tmp, "--no-shading")) == 0
     assert (with_lao <= read_png(tmp / "out.png") + 1 / 255).all()  # AO only darkens

@@ -40,23 +40,42 @@ TF = TransferFunction(
 )
 
 SCENES = {
-    "sphere_shaded": dict(camera=Camera(azimuth=30, elevation=20, zoom=0.7), ao=False,
-                          settings=RenderSettings(width=64, height=64, background=(0.1, 0.1, 0.15))),
-    "sphere_shaded_ao": dict(camera=Camera(azimuth=30, elevation=20, zoom=0.7), ao=True,
-                             settings=RenderSettings(width=64, height=64,
-                                                     background=(0.1, 0.1, 0.15))),
+    "sphere_shaded": dict(
+        camera=Camera(azimuth=30, elevation=20, zoom=0.7),
+        ao=False,
+        settings=RenderSettings(width=64, height=64, background=(0.1, 0.1, 0.15)),
+    ),
+    "sphere_shaded_ao": dict(
+        camera=Camera(azimuth=30, elevation=20, zoom=0.7),
+        ao=True,
+        settings=RenderSettings(width=64, height=64, background=(0.1, 0.1, 0.15)),
+    ),
     "sphere_unshaded_ao_ortho": dict(
-        camera=Camera(azimuth=-60, elevation=-10, zoom=0.7, projection="orthographic"), ao=True,
-        settings=RenderSettings(width=64, height=48, shading=False, ao_strength=0.8,
-                                light=(1, 0, 1), background=(1, 1, 1))),
+        camera=Camera(azimuth=-60, elevation=-10, zoom=0.7, projection="orthographic"),
+        ao=True,
+        settings=RenderSettings(
+            width=64,
+            height=48,
+            shading=False,
+            ao_strength=0.8,
+            light=(1, 0, 1),
+            background=(1, 1, 1),
+        ),
+    ),
 }
 
 
 @pytest.mark.parametrize("name", sorted(SCENES))
 def test_golden_image(name):
     scene = SCENES[name]
-    image = render(_sphere(), (1, 1, 1), TF, ao=_ao() if scene["ao"] else None,
-                   camera=scene["camera"], settings=scene["settings"])
+    image = render(
+        _sphere(),
+        (1, 1, 1),
+        TF,
+        ao=_ao() if scene["ao"] else None,
+        camera=scene["camera"],
+        settings=scene["settings"],
+    )
     path = GOLDEN / f"{name}.png"
     if os.environ.get("DVAO_UPDATE_GOLDEN"):
         save_png(image, path)
@@ -64,8 +83,10 @@ def test_golden_image(name):
     diff = np.abs(to_uint8(image).astype(int) - np.round(golden * 255).astype(int))
     if diff.max() > 2 or diff.mean() > 0.05:
         save_png(image, ARTIFACTS / f"{name}.png")
-        pytest.fail(f"{name}: max diff {diff.max()}/255, mean {diff.mean():.3f}/255; "
-                    f"rendered image written to {ARTIFACTS / (name + '.png')}")
+        pytest.fail(
+            f"{name}: max diff {diff.max()}/255, mean {diff.mean():.3f}/255; "
+            f"rendered image written to {ARTIFACTS / (name + '.png')}"
+        )
 
 
 def test_golden_images_differ_where_ao_is_applied():

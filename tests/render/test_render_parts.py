@@ -19,15 +19,16 @@ from dvao.render.raymarch import (
 )
 from dvao.tf import TransferFunction, lookup
 
-TF = TransferFunction([[0, 0], [0.3, 0.2], [0.7, 0.9], [1, 0.5]],
-                      [[0, 0.1, 0.2, 0.3], [0.5, 1, 0, 0.5], [1, 0.2, 0.9, 0.4]])
+TF = TransferFunction(
+    [[0, 0], [0.3, 0.2], [0.7, 0.9], [1, 0.5]],
+    [[0, 0.1, 0.2, 0.3], [0.5, 1, 0, 0.5], [1, 0.2, 0.9, 0.4]],
+)
 
 
 @pytest.mark.parametrize("spacing", [(1, 1, 1), (2.5, 1.4, 1.4), (3, 0.84, 0.84)])
 def test_grid_sample_is_trilinear_at_voxel_centre_indices(rng, spacing):
     vol = rng.random((5, 7, 9)).astype(np.float32)
-    tex = prepare_textures(torch.from_numpy(vol), spacing, TF, None,
-                           RenderSettings(shading=True))
+    tex = prepare_textures(torch.from_numpy(vol), spacing, TF, None, RenderSettings(shading=True))
     box = np.array(world_box(vol.shape, spacing))
     s = np.array(spacing) / min(spacing)  # (sz, sy, sx)
     points = rng.random((500, 3)) * box  # world (x, y, z) inside the box, edges included
@@ -47,8 +48,9 @@ def test_grid_sample_is_trilinear_at_voxel_centre_indices(rng, spacing):
 def test_occlusion_on_a_coarser_grid_covers_the_same_box(rng):
     vol = rng.random((8, 8, 8)).astype(np.float32)
     ao = rng.random((3, 4, 5)).astype(np.float32)
-    tex = prepare_textures(torch.from_numpy(vol), (2, 1, 1), TF, torch.from_numpy(ao),
-                           RenderSettings(shading=False))
+    tex = prepare_textures(
+        torch.from_numpy(vol), (2, 1, 1), TF, torch.from_numpy(ao), RenderSettings(shading=False)
+    )
     box = np.array(world_box(vol.shape, (2, 1, 1)))  # (8, 8, 16)
     points = rng.random((300, 3)) * box
     got = sample_volume(tex, torch.from_numpy(points.astype(np.float32)))["occlusion"].numpy()
@@ -92,8 +94,9 @@ def test_composite_equals_the_sequential_loop(rng, early_stop):
     color = rng.random((50, 12, 3))
     alpha = rng.random((50, 12)) ** 3
     trans0 = rng.random(50) * 0.8 + 0.2
-    added, trans = composite(torch.from_numpy(color), torch.from_numpy(alpha),
-                             torch.from_numpy(trans0), early_stop)
+    added, trans = composite(
+        torch.from_numpy(color), torch.from_numpy(alpha), torch.from_numpy(trans0), early_stop
+    )
     want_c, want_t = _sequential(color, alpha, trans0, early_stop)
     np.testing.assert_allclose(added.numpy(), want_c, atol=1e-12)
     np.testing.assert_allclose(trans.numpy(), want_t, atol=1e-12)
@@ -113,7 +116,9 @@ def _blob_scene(rng):
     vol = np.zeros((20, 24, 28), np.float32)
     vol[3:8, 15:21, 4:9] = rng.random((5, 6, 5))
     vol[12, 5, 20] = 1.0  # a lone voxel: only interpolation reaches the TF's support
-    tf = TransferFunction([[0, 0], [0.2, 0], [0.3, 0.8], [0.4, 0]], [[0, 1, 0.5, 0], [1, 0, 0.5, 1]])
+    tf = TransferFunction(
+        [[0, 0], [0.2, 0], [0.3, 0.8], [0.4, 0]], [[0, 1, 0.5, 0], [1, 0, 0.5, 1]]
+    )
     return vol, tf
 
 
@@ -133,8 +138,10 @@ def test_visible_box_is_conservative(rng):
     assert tf.opacity(1.0) == 0 and tf.opacity(0.3) > 0
     assert x0 <= 20.5 <= x1 and y0 <= 5.5 <= y1 and z0 <= 12.5 * 1.5 <= z1
     empty = TransferFunction([[0, 0], [1, 0]])
-    assert prepare_textures(torch.from_numpy(vol), (1, 1, 1), empty, None,
-                            RenderSettings()).visible is None
+    assert (
+        prepare_textures(torch.from_numpy(vol), (1, 1, 1), empty, None, RenderSettings()).visible
+        is None
+    )
 
 
 @pytest.mark.parametrize("shading", [True, False])

@@ -86,8 +86,10 @@ def reference_render(vol, spacing, tf, ao, cam: Camera, st: RenderSettings):
                     if trans <= 1 - st.early_stop:
                         break
                     alpha = float(lookup(lut_a, np.float32(val[k])))
-                    rgb = np.array([lookup(lut_c[:, c], np.float32(val[k])) for c in range(3)],
-                                   dtype=np.float64)
+                    rgb = np.array(
+                        [lookup(lut_c[:, c], np.float32(val[k])) for c in range(3)],
+                        dtype=np.float64,
+                    )
                     alpha = 1 - (1 - alpha) ** (st.step / st.reference_step)
                     ao_s = 1.0 if occ is None else 1 - st.ao_strength * o_s[k]
                     if st.shading:
@@ -115,13 +117,22 @@ def reference_render(vol, spacing, tf, ao, cam: Camera, st: RenderSettings):
 
 CASES = [
     ("perspective-headlight", Camera(azimuth=35, elevation=20, zoom=0.8), {}),
-    ("orthographic-light", Camera(azimuth=-60, elevation=-30, zoom=0.7, projection="orthographic"),
-     {"light": (0.3, -1.0, 0.5)}),
+    (
+        "orthographic-light",
+        Camera(azimuth=-60, elevation=-30, zoom=0.7, projection="orthographic"),
+        {"light": (0.3, -1.0, 0.5)},
+    ),
     ("inside-box", Camera(azimuth=10, elevation=5, zoom=0.2, fov=60), {}),
-    ("unshaded-strength", Camera(azimuth=200, elevation=45, zoom=0.75),
-     {"shading": False, "ao_strength": 0.6, "step": 0.7}),
-    ("early-stop", Camera(azimuth=90, elevation=0, zoom=0.75),
-     {"early_stop": 0.6, "start_offset": 0.2}),
+    (
+        "unshaded-strength",
+        Camera(azimuth=200, elevation=45, zoom=0.75),
+        {"shading": False, "ao_strength": 0.6, "step": 0.7},
+    ),
+    (
+        "early-stop",
+        Camera(azimuth=90, elevation=0, zoom=0.75),
+        {"early_stop": 0.6, "start_offset": 0.2},
+    ),
 ]
 
 
@@ -130,8 +141,9 @@ def test_matches_plain_reference(rng, name, camera, extra):
     vol = _smooth_volume(rng, (9, 11, 13))
     spacing = (2.5, 1.4, 1.0)
     ao = _smooth_volume(rng, (5, 6, 4))  # another grid over the same box
-    settings = RenderSettings(width=14, height=10, background=(0.2, 0.3, 0.4), chunk_rays=37,
-                              block_steps=5, **extra)
+    settings = RenderSettings(
+        width=14, height=10, background=(0.2, 0.3, 0.4), chunk_rays=37, block_steps=5, **extra
+    )
     got = render(vol, spacing, _tf(), ao=ao, camera=camera, settings=settings)
     want = reference_render(vol, spacing, _tf(), ao, camera, settings)
     assert np.abs(got - want).max() < 2e-4

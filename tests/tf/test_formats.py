@@ -63,15 +63,27 @@ def slicer_json(opacity, color):
     return {
         "@schema": "https://raw.githubusercontent.com/Slicer/Slicer/main/Modules/Loadable/"
         "VolumeRendering/Resources/Schema/volume-property-schema-v1.0.0.json#",
-        "volumeProperties": [{
-            "effectiveRange": [-3024, 3071],
-            "components": [{
-                "scalarOpacity": {"points": [{"x": x, "y": y, "midpoint": m, "sharpness": s}
-                                             for x, y, m, s in opacity]},
-                "rgbTransferFunction": {"points": [{"x": x, "color": c, "midpoint": 0.5, "sharpness": 0.0}
-                                                   for x, c in color]},
-            }],
-        }],
+        "volumeProperties": [
+            {
+                "effectiveRange": [-3024, 3071],
+                "components": [
+                    {
+                        "scalarOpacity": {
+                            "points": [
+                                {"x": x, "y": y, "midpoint": m, "sharpness": s}
+                                for x, y, m, s in opacity
+                            ]
+                        },
+                        "rgbTransferFunction": {
+                            "points": [
+                                {"x": x, "color": c, "midpoint": 0.5, "sharpness": 0.0}
+                                for x, c in color
+                            ]
+                        },
+                    }
+                ],
+            }
+        ],
     }
 
 
@@ -108,9 +120,15 @@ def test_round_trip_with_a_step(tmp_path, fmt, suffix, data_range):
 
 
 def test_native_data_space_rule():
-    doc = [{"Name": "hu", "space": "data", "range": [-1000, 1000],
+    doc = [
+        {
+            "Name": "hu",
+            "space": "data",
+            "range": [-1000, 1000],
             "Points": [-2000, 0.0, 0.5, 0, 0, 1.0, 0.5, 0, 500, 0.5, 0.5, 0],
-            "RGBPoints": [0, 1, 0, 0, 1000, 0, 0, 1]}]
+            "RGBPoints": [0, 1, 0, 0, 1000, 0, 0, 1],
+        }
+    ]
     tf = loads_tf(json.dumps(doc))
     assert tf.data_range == (-1000.0, 1000.0)
     # -2000 lies outside the range: cut at x = 0 with the exact value there (0.5 of the ramp).
@@ -123,7 +141,12 @@ def test_native_data_space_rule():
 
 
 def test_native_normalized_space_rule():
-    doc = {"Name": "n", "space": "normalized", "range": None, "Points": [0.2, 0.0, 0.5, 0, 0.8, 1.0, 0.5, 0]}
+    doc = {
+        "Name": "n",
+        "space": "normalized",
+        "range": None,
+        "Points": [0.2, 0.0, 0.5, 0, 0.8, 1.0, 0.5, 0],
+    }
     tf = loads_tf(json.dumps(doc))
     assert tf.data_range is None
     np.testing.assert_allclose(tf.opacity_points, [[0.2, 0.0], [0.8, 1.0]])
@@ -136,9 +159,14 @@ def test_native_normalized_space_rule():
 
 
 def test_plain_paraview_preset_uses_its_own_range():
-    doc = [{"Name": "pv", "ColorSpace": "Diverging",
+    doc = [
+        {
+            "Name": "pv",
+            "ColorSpace": "Diverging",
             "Points": [100, 0.0, 0.5, 0, 300, 1.0, 0.5, 0],
-            "RGBPoints": [100, 0, 0, 0, 500, 1, 1, 1]}]
+            "RGBPoints": [100, 0, 0, 0, 500, 1, 1, 1],
+        }
+    ]
     tf = loads_tf(json.dumps(doc))
     assert tf.data_range is None and tf.meta["paraview_range"] == [100.0, 500.0]
     assert tf.meta["paraview_color_space"] == "Diverging"
@@ -189,7 +217,9 @@ def test_nonlinear_segments_are_imported():
     sharp = {"Points": [0, 0.0, 0.5, 1.0, 1, 0.8, 0.5, 0]}  # sharpness 1: almost a step
     tf = loads_tf(json.dumps(sharp))
     assert len(tf.opacity_points) == SEGMENT_SAMPLES + 1
-    assert tf.opacity(0.4) < 0.01 and tf.opacity(0.6) > 0.79 and tf.opacity(0.5) == pytest.approx(0.4)
+    assert (
+        tf.opacity(0.4) < 0.01 and tf.opacity(0.6) > 0.79 and tf.opacity(0.5) == pytest.approx(0.4)
+    )
     curve = {"Points": [0, 0.0, 0.3, 0.5, 1, 1.0, 0.5, 0]}
     tf = loads_tf(json.dumps(curve))
     x = np.linspace(0, 1, 1001)
@@ -205,7 +235,12 @@ def test_slicer_vp_example():
     tf = loads_tf(SLICER_VP, "slicer-vp")
     assert tf.data_range == (-3024.0, 3071.0)
     ct = tf.to_normalized(-1024, 3071)
-    for hu, opacity in [(-86.9767, 0.0), (139.919, 0.589286), (347.907, 0.607143), (3071, 0.616071)]:
+    for hu, opacity in [
+        (-86.9767, 0.0),
+        (139.919, 0.589286),
+        (347.907, 0.607143),
+        (3071, 0.616071),
+    ]:
         assert ct.opacity((hu + 1024) / 4095) == pytest.approx(opacity, abs=1e-9)
     assert ct.color((45.3791 + 1024) / 4095) == pytest.approx([1, 0, 0], abs=1e-9)
 
@@ -214,7 +249,7 @@ def test_slicer_json_matches_vp():
     vals = [float(v) for v in SLICER_VP.splitlines()[6].split()[1:]]
     col = [float(v) for v in SLICER_VP.splitlines()[8].split()[1:]]
     opacity = [(vals[i], vals[i + 1], 0.5, 0.0) for i in range(0, len(vals), 2)]
-    color = [(col[i], col[i + 1:i + 4]) for i in range(0, len(col), 4)]
+    color = [(col[i], col[i + 1 : i + 4]) for i in range(0, len(col), 4)]
     tf = loads_tf(json.dumps(slicer_json(opacity, color)), "slicer-vp-json")
     assert_same_function(tf, loads_tf(SLICER_VP, "slicer-vp"), atol=1e-12)
     assert tf.meta["slicer_effective_range"] == [-3024, 3071]
@@ -276,8 +311,12 @@ def test_inviwo_mask_and_absolute_type():
     tf = loads_tf(masked, "itf")
     assert tf.opacity(0.39) == pytest.approx(0.8 - 0.6 * 0.09 / 0.2) and tf.opacity(0.41) == 0
     absolute = INVIWO_ITF.replace('<type content="0" />', '<type content="1" />')
-    absolute = absolute.replace('<maskMin content="0" />', "").replace('<maskMax content="1" />', "")
-    absolute = absolute.replace('content="0.2"', 'content="100"').replace('content="0.3"', 'content="200"')
+    absolute = absolute.replace('<maskMin content="0" />', "").replace(
+        '<maskMax content="1" />', ""
+    )
+    absolute = absolute.replace('content="0.2"', 'content="100"').replace(
+        'content="0.3"', 'content="200"'
+    )
     absolute = absolute.replace('content="0.5"', 'content="500"')
     tf = loads_tf(absolute, "itf")
     assert tf.data_range == (100.0, 500.0)
@@ -289,8 +328,10 @@ def test_itf_writer_output_is_read_like_inviwo_reads_it():
     import xml.etree.ElementTree as ET
 
     text = dumps_tf(example_tf(), "itf")
-    points = [(float(p.find("pos").get("content")), float(p.find("rgba").get("w")))
-              for p in ET.fromstring(text).iter("Point")]
+    points = [
+        (float(p.find("pos").get("content")), float(p.find("rgba").get("w")))
+        for p in ET.fromstring(text).iter("Point")
+    ]
     xs = np.array([p[0] for p in points])
     assert np.all(np.diff(xs) >= 0)
     assert (0.3, 0.5) in points and (0.3, 0.8) in points  # the step as two points
@@ -344,7 +385,7 @@ BAD_JSON = [
     '{"volumeProperties": []}',
     '{"volumeProperties": [{"components": [{"scalarOpacity": {"points": [{"x": 0}]}}]}]}',
     '{"volumeProperties": [{"components": [{"scalarOpacity": {"points": [{"x": 0, "y": [1]}]}}]}]}',
-    '[' * 100000 + ']' * 100000,
+    "[" * 100000 + "]" * 100000,
 ]
 
 
@@ -404,9 +445,16 @@ def valid_tfs(draw):
     def points(width, min_size):
         # Gaps ≥ 1e-4: the core nudges repeated positions by 1e-12 per index, which moves very
         # steep segments (slope > 1e4) by more than 1e-6 when the point count changes.
-        xs = sorted(draw(st.lists(st.integers(0, 10**4), min_size=min_size, max_size=10, unique=True)))
-        vals = draw(st.lists(st.lists(st.floats(0, 1), min_size=width, max_size=width),
-                             min_size=len(xs), max_size=len(xs)))
+        xs = sorted(
+            draw(st.lists(st.integers(0, 10**4), min_size=min_size, max_size=10, unique=True))
+        )
+        vals = draw(
+            st.lists(
+                st.lists(st.floats(0, 1), min_size=width, max_size=width),
+                min_size=len(xs),
+                max_size=len(xs),
+            )
+        )
         return [[x / 10**4, *v] for x, v in zip(xs, vals)]
 
     data_range = draw(st.one_of(st.none(), st.tuples(st.floats(-5000, 5000), st.floats(1, 10000))))
@@ -437,7 +485,9 @@ def test_random_bytes_give_a_tf_or_a_dvao_error(data, fmt):
 
 JSON_VALUES = st.recursive(
     st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=5),
-    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=5), inner, max_size=3),
+    lambda inner: (
+        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=5), inner, max_size=3)
+    ),
     max_leaves=8,
 )
 
@@ -471,7 +521,10 @@ def _mutate_json(doc, data):
 VALID_JSON_DOCS = [
     json.loads(dumps_tf(example_tf((-1024.0, 3071.0)))),
     json.loads(dumps_tf(example_tf(), "paraview")),
-    slicer_json([(-1000, 0, 0.5, 0), (0, 0.5, 0.3, 0.4), (1000, 1, 0.5, 0)], [(-1000, [1, 0, 0]), (1000, [0, 0, 1])]),
+    slicer_json(
+        [(-1000, 0, 0.5, 0), (0, 0.5, 0.3, 0.4), (1000, 1, 0.5, 0)],
+        [(-1000, [1, 0, 0]), (1000, [0, 0, 1])],
+    ),
 ]
 
 
@@ -488,8 +541,12 @@ def test_mutated_json_documents_give_a_tf_or_a_dvao_error(index, data):
 
 
 @settings(max_examples=150, deadline=None)
-@given(st.sampled_from([("itf", INVIWO_ITF), ("slicer-vp", SLICER_VP), ("itf", dumps_tf(example_tf(), "itf"))]),
-       st.data())
+@given(
+    st.sampled_from(
+        [("itf", INVIWO_ITF), ("slicer-vp", SLICER_VP), ("itf", dumps_tf(example_tf(), "itf"))]
+    ),
+    st.data(),
+)
 def test_mutated_itf_and_vp_give_a_tf_or_a_dvao_error(item, data):
     fmt, text = item
     i = data.draw(st.integers(0, len(text)))

@@ -104,7 +104,9 @@ def test_bin_centres_and_range():
     assert p["height"] == 100 and p["persistence"] == 100
 
 
-@pytest.mark.parametrize("data", [np.zeros((4, 4, 4)), np.ones((4, 4, 4)), np.array([0.0, 1.0] * 10)])
+@pytest.mark.parametrize(
+    "data", [np.zeros((4, 4, 4)), np.ones((4, 4, 4)), np.array([0.0, 1.0] * 10)]
+)
 def test_constant_and_binary_have_no_peaks(data):
     assert histogram_peaks(data) == []
 

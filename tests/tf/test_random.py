@@ -111,8 +111,10 @@ def test_peak_too_close_to_air_or_top_is_rejected():
 
 def test_random_tf_records_everything_and_replays():
     levels = np.arange(256)
-    counts = (2000 * np.exp(-0.5 * ((levels - 77) / 6.0) ** 2)
-              + 900 * np.exp(-0.5 * ((levels - 179) / 9.0) ** 2)).astype(np.int64)
+    counts = (
+        2000 * np.exp(-0.5 * ((levels - 77) / 6.0) ** 2)
+        + 900 * np.exp(-0.5 * ((levels - 179) / 9.0) ** 2)
+    ).astype(np.int64)
     intensity = np.repeat(levels, counts) / 255.0
     tf = random_transfer_function(intensity, 3, data_range=(-1024.0, 3071.0))
     again = random_transfer_function(intensity, 3)
@@ -144,16 +146,21 @@ def test_bad_arguments():
     with pytest.raises(DvaoError):
         sample_trapezoids(["x"], 0)
     with pytest.raises(DvaoError, match="overlap"):
-        trapezoids_to_tf([Trapezoid(0.5, 0.5, 0.2, 0.01, 0.05), Trapezoid(0.55, 0.5, 0.2, 0.01, 0.05)])
+        trapezoids_to_tf(
+            [Trapezoid(0.5, 0.5, 0.2, 0.01, 0.05), Trapezoid(0.55, 0.5, 0.2, 0.01, 0.05)]
+        )
     with pytest.raises(DvaoError):
         trapezoids_to_tf([])
 
 
-@pytest.mark.parametrize("name,window", [
-    ("qim3d-examples/bone_128x128x128.tif", None),
-    ("totalsegmentator-example/example_ct.nii.gz", (-1024.0, 3071.0)),
-    ("lidc2-chest-ct/LIDC2.mha", None),
-])
+@pytest.mark.parametrize(
+    "name,window",
+    [
+        ("qim3d-examples/bone_128x128x128.tif", None),
+        ("totalsegmentator-example/example_ct.nii.gz", (-1024.0, 3071.0)),
+        ("lidc2-chest-ct/LIDC2.mha", None),
+    ],
+)
 def test_random_tfs_on_real_scans_make_structures_visible(shared_data, name, window):
     from dvao.tf import classify
     from dvao.volume.io import load_volume

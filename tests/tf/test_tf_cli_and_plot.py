@@ -40,8 +40,25 @@ def test_random_writes_a_replayable_tf(tmp_path, volume_npy, capsys):
     assert tf.data_range == (0.0, 1000.0)  # min-max normalisation of the volume
     centres = [t["center"] for t in tf.meta["trapezoids"]]
     assert all(min(abs(c * 1000 - 306), abs(c * 1000 - 706)) < 30 for c in centres)
-    assert main(["tf", "random", str(volume_npy), "--seed", "5", "--variant", "authors-code",
-                 "--window", "0", "2000", "-o", str(tmp_path / "c.itf")]) == 0
+    assert (
+        main(
+            [
+                "tf",
+                "random",
+                str(volume_npy),
+                "--seed",
+                "5",
+                "--variant",
+                "authors-code",
+                "--window",
+                "0",
+                "2000",
+                "-o",
+                str(tmp_path / "c.itf"),
+            ]
+        )
+        == 0
+    )
     assert read_tf(tmp_path / "c.itf").opacity_points.max() > 0
 
 
@@ -58,8 +75,19 @@ def test_convert_between_formats_and_presets(tmp_path, capsys):
     src = tmp_path / "bone.json"
     assert main(["tf", "convert", "ct-bone", str(src)]) == 0
     assert main(["tf", "convert", str(src), str(tmp_path / "bone.itf")]) == 0
-    assert main(["tf", "convert", str(tmp_path / "bone.itf"), str(tmp_path / "pv.json"),
-                 "--format", "paraview"]) == 0
+    assert (
+        main(
+            [
+                "tf",
+                "convert",
+                str(tmp_path / "bone.itf"),
+                str(tmp_path / "pv.json"),
+                "--format",
+                "paraview",
+            ]
+        )
+        == 0
+    )
     a, b = read_tf(src), read_tf(tmp_path / "pv.json")
     np.testing.assert_allclose(a.lookup_table(), b.lookup_table(), atol=1e-6)
     assert a.data_range == (-1024.0, 3071.0)
@@ -80,7 +108,9 @@ def test_show_and_presets(tmp_path, volume_npy, capsys):
 def test_plot_draws_curve_and_colour_bar(tmp_path):
     import matplotlib.image as mpimg
 
-    tf = TransferFunction([[0.0, 0.0], [0.5, 1.0], [1.0, 1.0]], [[0.0, 1.0, 0.0, 0.0], [1.0, 1.0, 0.0, 0.0]])
+    tf = TransferFunction(
+        [[0.0, 0.0], [0.5, 1.0], [1.0, 1.0]], [[0.0, 1.0, 0.0, 0.0], [1.0, 1.0, 0.0, 0.0]]
+    )
     path = tmp_path / "p.png"
     plot_tf(tf, np.random.default_rng(0).random(1000), path=path)
     img = mpimg.imread(path)[..., :3]
@@ -93,7 +123,19 @@ def test_plot_draws_curve_and_colour_bar(tmp_path):
 def test_cli_error_is_one_line_via_subprocess(tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
-    proc = subprocess.run([sys.executable, "-m", "dvao.cli.main", "tf", "convert", str(bad),
-                           str(tmp_path / "o.json")], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "dvao.cli.main",
+            "tf",
+            "convert",
+            str(bad),
+            str(tmp_path / "o.json"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "malformed JSON" in proc.stderr

@@ -22,7 +22,9 @@ def test_lookup_table_convention():
 
 def test_lookup_interpolates_between_texels_and_clamps():
     lut = np.array([0.0, 1.0, 0.5], dtype=np.float32)  # texels at 0, 0.5, 1
-    np.testing.assert_allclose(lookup(lut, np.array([0.25, 0.75, -1.0, 2.0])), [0.5, 0.75, 0.0, 0.5])
+    np.testing.assert_allclose(
+        lookup(lut, np.array([0.25, 0.75, -1.0, 2.0])), [0.5, 0.75, 0.0, 0.5]
+    )
 
 
 def test_classify_matches_exact_tf_to_rasterisation_error():

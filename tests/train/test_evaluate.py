@@ -15,8 +15,12 @@ from dvao.train.loop import train
 @pytest.fixture
 def trained(synthetic_data, tmp_path):
     run = tmp_path / "run"
-    train(ModelConfig(filters=4, max_filters=8, size=16),
-          TrainConfig(data=str(synthetic_data), steps=4, val_every=2, threads=1), run, progress=False)
+    train(
+        ModelConfig(filters=4, max_filters=8, size=16),
+        TrainConfig(data=str(synthetic_data), steps=4, val_every=2, threads=1),
+        run,
+        progress=False,
+    )
     return run
 
 
@@ -33,7 +37,9 @@ def test_evaluate_scores_the_recorded_validation_items(synthetic_data, trained):
         want = ao_metrics(pred[0, 0].numpy(), b["ao"][0, 0].numpy())
         for k in ("ssim2d", "ssim3d", "mse"):
             assert row["model"][k] == pytest.approx(want[k], rel=1e-6, abs=1e-9)
-    assert result["summary"]["model"]["mse"] == pytest.approx(np.mean([r["model"]["mse"] for r in result["per_item"]]))
+    assert result["summary"]["model"]["mse"] == pytest.approx(
+        np.mean([r["model"]["mse"] for r in result["per_item"]])
+    )
     assert "SSIM-2D" in format_table(result)
     assert evaluate(trained, synthetic_data, split="all", lao=(), amp="off")["items"] == 6
 
@@ -60,8 +66,14 @@ def test_boundary_lao_is_the_ground_truth_with_fewer_rays(synthetic_data, traine
         b, meta = collate([data[i]]), data.meta(i)
         gt = meta["gt"]
         st = AOSettings(**gt["settings"]).replace(rays=16)
-        ao = monte_carlo_ao(b["intensity"][0, 0].numpy(), b["tf_texture"][0].numpy(), tuple(meta["spacing"]),
-                            st, unit=gt["unit_mm"], diagonal=gt["diagonal_mm"])
+        ao = monte_carlo_ao(
+            b["intensity"][0, 0].numpy(),
+            b["tf_texture"][0].numpy(),
+            tuple(meta["spacing"]),
+            st,
+            unit=gt["unit_mm"],
+            diagonal=gt["diagonal_mm"],
+        )
         want = ao_metrics(ao, b["ao"][0, 0].numpy())
         assert row["lao-16/boundary"]["mse"] == pytest.approx(want["mse"], rel=1e-6, abs=1e-12)
         # spread light is never darker than the light at the ray's end

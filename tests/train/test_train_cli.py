@@ -5,11 +5,36 @@ from dvao.cli.main import main
 
 def test_train_evaluate_and_model_info_commands(synthetic_data, tmp_path, capsys):
     run = tmp_path / "run"
-    assert main(["train", "--data", str(synthetic_data), "--out", str(run), "--filters", "4", "--max-filters",
-                 "8", "--steps", "4", "--val-every", "2", "--threads", "1", "--no-progress", "--json"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--data",
+                str(synthetic_data),
+                "--out",
+                str(run),
+                "--filters",
+                "4",
+                "--max-filters",
+                "8",
+                "--steps",
+                "4",
+                "--val-every",
+                "2",
+                "--threads",
+                "1",
+                "--no-progress",
+                "--json",
+            ]
+        )
+        == 0
+    )
     summary = json.loads(capsys.readouterr().out)
     assert summary["steps"] == 4 and summary["train_items"] == 4 and summary["val_items"] == 2
-    assert main(["evaluate", "--data", str(synthetic_data), "--model", str(run), "--no-lao", "--json"]) == 0
+    assert (
+        main(["evaluate", "--data", str(synthetic_data), "--model", str(run), "--no-lao", "--json"])
+        == 0
+    )
     result = json.loads(capsys.readouterr().out)
     assert result["items"] == 2 and set(result["summary"]) == {"model"}
     assert main(["model", "info", str(run), "--json"]) == 0

@@ -45,10 +45,34 @@ def test_resume_is_bit_identical(synthetic_data, tmp_path):
 
 def test_resume_after_sigkill_matches_straight_run(synthetic_data, tmp_path):
     run = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "dvao.cli.main", "train", "--data", str(synthetic_data), "--out", str(run),
-           "--filters", "4", "--max-filters", "8", "--steps", "1000", "--val-every", "4",
-           "--checkpoint-every", "2", "--threads", "1", "--val-items", "2", "--no-progress"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    cmd = [
+        sys.executable,
+        "-m",
+        "dvao.cli.main",
+        "train",
+        "--data",
+        str(synthetic_data),
+        "--out",
+        str(run),
+        "--filters",
+        "4",
+        "--max-filters",
+        "8",
+        "--steps",
+        "1000",
+        "--val-every",
+        "4",
+        "--checkpoint-every",
+        "2",
+        "--threads",
+        "1",
+        "--val-items",
+        "2",
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+    )
     try:
         deadline = time.time() + 120
         while time.time() < deadline and not (run / "last.json").exists():
@@ -61,8 +85,13 @@ def test_resume_after_sigkill_matches_straight_run(synthetic_data, tmp_path):
     ckpt_step = json.loads((run / "last.json").read_text())["step"]
     target = ckpt_step + 3
     # Resume in-process with the same settings (only --steps changes) and compare with a straight run.
-    resumed = train(TINY, cfg(synthetic_data, steps=target, checkpoint_every=2), run, resume=True,
-                    progress=False)
+    resumed = train(
+        TINY,
+        cfg(synthetic_data, steps=target, checkpoint_every=2),
+        run,
+        resume=True,
+        progress=False,
+    )
     straight = tmp_path / "straight"
     train(TINY, cfg(synthetic_data, steps=target, checkpoint_every=2), straight, progress=False)
     assert resumed["steps"] == target
@@ -74,8 +103,12 @@ def test_resume_after_sigkill_matches_straight_run(synthetic_data, tmp_path):
 def test_training_reduces_loss_and_best_model_loads(synthetic_data, tmp_path):
     run = tmp_path / "run"
     # RAdam's rectification warms up slowly, hence the higher learning rate for this short run.
-    summary = train(TINY, cfg(synthetic_data, steps=200, val_every=50, loss="mse", val_items=None,
-                              lr=1e-2), run, progress=False)
+    summary = train(
+        TINY,
+        cfg(synthetic_data, steps=200, val_every=50, loss="mse", val_items=None, lr=1e-2),
+        run,
+        progress=False,
+    )
     logs = [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines()]
     vals = [e["val"]["loss"] for e in logs if "val" in e]
     assert len(vals) == 4 and vals[-1] < 0.5 * vals[0]
@@ -108,7 +141,13 @@ def test_refuses_a_second_run_in_the_same_folder_and_changed_settings(synthetic_
     with pytest.raises(DvaoError, match="--resume"):
         train(TINY, cfg(synthetic_data, steps=2, val_every=2), run, progress=False)
     with pytest.raises(DvaoError, match="lr"):
-        train(TINY, cfg(synthetic_data, steps=4, val_every=2, lr=1e-2), run, resume=True, progress=False)
+        train(
+            TINY,
+            cfg(synthetic_data, steps=4, val_every=2, lr=1e-2),
+            run,
+            resume=True,
+            progress=False,
+        )
 
 
 def test_bad_inputs_are_one_line_errors(tmp_path, synthetic_data):
@@ -117,7 +156,12 @@ def test_bad_inputs_are_one_line_errors(tmp_path, synthetic_data):
     with pytest.raises(DvaoError, match="no such dataset"):
         train(TINY, cfg(tmp_path / "nowhere"), tmp_path / "r", progress=False)
     with pytest.raises(DvaoError, match="expects 32"):
-        train(ModelConfig(filters=4, max_filters=8, size=32), cfg(synthetic_data), tmp_path / "r", progress=False)
+        train(
+            ModelConfig(filters=4, max_filters=8, size=32),
+            cfg(synthetic_data),
+            tmp_path / "r",
+            progress=False,
+        )
     (tmp_path / "junk.safetensors").write_bytes(b"not a model")
     with pytest.raises(DvaoError, match="not a readable model"):
         load_model(tmp_path / "junk.safetensors")

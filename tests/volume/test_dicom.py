@@ -30,8 +30,9 @@ def _slope_intercept(k: int) -> tuple[float, float]:
     return (2.0, -1024.0) if k == 3 else (1.0, -1000.0)
 
 
-def _write_slice(path, k, series_uid, position, with_meta=True, rows=ROWS, cols=COLS,
-                 geometry=True):
+def _write_slice(
+    path, k, series_uid, position, with_meta=True, rows=ROWS, cols=COLS, geometry=True
+):
     ds = Dataset()
     ds.SOPClassUID = CTImageStorage
     ds.SOPInstanceUID = generate_uid()
@@ -80,13 +81,15 @@ def test_generated_series_round_trip(tmp_path):
     (tmp_path / "README.txt").write_text("not dicom")
     assert pydicom.dcmread(next(tmp_path.glob("IMG*")), force=True) is not None
     v = read_volume(tmp_path)
-    expected = np.stack([_pixels(k) * _slope_intercept(k)[0] + _slope_intercept(k)[1]
-                         for k in range(NZ)]).astype(np.float32)
+    expected = np.stack(
+        [_pixels(k) * _slope_intercept(k)[0] + _slope_intercept(k)[1] for k in range(NZ)]
+    ).astype(np.float32)
     np.testing.assert_array_equal(v.data, expected)
     np.testing.assert_allclose(v.spacing, (DZ, DY, DX), rtol=1e-6)
     np.testing.assert_allclose(v.origin, ORIGIN, atol=1e-5)
-    np.testing.assert_allclose(np.reshape(v.direction, (3, 3)),
-                               np.stack([ROW_DIR, COL_DIR, NORMAL], axis=1), atol=1e-7)
+    np.testing.assert_allclose(
+        np.reshape(v.direction, (3, 3)), np.stack([ROW_DIR, COL_DIR, NORMAL], axis=1), atol=1e-7
+    )
     assert v.meta["modality"] == "CT"
     assert v.meta["dtype"] == "int16"
     assert v.meta["series_uid"] == uid
@@ -100,11 +103,13 @@ def test_voxel_centre_formula_matches_image_position(tmp_path):
     d = np.reshape(v.direction, (3, 3))
     dz, dy, dx = v.spacing
     for k in range(NZ):  # voxel [k, 0, 0] sits at slice k's ImagePositionPatient
-        np.testing.assert_allclose(v.origin + d @ (np.array([0, 0, k]) * (dx, dy, dz)),
-                                   ORIGIN + k * DZ * NORMAL, atol=1e-5)
+        np.testing.assert_allclose(
+            v.origin + d @ (np.array([0, 0, k]) * (dx, dy, dz)), ORIGIN + k * DZ * NORMAL, atol=1e-5
+        )
     # voxel [0, j, i] moves along the row direction with i (columns) and the column one with j
-    np.testing.assert_allclose(d @ (np.array([2, 3, 0]) * (dx, dy, dz)),
-                               2 * DX * ROW_DIR + 3 * DY * COL_DIR, atol=1e-7)
+    np.testing.assert_allclose(
+        d @ (np.array([2, 3, 0]) * (dx, dy, dz)), 2 * DX * ROW_DIR + 3 * DY * COL_DIR, atol=1e-7
+    )
 
 
 def test_series_without_position_tags_sorts_by_instance_number(tmp_path):
@@ -113,8 +118,9 @@ def test_series_without_position_tags_sorts_by_instance_number(tmp_path):
         _write_slice(tmp_path / f"s{k}.dcm", k, uid, None, geometry=False)
     v = read_volume(tmp_path)
     # InstanceNumber = NZ - k, so the volume runs from the last written slice to the first
-    expected = np.stack([_pixels(k) * _slope_intercept(k)[0] + _slope_intercept(k)[1]
-                         for k in reversed(range(NZ))])
+    expected = np.stack(
+        [_pixels(k) * _slope_intercept(k)[0] + _slope_intercept(k)[1] for k in reversed(range(NZ))]
+    )
     np.testing.assert_array_equal(v.data, expected)
     np.testing.assert_allclose(v.spacing, (4.0, DY, DX))
     assert v.origin == (0.0, 0.0, 0.0)

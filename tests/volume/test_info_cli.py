@@ -67,20 +67,25 @@ def test_info_human_output(tmp_path, capsys):
     out = capsys.readouterr().out
     lines = out.splitlines()
     labels = [ln.split()[0] for ln in lines if ln and not ln.startswith(" ")]
-    for label in ("shape", "spacing", "dtype", "range", "origin", "direction", "modality",
-                  "peaks"):
+    for label in ("shape", "spacing", "dtype", "range", "origin", "direction", "modality", "peaks"):
         assert label in labels
     assert "[z, y, x] = [20, 30, 40]" in out
     assert "(dz, dy, dx) = (2, 1, 0.5) mm" in out
     # values start in one column
-    starts = {len(ln) - len(ln[len(ln.split()[0]):].lstrip()) for ln in lines
-              if ln and not ln.startswith(" ")}
+    starts = {
+        len(ln) - len(ln[len(ln.split()[0]) :].lstrip())
+        for ln in lines
+        if ln and not ln.startswith(" ")
+    }
     assert len(starts) == 1
 
 
 def test_info_npz_key(tmp_path, capsys):
-    np.savez(tmp_path / "m.npz", ct=np.arange(24, dtype=np.int16).reshape(2, 3, 4),
-             seg=np.zeros((2, 3, 4), np.uint8))
+    np.savez(
+        tmp_path / "m.npz",
+        ct=np.arange(24, dtype=np.int16).reshape(2, 3, 4),
+        seg=np.zeros((2, 3, 4), np.uint8),
+    )
     assert main(["info", str(tmp_path / "m.npz"), "--npz-key", "ct", "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     assert (info["dtype"], info["min"], info["max"]) == ("int16", 0.0, 23.0)
@@ -102,30 +107,45 @@ def test_volume_args_helpers(tmp_path):
     parser = argparse.ArgumentParser()
     parser.add_argument("volume")
     add_volume_arguments(parser)
-    np.savez(tmp_path / "m.npz", ct=np.arange(24, dtype=np.int16).reshape(2, 3, 4) - 4,
-             seg=np.zeros((2, 3, 4), np.uint8))
+    np.savez(
+        tmp_path / "m.npz",
+        ct=np.arange(24, dtype=np.int16).reshape(2, 3, 4) - 4,
+        seg=np.zeros((2, 3, 4), np.uint8),
+    )
     args = parser.parse_args([str(tmp_path / "m.npz"), "--npz-key", "ct", "--window", "0", "10"])
     v = volume_from_args(args, args.volume)
     expected = np.clip((np.arange(24).reshape(2, 3, 4) - 4) / 10.0, 0, 1)
     np.testing.assert_allclose(v.data, expected, atol=1e-7)
     assert v.meta["normalization"] == {"rule": "window", "low": 0.0, "high": 10.0}
     assert v.meta["value_range"] == (-4.0, 19.0)
-    plain = volume_from_args(parser.parse_args([f"{tmp_path / 'm.npz'}:ct"]), f"{tmp_path / 'm.npz'}:ct")
+    plain = volume_from_args(
+        parser.parse_args([f"{tmp_path / 'm.npz'}:ct"]), f"{tmp_path / 'm.npz'}:ct"
+    )
     assert plain.meta["normalization"]["rule"] == "minmax"
     assert (plain.data.min(), plain.data.max()) == (0.0, 1.0)
 
 
 def _run(*args):
-    return subprocess.run([sys.executable, "-m", "dvao.cli.main", "info", *args],
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "dvao.cli.main", "info", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
-@pytest.mark.parametrize("name, payload", [
-    ("missing.nii.gz", None),
-    ("corrupt.nii.gz", b"\x1f\x8b\x08\x00garbage"),
-    ("corrupt.mha", b"ObjectType = Image\nNDims = 3\nDimSize = 4 4 4\nElementType = MET_FLOAT\n"
-                    b"ElementDataFile = LOCAL\n" + b"\x00" * 40),
-])
+@pytest.mark.parametrize(
+    "name, payload",
+    [
+        ("missing.nii.gz", None),
+        ("corrupt.nii.gz", b"\x1f\x8b\x08\x00garbage"),
+        (
+            "corrupt.mha",
+            b"ObjectType = Image\nNDims = 3\nDimSize = 4 4 4\nElementType = MET_FLOAT\n"
+            b"ElementDataFile = LOCAL\n" + b"\x00" * 40,
+        ),
+    ],
+)
 def test_cli_error_is_one_line_and_status_2(tmp_path, name, payload):
     path = tmp_path / name
     if payload is not None:

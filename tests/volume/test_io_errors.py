@@ -97,20 +97,24 @@ def test_absurd_sizes_are_refused_before_allocating(tmp_path):
         read_volume(tmp_path / "big.npy")
 
     (tmp_path / "h.nrrd").write_bytes(
-        b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 100000 100000 100000\nencoding: raw\n\n")
+        b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 100000 100000 100000\nencoding: raw\n\n"
+    )
     with pytest.raises(DvaoError, match="limit"):
         read_volume(tmp_path / "h.nrrd")
 
     (tmp_path / "h.mha").write_bytes(
         b"ObjectType = Image\nNDims = 3\nDimSize = 100000 100000 100000\n"
-        b"ElementType = MET_UCHAR\nElementDataFile = LOCAL\n")
+        b"ElementType = MET_UCHAR\nElementDataFile = LOCAL\n"
+    )
     with pytest.raises(DvaoError, match="limit"):
         read_volume(tmp_path / "h.mha")
 
-    vti = (b'<VTKFile type="ImageData" version="1.0"><ImageData WholeExtent="0 99999 0 99999 '
-           b'0 99999" Origin="0 0 0" Spacing="1 1 1"><Piece Extent="0 99999 0 99999 0 99999">'
-           b'<PointData Scalars="a"><DataArray type="UInt8" Name="a" format="ascii">1 2'
-           b"</DataArray></PointData></Piece></ImageData></VTKFile>")
+    vti = (
+        b'<VTKFile type="ImageData" version="1.0"><ImageData WholeExtent="0 99999 0 99999 '
+        b'0 99999" Origin="0 0 0" Spacing="1 1 1"><Piece Extent="0 99999 0 99999 0 99999">'
+        b'<PointData Scalars="a"><DataArray type="UInt8" Name="a" format="ascii">1 2'
+        b"</DataArray></PointData></Piece></ImageData></VTKFile>"
+    )
     (tmp_path / "h.vti").write_bytes(vti)
     with pytest.raises(DvaoError, match="limit"):
         read_volume(tmp_path / "h.vti")
@@ -135,26 +139,32 @@ READ_SUFFIXES = [s for s in SUPPORTED_READ if s.startswith(".")]
 def _valid_files(folder) -> dict[str, bytes]:
     """One small valid file per format, as bytes (two-file formats keep their data beside)."""
     rng = np.random.default_rng(3)
-    vol = Volume(rng.normal(size=(3, 4, 5)).astype(np.float32), spacing=(2, 1, 0.5),
-                 origin=(1, 2, 3))
+    vol = Volume(
+        rng.normal(size=(3, 4, 5)).astype(np.float32), spacing=(2, 1, 0.5), origin=(1, 2, 3)
+    )
     out = {}
     for suffix in (".nii", ".nii.gz", ".nrrd", ".mha", ".npy", ".npz"):
         write_volume(vol, folder / f"ok{suffix}")
         out[suffix] = (folder / f"ok{suffix}").read_bytes()
     import tifffile
 
-    tifffile.imwrite(folder / "ok.tif", (vol.data * 50 + 100).astype(np.uint8),
-                     photometric="minisblack")
+    tifffile.imwrite(
+        folder / "ok.tif", (vol.data * 50 + 100).astype(np.uint8), photometric="minisblack"
+    )
     out[".tif"] = (folder / "ok.tif").read_bytes()
     (folder / "ok.raw").write_bytes((vol.data * 10).astype(np.int16).tobytes())
-    out[".dat"] = b"ObjectFileName: ok.raw\nResolution: 5 4 3\nSliceThickness: 1 1 2\nFormat: SHORT\n"
+    out[".dat"] = (
+        b"ObjectFileName: ok.raw\nResolution: 5 4 3\nSliceThickness: 1 1 2\nFormat: SHORT\n"
+    )
     from pathlib import Path
 
     fixtures = Path(__file__).parent / "data" / "vti"
     out[".vti"] = (fixtures / "appended_raw_zlib.vti").read_bytes()
     out[".vti-b64"] = (fixtures / "binary_zlib.vti").read_bytes()
-    out[".mhd"] = (b"ObjectType = Image\nNDims = 3\nDimSize = 5 4 3\nElementType = MET_SHORT\n"
-                   b"ElementDataFile = ok.raw\n")
+    out[".mhd"] = (
+        b"ObjectType = Image\nNDims = 3\nDimSize = 5 4 3\nElementType = MET_SHORT\n"
+        b"ElementDataFile = ok.raw\n"
+    )
     return out
 
 
@@ -224,11 +234,13 @@ def test_zlib_bomb_in_vti_is_bounded(tmp_path):
     """A block claiming 64 bytes that inflates to megabytes is refused without inflating it."""
     bomb = zlib.compress(bytes(10_000_000))
     header = np.array([2, 64, 64, len(bomb), len(bomb)], dtype="<u8").tobytes()
-    xml = (b'<VTKFile type="ImageData" version="1.0" byte_order="LittleEndian" '
-           b'header_type="UInt64" compressor="vtkZLibDataCompressor"><ImageData '
-           b'WholeExtent="0 3 0 3 0 1" Origin="0 0 0" Spacing="1 1 1"><Piece Extent="0 3 0 3 0 1">'
-           b'<PointData Scalars="a"><DataArray type="Float32" Name="a" format="appended" '
-           b'offset="0"/></PointData></Piece></ImageData><AppendedData encoding="raw">_')
+    xml = (
+        b'<VTKFile type="ImageData" version="1.0" byte_order="LittleEndian" '
+        b'header_type="UInt64" compressor="vtkZLibDataCompressor"><ImageData '
+        b'WholeExtent="0 3 0 3 0 1" Origin="0 0 0" Spacing="1 1 1"><Piece Extent="0 3 0 3 0 1">'
+        b'<PointData Scalars="a"><DataArray type="Float32" Name="a" format="appended" '
+        b'offset="0"/></PointData></Piece></ImageData><AppendedData encoding="raw">_'
+    )
     (tmp_path / "bomb.vti").write_bytes(xml + header + bomb + bomb + b"</AppendedData></VTKFile>")
     with pytest.raises(DvaoError):
         read_volume(tmp_path / "bomb.vti")

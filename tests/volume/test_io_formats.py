@@ -21,8 +21,9 @@ SPACING = (2.5, 0.75, 0.5)  # (dz, dy, dx)
 ORIGIN = (-10.0, 20.0, 3.25)  # (x, y, z) LPS
 ANGLE = np.deg2rad(20.0)
 # rotation about z: columns are the physical directions of the i, j, k axes
-ROT = np.array([[np.cos(ANGLE), -np.sin(ANGLE), 0.0], [np.sin(ANGLE), np.cos(ANGLE), 0.0],
-                [0.0, 0.0, 1.0]])
+ROT = np.array(
+    [[np.cos(ANGLE), -np.sin(ANGLE), 0.0], [np.sin(ANGLE), np.cos(ANGLE), 0.0], [0.0, 0.0, 1.0]]
+)
 
 
 def _data(dtype=np.int16) -> np.ndarray:
@@ -31,8 +32,9 @@ def _data(dtype=np.int16) -> np.ndarray:
 
 
 def _volume() -> Volume:
-    return Volume(_data().astype(np.float32), spacing=SPACING, origin=ORIGIN,
-                  direction=tuple(ROT.ravel()))
+    return Volume(
+        _data().astype(np.float32), spacing=SPACING, origin=ORIGIN, direction=tuple(ROT.ravel())
+    )
 
 
 def _assert_geometry(v: Volume, spacing=SPACING, origin=ORIGIN, direction=ROT) -> None:
@@ -76,8 +78,9 @@ def test_nifti_written_by_nibabel(tmp_path, suffix):
 
 def test_sheared_nifti_falls_back_to_the_affine(tmp_path):
     """ITK refuses non-orthonormal s-forms; the affine then maps index → position exactly."""
-    ras = np.array([[1.0, 0.3, 0.0, 5.0], [0.0, 1.0, 0.0, 6.0], [0.0, 0.0, 2.0, 7.0],
-                    [0.0, 0.0, 0.0, 1.0]])
+    ras = np.array(
+        [[1.0, 0.3, 0.0, 5.0], [0.0, 1.0, 0.0, 6.0], [0.0, 0.0, 2.0, 7.0], [0.0, 0.0, 0.0, 1.0]]
+    )
     img = nib.Nifti1Image(_data().transpose(2, 1, 0), ras)
     img.set_qform(None, code=0)
     img.set_sform(ras, code=2)
@@ -88,8 +91,9 @@ def test_sheared_nifti_falls_back_to_the_affine(tmp_path):
     d = np.reshape(v.direction, (3, 3))
     dz, dy, dx = v.spacing
     for ijk in ([0, 0, 0], [1, 0, 0], [2, 3, 1], [5, 4, 3]):
-        np.testing.assert_allclose(v.origin + d @ (np.array(ijk) * (dx, dy, dz)),
-                                   (lps @ [*ijk, 1.0])[:3], atol=1e-12)
+        np.testing.assert_allclose(
+            v.origin + d @ (np.array(ijk) * (dx, dy, dz)), (lps @ [*ijk, 1.0])[:3], atol=1e-12
+        )
 
 
 @pytest.mark.parametrize("detached", [False, True])
@@ -101,8 +105,9 @@ def test_nrrd_written_by_pynrrd(tmp_path, detached):
         "encoding": "gzip",
     }
     path = tmp_path / ("scan.nhdr" if detached else "scan.nrrd")
-    nrrd.write(str(path), _data().transpose(2, 1, 0), header, detached_header=detached,
-               index_order="F")
+    nrrd.write(
+        str(path), _data().transpose(2, 1, 0), header, detached_header=detached, index_order="F"
+    )
     v = read_volume(path)
     np.testing.assert_array_equal(v.data, _data())
     _assert_geometry(v)
@@ -112,8 +117,11 @@ def test_nrrd_written_by_pynrrd(tmp_path, detached):
 def test_nrrd_in_ras_space_is_converted_to_lps(tmp_path):
     ras_dirs = np.diag([-1.0, -1.0, 1.0]) @ ROT @ np.diag(SPACING[::-1])
     ras_origin = np.array(ORIGIN) * [-1, -1, 1]
-    header = {"space": "right-anterior-superior", "space directions": ras_dirs.T,
-              "space origin": ras_origin}
+    header = {
+        "space": "right-anterior-superior",
+        "space directions": ras_dirs.T,
+        "space origin": ras_origin,
+    }
     path = tmp_path / "ras.nrrd"
     nrrd.write(str(path), _data().transpose(2, 1, 0), header, index_order="F")
     v = read_volume(path)
@@ -129,17 +137,24 @@ def test_metaimage_written_by_hand(tmp_path, compressed):
         import zlib
 
         payload = zlib.compress(payload)
-    header = "\n".join([
-        "ObjectType = Image", "NDims = 3", "BinaryData = True", "BinaryDataByteOrderMSB = False",
-        "Modality = MET_MOD_CT",
-        f"CompressedData = {compressed}",
-        *([f"CompressedDataSize = {len(payload)}"] if compressed else []),
-        "TransformMatrix = " + " ".join(f"{v:.17g}" for v in ROT.T.ravel()),
-        "Offset = " + " ".join(f"{v:.17g}" for v in ORIGIN),
-        "ElementSpacing = " + " ".join(str(s) for s in SPACING[::-1]),
-        "DimSize = " + " ".join(str(n) for n in SHAPE[::-1]),
-        "ElementType = MET_USHORT", "ElementDataFile = scan.raw", "",
-    ])
+    header = "\n".join(
+        [
+            "ObjectType = Image",
+            "NDims = 3",
+            "BinaryData = True",
+            "BinaryDataByteOrderMSB = False",
+            "Modality = MET_MOD_CT",
+            f"CompressedData = {compressed}",
+            *([f"CompressedDataSize = {len(payload)}"] if compressed else []),
+            "TransformMatrix = " + " ".join(f"{v:.17g}" for v in ROT.T.ravel()),
+            "Offset = " + " ".join(f"{v:.17g}" for v in ORIGIN),
+            "ElementSpacing = " + " ".join(str(s) for s in SPACING[::-1]),
+            "DimSize = " + " ".join(str(n) for n in SHAPE[::-1]),
+            "ElementType = MET_USHORT",
+            "ElementDataFile = scan.raw",
+            "",
+        ]
+    )
     (tmp_path / "scan.raw").write_bytes(payload)
     (tmp_path / "scan.mhd").write_text(header)
     v = read_volume(tmp_path / "scan.mhd")
@@ -166,8 +181,9 @@ def test_npy_and_npz_written_by_numpy(tmp_path):
     with pytest.raises(DvaoError, match="choose one"):
         read_volume(tmp_path / "two.npz")
     np.testing.assert_array_equal(read_volume(f"{tmp_path / 'two.npz'}:ct").data, _data())
-    np.testing.assert_array_equal(read_volume(tmp_path / "two.npz", key="mask").data,
-                                  (_data() > 0).astype(np.float32))
+    np.testing.assert_array_equal(
+        read_volume(tmp_path / "two.npz", key="mask").data, (_data() > 0).astype(np.float32)
+    )
     with pytest.raises(DvaoError, match="no array 'nope'"):
         read_volume(f"{tmp_path / 'two.npz'}:nope")
 
@@ -218,8 +234,9 @@ def test_our_nrrd_read_by_pynrrd(tmp_path):
     data, header = nrrd.read(str(tmp_path / "ao.nrrd"), index_order="C")
     np.testing.assert_array_equal(data, _volume().data)
     assert header["space"] == "left-posterior-superior"
-    np.testing.assert_allclose(header["space directions"].T, ROT @ np.diag(SPACING[::-1]),
-                               atol=1e-6)
+    np.testing.assert_allclose(
+        header["space directions"].T, ROT @ np.diag(SPACING[::-1]), atol=1e-6
+    )
     np.testing.assert_allclose(header["space origin"], ORIGIN)
 
 
@@ -245,8 +262,9 @@ def test_write_replaces_atomically_and_keeps_old_file_on_failure(tmp_path):
 def test_mhd_pair_points_at_its_data_file(tmp_path):
     write_volume(_volume(), tmp_path / "ao.mhd")
     header = (tmp_path / "ao.mhd").read_text()
-    data_file = [ln.split("=")[1].strip() for ln in header.splitlines()
-                 if ln.startswith("ElementDataFile")][0]
+    data_file = [
+        ln.split("=")[1].strip() for ln in header.splitlines() if ln.startswith("ElementDataFile")
+    ][0]
     assert (tmp_path / data_file).is_file() and data_file.startswith("ao.")
 
 

@@ -16,25 +16,59 @@ TABLE = [
     ("qim3d-examples/fibers_150x150x150.tif", (150, 150, 150), (1, 1, 1), "uint8", None, None),
     ("qim3d-examples/fly_150x256x256.tif", (150, 256, 256), (1, 1, 1), "uint8", None, None),
     ("qim3d-examples/shell_225x128x128.tif", (225, 128, 128), (1, 1, 1), "uint8", None, None),
-    ("totalsegmentator-example/example_ct.nii.gz", (112, 101, 122), (3, 3, 3), "int32",
-     (-1207, 3382), None),
-    ("totalsegmentator-example/example_ct_sm.nii.gz", (30, 101, 122), (3, 3, 3), "int16",
-     (-1100, 1207), None),
-    ("totalsegmentator-example/example_mr_sm.nii.gz", (20, 91, 117), (3, 3, 3), "int16", None,
-     None),
-    ("totalsegmentator-example/example_seg.nii.gz", (30, 101, 122), (3, 3, 3), "uint8", None,
-     None),
-    ("lidc2-chest-ct/LIDC2.mha", (133, 256, 256), (2.5, 1.40625, 1.40625), "uint8", (0, 255),
-     None),
+    (
+        "totalsegmentator-example/example_ct.nii.gz",
+        (112, 101, 122),
+        (3, 3, 3),
+        "int32",
+        (-1207, 3382),
+        None,
+    ),
+    (
+        "totalsegmentator-example/example_ct_sm.nii.gz",
+        (30, 101, 122),
+        (3, 3, 3),
+        "int16",
+        (-1100, 1207),
+        None,
+    ),
+    (
+        "totalsegmentator-example/example_mr_sm.nii.gz",
+        (20, 91, 117),
+        (3, 3, 3),
+        "int16",
+        None,
+        None,
+    ),
+    ("totalsegmentator-example/example_seg.nii.gz", (30, 101, 122), (3, 3, 3), "uint8", None, None),
+    ("lidc2-chest-ct/LIDC2.mha", (133, 256, 256), (2.5, 1.40625, 1.40625), "uint8", (0, 255), None),
     ("bonelab-leg-ct", (46, 512, 512), (3.0, 0.84, 0.84), None, (-1000, 3095), "CT"),
     ("imageio-stent-ct/stent.npz", (256, 128, 128), (1, 1, 1), "int16", (0, 2000), None),
     ("scivis-bonsai/bonsai.vti", (256, 256, 256), (1, 1, 1), "uint8", (0, 255), None),
-    ("nilearn-mni152/mni_icbm152_t1_tal_nlin_sym_09a_converted.nii.gz", (189, 233, 197),
-     (1, 1, 1), "uint8", None, None),
-    ("nilearn-mni152/mni_icbm152_gm_tal_nlin_sym_09a_converted.nii.gz", (189, 233, 197),
-     (1, 1, 1), "uint8", None, None),
-    ("nilearn-mni152/mni_icbm152_wm_tal_nlin_sym_09a_converted.nii.gz", (189, 233, 197),
-     (1, 1, 1), "uint8", None, None),
+    (
+        "nilearn-mni152/mni_icbm152_t1_tal_nlin_sym_09a_converted.nii.gz",
+        (189, 233, 197),
+        (1, 1, 1),
+        "uint8",
+        None,
+        None,
+    ),
+    (
+        "nilearn-mni152/mni_icbm152_gm_tal_nlin_sym_09a_converted.nii.gz",
+        (189, 233, 197),
+        (1, 1, 1),
+        "uint8",
+        None,
+        None,
+    ),
+    (
+        "nilearn-mni152/mni_icbm152_wm_tal_nlin_sym_09a_converted.nii.gz",
+        (189, 233, 197),
+        (1, 1, 1),
+        "uint8",
+        None,
+        None,
+    ),
     ("vrd-stroke-mri/T1.nii.gz", (140, 160, 124), (1, 1, 1), "uint8", None, None),
     ("vrd-stroke-mri/T2.nii.gz", (140, 160, 124), (1, 1, 1), "uint8", None, None),
     ("vrd-stroke-mri/FLAIR.nii.gz", (140, 160, 124), (1, 1, 1), "uint8", None, None),
@@ -42,10 +76,14 @@ TABLE = [
 ]
 
 
-@pytest.mark.parametrize("rel, shape, spacing, dtype, value_range, modality", TABLE,
-                         ids=[t[0].split("/")[-1] for t in TABLE])
-def test_shared_volume_loads_as_documented(shared_data, rel, shape, spacing, dtype, value_range,
-                                           modality):
+@pytest.mark.parametrize(
+    "rel, shape, spacing, dtype, value_range, modality",
+    TABLE,
+    ids=[t[0].split("/")[-1] for t in TABLE],
+)
+def test_shared_volume_loads_as_documented(
+    shared_data, rel, shape, spacing, dtype, value_range, modality
+):
     v = read_volume(shared_data / rel)
     assert v.shape == shape
     np.testing.assert_allclose(v.spacing, spacing, rtol=1e-6)
@@ -81,12 +119,15 @@ def test_dicom_file_path_reads_its_series(shared_data):
     assert read_volume(one).shape == (46, 512, 512)
 
 
-@pytest.mark.parametrize("rel", [
-    "totalsegmentator-example/example_ct.nii.gz",
-    "vrd-stroke-mri/T2.nii.gz",  # uint8 with scl_slope ≈ 2.008
-    "vrd-stroke-mri/FLAIR.nii.gz",  # oblique direction
-    "lidc2-chest-ct/LIDC2.mha",
-])
+@pytest.mark.parametrize(
+    "rel",
+    [
+        "totalsegmentator-example/example_ct.nii.gz",
+        "vrd-stroke-mri/T2.nii.gz",  # uint8 with scl_slope ≈ 2.008
+        "vrd-stroke-mri/FLAIR.nii.gz",  # oblique direction
+        "lidc2-chest-ct/LIDC2.mha",
+    ],
+)
 def test_nifti_and_metaimage_agree_with_simpleitk(shared_data, rel):
     import SimpleITK as sitk
 

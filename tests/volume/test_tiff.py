@@ -24,15 +24,21 @@ def test_multipage_round_trip_without_resolution_is_unit_spacing(tmp_path):
 
 
 def test_compressed_multipage(tmp_path):
-    tifffile.imwrite(tmp_path / "s.tiff", _stack(np.uint8), compression="zlib",
-                     photometric="minisblack")
+    tifffile.imwrite(
+        tmp_path / "s.tiff", _stack(np.uint8), compression="zlib", photometric="minisblack"
+    )
     np.testing.assert_array_equal(read_volume(tmp_path / "s.tiff").data, _stack(np.uint8))
 
 
 def test_imagej_calibration_in_microns(tmp_path):
     # 4 pixels per µm in-plane → 0.25 µm; slices 0.5 µm apart
-    tifffile.imwrite(tmp_path / "ij.tif", _stack(), imagej=True, resolution=(4.0, 4.0),
-                     metadata={"spacing": 0.5, "unit": "um", "axes": "ZYX"})
+    tifffile.imwrite(
+        tmp_path / "ij.tif",
+        _stack(),
+        imagej=True,
+        resolution=(4.0, 4.0),
+        metadata={"spacing": 0.5, "unit": "um", "axes": "ZYX"},
+    )
     v = read_volume(tmp_path / "ij.tif")
     np.testing.assert_array_equal(v.data, _stack())
     np.testing.assert_allclose(v.spacing, (0.5e-3, 0.25e-3, 0.25e-3))
@@ -40,15 +46,25 @@ def test_imagej_calibration_in_microns(tmp_path):
 
 
 def test_imagej_without_unit_is_unit_spacing(tmp_path):
-    tifffile.imwrite(tmp_path / "ij.tif", _stack(), imagej=True, resolution=(4.0, 2.0),
-                     metadata={"spacing": 3.0, "axes": "ZYX"})
+    tifffile.imwrite(
+        tmp_path / "ij.tif",
+        _stack(),
+        imagej=True,
+        resolution=(4.0, 2.0),
+        metadata={"spacing": 3.0, "axes": "ZYX"},
+    )
     assert read_volume(tmp_path / "ij.tif").spacing == (1.0, 1.0, 1.0)
 
 
 def test_resolution_in_centimetres_gives_mm_and_cubic_voxels(tmp_path):
     # 50 pixels per cm = 0.2 mm; 20 per cm = 0.5 mm; no z information → dz = dx
-    tifffile.imwrite(tmp_path / "cm.tif", _stack(), resolution=(50.0, 20.0),
-                     resolutionunit="CENTIMETER", photometric="minisblack")
+    tifffile.imwrite(
+        tmp_path / "cm.tif",
+        _stack(),
+        resolution=(50.0, 20.0),
+        resolutionunit="CENTIMETER",
+        photometric="minisblack",
+    )
     np.testing.assert_allclose(read_volume(tmp_path / "cm.tif").spacing, (0.2, 0.5, 0.2))
 
 
@@ -75,8 +91,9 @@ def test_single_page_or_rgb_is_refused(tmp_path):
     tifffile.imwrite(tmp_path / "rgb.tif", np.zeros((3, 5, 6, 3), np.uint8), photometric="rgb")
     with pytest.raises(DvaoError):
         read_volume(tmp_path / "rgb.tif")
-    tifffile.imwrite(tmp_path / "planar.tif", _stack(np.uint8), photometric="rgb",
-                     planarconfig="separate")
+    tifffile.imwrite(
+        tmp_path / "planar.tif", _stack(np.uint8), photometric="rgb", planarconfig="separate"
+    )
     with pytest.raises(DvaoError, match="colour"):
         read_volume(tmp_path / "planar.tif")
 

@@ -35,7 +35,12 @@ def test_volume_rejects_bad_spacing():
 
 
 def test_normalize_minmax_and_window():
-    data = np.array([-1024, 0, 1000, 3071], dtype=np.float32).reshape(1, 1, 4).repeat(2, 0).repeat(2, 1)
+    data = (
+        np.array([-1024, 0, 1000, 3071], dtype=np.float32)
+        .reshape(1, 1, 4)
+        .repeat(2, 0)
+        .repeat(2, 1)
+    )
     v = Volume(data)
     n = normalize(v)
     assert n.data.min() == 0 and n.data.max() == 1

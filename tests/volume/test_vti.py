@@ -25,9 +25,19 @@ def expected() -> np.ndarray:
 
 def test_all_encodings_are_present():
     joined = " ".join(NAMES)
-    for part in ("ascii", "binary", "binary_zlib", "appended_raw", "appended_raw_zlib",
-                 "appended_base64", "appended_base64_zlib", "uint32", "bigendian", "lzma",
-                 "pieces"):
+    for part in (
+        "ascii",
+        "binary",
+        "binary_zlib",
+        "appended_raw",
+        "appended_raw_zlib",
+        "appended_base64",
+        "appended_base64_zlib",
+        "uint32",
+        "bigendian",
+        "lzma",
+        "pieces",
+    ):
         assert part in joined
 
 
@@ -61,29 +71,41 @@ def test_truncated_files_fail_cleanly(tmp_path, name):
 
 
 def test_wrong_extent_for_data(tmp_path):
-    path = _variant(tmp_path, "appended_raw.vti",
-                    lambda raw: raw.replace(b'Extent="2 6 0 3 1 3"', b'Extent="2 7 0 3 1 3"'))
+    path = _variant(
+        tmp_path,
+        "appended_raw.vti",
+        lambda raw: raw.replace(b'Extent="2 6 0 3 1 3"', b'Extent="2 7 0 3 1 3"'),
+    )
     with pytest.raises(DvaoError):
         read_volume(path)
 
 
 def test_multi_component_is_refused(tmp_path):
-    path = _variant(tmp_path, "ascii.vti", lambda raw: raw.replace(
-        b'type="Int16" Name="density"', b'type="Int16" Name="density" NumberOfComponents="3"'))
+    path = _variant(
+        tmp_path,
+        "ascii.vti",
+        lambda raw: raw.replace(
+            b'type="Int16" Name="density"', b'type="Int16" Name="density" NumberOfComponents="3"'
+        ),
+    )
     with pytest.raises(DvaoError, match="3 components"):
         read_volume(path)
 
 
 def test_lz4_is_refused_with_a_clear_message(tmp_path):
-    path = _variant(tmp_path, "binary_zlib.vti",
-                    lambda raw: raw.replace(b"vtkZLibDataCompressor", b"vtkLZ4DataCompressor"))
+    path = _variant(
+        tmp_path,
+        "binary_zlib.vti",
+        lambda raw: raw.replace(b"vtkZLibDataCompressor", b"vtkLZ4DataCompressor"),
+    )
     with pytest.raises(DvaoError, match="LZ4DataCompressor is not supported"):
         read_volume(path)
 
 
 def test_not_image_data(tmp_path):
-    path = _variant(tmp_path, "ascii.vti",
-                    lambda raw: raw.replace(b'type="ImageData"', b'type="PolyData"'))
+    path = _variant(
+        tmp_path, "ascii.vti", lambda raw: raw.replace(b'type="ImageData"', b'type="PolyData"')
+    )
     with pytest.raises(DvaoError, match="not a VTK ImageData"):
         read_volume(path)
 
@@ -92,7 +114,9 @@ def test_cell_data_only_is_refused(tmp_path):
     def to_cells(raw: bytes) -> bytes:
         raw = re.sub(rb"<PointData[^>]*>", b"<CellData>", raw, count=1)
         return raw.replace(b"</PointData>", b"</CellData>").replace(
-            b"<CellData>\n    </CellData>\n", b"")
+            b"<CellData>\n    </CellData>\n", b""
+        )
+
     with pytest.raises(DvaoError, match="no point data"):
         read_volume(_variant(tmp_path, "ascii.vti", to_cells))
 
@@ -101,5 +125,6 @@ def test_nan_voxels_are_refused(tmp_path):
     def nan(raw: bytes) -> bytes:
         raw = raw.replace(b'type="Int16" Name="density"', b'type="Float32" Name="density"')
         return raw.replace(b"-50 -49", b"nan -49", 1)
+
     with pytest.raises(DvaoError, match="NaN"):
         read_volume(_variant(tmp_path, "ascii.vti", nan))

@@ -52,7 +52,9 @@ def _host_has_avx512() -> bool:
 
     if config.CPU_FEATURES:  # an explicit feature string decides
         return "+avx512f" in config.CPU_FEATURES.split(",")
-    if config.CPU_NAME and config.CPU_NAME != "host":  # a named (e.g. generic) target: stay portable
+    if (
+        config.CPU_NAME and config.CPU_NAME != "host"
+    ):  # a named (e.g. generic) target: stay portable
         return False
     try:
         return bool(llvm.get_host_cpu_features().get("avx512f", False))
@@ -77,18 +79,30 @@ def _splat(builder: ir.IRBuilder, value: ir.Value) -> ir.Value:
     return builder.shuffle_vector(v, ir.Constant(vt, None), ir.Constant(_vi, [0] * LANES))
 
 
-def _texel_pairs(builder: ir.IRBuilder, lut: ir.Value, t: ir.Value, avx512: bool) -> tuple[ir.Value, ir.Value]:
+def _texel_pairs(
+    builder: ir.IRBuilder, lut: ir.Value, t: ir.Value, avx512: bool
+) -> tuple[ir.Value, ir.Value]:
     """``(lut[t], lut[t + 1])`` for 16 lanes of ``t``."""
     if avx512:
         i8p = ir.IntType(8).as_pointer()
         fnty = ir.FunctionType(_vq8, [_vq8, i8p, _vi8, _vm8, _i32])
-        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.x86.avx512.mask.gather.dpq.512")
+        fn = cgutils.get_or_insert_function(
+            builder.module, fnty, "llvm.x86.avx512.mask.gather.dpq.512"
+        )
         base = builder.bitcast(lut, i8p)
         halves = []
         for h in (0, 8):
             idx = builder.shuffle_vector(t, t, ir.Constant(_vi8, list(range(h, h + 8))))
-            q = builder.call(fn, [ir.Constant(_vq8, None), base, idx, ir.Constant(_vm8, [1] * 8),
-                                  ir.Constant(_i32, 4)])
+            q = builder.call(
+                fn,
+                [
+                    ir.Constant(_vq8, None),
+                    base,
+                    idx,
+                    ir.Constant(_vm8, [1] * 8),
+                    ir.Constant(_i32, 4),
+                ],
+            )
             halves.append(builder.bitcast(q, _vf))  # lanes (lut[t], lut[t+1]) interleaved
         a0 = builder.shuffle_vector(halves[0], halves[1], ir.Constant(_vi, list(range(0, 32, 2))))
         a1 = builder.shuffle_vector(halves[0], halves[1], ir.Constant(_vi, list(range(1, 32, 2))))
@@ -104,7 +118,9 @@ def _texel_pairs(builder: ir.IRBuilder, lut: ir.Value, t: ir.Value, avx512: bool
 
 def _make_tile_step(spread: bool, avx512: bool):
     @intrinsic
-    def tile_step(typingctx, vp, base, sy, sz, wx, wy, wz, lut, occ, dark, width, b, lo, hi, rows, es, wm):
+    def tile_step(
+        typingctx, vp, base, sy, sz, wx, wy, wz, lut, occ, dark, width, b, lo, hi, rows, es, wm
+    ):
         """Advance one tile by one sample; see the module docstring.
 
         ``vp``: the flat zero-padded volume (with a margin so that masked lanes read in bounds);
@@ -112,7 +128,9 @@ def _make_tile_step(spread: bool, avx512: bool):
         ``kz``; ``sy``/``sz``: row and plane strides; ``wx, wy, wz``: upper-neighbour weights;
         ``occ``/``dark``: flat ``[ROWS, width]`` per-voxel state; ``b``: the tile's first voxel.
         """
-        sig = types.int64(vp, base, sy, sz, wx, wy, wz, lut, occ, dark, width, b, lo, hi, rows, es, wm)
+        sig = types.int64(
+            vp, base, sy, sz, wx, wy, wz, lut, occ, dark, width, b, lo, hi, rows, es, wm
+        )
 
         def codegen(context, builder, signature, args):
             def array(k):
@@ -132,7 +150,8 @@ def _make_tile_step(spread: bool, avx512: bool):
             vay0, vay1 = _splat(builder, builder.fsub(one, ay1)), _splat(builder, ay1)
             vaz0, vaz1 = _splat(builder, builder.fsub(one, az1)), _splat(builder, az1)
             fma = cgutils.get_or_insert_function(
-                builder.module, ir.FunctionType(_vf, [_vf, _vf, _vf]), "llvm.fma.v16f32")
+                builder.module, ir.FunctionType(_vf, [_vf, _vf, _vf]), "llvm.fma.v16f32"
+            )
 
             def lerp(a, c, w0, w1):  # a·w0 + c·w1, as the plain oracle's (1 − w)·a + w·c
                 return builder.call(fma, [a, w0, builder.fmul(c, w1)])
@@ -143,24 +162,40 @@ def _make_tile_step(spread: bool, avx512: bool):
             def x_lerped(offset):
                 ptr = builder.gep(avp.data, [builder.add(p0, offset)])
                 lo_ = builder.load(builder.bitcast(ptr, vfp), align=4)
-                hi_ = builder.load(builder.bitcast(builder.gep(ptr, [ir.Constant(_i64, 1)]), vfp), align=4)
+                hi_ = builder.load(
+                    builder.bitcast(builder.gep(ptr, [ir.Constant(_i64, 1)]), vfp), align=4
+                )
                 return lerp(lo_, hi_, vax0, vax1)
 
             near = [x_lerped(builder.mul(ir.Constant(_i64, r), sy_)) for r in range(ROWS + 1)]
-            far = [x_lerped(builder.add(sz_, builder.mul(ir.Constant(_i64, r), sy_))) for r in range(ROWS + 1)]
+            far = [
+                x_lerped(builder.add(sz_, builder.mul(ir.Constant(_i64, r), sy_)))
+                for r in range(ROWS + 1)
+            ]
 
-            n_tex = context.cast(builder, builder.extract_value(alut.shape, 0), types.intp, types.int32)
+            n_tex = context.cast(
+                builder, builder.extract_value(alut.shape, 0), types.intp, types.int32
+            )
             top = builder.sub(n_tex, ir.Constant(_i32, 1))
             vftop = _splat(builder, builder.sitofp(top, _f32))
             vtmax = _splat(builder, builder.sub(top, ir.Constant(_i32, 1)))
-            lane = builder.add(_splat(builder, arg(11, types.int32)), ir.Constant(_vi, list(range(LANES))))
-            inside_x = builder.and_(builder.icmp_signed(">=", lane, _splat(builder, arg(12, types.int32))),
-                                    builder.icmp_signed("<", lane, _splat(builder, arg(13, types.int32))))
+            lane = builder.add(
+                _splat(builder, arg(11, types.int32)), ir.Constant(_vi, list(range(LANES)))
+            )
+            inside_x = builder.and_(
+                builder.icmp_signed(">=", lane, _splat(builder, arg(12, types.int32))),
+                builder.icmp_signed("<", lane, _splat(builder, arg(13, types.int32))),
+            )
             ves, vwm = _splat(builder, es_), _splat(builder, wm_)
             # Three phases over the rows, so that the four rows' table gathers are in flight together.
             texel = []
             for r in range(ROWS):
-                v = lerp(lerp(near[r], near[r + 1], vay0, vay1), lerp(far[r], far[r + 1], vay0, vay1), vaz0, vaz1)
+                v = lerp(
+                    lerp(near[r], near[r + 1], vay0, vay1),
+                    lerp(far[r], far[r + 1], vay0, vay1),
+                    vaz0,
+                    vaz1,
+                )
                 v = builder.select(builder.fcmp_ordered(">", v, vzero), v, vzero)
                 v = builder.select(builder.fcmp_ordered("<", v, vone), v, vone)
                 pos = builder.fmul(v, vftop)
@@ -176,7 +211,9 @@ def _make_tile_step(spread: bool, avx512: bool):
                 at = builder.add(builder.mul(ir.Constant(_i64, r), width_), b_)
                 optr = builder.bitcast(builder.gep(aocc.data, [at]), vfp)
                 o = builder.load(optr, align=4)
-                row_on = _splat(builder, builder.trunc(builder.lshr(rows_, ir.Constant(_i64, r)), _i1))
+                row_on = _splat(
+                    builder, builder.trunc(builder.lshr(rows_, ir.Constant(_i64, r)), _i1)
+                )
                 active = builder.and_(inside_x, row_on)
                 live = builder.and_(active, builder.fcmp_ordered("<", o, ves))
                 delta = builder.select(live, builder.fmul(builder.fsub(vone, o), alpha), vzero)
@@ -184,7 +221,9 @@ def _make_tile_step(spread: bool, avx512: bool):
                 builder.store(o2, optr, align=4)
                 if spread:
                     dptr = builder.bitcast(builder.gep(adark.data, [at]), vfp)
-                    builder.store(builder.call(fma, [vwm, delta, builder.load(dptr, align=4)]), dptr, align=4)
+                    builder.store(
+                        builder.call(fma, [vwm, delta, builder.load(dptr, align=4)]), dptr, align=4
+                    )
                 still = builder.and_(active, builder.fcmp_ordered("<", o2, ves))
                 bits = builder.zext(builder.bitcast(still, ir.IntType(LANES)), _i64)
                 result = builder.or_(result, builder.shl(bits, ir.Constant(_i64, LANES * r)))

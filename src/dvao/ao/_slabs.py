@@ -5,8 +5,9 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 
 
-def slabs(total: int, size: int, *, desc: str, progress: bool,
-          cancel: Callable[[], bool] | None) -> Iterator[tuple[int, int]]:
+def slabs(
+    total: int, size: int, *, desc: str, progress: bool, cancel: Callable[[], bool] | None
+) -> Iterator[tuple[int, int]]:
     """Yield ``(k0, k1)`` ranges of at most ``size`` slices; raise ``Cancelled`` when asked to stop."""
     from dvao.ao.monte_carlo import Cancelled
 

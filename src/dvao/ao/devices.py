@@ -52,7 +52,9 @@ def march_on_device(
         import torch
 
         if not torch.cuda.is_available():
-            raise DvaoError(f"device {device!r} asked for, but PyTorch sees no CUDA GPU; use --device cpu")
+            raise DvaoError(
+                f"device {device!r} asked for, but PyTorch sees no CUDA GPU; use --device cpu"
+            )
     if backend == "triton":
         from dvao.ao.triton_backend import triton_march
 

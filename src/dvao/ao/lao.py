@@ -57,7 +57,27 @@ def local_ambient_occlusion(
     if device != "cpu":
         from dvao.ao.devices import march_on_device
 
-        return march_on_device(intensity, lut, spacing, settings, spread=spread, unit=unit,
-                               diagonal=diagonal, device=device, progress=progress, cancel=cancel)
-    return march(intensity, lut, spacing, settings, spread=spread, unit=unit, diagonal=diagonal,
-                 progress=progress, cancel=cancel, desc=f"LAO ({light})")
+        return march_on_device(
+            intensity,
+            lut,
+            spacing,
+            settings,
+            spread=spread,
+            unit=unit,
+            diagonal=diagonal,
+            device=device,
+            progress=progress,
+            cancel=cancel,
+        )
+    return march(
+        intensity,
+        lut,
+        spacing,
+        settings,
+        spread=spread,
+        unit=unit,
+        diagonal=diagonal,
+        progress=progress,
+        cancel=cancel,
+        desc=f"LAO ({light})",
+    )

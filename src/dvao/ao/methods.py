@@ -52,6 +52,14 @@ def ambient_occlusion(
     if method not in AO_METHODS:
         raise DvaoError(f"unknown AO method {method!r}; choose one of {sorted(AO_METHODS)}")
     settings = DEFAULT_SETTINGS[method] if settings is None else settings
-    return AO_METHODS[method](volume.data, tf.lookup_table(texels), volume.spacing, settings,
-                              unit=unit, diagonal=diagonal, device=device, progress=progress,
-                              cancel=cancel)
+    return AO_METHODS[method](
+        volume.data,
+        tf.lookup_table(texels),
+        volume.spacing,
+        settings,
+        unit=unit,
+        diagonal=diagonal,
+        device=device,
+        progress=progress,
+        cancel=cancel,
+    )

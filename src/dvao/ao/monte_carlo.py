@@ -99,9 +99,9 @@ def _axis_limits(n_vox: int, s: float, b: float, d: np.ndarray, t: np.ndarray) -
     out = np.empty((len(d), n_vox), np.int32)
     chunk = max(1, int(2e7 // max(1, n_vox * len(t))))
     for a in range(0, len(d), chunk):
-        p = c[None, :, None] + t[None, None, :] * d[a:a + chunk, None, None]
+        p = c[None, :, None] + t[None, None, :] * d[a : a + chunk, None, None]
         inside = (p > 0.0) & (p < b)
-        out[a:a + chunk] = np.where(inside.all(-1), len(t), np.argmin(inside, axis=-1))
+        out[a : a + chunk] = np.where(inside.all(-1), len(t), np.argmin(inside, axis=-1))
     return out
 
 
@@ -158,7 +158,9 @@ def opaque_bits(vp: np.ndarray, lut: np.ndarray) -> np.ndarray:
     lookup table is zero on every texel that range can read (widened by a texel each side), the
     sample's opacity is exactly 0 and skipping it changes nothing.
     """
-    nonzero = np.concatenate([[0], np.cumsum(np.asarray(lut) > 0)]).astype(np.int64)  # texels < t that are > 0
+    nonzero = np.concatenate([[0], np.cumsum(np.asarray(lut) > 0)]).astype(
+        np.int64
+    )  # texels < t that are > 0
     out = np.empty(tuple(n - 1 for n in vp.shape), np.uint8)
     _opaque_bits(np.ascontiguousarray(vp, dtype=np.float32), nonzero, out)
     return out
@@ -195,8 +197,34 @@ def tile_cells(bits: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=_CACHE)
-def _march_group(vp, margin, wcells, lut, Y, X, k, j0, ng, oz, oy, ox, wz, wy, wx, wm_tab, lim_z, lim_y,
-                 x_lo, x_hi, es, spread, occ, dark, light, dead):
+def _march_group(
+    vp,
+    margin,
+    wcells,
+    lut,
+    Y,
+    X,
+    k,
+    j0,
+    ng,
+    oz,
+    oy,
+    ox,
+    wz,
+    wy,
+    wx,
+    wm_tab,
+    lim_z,
+    lim_y,
+    x_lo,
+    x_hi,
+    es,
+    spread,
+    occ,
+    dark,
+    light,
+    dead,
+):
     """Sum over directions of the ray values of rows ``(k, j0 … j0+ng−1)`` into ``light[:ng]``.
 
     ``occ``, ``dark``, ``light``: float32 ``[ROWS, W]`` work rows; ``dead``: uint8 ``[W / 16]``.
@@ -245,11 +273,45 @@ def _march_group(vp, margin, wcells, lut, Y, X, k, j0, ng, oz, oy, ox, wz, wy, w
                 if wcells[cbase + e] == wcells[cbase + s]:
                     continue
                 if spread:
-                    live = tile_step_spread(vp, base, X2, P, wx[d, m], wy[d, m], wz[d, m], lut, occ_flat,
-                                            dark_flat, W, b, lo, hi, rows, es, wm)
+                    live = tile_step_spread(
+                        vp,
+                        base,
+                        X2,
+                        P,
+                        wx[d, m],
+                        wy[d, m],
+                        wz[d, m],
+                        lut,
+                        occ_flat,
+                        dark_flat,
+                        W,
+                        b,
+                        lo,
+                        hi,
+                        rows,
+                        es,
+                        wm,
+                    )
                 else:
-                    live = tile_step_occlusion(vp, base, X2, P, wx[d, m], wy[d, m], wz[d, m], lut,
-                                               occ_flat, dark_flat, W, b, lo, hi, rows, es, wm)
+                    live = tile_step_occlusion(
+                        vp,
+                        base,
+                        X2,
+                        P,
+                        wx[d, m],
+                        wy[d, m],
+                        wz[d, m],
+                        lut,
+                        occ_flat,
+                        dark_flat,
+                        W,
+                        b,
+                        lo,
+                        hi,
+                        rows,
+                        es,
+                        wm,
+                    )
                 if live == 0:
                     dead[blk] = 1  # every lane stopped or left the box: nothing more to add
             if not alive:
@@ -265,8 +327,33 @@ def _march_group(vp, margin, wcells, lut, Y, X, k, j0, ng, oz, oy, ox, wz, wy, w
 
 
 @njit(parallel=True, cache=_CACHE)
-def _march_groups(vp, margin, wcells, lut, Z, Y, X, q0, q1, oz, oy, ox, wz, wy, wx, wm_tab, lim_z, lim_y,
-                  x_lo, x_hi, early_stop, spread, scratch, dead, out):
+def _march_groups(
+    vp,
+    margin,
+    wcells,
+    lut,
+    Z,
+    Y,
+    X,
+    q0,
+    q1,
+    oz,
+    oy,
+    ox,
+    wz,
+    wy,
+    wx,
+    wm_tab,
+    lim_z,
+    lim_y,
+    x_lo,
+    x_hi,
+    early_stop,
+    spread,
+    scratch,
+    dead,
+    out,
+):
     """AO of the row groups ``q0 ≤ q < q1`` (group ``q``: slice ``q // G``, rows ``ROWS·(q % G) …``).
 
     ``vp``: the flat zero-padded volume after ``margin`` floats; ``scratch`` float32
@@ -281,8 +368,34 @@ def _march_groups(vp, margin, wcells, lut, Z, Y, X, q0, q1, oz, oy, ox, wz, wy, 
         j0 = (q - k * gy) * ROWS
         ng = min(ROWS, Y - j0)
         s = scratch[r]
-        _march_group(vp, margin, wcells, lut, Y, X, k, j0, ng, oz, oy, ox, wz, wy, wx, wm_tab, lim_z, lim_y,
-                     x_lo, x_hi, es, spread, s[0], s[1], s[2], dead[r])
+        _march_group(
+            vp,
+            margin,
+            wcells,
+            lut,
+            Y,
+            X,
+            k,
+            j0,
+            ng,
+            oz,
+            oy,
+            ox,
+            wz,
+            wy,
+            wx,
+            wm_tab,
+            lim_z,
+            lim_y,
+            x_lo,
+            x_hi,
+            es,
+            spread,
+            s[0],
+            s[1],
+            s[2],
+            dead[r],
+        )
         for g in range(ng):
             for i in range(X):
                 out[k, j0 + g, i] = s[2, g, i] * inv
@@ -327,7 +440,7 @@ def march(
     padded = (Z + 2) * (Y + 2) * (X + 2)
     margin = (ROWS + 2) * (X + 2) + 2 * LANES
     vp = np.zeros(padded + 2 * margin, np.float32)
-    grid = vp[margin:margin + padded].reshape(Z + 2, Y + 2, X + 2)
+    grid = vp[margin : margin + padded].reshape(Z + 2, Y + 2, X + 2)
     grid[1:-1, 1:-1, 1:-1] = intensity
     wcells = tile_cells(opaque_bits(grid, lut))
     groups = Z * (-(-Y // ROWS))
@@ -350,9 +463,33 @@ def march(
             if cancel is not None and cancel():
                 raise Cancelled(f"{desc} cancelled")
             q1 = min(groups, q0 + chunk)
-            _march_groups(vp, margin, wcells, lut, Z, Y, X, q0, q1, tables.oz, tables.oy, tables.ox,
-                          tables.wz, tables.wy, tables.wx, wm_tab, tables.lim_z, tables.lim_y, tables.x_lo,
-                          tables.x_hi, float(settings.early_stop), spread, scratch, dead, out)
+            _march_groups(
+                vp,
+                margin,
+                wcells,
+                lut,
+                Z,
+                Y,
+                X,
+                q0,
+                q1,
+                tables.oz,
+                tables.oy,
+                tables.ox,
+                tables.wz,
+                tables.wy,
+                tables.wx,
+                wm_tab,
+                tables.lim_z,
+                tables.lim_y,
+                tables.x_lo,
+                tables.x_hi,
+                float(settings.early_stop),
+                spread,
+                scratch,
+                dead,
+                out,
+            )
             if bar is not None:
                 bar.update(sum(min(ROWS, Y - (q % -(-Y // ROWS)) * ROWS) for q in range(q0, q1)))
     finally:
@@ -400,13 +537,32 @@ def monte_carlo_ao(
     if device != "cpu":
         from dvao.ao.devices import march_on_device  # noqa: PLC0415 (torch only when asked)
 
-        return march_on_device(intensity, lut, spacing, settings, spread=False, unit=unit,
-                               diagonal=diagonal, device=device, progress=progress, cancel=cancel)
-    return march(intensity, lut, spacing, settings, spread=False, unit=unit, diagonal=diagonal,
-                 progress=progress, cancel=cancel, desc="ground-truth AO")
+        return march_on_device(
+            intensity,
+            lut,
+            spacing,
+            settings,
+            spread=False,
+            unit=unit,
+            diagonal=diagonal,
+            device=device,
+            progress=progress,
+            cancel=cancel,
+        )
+    return march(
+        intensity,
+        lut,
+        spacing,
+        settings,
+        spread=False,
+        unit=unit,
+        diagonal=diagonal,
+        progress=progress,
+        cancel=cancel,
+        desc="ground-truth AO",
+    )
 
 
 def nominal_samples(shape: tuple[int, int, int], rays: int, samples: int) -> float:
     """Voxels × rays × samples per ray: the work measure of ``samples_per_second``."""
     return float(math.prod(shape)) * rays * samples
-

@@ -107,8 +107,16 @@ def plain_monte_carlo_ao(
     geo = ray_geometry(intensity.shape, spacing, settings, unit, diagonal)
     dirs = np.ascontiguousarray(ray_directions(settings), dtype=np.float64)
     return _plain_kernel(
-        intensity, corrected_lut(lut, settings), dirs, np.array(geo.world_spacing),
-        np.array(geo.box), geo.offset, geo.step, geo.samples, float(settings.early_stop), False,
+        intensity,
+        corrected_lut(lut, settings),
+        dirs,
+        np.array(geo.world_spacing),
+        np.array(geo.box),
+        geo.offset,
+        geo.step,
+        geo.samples,
+        float(settings.early_stop),
+        False,
     )
 
 
@@ -127,7 +135,14 @@ def plain_local_ambient_occlusion(
     geo = ray_geometry(intensity.shape, spacing, settings, unit, diagonal)
     dirs = np.ascontiguousarray(ray_directions(settings), dtype=np.float64)
     return _plain_kernel(
-        intensity, corrected_lut(lut, settings), dirs, np.array(geo.world_spacing),
-        np.array(geo.box), geo.offset, geo.step, geo.samples, float(settings.early_stop),
+        intensity,
+        corrected_lut(lut, settings),
+        dirs,
+        np.array(geo.world_spacing),
+        np.array(geo.box),
+        geo.offset,
+        geo.step,
+        geo.samples,
+        float(settings.early_stop),
         light == "spread",
     )

@@ -51,7 +51,9 @@ class AOSettings:
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise DvaoError(f"{name} must be a positive number of world units, got {v!r}")
         if not (math.isfinite(self.offset) and self.offset >= 0):
-            raise DvaoError(f"offset must be a non-negative number of world units, got {self.offset!r}")
+            raise DvaoError(
+                f"offset must be a non-negative number of world units, got {self.offset!r}"
+            )
         if not (math.isfinite(self.ray_length_factor) and self.ray_length_factor > 0):
             raise DvaoError(f"ray_length_factor must be positive, got {self.ray_length_factor!r}")
         if self.directions not in ("fibonacci", "random"):
@@ -158,8 +160,12 @@ def check_inputs(intensity: np.ndarray, lut: np.ndarray) -> tuple[np.ndarray, np
     """Validate the public inputs once; return contiguous float32 copies (or views)."""
     intensity = np.asarray(intensity)
     if intensity.ndim != 3 or min(intensity.shape) < 1:
-        raise DvaoError(f"intensity must be a non-empty 3D array [z, y, x], got shape {intensity.shape}")
-    if not np.issubdtype(intensity.dtype, np.number) or np.issubdtype(intensity.dtype, np.complexfloating):
+        raise DvaoError(
+            f"intensity must be a non-empty 3D array [z, y, x], got shape {intensity.shape}"
+        )
+    if not np.issubdtype(intensity.dtype, np.number) or np.issubdtype(
+        intensity.dtype, np.complexfloating
+    ):
         raise DvaoError(f"intensity must hold real numbers, got {intensity.dtype}")
     intensity = np.ascontiguousarray(intensity, dtype=np.float32)
     if not np.all(np.isfinite(intensity)):
@@ -171,7 +177,9 @@ def check_inputs(intensity: np.ndarray, lut: np.ndarray) -> tuple[np.ndarray, np
         )
     lut = np.asarray(lut)
     if lut.ndim != 1 or lut.shape[0] < 2:
-        raise DvaoError(f"the opacity lookup table must be 1D with at least 2 texels, got shape {lut.shape}")
+        raise DvaoError(
+            f"the opacity lookup table must be 1D with at least 2 texels, got shape {lut.shape}"
+        )
     lut = np.ascontiguousarray(lut, dtype=np.float32)
     if not np.all(np.isfinite(lut)) or lut.min() < 0 or lut.max() > 1:
         raise DvaoError("the opacity lookup table must hold finite opacities in [0, 1]")

@@ -82,10 +82,14 @@ def torch_march(
                 nz = k1 - k0
 
                 def view(a, b, c, z0=z0, y0=y0, x0=x0, nz=nz):
-                    return vp[z0 + a:z0 + a + nz, y0 + b:y0 + b + Y, x0 + c:x0 + c + X]
+                    return vp[z0 + a : z0 + a + nz, y0 + b : y0 + b + Y, x0 + c : x0 + c + X]
 
-                cx = [[view(a, b, 0) * (1 - fx) + view(a, b, 1) * fx for b in (0, 1)] for a in (0, 1)]
-                v = (cx[0][0] * (1 - fy) + cx[0][1] * fy) * (1 - fz) + (cx[1][0] * (1 - fy) + cx[1][1] * fy) * fz
+                cx = [
+                    [view(a, b, 0) * (1 - fx) + view(a, b, 1) * fx for b in (0, 1)] for a in (0, 1)
+                ]
+                v = (cx[0][0] * (1 - fy) + cx[0][1] * fy) * (1 - fz) + (
+                    cx[1][0] * (1 - fy) + cx[1][1] * fy
+                ) * fz
                 pos = v.clamp(0.0, 1.0) * top
                 t = pos.long().clamp(max=top - 1)
                 f = pos - t.to(pos.dtype)
@@ -98,4 +102,3 @@ def torch_march(
             light += 1 - (dark if spread else occ)
         out[k0:k1] = (light / D).clamp(0.0, 1.0).cpu().numpy()
     return out
-

@@ -47,8 +47,32 @@ def _kernel():
     import triton.language as tl
 
     @triton.jit
-    def march_kernel(vp, lut, oz, oy, ox, wz, wy, wx, lim_z, lim_y, lim_x, out, k0, Z, Y, X, D, M,
-                     n_tex, es, inv_d, inv_m, SPREAD: tl.constexpr, BLOCK: tl.constexpr):
+    def march_kernel(
+        vp,
+        lut,
+        oz,
+        oy,
+        ox,
+        wz,
+        wy,
+        wx,
+        lim_z,
+        lim_y,
+        lim_x,
+        out,
+        k0,
+        Z,
+        Y,
+        X,
+        D,
+        M,
+        n_tex,
+        es,
+        inv_d,
+        inv_m,
+        SPREAD: tl.constexpr,
+        BLOCK: tl.constexpr,
+    ):
         # D, M, Y, ... may arrive as compile-time constants (Triton specialises integers equal to 1):
         # only tensor arithmetic below, no methods on them.
         row = tl.program_id(0)
@@ -70,7 +94,12 @@ def _kernel():
             live = tl.max(n, axis=0) > 0
             while live:
                 t = d * M + m
-                base = (k + tl.load(oz + t) + 1) * P + (j + tl.load(oy + t) + 1) * X2 + tl.load(ox + t) + 1
+                base = (
+                    (k + tl.load(oz + t) + 1) * P
+                    + (j + tl.load(oy + t) + 1) * X2
+                    + tl.load(ox + t)
+                    + 1
+                )
                 ax1 = tl.load(wx + t)
                 ay1 = tl.load(wy + t)
                 az1 = tl.load(wz + t)
@@ -79,11 +108,22 @@ def _kernel():
                 az0 = 1.0 - az1
                 act = (m < n) & (occ < es)
                 p = vp + base + i
-                c00 = tl.load(p, mask=act, other=0.0) * ax0 + tl.load(p + 1, mask=act, other=0.0) * ax1
-                c01 = tl.load(p + X2, mask=act, other=0.0) * ax0 + tl.load(p + X2 + 1, mask=act, other=0.0) * ax1
-                c10 = tl.load(p + P, mask=act, other=0.0) * ax0 + tl.load(p + P + 1, mask=act, other=0.0) * ax1
-                c11 = (tl.load(p + P + X2, mask=act, other=0.0) * ax0
-                       + tl.load(p + P + X2 + 1, mask=act, other=0.0) * ax1)
+                c00 = (
+                    tl.load(p, mask=act, other=0.0) * ax0
+                    + tl.load(p + 1, mask=act, other=0.0) * ax1
+                )
+                c01 = (
+                    tl.load(p + X2, mask=act, other=0.0) * ax0
+                    + tl.load(p + X2 + 1, mask=act, other=0.0) * ax1
+                )
+                c10 = (
+                    tl.load(p + P, mask=act, other=0.0) * ax0
+                    + tl.load(p + P + 1, mask=act, other=0.0) * ax1
+                )
+                c11 = (
+                    tl.load(p + P + X2, mask=act, other=0.0) * ax0
+                    + tl.load(p + P + X2 + 1, mask=act, other=0.0) * ax1
+                )
                 v = (c00 * ay0 + c01 * ay1) * az0 + (c10 * ay0 + c11 * ay1) * az1
                 v = tl.minimum(tl.maximum(v, 0.0), 1.0)
                 pos = v * ftop
@@ -149,11 +189,29 @@ def triton_march(
     kernel = _kernel()
     slab = max(1, min(Z, int(slab_samples // max(1, Y * X * D * M))))
     out = np.empty((Z, Y, X), np.float32)
-    with torch.cuda.device(dev) if dev.type == "cuda" else contextlib.nullcontext():  # launch on that GPU
+    with (
+        torch.cuda.device(dev) if dev.type == "cuda" else contextlib.nullcontext()
+    ):  # launch on that GPU
         for k0, k1 in slabs(Z, slab, desc="AO (triton)", progress=progress, cancel=cancel):
             res = torch.empty(((k1 - k0) * Y, X), dtype=torch.float32, device=dev)
             grid = ((k1 - k0) * Y, -(-X // BLOCK))
-            kernel[grid](vp, lut_t, *tables, res, k0, Z, Y, X, D, M, lut_t.numel(),
-                         float(settings.early_stop), 1.0 / D, 1.0 / M, SPREAD=bool(spread), BLOCK=BLOCK)
+            kernel[grid](
+                vp,
+                lut_t,
+                *tables,
+                res,
+                k0,
+                Z,
+                Y,
+                X,
+                D,
+                M,
+                lut_t.numel(),
+                float(settings.early_stop),
+                1.0 / D,
+                1.0 / M,
+                SPREAD=bool(spread),
+                BLOCK=BLOCK,
+            )
             out[k0:k1] = res.reshape(k1 - k0, Y, X).clamp(0.0, 1.0).cpu().numpy()
     return out

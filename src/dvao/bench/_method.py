@@ -39,8 +39,13 @@ class Timing:
         return asdict(self)
 
 
-def measure(fn: Callable[[], Any], *, repeats: int = 5, warmup: int = 1,
-            sync: Callable[[], Any] | None = None) -> Timing:
+def measure(
+    fn: Callable[[], Any],
+    *,
+    repeats: int = 5,
+    warmup: int = 1,
+    sync: Callable[[], Any] | None = None,
+) -> Timing:
     """Run ``fn`` ``warmup`` times untimed, then ``repeats`` times timed (``sync`` inside)."""
     if repeats < 1:
         raise ValueError("repeats must be at least 1")

@@ -28,7 +28,11 @@ import numpy as np
 
 from dvao.bench._method import machine_info, measure, write_json
 
-SHARED = Path(os.environ.get("DVAO_SHARED_DATA", Path(__file__).resolve().parents[3].parent / "shared" / "data"))
+SHARED = Path(
+    os.environ.get(
+        "DVAO_SHARED_DATA", Path(__file__).resolve().parents[3].parent / "shared" / "data"
+    )
+)
 SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "bone_128x128x128.tif"
 REAL = {  # name: (path under shared/data, window or None)
     "lidc2-chest-ct": ("lidc2-chest-ct/LIDC2.mha", None),
@@ -56,8 +60,12 @@ def _inputs(n: int, seed: int, name: str = "bone"):
         vol = load_volume(SHARED / rel, window=window)
     data, spacing = _grid(vol, n)
     tf = random_transfer_function(data, seed=seed)
-    return data, spacing, tf.lookup_table(), {"volume": name, "tf_seed": seed,
-                                              "tf_points": tf.opacity_points.tolist()}
+    return (
+        data,
+        spacing,
+        tf.lookup_table(),
+        {"volume": name, "tf_seed": seed, "tf_points": tf.opacity_points.tolist()},
+    )
 
 
 def _ssim2d(a: np.ndarray, b: np.ndarray) -> tuple[float, str]:
@@ -71,16 +79,28 @@ def _ssim2d(a: np.ndarray, b: np.ndarray) -> tuple[float, str]:
     except ImportError:
         from skimage.metrics import structural_similarity
 
-        vals = [structural_similarity(a[k], b[k], gaussian_weights=True, sigma=1.5,
-                                      use_sample_covariance=False, data_range=1.0)
-                for k in range(a.shape[0])]
+        vals = [
+            structural_similarity(
+                a[k],
+                b[k],
+                gaussian_weights=True,
+                sigma=1.5,
+                use_sample_covariance=False,
+                data_range=1.0,
+            )
+            for k in range(a.shape[0])
+        ]
         return float(np.mean(vals)), "skimage per z-slice"
 
 
 def _quality(ao: np.ndarray, gt: np.ndarray) -> dict[str, Any]:
     ssim, how = _ssim2d(ao, gt)
-    return {"ssim2d": ssim, "mse": float(np.mean((ao.astype(np.float64) - gt) ** 2)),
-            "max_abs": float(np.abs(ao - gt).max()), "ssim_by": how}
+    return {
+        "ssim2d": ssim,
+        "mse": float(np.mean((ao.astype(np.float64) - gt) ** 2)),
+        "max_abs": float(np.abs(ao - gt).max()),
+        "ssim_by": how,
+    }
 
 
 def bench_ground_truth(sizes, repeats: int, seed: int, device: str = "cpu") -> tuple[dict, dict]:
@@ -100,12 +120,21 @@ def bench_ground_truth(sizes, repeats: int, seed: int, device: str = "cpu") -> t
         # On the CPU the 128³ case is too slow for a warm-up (numba compiled at 64³); a GPU
         # backend compiles per shape, so it warms up at every size.
         warm = 1 if (n <= 64 or device != "cpu") else 0
-        timing = measure(run, repeats=repeats if (n <= 64 or device != "cpu") else max(1, repeats - 1), warmup=warm)
+        timing = measure(
+            run,
+            repeats=repeats if (n <= 64 or device != "cpu") else max(1, repeats - 1),
+            warmup=warm,
+        )
         nominal = data.size * st.rays * samples
         gts[n] = (data, spacing, lut, holder["ao"], src)
-        results[f"{n}^3"] = {"timing": timing.to_dict(), "rays": st.rays, "samples_per_ray": samples,
-                             "nominal_samples": nominal,
-                             "samples_per_second": nominal / timing.median, **src}
+        results[f"{n}^3"] = {
+            "timing": timing.to_dict(),
+            "rays": st.rays,
+            "samples_per_ray": samples,
+            "nominal_samples": nominal,
+            "samples_per_second": nominal / timing.median,
+            **src,
+        }
         if device != "cpu":  # the device result against the CPU kernel on the same input
             cpu = monte_carlo_ao(data, lut, spacing, st)
             results[f"{n}^3"]["max_abs_vs_cpu_kernel"] = float(np.abs(holder["ao"] - cpu).max())
@@ -117,18 +146,27 @@ def bench_ground_truth(sizes, repeats: int, seed: int, device: str = "cpu") -> t
     nominal = small.size * st_small.rays * ray_geometry(small.shape, spacing, st_small).samples
     t_plain = measure(lambda: plain_monte_carlo_ao(small, lut, spacing, st_small), repeats=repeats)
     t_fast = measure(lambda: monte_carlo_ao(small, lut, spacing, st_small), repeats=repeats)
-    diff = float(np.abs(plain_monte_carlo_ao(small, lut, spacing, st_small)
-                        - monte_carlo_ao(small, lut, spacing, st_small)).max())
+    diff = float(
+        np.abs(
+            plain_monte_carlo_ao(small, lut, spacing, st_small)
+            - monte_carlo_ao(small, lut, spacing, st_small)
+        ).max()
+    )
     results["plain_vs_fast_32^3_128rays"] = {
-        "plain": t_plain.to_dict(), "fast": t_fast.to_dict(),
+        "plain": t_plain.to_dict(),
+        "fast": t_fast.to_dict(),
         "plain_samples_per_second": nominal / t_plain.median,
         "fast_samples_per_second": nominal / t_fast.median,
         "speedup_same_input": t_plain.median / t_fast.median,
         "max_abs_difference": diff,
     }
-    if device == "cpu":  # the fast CPU kernel's per-sample rate at the largest size over the oracle's
+    if (
+        device == "cpu"
+    ):  # the fast CPU kernel's per-sample rate at the largest size over the oracle's
         big = results[f"{max(sizes)}^3"]
-        results["rate_ratio_largest_vs_plain"] = big["samples_per_second"] / (nominal / t_plain.median)
+        results["rate_ratio_largest_vs_plain"] = big["samples_per_second"] / (
+            nominal / t_plain.median
+        )
     return results, gts
 
 
@@ -155,7 +193,10 @@ def bench_lao(gt_bone, repeats: int, seed: int, n: int, real: bool) -> dict:
 
                 # LAO proper (spread) is timed with repeats; boundary light once, for quality.
                 timing = measure(run, repeats=repeats if light == "spread" else 1, warmup=0)
-                rows[f"{preset}/{light}"] = {"timing": timing.to_dict(), **_quality(holder["ao"], gt)}
+                rows[f"{preset}/{light}"] = {
+                    "timing": timing.to_dict(),
+                    **_quality(holder["ao"], gt),
+                }
         out[src["volume"]] = {"source": src, "methods": rows}
     return out
 
@@ -166,8 +207,12 @@ def bench_convergence(n: int, seed: int, reference_rays: int, counts) -> dict:
     data, spacing, lut, src = _inputs(n, seed)
     t0 = time.perf_counter()
     ref = monte_carlo_ao(data, lut, spacing, AOSettings(rays=reference_rays))
-    rows = {"reference_rays": reference_rays, "reference_seconds": time.perf_counter() - t0,
-            "source": src, "rays": {}}
+    rows = {
+        "reference_rays": reference_rays,
+        "reference_seconds": time.perf_counter() - t0,
+        "source": src,
+        "rays": {},
+    }
     for k in counts:
         t0 = time.perf_counter()
         ao = monte_carlo_ao(data, lut, spacing, AOSettings(rays=k))
@@ -178,7 +223,9 @@ def bench_convergence(n: int, seed: int, reference_rays: int, counts) -> dict:
     return rows
 
 
-def bench_resolution(seed: int, rays: int = 64, n: int = 64, name: str = "imageio-stent-ct") -> dict:
+def bench_resolution(
+    seed: int, rays: int = 64, n: int = 64, name: str = "imageio-stent-ct"
+) -> dict:
     """Ground truth on a resampled grid (spec "Other resolutions") vs native ground truth, resized.
 
     Both use the same ``rays`` Fibonacci directions; the shortcut keeps the original world frame
@@ -193,7 +240,9 @@ def bench_resolution(seed: int, rays: int = 64, n: int = 64, name: str = "imagei
     rel, window = REAL[name]
     vol = load_volume(SHARED / rel, window=window)
     small, spacing = _grid(vol, n)
-    lut = random_transfer_function(small, seed=seed).lookup_table()  # native histogram: no usable peak
+    lut = random_transfer_function(
+        small, seed=seed
+    ).lookup_table()  # native histogram: no usable peak
     st = AOSettings(rays=rays)
     t0 = time.perf_counter()
     native = monte_carlo_ao(vol.data, lut, vol.spacing, st)
@@ -201,12 +250,25 @@ def bench_resolution(seed: int, rays: int = 64, n: int = 64, name: str = "imagei
     target = resize_trilinear(native, (n, n, n))
     unit = min(vol.spacing)
     diagonal = float(np.linalg.norm(vol.extent_mm))
-    rows = {"volume": name, "native_shape": list(vol.shape), "native_spacing": list(vol.spacing),
-            "grid": n, "grid_spacing": list(spacing), "rays": rays, "tf_seed": seed,
-            "native_seconds": native_s, "variants": {}}
-    for label, step in (("step 0.5 (original units)", 0.5), ("step 1 grid voxel, corrected", min(spacing) / unit)):
+    rows = {
+        "volume": name,
+        "native_shape": list(vol.shape),
+        "native_spacing": list(vol.spacing),
+        "grid": n,
+        "grid_spacing": list(spacing),
+        "rays": rays,
+        "tf_seed": seed,
+        "native_seconds": native_s,
+        "variants": {},
+    }
+    for label, step in (
+        ("step 0.5 (original units)", 0.5),
+        ("step 1 grid voxel, corrected", min(spacing) / unit),
+    ):
         t0 = time.perf_counter()
-        ao = monte_carlo_ao(small, lut, spacing, st.replace(step=step), unit=unit, diagonal=diagonal)
+        ao = monte_carlo_ao(
+            small, lut, spacing, st.replace(step=step), unit=unit, diagonal=diagonal
+        )
         q = _quality(ao, target)
         q["seconds"] = time.perf_counter() - t0
         q["step"] = step
@@ -236,8 +298,10 @@ def plot_convergence(conv: dict, path: str) -> None:
     ax[1].semilogx(ks, ssim, "o-")
     ax[1].set_xlabel("rays per voxel N")
     ax[1].set_ylabel("SSIM-2D vs reference")
-    fig.suptitle(f"Ground-truth AO convergence ({conv['source']['volume']}, "
-                 f"{'×'.join(str(s) for s in [64] * 3)} grid, Fibonacci directions)")
+    fig.suptitle(
+        f"Ground-truth AO convergence ({conv['source']['volume']}, "
+        f"{'×'.join(str(s) for s in [64] * 3)} grid, Fibonacci directions)"
+    )
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
@@ -245,18 +309,29 @@ def plot_convergence(conv: dict, path: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m dvao.bench.ao", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(
+        prog="python -m dvao.bench.ao", description=__doc__.split("\n\n")[0]
+    )
     p.add_argument("--json", required=True, metavar="OUT", help="write results here")
-    p.add_argument("--plot", default=None, metavar="PNG", help="convergence plot (e.g. docs/convergence.png)")
+    p.add_argument(
+        "--plot", default=None, metavar="PNG", help="convergence plot (e.g. docs/convergence.png)"
+    )
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--seed", type=int, default=1, help="seed of the random TFs")
     p.add_argument("--quick", action="store_true", help="small sizes only (a smoke run)")
     p.add_argument("--no-real", action="store_true", help="skip the shared/data volumes")
     p.add_argument("--only", choices=("gt", "lao", "convergence", "resolution"), default=None)
-    p.add_argument("--device", default="cpu", help="where the ground truth is timed: cpu or cuda (with --only gt)")
+    p.add_argument(
+        "--device",
+        default="cpu",
+        help="where the ground truth is timed: cpu or cuda (with --only gt)",
+    )
     args = p.parse_args(argv)
     sizes = (32,) if args.quick else (64, 128)
-    result: dict[str, Any] = {"machine": machine_info(), "command": "python -m dvao.bench.ao " + " ".join(sys.argv[1:] if argv is None else argv)}
+    result: dict[str, Any] = {
+        "machine": machine_info(),
+        "command": "python -m dvao.bench.ao " + " ".join(sys.argv[1:] if argv is None else argv),
+    }
     if args.only == "resolution":
         result["resolution"] = bench_resolution(args.seed)
         write_json(args.json, result)
@@ -267,11 +342,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.only in (None, "gt"):
         result["ground_truth"] = gt
     if args.only in (None, "lao"):
-        result["lao"] = bench_lao(gts[max(sizes)], args.repeats, args.seed, max(sizes),
-                                  real=not args.no_real and not args.quick)
+        result["lao"] = bench_lao(
+            gts[max(sizes)],
+            args.repeats,
+            args.seed,
+            max(sizes),
+            real=not args.no_real and not args.quick,
+        )
     if args.only in (None, "convergence"):
         counts = (16, 32) if args.quick else (16, 32, 64, 128, 256, 512, 1024)
-        conv = bench_convergence(32 if args.quick else 64, args.seed, 256 if args.quick else 4096, counts)
+        conv = bench_convergence(
+            32 if args.quick else 64, args.seed, 256 if args.quick else 4096, counts
+        )
         result["convergence"] = conv
         if args.plot:
             plot_convergence(conv, args.plot)

@@ -58,14 +58,24 @@ def run(volumes: list[str], size: int, rays: int, tfs: int, seed: int) -> list[d
             native = monte_carlo_ao(vol.data, lut, vol.spacing, AOSettings(rays=rays))
             native_s = time.perf_counter() - t0
             reference = np.clip(resize_trilinear(crop(native, box), (size,) * 3), 0, 1)
-            row = {"volume": path, "shape": list(vol.shape), "spacing": list(vol.spacing), "tf": k,
-                   "crop_box": meta["crop_box"], "native_seconds": native_s,
-                   "reference_mean_ao": float(reference.mean())}
+            row = {
+                "volume": path,
+                "shape": list(vol.shape),
+                "spacing": list(vol.spacing),
+                "tf": k,
+                "crop_box": meta["crop_box"],
+                "native_seconds": native_s,
+                "reference_mean_ao": float(reference.mean()),
+            }
             for name, res in results.items():
                 m = ao_metrics(res.item.ao, reference)
-                row[name] = {"ssim2d": m["ssim2d"], "mse": m["mse"], "seconds": res.seconds,
-                             "gt_seconds": res.item.meta["gt"]["seconds"],
-                             "step": res.item.meta["gt"]["settings"]["step"]}
+                row[name] = {
+                    "ssim2d": m["ssim2d"],
+                    "mse": m["mse"],
+                    "seconds": res.seconds,
+                    "gt_seconds": res.item.meta["gt"]["seconds"],
+                    "step": res.item.meta["gt"]["settings"]["step"],
+                }
             print(json.dumps(row), file=sys.stderr, flush=True)
             rows.append(row)
     return rows
@@ -85,10 +95,14 @@ def main(argv=None) -> int:
     import numba
 
     rows = run(args.volumes, args.size, args.rays, args.tfs, args.seed)
-    doc = {"benchmark": "dataset-resolution-shortcut", "machine": machine(),
-           "numba_threads": numba.get_num_threads(),
-           "command": "python -m dvao.bench.dataset " + " ".join(argv if argv is not None else sys.argv[1:]),
-           "results": rows}
+    doc = {
+        "benchmark": "dataset-resolution-shortcut",
+        "machine": machine(),
+        "numba_threads": numba.get_num_threads(),
+        "command": "python -m dvao.bench.dataset "
+        + " ".join(argv if argv is not None else sys.argv[1:]),
+        "results": rows,
+    }
     with open(args.json, "w") as f:
         json.dump(doc, f, indent=2)
     return 0

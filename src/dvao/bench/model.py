@@ -262,8 +262,15 @@ def main(argv: list[str] | None = None) -> int:
     if "layout" not in args.skip:
         for dtype in args.dtypes:
             for cl in (False, True):
-                row = bench_inference("preclassified", big, mid, dtype, reps(big), channels_last=cl,
-                                      device=args.device)
+                row = bench_inference(
+                    "preclassified",
+                    big,
+                    mid,
+                    dtype,
+                    reps(big),
+                    channels_last=cl,
+                    device=args.device,
+                )
                 print("layout", row["dtype"], row["layout"], round(row["median_ms"]), flush=True)
                 out["layout"].append(row)
                 save()
@@ -279,8 +286,9 @@ def main(argv: list[str] | None = None) -> int:
             out["layout"].append(row)
             save()
         if args.compile:
-            row = bench_inference("preclassified", big, mid, "bf16", reps(big), compiled=True,
-                                  device=args.device)
+            row = bench_inference(
+                "preclassified", big, mid, "bf16", reps(big), compiled=True, device=args.device
+            )
             print("layout compiled", round(row["median_ms"]), flush=True)
             out["layout"].append(row)
             save()
@@ -291,7 +299,12 @@ def main(argv: list[str] | None = None) -> int:
                     model = _model(injection, size, filters)
                     for dtype in args.dtypes:
                         row = bench_inference(
-                            injection, size, filters, dtype, reps(size), model=model,
+                            injection,
+                            size,
+                            filters,
+                            dtype,
+                            reps(size),
+                            model=model,
                             device=args.device,
                         )
                         print(

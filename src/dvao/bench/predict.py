@@ -52,8 +52,12 @@ def run(model: str, repeats: int, threads: int | None) -> dict:
         torch.set_num_threads(threads)
     sample = load_volume(SAMPLE_VOLUME)
     tf = read_tf(SAMPLE_TF)
-    volumes = {n: sample if n == sample.shape[0] else normalize(Volume(
-        resize_trilinear(sample.data, (n, n, n)), spacing=(128 / n,) * 3)) for n in (64, 128)}
+    volumes = {
+        n: sample
+        if n == sample.shape[0]
+        else normalize(Volume(resize_trilinear(sample.data, (n, n, n)), spacing=(128 / n,) * 3))
+        for n in (64, 128)
+    }
     results = []
     for label, path in _cases(model):
         for precision in ("float32", "bf16"):
@@ -66,20 +70,35 @@ def run(model: str, repeats: int, threads: int | None) -> dict:
 
                 total = measure(once, repeats=repeats, warmup=1)
                 net = sorted(network[1:])
-                results.append({
-                    "model": label, "grid": predictor.size, "volume": n, "precision": precision,
-                    "total": total.to_dict(),
-                    "network": {"median": net[len(net) // 2], "min": net[0], "max": net[-1]},
-                })
-                print(f"{label:>14} grid {predictor.size}³ volume {n}³ {precision:>7}: "
-                      f"network {results[-1]['network']['median'] * 1000:7.0f} ms, "
-                      f"total {total.median * 1000:7.0f} ms", flush=True)
-    return {"benchmark": "predict", "machine": machine_info(), "threads": torch.get_num_threads(),
-            "repeats": repeats, "results": results}
+                results.append(
+                    {
+                        "model": label,
+                        "grid": predictor.size,
+                        "volume": n,
+                        "precision": precision,
+                        "total": total.to_dict(),
+                        "network": {"median": net[len(net) // 2], "min": net[0], "max": net[-1]},
+                    }
+                )
+                print(
+                    f"{label:>14} grid {predictor.size}³ volume {n}³ {precision:>7}: "
+                    f"network {results[-1]['network']['median'] * 1000:7.0f} ms, "
+                    f"total {total.median * 1000:7.0f} ms",
+                    flush=True,
+                )
+    return {
+        "benchmark": "predict",
+        "machine": machine_info(),
+        "threads": torch.get_num_threads(),
+        "repeats": repeats,
+        "results": results,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--model", default="default")
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--threads", type=int, default=None)
@@ -88,7 +107,9 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     out = run(args.model, args.repeats, args.threads)
     out["seconds"] = time.perf_counter() - t0
-    out["command"] = "python -m dvao.bench.predict " + " ".join(sys.argv[1:] if argv is None else argv)
+    out["command"] = "python -m dvao.bench.predict " + " ".join(
+        sys.argv[1:] if argv is None else argv
+    )
     if args.json:
         write_json(args.json, out)
     return 0

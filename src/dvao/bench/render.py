@@ -38,12 +38,19 @@ def machine() -> dict:
     cpu = platform.processor()
     try:
         with open("/proc/cpuinfo") as f:
-            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
+            cpu = next(
+                (ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu
+            )
     except OSError:
         pass
-    info = {"cpu": cpu, "cores": os.cpu_count(), "torch_threads": torch.get_num_threads(),
-            "torch": torch.__version__, "numba": numba.__version__,
-            "python": platform.python_version()}
+    info = {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "torch_threads": torch.get_num_threads(),
+        "torch": torch.__version__,
+        "numba": numba.__version__,
+        "python": platform.python_version(),
+    }
     if torch.cuda.is_available():
         info["gpu"] = torch.cuda.get_device_name(0)
     return info
@@ -79,8 +86,9 @@ def render_once(intensity, tf, ao, camera, settings) -> tuple[float, float, floa
     from dvao.render import render_tensors
 
     t0, c0 = time.perf_counter(), time.process_time()
-    rgb, alpha = render_tensors(intensity, (1.0, 1.0, 1.0), tf, ao=ao, camera=camera,
-                                settings=settings)
+    rgb, alpha = render_tensors(
+        intensity, (1.0, 1.0, 1.0), tf, ao=ao, camera=camera, settings=settings
+    )
     if rgb.is_cuda:
         torch.cuda.synchronize()
     return time.perf_counter() - t0, time.process_time() - c0, float(alpha.mean())
@@ -88,10 +96,15 @@ def render_once(intensity, tf, ao, camera, settings) -> tuple[float, float, floa
 
 def summarise(runs: list[tuple[float, float, float]]) -> dict:
     times = [r[0] for r in runs]
-    return {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times),
-            "cpu_median_s": statistics.median(r[1] for r in runs),
-            "cpu_min_s": min(r[1] for r in runs), "repeats": len(runs),
-            "mean_alpha": runs[0][2]}
+    return {
+        "median_s": statistics.median(times),
+        "min_s": min(times),
+        "max_s": max(times),
+        "cpu_median_s": statistics.median(r[1] for r in runs),
+        "cpu_min_s": min(r[1] for r in runs),
+        "repeats": len(runs),
+        "mean_alpha": runs[0][2],
+    }
 
 
 def main(argv=None) -> int:
@@ -101,8 +114,12 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--device", default="cpu")
     p.add_argument("--step", type=float, default=0.5)
-    p.add_argument("--threads", type=int, default=1,
-                   help="torch CPU threads (default 1: steadier on a shared machine)")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch CPU threads (default 1: steadier on a shared machine)",
+    )
     p.add_argument("--chunk-rays", type=int, default=None, help="RenderSettings.chunk_rays")
     p.add_argument("--block-steps", type=int, default=None, help="RenderSettings.block_steps")
     args = p.parse_args(argv)
@@ -118,15 +135,23 @@ def main(argv=None) -> int:
     intensity = torch.from_numpy(volume.data).to(args.device)
     camera = Camera(azimuth=30.0, elevation=20.0)
     configs = []
-    tuning = {k: v for k, v in (("chunk_rays", args.chunk_rays),
-                                ("block_steps", args.block_steps)) if v is not None}
+    tuning = {
+        k: v
+        for k, v in (("chunk_rays", args.chunk_rays), ("block_steps", args.block_steps))
+        if v is not None
+    }
     for tf_name, tf in transfer_functions().items():
         for shading in (True, False):
-            settings = RenderSettings(width=args.size[0], height=args.size[1], step=args.step,
-                                      shading=shading, **tuning)
+            settings = RenderSettings(
+                width=args.size[0], height=args.size[1], step=args.step, shading=shading, **tuning
+            )
             for ao_name, ao in ao_fields().items():
-                configs.append(({"tf": tf_name, "shading": shading, "ao": ao_name},
-                                (intensity, tf, ao, camera, settings)))
+                configs.append(
+                    (
+                        {"tf": tf_name, "shading": shading, "ao": ao_name},
+                        (intensity, tf, ao, camera, settings),
+                    )
+                )
     # Rounds: every configuration once per round (the first round is the warm-up), so that load
     # from other processes spreads over all configurations instead of biasing one.
     runs = [[] for _ in configs]
@@ -139,32 +164,56 @@ def main(argv=None) -> int:
     for (row, _), timed in zip(configs, runs):
         row = {**row, **summarise(timed)}
         results.append(row)
-        print(f"{row['tf']:12s} shading={'on ' if row['shading'] else 'off'} ao={row['ao']:5s} "
-              f"median {row['median_s']:.3f} s (min {row['min_s']:.3f}, max {row['max_s']:.3f}; "
-              f"CPU {row['cpu_median_s']:.3f} s)", flush=True)
+        print(
+            f"{row['tf']:12s} shading={'on ' if row['shading'] else 'off'} ao={row['ao']:5s} "
+            f"median {row['median_s']:.3f} s (min {row['min_s']:.3f}, max {row['max_s']:.3f}; "
+            f"CPU {row['cpu_median_s']:.3f} s)",
+            flush=True,
+        )
     ratios = []
     for r in results:
         if r["ao"] == "none":
             continue
-        base = next(b for b in results if b["tf"] == r["tf"] and b["shading"] == r["shading"]
-                    and b["ao"] == "none")
-        ratios.append({"tf": r["tf"], "shading": r["shading"], "ao": r["ao"],
-                       "ao_over_none": r["median_s"] / base["median_s"],
-                       "ao_over_none_min": r["min_s"] / base["min_s"],
-                       "ao_over_none_cpu": r["cpu_median_s"] / base["cpu_median_s"]})
+        base = next(
+            b
+            for b in results
+            if b["tf"] == r["tf"] and b["shading"] == r["shading"] and b["ao"] == "none"
+        )
+        ratios.append(
+            {
+                "tf": r["tf"],
+                "shading": r["shading"],
+                "ao": r["ao"],
+                "ao_over_none": r["median_s"] / base["median_s"],
+                "ao_over_none_min": r["min_s"] / base["min_s"],
+                "ao_over_none_cpu": r["cpu_median_s"] / base["cpu_median_s"],
+            }
+        )
     for r in results:
         if r["shading"]:
-            off = next(b for b in results if b["tf"] == r["tf"] and not b["shading"]
-                       and b["ao"] == r["ao"])
-            ratios.append({"tf": r["tf"], "ao": r["ao"],
-                           "shading_on_over_off": r["median_s"] / off["median_s"],
-                           "shading_on_over_off_min": r["min_s"] / off["min_s"],
-                           "shading_on_over_off_cpu": r["cpu_median_s"] / off["cpu_median_s"]})
+            off = next(
+                b for b in results if b["tf"] == r["tf"] and not b["shading"] and b["ao"] == r["ao"]
+            )
+            ratios.append(
+                {
+                    "tf": r["tf"],
+                    "ao": r["ao"],
+                    "shading_on_over_off": r["median_s"] / off["median_s"],
+                    "shading_on_over_off_min": r["min_s"] / off["min_s"],
+                    "shading_on_over_off_cpu": r["cpu_median_s"] / off["cpu_median_s"],
+                }
+            )
     report = {
         "benchmark": "render",
         "volume": {"source": SAMPLE.name, "shape": list(volume.shape)},
-        "image": list(args.size), "step": args.step, "device": args.device,
-        "camera": camera.to_dict(), "settings": configs[0][1][4].to_dict(), "machine": machine(), "results": results, "ratios": ratios,
+        "image": list(args.size),
+        "step": args.step,
+        "device": args.device,
+        "camera": camera.to_dict(),
+        "settings": configs[0][1][4].to_dict(),
+        "machine": machine(),
+        "results": results,
+        "ratios": ratios,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
     atomic_write_text(args.json, json.dumps(report, indent=2) + "\n")

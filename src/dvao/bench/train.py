@@ -30,12 +30,24 @@ def machine() -> dict:
                 break
     except OSError:
         pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "torch": torch.__version__, "numba": numba.__version__,
-            "python": platform.python_version()}
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "torch": torch.__version__,
+        "numba": numba.__version__,
+        "python": platform.python_version(),
+    }
 
 
-def time_steps(size: int, filters: int, max_filters: int, threads: int, amp: str, repeats: int,
-               loss: str = "dssim2d+mse") -> dict:
+def time_steps(
+    size: int,
+    filters: int,
+    max_filters: int,
+    threads: int,
+    amp: str,
+    repeats: int,
+    loss: str = "dssim2d+mse",
+) -> dict:
     import torch
 
     from dvao.metrics import loss_by_name
@@ -60,10 +72,19 @@ def time_steps(size: int, filters: int, max_filters: int, threads: int, amp: str
         opt.step()
         if i >= 3:
             times.append(time.perf_counter() - t0)
-    return {"size": size, "filters": filters, "max_filters": max_filters, "threads": threads, "amp": amp,
-            "parameters": count_parameters(model), "fp16_mb": count_parameters(model) * 2 / 1e6,
-            "median_s": statistics.median(times), "min_s": min(times), "max_s": max(times),
-            "repeats": repeats}
+    return {
+        "size": size,
+        "filters": filters,
+        "max_filters": max_filters,
+        "threads": threads,
+        "amp": amp,
+        "parameters": count_parameters(model),
+        "fp16_mb": count_parameters(model) * 2 / 1e6,
+        "median_s": statistics.median(times),
+        "min_s": min(times),
+        "max_s": max(times),
+        "repeats": repeats,
+    }
 
 
 def main(argv=None) -> int:
@@ -83,8 +104,13 @@ def main(argv=None) -> int:
                 r = time_steps(args.size, args.filters, mf, threads, amp, args.repeats)
                 print(json.dumps(r), flush=True)
                 results.append(r)
-    doc = {"benchmark": "train-step", "machine": machine(), "command": "python -m dvao.bench.train "
-           + " ".join(argv if argv is not None else __import__("sys").argv[1:]), "results": results}
+    doc = {
+        "benchmark": "train-step",
+        "machine": machine(),
+        "command": "python -m dvao.bench.train "
+        + " ".join(argv if argv is not None else __import__("sys").argv[1:]),
+        "results": results,
+    }
     with open(args.json, "w") as f:
         json.dump(doc, f, indent=2)
     return 0

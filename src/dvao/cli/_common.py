@@ -25,4 +25,6 @@ def write_ao_output(volume, ao, path, record: dict[str, Any]) -> None:
     from dvao.volume.io import write_volume
 
     write_volume(volume.with_data(ao, ao=record), path)
-    atomic_write_text(str(path) + ".json", json.dumps(record, indent=2, default=json_default) + "\n")
+    atomic_write_text(
+        str(path) + ".json", json.dumps(record, indent=2, default=json_default) + "\n"
+    )

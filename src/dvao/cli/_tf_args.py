@@ -31,7 +31,9 @@ def tf_for_volume(path: str, volume):
         if path in presets.PRESETS:
             tf = presets.preset(path)
         else:
-            raise DvaoError(f"{path}: no such TF file (nor a preset name: {', '.join(presets.PRESETS)})")
+            raise DvaoError(
+                f"{path}: no such TF file (nor a preset name: {', '.join(presets.PRESETS)})"
+            )
     else:
         tf = read_tf(path)
     if is_data_space(tf):

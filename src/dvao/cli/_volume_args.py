@@ -15,20 +15,30 @@ from __future__ import annotations
 
 import argparse
 
-VOLUME_HELP = ("volume file or folder: .nii/.nii.gz, .nrrd/.nhdr, .mha/.mhd, .tif stack, .vti, "
-               ".dat + raw, .npy/.npz (file.npz:KEY), a DICOM series folder or a folder of TIFF "
-               "slices")
+VOLUME_HELP = (
+    "volume file or folder: .nii/.nii.gz, .nrrd/.nhdr, .mha/.mhd, .tif stack, .vti, "
+    ".dat + raw, .npy/.npz (file.npz:KEY), a DICOM series folder or a folder of TIFF "
+    "slices"
+)
 
 
 def add_volume_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``--window LOW HIGH`` and ``--npz-key KEY`` to ``parser``."""
     parser.add_argument(
-        "--window", nargs=2, type=float, metavar=("LOW", "HIGH"), default=None,
+        "--window",
+        nargs=2,
+        type=float,
+        metavar=("LOW", "HIGH"),
+        default=None,
         help="intensity window in data units mapped to [0, 1] (e.g. -1024 3071 for CT in HU); "
-             "default: the volume's min and max",
+        "default: the volume's min and max",
     )
-    parser.add_argument("--npz-key", metavar="KEY", default=None,
-                        help="array to read from an .npz file (default: 'data' or its only array)")
+    parser.add_argument(
+        "--npz-key",
+        metavar="KEY",
+        default=None,
+        help="array to read from an .npz file (default: 'data' or its only array)",
+    )
 
 
 def volume_from_args(args: argparse.Namespace, path: str):

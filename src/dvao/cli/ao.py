@@ -24,27 +24,52 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "ao",
         help="compute an ambient occlusion volume (Monte Carlo ground truth or LAO)",
         description="Per-voxel ambient occlusion for a volume and a transfer function "
-                    "(docs/ao.md). Output on the input's grid, float32 in [0, 1], 1 = unoccluded; "
-                    "settings in OUT.json beside it.",
+        "(docs/ao.md). Output on the input's grid, float32 in [0, 1], 1 = unoccluded; "
+        "settings in OUT.json beside it.",
     )
     p.add_argument("volume", metavar="VOLUME", help=VOLUME_HELP)
-    p.add_argument("--tf", required=True, metavar="TF", help="transfer function file (or preset name)")
-    p.add_argument("-o", "--output", required=True, metavar="OUT",
-                   help="AO volume to write (.nrrd, .nii.gz, .mha, .npy, ...)")
-    p.add_argument("--method", choices=METHODS, default=None,
-                   help="mc = ground truth (default), lao = LAO with spread light, "
-                        "lao-boundary = LAO with light at the ray's end")
-    p.add_argument("--preset", default=None, metavar="NAME",
-                   help="LAO preset: lao-16, lao-32 (default for LAO) or lao-190; implies --method lao")
+    p.add_argument(
+        "--tf", required=True, metavar="TF", help="transfer function file (or preset name)"
+    )
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="OUT",
+        help="AO volume to write (.nrrd, .nii.gz, .mha, .npy, ...)",
+    )
+    p.add_argument(
+        "--method",
+        choices=METHODS,
+        default=None,
+        help="mc = ground truth (default), lao = LAO with spread light, "
+        "lao-boundary = LAO with light at the ray's end",
+    )
+    p.add_argument(
+        "--preset",
+        default=None,
+        metavar="NAME",
+        help="LAO preset: lao-16, lao-32 (default for LAO) or lao-190; implies --method lao",
+    )
     p.add_argument("--rays", type=int, default=None, help="rays per voxel (default 512 for mc)")
-    p.add_argument("--step", type=float, default=None,
-                   help="sample distance in world units (smallest voxel spacing; default 0.5); "
-                        "opacity is corrected for other steps")
-    p.add_argument("--device", default="cpu",
-                   help="cpu (numba kernel, default), cuda or cuda:N (Triton kernel; PyTorch without "
-                        "Triton), or torch-cpu (the PyTorch path on the CPU, a slow cross-check)")
-    p.add_argument("--allow-transparent", action="store_true",
-                   help="if the TF makes everything transparent, write AO = 1 instead of failing")
+    p.add_argument(
+        "--step",
+        type=float,
+        default=None,
+        help="sample distance in world units (smallest voxel spacing; default 0.5); "
+        "opacity is corrected for other steps",
+    )
+    p.add_argument(
+        "--device",
+        default="cpu",
+        help="cpu (numba kernel, default), cuda or cuda:N (Triton kernel; PyTorch without "
+        "Triton), or torch-cpu (the PyTorch path on the CPU, a slow cross-check)",
+    )
+    p.add_argument(
+        "--allow-transparent",
+        action="store_true",
+        help="if the TF makes everything transparent, write AO = 1 instead of failing",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object with timings")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     add_volume_arguments(p)
@@ -58,9 +83,13 @@ def _settings(args: argparse.Namespace):
     method = args.method or ("lao" if args.preset else "mc")
     if args.preset is not None:
         if method == "mc":
-            raise DvaoError("--preset chooses an LAO ray count; use it with --method lao or lao-boundary")
+            raise DvaoError(
+                "--preset chooses an LAO ray count; use it with --method lao or lao-boundary"
+            )
         if args.preset not in LAO_PRESETS:
-            raise DvaoError(f"unknown preset {args.preset!r}; choose one of {', '.join(LAO_PRESETS)}")
+            raise DvaoError(
+                f"unknown preset {args.preset!r}; choose one of {', '.join(LAO_PRESETS)}"
+            )
     base = GROUND_TRUTH if method == "mc" else LAO_PRESETS[args.preset or "lao-32"]
     changes = {}
     if args.rays is not None:
@@ -97,20 +126,30 @@ def run(args: argparse.Namespace) -> int:
     need = estimate_bytes(volume.shape, settings.rays, geo.samples)
     have = available_memory()
     if have is not None and need > have:
-        raise DvaoError(f"AO of a {list(volume.shape)} volume needs about {need / 2**30:.2f} GiB, "
-                        f"but only {have / 2**30:.2f} GiB are available; crop or resample it")
+        raise DvaoError(
+            f"AO of a {list(volume.shape)} volume needs about {need / 2**30:.2f} GiB, "
+            f"but only {have / 2**30:.2f} GiB are available; crop or resample it"
+        )
     padded = np.pad(volume.data, 1)
     transparent = not opaque_bits(padded, lut).any()
     del padded
     start = time.perf_counter()
     if transparent:
         if not args.allow_transparent:
-            raise DvaoError("the TF makes every sample of this volume transparent, so AO = 1 "
-                            "everywhere; pass --allow-transparent to write that volume")
+            raise DvaoError(
+                "the TF makes every sample of this volume transparent, so AO = 1 "
+                "everywhere; pass --allow-transparent to write that volume"
+            )
         ao = np.ones(volume.shape, np.float32)
     else:
-        ao = AO_METHODS[method](volume.data, lut, volume.spacing, settings, device=args.device,
-                                progress=not args.no_progress and not args.json)
+        ao = AO_METHODS[method](
+            volume.data,
+            lut,
+            volume.spacing,
+            settings,
+            device=args.device,
+            progress=not args.no_progress and not args.json,
+        )
     seconds = time.perf_counter() - start
     samples = nominal_samples(volume.shape, settings.rays, geo.samples)
     out = Path(args.output)

@@ -21,18 +21,38 @@ def register(subparsers) -> None:
     p.add_argument("volume", metavar="VOLUME", help=VOLUME_HELP)
     p.add_argument("--tf", required=True, help="transfer function file or preset name")
     p.add_argument("-o", "--output", required=True, help="figure to write (.png)")
-    p.add_argument("--model", default="default", help="DVAO model ('default', a folder, run or file)")
+    p.add_argument(
+        "--model", default="default", help="DVAO model ('default', a folder, run or file)"
+    )
     p.add_argument("--lao", default="lao-32", help="LAO preset: lao-16, lao-32 or lao-190")
-    p.add_argument("--resize", type=int, metavar="N", default=None,
-                   help="resample the volume so that its longest axis has N voxels first (faster)")
-    p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), default=(384, 384),
-                   help="size of each rendered panel")
+    p.add_argument(
+        "--resize",
+        type=int,
+        metavar="N",
+        default=None,
+        help="resample the volume so that its longest axis has N voxels first (faster)",
+    )
+    p.add_argument(
+        "--size",
+        type=int,
+        nargs=2,
+        metavar=("W", "H"),
+        default=(384, 384),
+        help="size of each rendered panel",
+    )
     p.add_argument("--azimuth", type=float, default=30.0)
     p.add_argument("--elevation", type=float, default=20.0)
-    p.add_argument("--zoom", type=float, default=0.8, help="camera distance factor (1 frames the bounding sphere)")
+    p.add_argument(
+        "--zoom",
+        type=float,
+        default=0.8,
+        help="camera distance factor (1 frames the bounding sphere)",
+    )
     p.add_argument("--device", default="cpu", help="cpu or cuda")
     p.add_argument("--json", action="store_true", help="print the table as one JSON object")
-    p.add_argument("--table", metavar="FILE", default=None, help="also write the table as JSON to FILE")
+    p.add_argument(
+        "--table", metavar="FILE", default=None, help="also write the table as JSON to FILE"
+    )
     add_volume_arguments(p)
     p.set_defaults(func=run)
 
@@ -49,8 +69,12 @@ def resize_longest(volume, n: int):
     spacing = tuple(sp * s / t for sp, s, t in zip(volume.spacing, volume.shape, shape))
     import dataclasses
 
-    return dataclasses.replace(volume, data=resize_trilinear(volume.data, shape), spacing=spacing,
-                               meta={**volume.meta, "resized_from": list(volume.shape)})
+    return dataclasses.replace(
+        volume,
+        data=resize_trilinear(volume.data, shape),
+        spacing=spacing,
+        meta={**volume.meta, "resized_from": list(volume.shape)},
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -70,13 +94,31 @@ def run(args: argparse.Namespace) -> int:
     tf = tf_for_volume(args.tf, volume)
     camera = Camera(azimuth=args.azimuth, elevation=args.elevation, zoom=args.zoom)
     settings = RenderSettings(width=args.size[0], height=args.size[1])
-    result = compare(volume, tf, model=args.model, lao=args.lao, device=args.device,
-                     camera=camera, settings=settings, progress=not args.json)
-    save_figure(result, args.output, title=f"{Path(args.volume).name}, {volume.shape[2]}×"
-                f"{volume.shape[1]}×{volume.shape[0]} voxels")
-    report = {"volume": str(args.volume), "shape": list(volume.shape), "tf": str(args.tf),
-              "figure": str(args.output), "device": args.device, "methods": result.table(),
-              "notes": result.notes}
+    result = compare(
+        volume,
+        tf,
+        model=args.model,
+        lao=args.lao,
+        device=args.device,
+        camera=camera,
+        settings=settings,
+        progress=not args.json,
+    )
+    save_figure(
+        result,
+        args.output,
+        title=f"{Path(args.volume).name}, {volume.shape[2]}×"
+        f"{volume.shape[1]}×{volume.shape[0]} voxels",
+    )
+    report = {
+        "volume": str(args.volume),
+        "shape": list(volume.shape),
+        "tf": str(args.tf),
+        "figure": str(args.output),
+        "device": args.device,
+        "methods": result.table(),
+        "notes": result.notes,
+    }
     if args.table:
         atomic_write_text(args.table, json.dumps(report, indent=2, default=json_default) + "\n")
     if args.json:
@@ -92,6 +134,8 @@ def run(args: argparse.Namespace) -> int:
 def format_table(rows) -> str:
     lines = [f"{'method':<14} {'SSIM-2D':>8} {'SSIM-3D':>8} {'MSE':>10} {'time':>10}"]
     for r in rows:
-        lines.append(f"{r['method']:<14} {r['ssim2d']:>8.4f} {r['ssim3d']:>8.4f} {r['mse']:>10.2e} "
-                     f"{r['seconds'] * 1000:>8.0f} ms")
+        lines.append(
+            f"{r['method']:<14} {r['ssim2d']:>8.4f} {r['ssim3d']:>8.4f} {r['mse']:>10.2e} "
+            f"{r['seconds'] * 1000:>8.0f} ms"
+        )
     return "\n".join(lines)

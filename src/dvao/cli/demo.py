@@ -38,33 +38,62 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     volume = load_volume(SAMPLE_VOLUME)
     lo, hi = volume.meta["value_range"]
-    print(f"sample: {SAMPLE_VOLUME.name}  shape [z, y, x] = {list(volume.shape)}  spacing "
-          f"{list(volume.spacing)}  stored {volume.meta['dtype']} {lo:g} … {hi:g}")
+    print(
+        f"sample: {SAMPLE_VOLUME.name}  shape [z, y, x] = {list(volume.shape)}  spacing "
+        f"{list(volume.spacing)}  stored {volume.meta['dtype']} {lo:g} … {hi:g}"
+    )
     peaks = histogram_peaks(volume.data)[:3]
     print("histogram peaks (normalised): " + ", ".join(f"{p['position']:.3f}" for p in peaks))
 
     random_tf = random_transfer_function(volume.data, 0)
     write_tf(random_tf, out / "random-tf.json")
-    print(f"random TF (paper generator, seed 0): {len(random_tf.opacity_points)} points → "
-          f"{out / 'random-tf.json'}")
+    print(
+        f"random TF (paper generator, seed 0): {len(random_tf.opacity_points)} points → "
+        f"{out / 'random-tf.json'}"
+    )
 
     tf = read_tf(SAMPLE_TF)
-    result = compare(volume, tf, model=args.model, device=args.device,
-                     camera=Camera(azimuth=30.0, elevation=20.0, zoom=0.8),
-                     settings=RenderSettings(width=384, height=384), progress=True)
+    result = compare(
+        volume,
+        tf,
+        model=args.model,
+        device=args.device,
+        camera=Camera(azimuth=30.0, elevation=20.0, zoom=0.8),
+        settings=RenderSettings(width=384, height=384),
+        progress=True,
+    )
     save_figure(result, out / "compare.png", title="dvao demo: built-in bone micro-CT, 128³")
     for name, m in result.methods.items():
         slug = name.lower().replace(" ", "-")
-        write_ao_output(volume, m.ao, out / f"ao-{slug}.nrrd",
-                        {"method": name, "seconds": m.seconds, "metrics_vs_ground_truth": m.metrics,
-                         "input": str(SAMPLE_VOLUME), "tf": str(SAMPLE_TF), **m.info})
-    report = {"volume": str(SAMPLE_VOLUME), "tf": str(SAMPLE_TF), "shape": list(volume.shape),
-              "methods": result.table(), "notes": result.notes,
-              "total_seconds": time.perf_counter() - t_start}
-    atomic_write_text(out / "compare.json", json.dumps(report, indent=2, default=json_default) + "\n")
+        write_ao_output(
+            volume,
+            m.ao,
+            out / f"ao-{slug}.nrrd",
+            {
+                "method": name,
+                "seconds": m.seconds,
+                "metrics_vs_ground_truth": m.metrics,
+                "input": str(SAMPLE_VOLUME),
+                "tf": str(SAMPLE_TF),
+                **m.info,
+            },
+        )
+    report = {
+        "volume": str(SAMPLE_VOLUME),
+        "tf": str(SAMPLE_TF),
+        "shape": list(volume.shape),
+        "methods": result.table(),
+        "notes": result.notes,
+        "total_seconds": time.perf_counter() - t_start,
+    }
+    atomic_write_text(
+        out / "compare.json", json.dumps(report, indent=2, default=json_default) + "\n"
+    )
     print(format_table(result.table()))
     for note in result.notes:
         print(f"note: {note}")
-    print(f"wrote {out / 'compare.png'}, {out / 'compare.json'} and the AO volumes "
-          f"({report['total_seconds']:.0f} s in all)")
+    print(
+        f"wrote {out / 'compare.png'}, {out / 'compare.json'} and the AO volumes "
+        f"({report['total_seconds']:.0f} s in all)"
+    )
     return 0

@@ -7,18 +7,26 @@ import argparse
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "evaluate", help="score a model on dataset items, beside LAO-16 and LAO-32",
+        "evaluate",
+        help="score a model on dataset items, beside LAO-16 and LAO-32",
         description="SSIM-2D, SSIM-3D, MSE and inference time of a model over the validation items of "
-                    "a dataset (or all), and the same for LAO-16 and LAO-32 on the same items (Hernell's "
-                    "spread light and the light at the ray's end, 'boundary').")
+        "a dataset (or all), and the same for LAO-16 and LAO-32 on the same items (Hernell's "
+        "spread light and the light at the ray's end, 'boundary').",
+    )
     p.add_argument("--data", required=True, metavar="DIR", help="dataset folder")
-    p.add_argument("--model", required=True, metavar="RUN",
-                   help="run folder, model folder or .safetensors file ('default' = the shipped model)")
+    p.add_argument(
+        "--model",
+        required=True,
+        metavar="RUN",
+        help="run folder, model folder or .safetensors file ('default' = the shipped model)",
+    )
     p.add_argument("--split", choices=("val", "all"), default="val")
     p.add_argument("--limit", type=int, default=None, metavar="N", help="first N items only")
     p.add_argument("--threads", type=int, default=None, metavar="T", help="torch threads")
     p.add_argument("--no-lao", action="store_true", help="score the model only")
-    p.add_argument("--amp", choices=("bf16", "off"), default="bf16", help="bf16 autocast or float32")
+    p.add_argument(
+        "--amp", choices=("bf16", "off"), default="bf16", help="bf16 autocast or float32"
+    )
     p.add_argument("--json", action="store_true", help="print the full result as JSON")
     p.set_defaults(func=run)
 
@@ -36,8 +44,15 @@ def run(args: argparse.Namespace) -> int:
         from dvao.models import default_model_dir
 
         model = default_model_dir()
-    result = evaluate(model, args.data, split=args.split, lao=() if args.no_lao else LAO_METHODS,
-                      amp=args.amp, limit=args.limit, progress=not args.json)
+    result = evaluate(
+        model,
+        args.data,
+        split=args.split,
+        lao=() if args.no_lao else LAO_METHODS,
+        amp=args.amp,
+        limit=args.limit,
+        progress=not args.json,
+    )
     if args.json:
         print_json(result)
     else:

@@ -13,14 +13,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "info",
         help="describe a volume: shape, spacing, type, value range, geometry, histogram peaks",
         description="Print a volume's shape [z, y, x], spacing (dz, dy, dx) in mm, stored type "
-                    "and value range, origin and direction (LPS), modality, and the peaks of its "
-                    "intensity histogram (in normalised and in data units).",
+        "and value range, origin and direction (LPS), modality, and the peaks of its "
+        "intensity histogram (in normalised and in data units).",
     )
     p.add_argument("volume", metavar="VOLUME", help=VOLUME_HELP)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.add_argument("--bins", type=int, default=1000, help="histogram bins for the peaks (1000)")
-    p.add_argument("--peaks", type=int, default=8, metavar="N",
-                   help="show the N most persistent histogram peaks (default 8; 0: all)")
+    p.add_argument(
+        "--peaks",
+        type=int,
+        default=8,
+        metavar="N",
+        help="show the N most persistent histogram peaks (default 8; 0: all)",
+    )
     add_volume_arguments(p)
     p.set_defaults(func=run)
 
@@ -79,8 +84,12 @@ def format_info(info: dict[str, Any]) -> str:
         ("dtype", str(info["dtype"])),
         ("range", f"{_g(info['min'])} .. {_g(info['max'])}"),
         ("origin", "(x, y, z) = (" + ", ".join(_g(o) for o in info["origin"]) + ") mm, LPS"),
-        ("direction", "rows " + " ".join("[" + " ".join(_g(v) for v in d[i:i + 3]) + "]"
-                                         for i in (0, 3, 6)) + " (columns = axes i, j, k)"),
+        (
+            "direction",
+            "rows "
+            + " ".join("[" + " ".join(_g(v) for v in d[i : i + 3]) + "]" for i in (0, 3, 6))
+            + " (columns = axes i, j, k)",
+        ),
         ("modality", info["modality"] or "unknown"),
     ]
     norm = info["normalization"]
@@ -92,9 +101,13 @@ def format_info(info: dict[str, Any]) -> str:
         rows.append(("peaks", "none"))
     else:
         for i, p in enumerate(peaks):
-            rows.append(("peaks" if i == 0 else "",
-                         f"{float(p['position']):.4f} (data {_g(p['value'])}), "
-                         f"persistence {float(p['persistence']):.4g}"))
+            rows.append(
+                (
+                    "peaks" if i == 0 else "",
+                    f"{float(p['position']):.4f} (data {_g(p['value'])}), "
+                    f"persistence {float(p['persistence']):.4g}",
+                )
+            )
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 
@@ -110,8 +123,9 @@ def run(args: argparse.Namespace) -> int:
     if args.bins < 2 or args.peaks < 0:
         from dvao.errors import DvaoError
 
-        raise DvaoError(f"--bins must be at least 2 and --peaks at least 0, got {args.bins} "
-                        f"and {args.peaks}")
+        raise DvaoError(
+            f"--bins must be at least 2 and --peaks at least 0, got {args.bins} and {args.peaks}"
+        )
     peaks = _peaks(normalised, args.bins, args.peaks or None)
     info = volume_info(volume, normalised, peaks)
     if args.json:

@@ -19,8 +19,20 @@ from dvao import __version__
 from dvao.errors import DvaoError
 
 # Order = order in ``dvao --help``.
-COMMANDS = ("info", "tf", "ao", "model", "dataset", "train", "evaluate", "predict", "render",
-            "compare", "view", "demo")
+COMMANDS = (
+    "info",
+    "tf",
+    "ao",
+    "model",
+    "dataset",
+    "train",
+    "evaluate",
+    "predict",
+    "render",
+    "compare",
+    "view",
+    "demo",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -64,8 +76,11 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # an internal bug: still one line, with a hint to get the traceback
         if os.environ.get("DVAO_DEBUG"):
             raise
-        print(f"dvao: internal error: {type(exc).__name__}: {exc} (set DVAO_DEBUG=1 for the "
-              "traceback, and please report it)", file=sys.stderr)
+        print(
+            f"dvao: internal error: {type(exc).__name__}: {exc} (set DVAO_DEBUG=1 for the "
+            "traceback, and please report it)",
+            file=sys.stderr,
+        )
         return 1
     return int(result or 0)
 

@@ -10,11 +10,17 @@ import argparse
 
 def register_info(actions: argparse._SubParsersAction) -> None:
     p = actions.add_parser(
-        "info", help="a trained model's config, size, training and validation scores",
+        "info",
+        help="a trained model's config, size, training and validation scores",
         description="Describe a trained model: architecture, parameters, file size, how it was "
-                    "trained and its validation scores beside LAO (default: the shipped model).")
-    p.add_argument("model", nargs="?", default=None,
-                   help="model folder, run folder or .safetensors file (default: the shipped model)")
+        "trained and its validation scores beside LAO (default: the shipped model).",
+    )
+    p.add_argument(
+        "model",
+        nargs="?",
+        default=None,
+        help="model folder, run folder or .safetensors file (default: the shipped model)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_info)
 
@@ -34,11 +40,17 @@ def run_info(args: argparse.Namespace) -> int:
     c = info["config"]
     print(f"{info['path']}")
     print(f"  DVAO {c['injection']}, F={c['filters']}, cap {c['max_filters']}, {c['size']}³ input")
-    print(f"  parameters : {info['parameters']:,} ({info['weights_dtype']}, {info['file_mb']:.1f} MB file)")
+    print(
+        f"  parameters : {info['parameters']:,} ({info['weights_dtype']}, {info['file_mb']:.1f} MB file)"
+    )
     t = info.get("training") or {}
     if t:
-        print(f"  trained    : {t.get('steps')} steps, {t.get('minutes', float('nan')):.0f} min, "
-              f"loss {t.get('loss')}, {t.get('train_items')} train / {t.get('val_items')} val items")
+        print(
+            f"  trained    : {t.get('steps')} steps, {t.get('minutes', float('nan')):.0f} min, "
+            f"loss {t.get('loss')}, {t.get('train_items')} train / {t.get('val_items')} val items"
+        )
     for name, m in (info.get("validation") or {}).items():
-        print(f"  {name:<10} : SSIM-2D {m['ssim2d']:.4f}  SSIM-3D {m['ssim3d']:.4f}  MSE {m['mse']:.2e}")
+        print(
+            f"  {name:<10} : SSIM-2D {m['ssim2d']:.4f}  SSIM-3D {m['ssim3d']:.4f}  MSE {m['mse']:.2e}"
+        )
     return 0

@@ -18,15 +18,29 @@ def register(subparsers) -> None:
         "outside the box). The output is written like `dvao ao` output.",
     )
     p.add_argument("volume", metavar="VOLUME", help=VOLUME_HELP)
-    p.add_argument("--tf", required=True, help="transfer function file (.json, .itf, .vp, .vp.json) or preset name")
-    p.add_argument("--model", default="default",
-                   help="'default' (the shipped model), a model folder, a training run or a .safetensors file")
-    p.add_argument("-o", "--output", required=True, help="AO volume to write (.nrrd, .nii.gz, .mha, .npy, ...)")
+    p.add_argument(
+        "--tf",
+        required=True,
+        help="transfer function file (.json, .itf, .vp, .vp.json) or preset name",
+    )
+    p.add_argument(
+        "--model",
+        default="default",
+        help="'default' (the shipped model), a model folder, a training run or a .safetensors file",
+    )
+    p.add_argument(
+        "-o", "--output", required=True, help="AO volume to write (.nrrd, .nii.gz, .mha, .npy, ...)"
+    )
     p.add_argument("--device", default="cpu", help="cpu or cuda")
-    p.add_argument("--precision", default="bf16", choices=("float32", "bf16", "fp16"),
-                   help="network arithmetic, as in training (normalisation layers stay float32); "
-                   "default bf16")
-    p.add_argument("--json", action="store_true", help="print one JSON object with timings and settings")
+    p.add_argument(
+        "--precision",
+        default="bf16",
+        choices=("float32", "bf16", "fp16"),
+        help="network arithmetic, as in training (normalisation layers stay float32); default bf16",
+    )
+    p.add_argument(
+        "--json", action="store_true", help="print one JSON object with timings and settings"
+    )
     add_volume_arguments(p)
     p.set_defaults(func=run)
 
@@ -60,15 +74,18 @@ def run(args: argparse.Namespace) -> int:
     }
     if pred.box is None:
         report["note"] = "the TF makes every voxel transparent: AO is 1 everywhere"
-    write_ao_output(volume, pred.ao, args.output, {**report, "input": str(args.volume),
-                                                   "tf": str(args.tf)})
+    write_ao_output(
+        volume, pred.ao, args.output, {**report, "input": str(args.volume), "tf": str(args.tf)}
+    )
     if args.json:
         from dvao.cli._common import print_json
 
         print_json(report)
     else:
-        print(f"wrote {args.output}: DVAO prediction in {pred.seconds * 1000:.0f} ms "
-              f"({predictor.config.injection}, {predictor.size}³, {args.device})")
+        print(
+            f"wrote {args.output}: DVAO prediction in {pred.seconds * 1000:.0f} ms "
+            f"({predictor.config.injection}, {predictor.size}³, {args.device})"
+        )
         if pred.box is None:
             print(report["note"])
     return 0

@@ -21,34 +21,70 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "render",
         help="render a volume with its TF and ambient occlusion to a PNG",
         description="Emission-absorption ray casting with gradient shading; AO multiplies the "
-                    "ambient term (docs/rendering.md). Linear RGB, 8 bits per channel.",
+        "ambient term (docs/rendering.md). Linear RGB, 8 bits per channel.",
     )
     p.add_argument("volume", metavar="VOLUME", help=VOLUME_HELP)
-    p.add_argument("--tf", required=True, metavar="TF",
-                   help="transfer function file (or the name of a preset)")
+    p.add_argument(
+        "--tf", required=True, metavar="TF", help="transfer function file (or the name of a preset)"
+    )
     p.add_argument("-o", "--output", required=True, metavar="PNG", help="image to write")
     ao = p.add_mutually_exclusive_group()
-    ao.add_argument("--ao", metavar="FILE", default=None,
-                    help="AO volume in [0, 1] (1 = unoccluded) covering the volume's box")
-    ao.add_argument("--ao-method", choices=AO_METHODS, default="none",
-                    help="compute the AO: none (default), lao, mc (ground truth), dvao (network)")
-    p.add_argument("--model", default="default",
-                   help="DVAO model for --ao-method dvao ('default', a folder, run or file)")
+    ao.add_argument(
+        "--ao",
+        metavar="FILE",
+        default=None,
+        help="AO volume in [0, 1] (1 = unoccluded) covering the volume's box",
+    )
+    ao.add_argument(
+        "--ao-method",
+        choices=AO_METHODS,
+        default="none",
+        help="compute the AO: none (default), lao, mc (ground truth), dvao (network)",
+    )
+    p.add_argument(
+        "--model",
+        default="default",
+        help="DVAO model for --ao-method dvao ('default', a folder, run or file)",
+    )
     p.add_argument("--azimuth", type=float, default=30.0, help="degrees around +z (default 30)")
     p.add_argument("--elevation", type=float, default=20.0, help="degrees above xy (default 20)")
-    p.add_argument("--zoom", type=float, default=1.0,
-                   help="distance factor: 1 frames the box's bounding sphere, 2 is twice as far")
+    p.add_argument(
+        "--zoom",
+        type=float,
+        default=1.0,
+        help="distance factor: 1 frames the box's bounding sphere, 2 is twice as far",
+    )
     p.add_argument("--fov", type=float, default=30.0, help="vertical field of view, degrees")
     p.add_argument("--orthographic", action="store_true", help="orthographic projection")
-    p.add_argument("--size", nargs=2, type=int, default=(512, 512), metavar=("W", "H"),
-                   help="image size in pixels (default 512 512)")
+    p.add_argument(
+        "--size",
+        nargs=2,
+        type=int,
+        default=(512, 512),
+        metavar=("W", "H"),
+        help="image size in pixels (default 512 512)",
+    )
     p.add_argument("--no-shading", action="store_true", help="no gradient (Blinn-Phong) shading")
-    p.add_argument("--ao-strength", type=float, default=1.0,
-                   help="AO strength in [0, 1]: AO_s = 1 - s * (1 - AO) (default 1)")
-    p.add_argument("--background", nargs=3, type=float, default=(0.0, 0.0, 0.0),
-                   metavar=("R", "G", "B"), help="background colour in [0, 1] (default black)")
-    p.add_argument("--step", type=float, default=0.5,
-                   help="sampling distance in world units (smallest voxel spacing; default 0.5)")
+    p.add_argument(
+        "--ao-strength",
+        type=float,
+        default=1.0,
+        help="AO strength in [0, 1]: AO_s = 1 - s * (1 - AO) (default 1)",
+    )
+    p.add_argument(
+        "--background",
+        nargs=3,
+        type=float,
+        default=(0.0, 0.0, 0.0),
+        metavar=("R", "G", "B"),
+        help="background colour in [0, 1] (default black)",
+    )
+    p.add_argument(
+        "--step",
+        type=float,
+        default=0.5,
+        help="sampling distance in world units (smallest voxel spacing; default 0.5)",
+    )
     p.add_argument("--device", default="cpu", choices=("cpu", "cuda"), help="where to render")
     add_volume_arguments(p)
     p.set_defaults(func=run)
@@ -95,8 +131,10 @@ def compute_ao(volume, tf, method: str, device: str, model: str = "default"):
         except ModuleNotFoundError as exc:
             if exc.name not in ("dvao.infer",):
                 raise
-            raise DvaoError("--ao-method dvao needs a trained model (dvao.infer), which is not "
-                            "installed; use --ao-method lao or mc, or --ao FILE") from None
+            raise DvaoError(
+                "--ao-method dvao needs a trained model (dvao.infer), which is not "
+                "installed; use --ao-method lao or mc, or --ao FILE"
+            ) from None
         from dvao.infer import resolve_model
 
         ao = predict_ao(volume, tf, model=str(resolve_model(model)), device=device)
@@ -104,8 +142,10 @@ def compute_ao(volume, tf, method: str, device: str, model: str = "default"):
         try:
             from dvao.ao import ambient_occlusion
         except ImportError:
-            raise DvaoError(f"--ao-method {method} needs dvao.ao.ambient_occlusion, which is not "
-                            "available in this installation") from None
+            raise DvaoError(
+                f"--ao-method {method} needs dvao.ao.ambient_occlusion, which is not "
+                "available in this installation"
+            ) from None
         ao = ambient_occlusion(volume, tf, method=method, device=device)
     if isinstance(ao, Volume):
         check_same_box(ao, volume, f"AO from --ao-method {method}")
@@ -124,11 +164,20 @@ def run(args: argparse.Namespace) -> int:
     if args.device == "cuda" and not torch.cuda.is_available():
         raise DvaoError("--device cuda: no CUDA GPU is available; use --device cpu")
     settings = RenderSettings(
-        width=args.size[0], height=args.size[1], step=args.step, shading=not args.no_shading,
-        ao_strength=args.ao_strength, background=tuple(args.background),
+        width=args.size[0],
+        height=args.size[1],
+        step=args.step,
+        shading=not args.no_shading,
+        ao_strength=args.ao_strength,
+        background=tuple(args.background),
     )
-    camera = Camera(azimuth=args.azimuth, elevation=args.elevation, zoom=args.zoom, fov=args.fov,
-                    projection="orthographic" if args.orthographic else "perspective")
+    camera = Camera(
+        azimuth=args.azimuth,
+        elevation=args.elevation,
+        zoom=args.zoom,
+        fov=args.fov,
+        projection="orthographic" if args.orthographic else "perspective",
+    )
     volume = volume_from_args(args, args.volume)
     tf = load_tf(args.tf, volume)
     start = time.perf_counter()
@@ -144,11 +193,20 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     image = render(intensity, volume.spacing, tf, ao=ao, camera=camera, settings=settings)
     seconds = time.perf_counter() - start
-    save_png(image, args.output, metadata={
-        "camera": camera.to_dict(), "settings": settings.to_dict(), "volume": args.volume,
-        "tf": args.tf, "ao": args.ao or args.ao_method,
-    })
+    save_png(
+        image,
+        args.output,
+        metadata={
+            "camera": camera.to_dict(),
+            "settings": settings.to_dict(),
+            "volume": args.volume,
+            "tf": args.tf,
+            "ao": args.ao or args.ao_method,
+        },
+    )
     ao_note = f", AO {ao_seconds:.1f} s" if args.ao_method not in ("none",) else ""
-    print(f"wrote {args.output} ({settings.width} x {settings.height}, render {seconds:.1f} s"
-          f"{ao_note})")
+    print(
+        f"wrote {args.output} ({settings.width} x {settings.height}, render {seconds:.1f} s"
+        f"{ao_note})"
+    )
     return 0

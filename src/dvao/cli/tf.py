@@ -22,36 +22,58 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "tf",
         help="transfer functions: random (paper's generator), convert, show, presets",
         description="Transfer-function tools. Files: .json (dvao native, ParaView presets, Slicer "
-                    ".vp.json), .itf (Inviwo), .vp (3D Slicer, import only).",
+        ".vp.json), .itf (Inviwo), .vp (3D Slicer, import only).",
     )
     sub = p.add_subparsers(dest="tf_command", metavar="ACTION")
 
-    r = sub.add_parser("random", help="a random trapezoid TF centred on histogram peaks",
-                       description="The paper's random opacity TF (Sect. 3.1): 1-5 trapezoids on "
-                                   "the volume's persistent histogram peaks. The seed, variant, "
-                                   "peaks and trapezoids are recorded in the file.")
+    r = sub.add_parser(
+        "random",
+        help="a random trapezoid TF centred on histogram peaks",
+        description="The paper's random opacity TF (Sect. 3.1): 1-5 trapezoids on "
+        "the volume's persistent histogram peaks. The seed, variant, "
+        "peaks and trapezoids are recorded in the file.",
+    )
     r.add_argument("volume", metavar="VOLUME", help=VOLUME_HELP)
     r.add_argument("--seed", type=int, required=True, help="random seed (non-negative integer)")
-    r.add_argument("-o", "--output", required=True, metavar="TF", help="output file (.json or .itf)")
-    r.add_argument("--variant", choices=("paper", "authors-code"), default="paper",
-                   help="the paper's distributions (default) or those of the authors' code")
-    r.add_argument("--format", choices=("dvao", "paraview", "itf"), default=None,
-                   help="output format (default: by extension)")
+    r.add_argument(
+        "-o", "--output", required=True, metavar="TF", help="output file (.json or .itf)"
+    )
+    r.add_argument(
+        "--variant",
+        choices=("paper", "authors-code"),
+        default="paper",
+        help="the paper's distributions (default) or those of the authors' code",
+    )
+    r.add_argument(
+        "--format",
+        choices=("dvao", "paraview", "itf"),
+        default=None,
+        help="output format (default: by extension)",
+    )
     add_volume_arguments(r)
     r.set_defaults(func=run_random)
 
-    c = sub.add_parser("convert", help="convert between TF file formats",
-                       description="Read IN (file or preset name) and write OUT; the format follows "
-                                   "the extension (.json: dvao native, .itf: Inviwo) or --format.")
+    c = sub.add_parser(
+        "convert",
+        help="convert between TF file formats",
+        description="Read IN (file or preset name) and write OUT; the format follows "
+        "the extension (.json: dvao native, .itf: Inviwo) or --format.",
+    )
     c.add_argument("input", metavar="IN", help="TF file or preset name")
     c.add_argument("output", metavar="OUT", help="output file (.json or .itf)")
-    c.add_argument("--format", choices=("dvao", "paraview", "itf"), default=None,
-                   help="output format; 'paraview' writes a plain ParaView preset")
+    c.add_argument(
+        "--format",
+        choices=("dvao", "paraview", "itf"),
+        default=None,
+        help="output format; 'paraview' writes a plain ParaView preset",
+    )
     c.set_defaults(func=run_convert)
 
     s = sub.add_parser("show", help="plot a TF over a volume's histogram (PNG)")
     s.add_argument("tf", metavar="TF", help="TF file or preset name")
-    s.add_argument("--volume", metavar="VOLUME", default=None, help="volume whose histogram to show")
+    s.add_argument(
+        "--volume", metavar="VOLUME", default=None, help="volume whose histogram to show"
+    )
     s.add_argument("-o", "--output", required=True, metavar="PNG", help="output image")
     add_volume_arguments(s)
     s.set_defaults(func=run_show)
@@ -91,8 +113,10 @@ def run_random(args: argparse.Namespace) -> int:
     tf.meta["normalization"] = dict(norm)
     write_tf(tf, args.output, fmt)
     centres = ", ".join(f"{t['center']:.3f}" for t in tf.meta["trapezoids"])
-    print(f"wrote {args.output}: {len(tf.meta['trapezoids'])} trapezoid(s) at {centres} "
-          f"(seed {args.seed}, {args.variant})")
+    print(
+        f"wrote {args.output}: {len(tf.meta['trapezoids'])} trapezoid(s) at {centres} "
+        f"(seed {args.seed}, {args.variant})"
+    )
     return 0
 
 
@@ -128,13 +152,22 @@ def run_presets(args: argparse.Namespace) -> int:
     rows = []
     for name, make in PRESETS.items():
         tf = make()
-        rows.append({"name": name, "space": tf.meta.get("space"),
-                     "data_range": list(tf.data_range) if tf.data_range else None,
-                     "points": len(tf.opacity_points)})
+        rows.append(
+            {
+                "name": name,
+                "space": tf.meta.get("space"),
+                "data_range": list(tf.data_range) if tf.data_range else None,
+                "points": len(tf.opacity_points),
+            }
+        )
     if args.json:
         print_json(rows)
     else:
         for r in rows:
-            rng = f"data range {r['data_range'][0]:g} .. {r['data_range'][1]:g}" if r["data_range"] else "normalised"
+            rng = (
+                f"data range {r['data_range'][0]:g} .. {r['data_range'][1]:g}"
+                if r["data_range"]
+                else "normalised"
+            )
             print(f"{r['name']:<16} {r['space']:<11} {rng}")
     return 0

@@ -10,34 +10,66 @@ import argparse
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "train", help="train a model on a dataset folder",
+        "train",
+        help="train a model on a dataset folder",
         description="RAdam + Lookahead (lr 1e-3), batch 1, mixed precision, ReduceLROnPlateau and early "
-                    "stopping on the validation loss. Writes a run folder (checkpoints, log, best model).")
-    p.add_argument("--data", required=True, metavar="DIR", help="dataset folder (dvao dataset build)")
+        "stopping on the validation loss. Writes a run folder (checkpoints, log, best model).",
+    )
+    p.add_argument(
+        "--data", required=True, metavar="DIR", help="dataset folder (dvao dataset build)"
+    )
     p.add_argument("--out", required=True, metavar="RUN", help="run folder")
-    p.add_argument("--injection", default="preclassified", help="injection strategy (default preclassified)")
-    p.add_argument("--loss", default="dssim2d+mse", help="mse, dssim2d, dssim3d, dssim2d+mse, dssim3d+mse")
-    p.add_argument("--filters", type=int, default=16, metavar="F", help="filters of the first block")
-    p.add_argument("--max-filters", type=int, default=512, metavar="C", help="cap on filters per block")
+    p.add_argument(
+        "--injection", default="preclassified", help="injection strategy (default preclassified)"
+    )
+    p.add_argument(
+        "--loss", default="dssim2d+mse", help="mse, dssim2d, dssim3d, dssim2d+mse, dssim3d+mse"
+    )
+    p.add_argument(
+        "--filters", type=int, default=16, metavar="F", help="filters of the first block"
+    )
+    p.add_argument(
+        "--max-filters", type=int, default=512, metavar="C", help="cap on filters per block"
+    )
     p.add_argument("--downsample", choices=("trilinear", "nearest"), default="trilinear")
     p.add_argument("--block-order", choices=("paper", "authors"), default="paper")
     p.add_argument("--steps", type=int, default=None, metavar="N", help="stop after N steps")
     p.add_argument("--epochs", type=int, default=100, metavar="E", help="stop after E epochs")
-    p.add_argument("--val-every", type=int, default=None, metavar="K",
-                   help="validate every K steps (default: every epoch)")
-    p.add_argument("--val-items", type=int, default=None, metavar="V",
-                   help="validate on the first V validation items only")
+    p.add_argument(
+        "--val-every",
+        type=int,
+        default=None,
+        metavar="K",
+        help="validate every K steps (default: every epoch)",
+    )
+    p.add_argument(
+        "--val-items",
+        type=int,
+        default=None,
+        metavar="V",
+        help="validate on the first V validation items only",
+    )
     p.add_argument("--lr", type=float, default=1e-3)
-    p.add_argument("--amp", choices=("bf16", "fp16", "off"), default="bf16",
-                   help="mixed precision (fp16 needs CUDA)")
+    p.add_argument(
+        "--amp",
+        choices=("bf16", "fp16", "off"),
+        default="bf16",
+        help="mixed precision (fp16 needs CUDA)",
+    )
     p.add_argument("--threads", type=int, default=None, metavar="T", help="torch threads")
     p.add_argument("--seed", type=int, default=0, metavar="S")
     p.add_argument("--split-seed", type=int, default=0)
     p.add_argument("--no-augment", action="store_true", help="no random permutations/flips")
     p.add_argument("--checkpoint-every", type=int, default=200, metavar="K")
-    p.add_argument("--max-minutes", type=float, default=None,
-                   help="stop cleanly after this much training time (validates and checkpoints)")
-    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.add_argument(
+        "--max-minutes",
+        type=float,
+        default=None,
+        help="stop cleanly after this much training time (validates and checkpoints)",
+    )
+    p.add_argument(
+        "--resume", action="store_true", help="continue the run in --out from its last checkpoint"
+    )
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("--no-progress", action="store_true")
@@ -53,15 +85,34 @@ def run(args: argparse.Namespace) -> int:
 
     sizes = {it["size"] for it in read_manifest(args.data)["items"]}
     size = sizes.pop() if len(sizes) == 1 else 64
-    model_config = ModelConfig(injection=args.injection, filters=args.filters,
-                               max_filters=args.max_filters, size=size, downsample=args.downsample,
-                               block_order=args.block_order)
-    config = TrainConfig(data=str(args.data), loss=args.loss, lr=args.lr, steps=args.steps,
-                         epochs=args.epochs, val_every=args.val_every, val_items=args.val_items,
-                         amp=args.amp, seed=args.seed, split_seed=args.split_seed,
-                         augment=not args.no_augment, checkpoint_every=args.checkpoint_every,
-                         threads=args.threads, device=args.device, max_minutes=args.max_minutes)
-    summary = train(model_config, config, args.out, resume=args.resume, progress=not args.no_progress)
+    model_config = ModelConfig(
+        injection=args.injection,
+        filters=args.filters,
+        max_filters=args.max_filters,
+        size=size,
+        downsample=args.downsample,
+        block_order=args.block_order,
+    )
+    config = TrainConfig(
+        data=str(args.data),
+        loss=args.loss,
+        lr=args.lr,
+        steps=args.steps,
+        epochs=args.epochs,
+        val_every=args.val_every,
+        val_items=args.val_items,
+        amp=args.amp,
+        seed=args.seed,
+        split_seed=args.split_seed,
+        augment=not args.no_augment,
+        checkpoint_every=args.checkpoint_every,
+        threads=args.threads,
+        device=args.device,
+        max_minutes=args.max_minutes,
+    )
+    summary = train(
+        model_config, config, args.out, resume=args.resume, progress=not args.no_progress
+    )
     if summary.get("world_size", 1) > 1:
         import torch.distributed as td
 
@@ -73,7 +124,9 @@ def run(args: argparse.Namespace) -> int:
         print_json(summary)
     else:
         best = summary.get("best") or {}
-        print(f"{summary['steps']} steps ({summary['stopped']}); best validation loss "
-              f"{best.get('loss', float('nan')):.4f}, SSIM-2D {best.get('ssim2d', float('nan')):.4f} "
-              f"at step {best.get('step')}; run in {summary['out']}")
+        print(
+            f"{summary['steps']} steps ({summary['stopped']}); best validation loss "
+            f"{best.get('loss', float('nan')):.4f}, SSIM-2D {best.get('ssim2d', float('nan')):.4f} "
+            f"at step {best.get('step')}; run in {summary['out']}"
+        )
     return 0

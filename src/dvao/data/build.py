@@ -70,12 +70,18 @@ class BuildConfig:
             if isinstance(v, bool) or not isinstance(v, int) or v < 2:
                 raise DvaoError(f"{name} must be an integer ≥ 2, got {v!r}")
         if self.size > MAX_SIZE:
-            raise DvaoError(f"item size {self.size} is absurdly large for training (at most {MAX_SIZE})")
+            raise DvaoError(
+                f"item size {self.size} is absurdly large for training (at most {MAX_SIZE})"
+            )
         if self.gt_resolution is not None and not (2 <= self.gt_resolution <= 4 * MAX_SIZE):
-            raise DvaoError(f"gt resolution must be between 2 and {4 * MAX_SIZE}, got {self.gt_resolution}")
+            raise DvaoError(
+                f"gt resolution must be between 2 and {4 * MAX_SIZE}, got {self.gt_resolution}"
+            )
         if not (np.isfinite(self.step) and 0 < self.step <= 64):
             raise DvaoError(f"ray step must be a positive number of world units, got {self.step}")
-        if self.step_voxels is not None and not (np.isfinite(self.step_voxels) and 0 < self.step_voxels <= 4):
+        if self.step_voxels is not None and not (
+            np.isfinite(self.step_voxels) and 0 < self.step_voxels <= 4
+        ):
             raise DvaoError(f"step in voxels must be in (0, 4], got {self.step_voxels}")
 
     @property
@@ -97,8 +103,21 @@ class VolumeSource:
     @property
     def stem(self) -> str:
         name = Path(self.path).name
-        for suffix in (".nii.gz", ".tif", ".tiff", ".nii", ".nrrd", ".nhdr", ".mha", ".mhd", ".vti",
-                       ".npz", ".npy", ".dat", ".raw"):
+        for suffix in (
+            ".nii.gz",
+            ".tif",
+            ".tiff",
+            ".nii",
+            ".nrrd",
+            ".nhdr",
+            ".mha",
+            ".mhd",
+            ".vti",
+            ".npz",
+            ".npy",
+            ".dat",
+            ".raw",
+        ):
             if name.lower().endswith(suffix):
                 name = name[: -len(suffix)]
                 break
@@ -192,13 +211,18 @@ def build_item(volume, source: VolumeSource, k: int, config: BuildConfig) -> Res
     box, intensity, opacity = tfc.box, tfc.intensity, tfc.opacity
     extents = [hi - lo for lo, hi in box]
     if min(extents) < 2:
-        return Result(name, skip_reason=f"degenerate crop box {list(map(list, box))} (extent {extents})")
+        return Result(
+            name, skip_reason=f"degenerate crop box {list(map(list, box))} (extent {extents})"
+        )
 
     unit = float(min(volume.spacing))
     diagonal = float(np.linalg.norm(np.multiply(volume.shape, volume.spacing)))
     gt_spacing = tuple(float(s) for s in box_spacing(box, volume.spacing, (m, m, m)))
-    gt_intensity = (intensity if m == n
-                    else np.clip(resize_trilinear(crop(volume.data, box), (m, m, m)), 0.0, 1.0))
+    gt_intensity = (
+        intensity
+        if m == n
+        else np.clip(resize_trilinear(crop(volume.data, box), (m, m, m)), 0.0, 1.0)
+    )
     step = config.step
     if config.step_voxels is not None:
         step = max(step, config.step_voxels * min(gt_spacing) / unit)
@@ -288,13 +312,18 @@ def run_task(task: Task) -> Result:
 # --- orchestration ---------------------------------------------------------------------------------
 
 
-def plan(sources: Iterable[VolumeSource], out: Path, config: BuildConfig, tfs_per_volume: int) -> list[Task]:
+def plan(
+    sources: Iterable[VolumeSource], out: Path, config: BuildConfig, tfs_per_volume: int
+) -> list[Task]:
     """Tasks whose item (or skip record) does not exist yet in ``out``, ordered by volume."""
     tasks = []
     for source in sources:
         for k in range(tfs_per_volume):
             name = source.item_name(k)
-            if not (out / f"{name}{ITEM_SUFFIX}").exists() and not (out / f"{name}{SKIP_SUFFIX}").exists():
+            if (
+                not (out / f"{name}{ITEM_SUFFIX}").exists()
+                and not (out / f"{name}{SKIP_SUFFIX}").exists()
+            ):
                 tasks.append(Task(source, k, config))
     return tasks
 
@@ -339,8 +368,13 @@ def resolve_sources(paths: Iterable[str | Path], window, log=print) -> list[Volu
     sources = []
     for p in paths:
         try:
-            sources.append(VolumeSource(str(Path(p).resolve()), source_sha256(p),
-                                        tuple(window) if window is not None else None))
+            sources.append(
+                VolumeSource(
+                    str(Path(p).resolve()),
+                    source_sha256(p),
+                    tuple(window) if window is not None else None,
+                )
+            )
         except (DvaoError, OSError) as exc:
             log(f"dvao: skipping volume: {exc}")
     return sources
@@ -387,8 +421,14 @@ def build_dataset(
             results = run_local(tasks, workers=workers)
         from tqdm import tqdm
 
-        for result in tqdm(results, total=len(tasks), disable=not progress, desc="items", unit="item",
-                           file=sys.stderr):
+        for result in tqdm(
+            results,
+            total=len(tasks),
+            disable=not progress,
+            desc="items",
+            unit="item",
+            file=sys.stderr,
+        ):
             if result.error is not None:
                 if result.error not in failed:
                     failed.add(result.error)
@@ -424,8 +464,12 @@ def run_local(tasks: list[Task], workers: int) -> Iterator[Result]:
 
     threads = max(1, (os.cpu_count() or 1) // workers)
     # spawn: forking a process that already runs numba/OpenMP threads can deadlock.
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                             initializer=set_worker_threads, initargs=(threads,)) as pool:
+    with ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=mp.get_context("spawn"),
+        initializer=set_worker_threads,
+        initargs=(threads,),
+    ) as pool:
         # Chunks by volume keep the one-volume cache warm in each worker.
         futures = [pool.submit(_run_chunk, chunk) for chunk in _chunks_by_volume(tasks)]
         for fut in as_completed(futures):
@@ -454,23 +498,27 @@ def rebuild_manifest(out: str | Path) -> dict[str, Any]:
         if p.name.startswith("."):
             continue
         meta = read_item_meta(p)
-        items.append({
-            "name": p.name[: -len(ITEM_SUFFIX)],
-            "file": p.name,
-            "bytes": p.stat().st_size,
-            "source_path": meta["source"]["path"],
-            "source_sha256": meta["source"]["sha256"],
-            "tf_index": meta["tf_index"],
-            "tf_seed": meta["seed"]["tf"],
-            "size": meta["size"],
-            "gt_seconds": meta["gt"]["seconds"],
-        })
+        items.append(
+            {
+                "name": p.name[: -len(ITEM_SUFFIX)],
+                "file": p.name,
+                "bytes": p.stat().st_size,
+                "source_path": meta["source"]["path"],
+                "source_sha256": meta["source"]["sha256"],
+                "tf_index": meta["tf_index"],
+                "tf_seed": meta["seed"]["tf"],
+                "size": meta["size"],
+                "gt_seconds": meta["gt"]["seconds"],
+            }
+        )
     for p in sorted(out.glob(f"*{SKIP_SUFFIX}")):
         try:
             rec = json.loads(p.read_text())
             skipped.append({"name": rec.get("name"), "reason": rec.get("reason")})
         except (OSError, json.JSONDecodeError):
-            skipped.append({"name": p.name[: -len(SKIP_SUFFIX)], "reason": "unreadable skip record"})
+            skipped.append(
+                {"name": p.name[: -len(SKIP_SUFFIX)], "reason": "unreadable skip record"}
+            )
     build = None
     if (out / BUILD_FILE).exists():
         build = json.loads((out / BUILD_FILE).read_text()).get("config")

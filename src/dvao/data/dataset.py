@@ -35,8 +35,13 @@ class Split:
     seed: int
 
     def to_dict(self) -> dict[str, Any]:
-        return {"seed": self.seed, "train": list(self.train), "val": list(self.val),
-                "train_volumes": list(self.train_volumes), "val_volumes": list(self.val_volumes)}
+        return {
+            "seed": self.seed,
+            "train": list(self.train),
+            "val": list(self.val),
+            "train_volumes": list(self.train_volumes),
+            "val_volumes": list(self.val_volumes),
+        }
 
 
 def split_by_volume(manifest: dict[str, Any], seed: int = 0, val_fraction: float = 0.2) -> Split:
@@ -55,9 +60,13 @@ def split_by_volume(manifest: dict[str, Any], seed: int = 0, val_fraction: float
     train = tuple(it["name"] for it in items if it["source_sha256"] not in val_vols)
     val = tuple(it["name"] for it in items if it["source_sha256"] in val_vols)
     paths = {it["source_sha256"]: it["source_path"] for it in items}
-    return Split(train, val,
-                 tuple(sorted(paths[v] for v in volumes if v not in val_vols)),
-                 tuple(sorted(paths[v] for v in val_vols)), seed)
+    return Split(
+        train,
+        val,
+        tuple(sorted(paths[v] for v in volumes if v not in val_vols)),
+        tuple(sorted(paths[v] for v in val_vols)),
+        seed,
+    )
 
 
 @dataclass(frozen=True)
@@ -96,8 +105,14 @@ class AODataset:
     :meth:`set_epoch` at each epoch. ``cache=True`` keeps decoded items in memory (float16).
     """
 
-    def __init__(self, data_dir: str | Path, names: list[str] | tuple[str, ...],
-                 augment_seed: int | None = None, max_points: int = 64, cache: bool = True):
+    def __init__(
+        self,
+        data_dir: str | Path,
+        names: list[str] | tuple[str, ...],
+        augment_seed: int | None = None,
+        max_points: int = 64,
+        cache: bool = True,
+    ):
         self.data_dir = Path(data_dir)
         self.names = list(names)
         self.augment_seed = augment_seed
@@ -116,9 +131,15 @@ class AODataset:
             return self._cache[index]
         item = read_item(self.data_dir / f"{self.names[index]}.safetensors")
         if len(item.tf_points) > self.max_points:
-            raise DvaoError(f"{self.names[index]}: {len(item.tf_points)} TF points exceed {self.max_points}")
-        entry = ({k: getattr(item, k).astype(np.float16) for k in VOLUME_KEYS},
-                 item.tf_texture, item.tf_points, item.meta)
+            raise DvaoError(
+                f"{self.names[index]}: {len(item.tf_points)} TF points exceed {self.max_points}"
+            )
+        entry = (
+            {k: getattr(item, k).astype(np.float16) for k in VOLUME_KEYS},
+            item.tf_texture,
+            item.tf_points,
+            item.meta,
+        )
         if self._cache is not None:
             self._cache[index] = entry
         return entry
@@ -130,8 +151,11 @@ class AODataset:
         import torch
 
         vols, texture, points, _ = self._load(index)
-        aug = (sample_augmentation(self.augment_seed, self.epoch, index)
-               if self.augment_seed is not None else None)
+        aug = (
+            sample_augmentation(self.augment_seed, self.epoch, index)
+            if self.augment_seed is not None
+            else None
+        )
         out: dict[str, Any] = {}
         for k in VOLUME_KEYS:
             v = vols[k].astype(np.float32)

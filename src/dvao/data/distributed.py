@@ -15,19 +15,26 @@ from dvao.data.build import Result, Task, run_task, set_worker_threads
 from dvao.errors import DvaoError
 
 
-def run_dask(tasks: list[Task], address: str | None = None, workers: int = 1,
-             threads_per_worker: int = 1) -> Iterator[Result]:
+def run_dask(
+    tasks: list[Task], address: str | None = None, workers: int = 1, threads_per_worker: int = 1
+) -> Iterator[Result]:
     """Yield one :class:`Result` per task as the cluster finishes them (in completion order)."""
     try:
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError:
-        raise DvaoError("the dask engine needs the 'distributed' package (pip install distributed)") from None
+        raise DvaoError(
+            "the dask engine needs the 'distributed' package (pip install distributed)"
+        ) from None
 
     cluster = None
     try:
         if address is None:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=threads_per_worker,
-                                   processes=True, dashboard_address=None)
+            cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=threads_per_worker,
+                processes=True,
+                dashboard_address=None,
+            )
             client = Client(cluster)
         else:
             client = Client(address, timeout=30)

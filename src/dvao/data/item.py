@@ -58,7 +58,11 @@ class Item:
         first = shapes["intensity"]
         if len(first) != 3 or any(s != first for s in shapes.values()):
             raise DvaoError(f"item volumes must be three arrays of one 3-D shape, got {shapes}")
-        if np.ndim(self.tf_texture) != 1 or np.ndim(self.tf_points) != 2 or np.shape(self.tf_points)[1] != 2:
+        if (
+            np.ndim(self.tf_texture) != 1
+            or np.ndim(self.tf_points) != 2
+            or np.shape(self.tf_points)[1] != 2
+        ):
             raise DvaoError(
                 f"item TF: texture must be 1-D and points [P, 2], got {np.shape(self.tf_texture)} "
                 f"and {np.shape(self.tf_points)}"

@@ -64,8 +64,12 @@ def _sync(device: torch.device) -> None:
 
 
 def time_call(
-    fn: Callable[[], object], device: str | torch.device = "cpu", warmup: int = 1, repeats: int = 5,
-    *, peak: bool = False,
+    fn: Callable[[], object],
+    device: str | torch.device = "cpu",
+    warmup: int = 1,
+    repeats: int = 5,
+    *,
+    peak: bool = False,
 ) -> dict[str, float | int]:
     """Wall time of ``fn()`` in ms: ``{"median_ms", "min_ms", "max_ms", "repeats", "warmup"}``.
 

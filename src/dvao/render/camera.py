@@ -61,7 +61,9 @@ class Camera:
         if not 0 < self.fov < 180:
             raise DvaoError(f"camera field of view must lie in (0, 180) degrees, got {self.fov}")
         if self.projection not in PROJECTIONS:
-            raise DvaoError(f"camera projection must be one of {PROJECTIONS}, got {self.projection!r}")
+            raise DvaoError(
+                f"camera projection must be one of {PROJECTIONS}, got {self.projection!r}"
+            )
 
     def to_dict(self) -> dict:
         return asdict(self)

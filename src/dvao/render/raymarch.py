@@ -259,8 +259,13 @@ def visible_box(intensity: torch.Tensor, opacity_table: torch.Tensor, box):
 
 def _read(texture: torch.Tensor, coords: torch.Tensor) -> torch.Tensor:
     """Trilinear reads ``[C, M]`` at normalised coordinates ``[M, 3]`` (box faces at ±1)."""
-    out = F.grid_sample(texture, coords.reshape(1, 1, 1, -1, 3), mode="bilinear",
-                        padding_mode="border", align_corners=False)
+    out = F.grid_sample(
+        texture,
+        coords.reshape(1, 1, 1, -1, 3),
+        mode="bilinear",
+        padding_mode="border",
+        align_corners=False,
+    )
     return out.reshape(texture.shape[1], -1)
 
 
@@ -283,8 +288,11 @@ def ray_box(
     b = torch.tensor(box, device=origins.device, dtype=origins.dtype)
     a = torch.zeros_like(b) if low is None else torch.tensor(low, device=b.device, dtype=b.dtype)
     tiny = 1e-12
-    d = torch.where(directions.abs() < tiny, torch.copysign(torch.full_like(directions, tiny),
-                                                            directions), directions)
+    d = torch.where(
+        directions.abs() < tiny,
+        torch.copysign(torch.full_like(directions, tiny), directions),
+        directions,
+    )
     t0 = (a - origins) / d
     t1 = (b - origins) / d
     t_near = torch.minimum(t0, t1).amax(dim=1)
@@ -385,7 +393,9 @@ def march(
     t_entry, t_exit = ray_box(origins, directions, textures.box)
     if settings.jitter:
         gen = torch.Generator().manual_seed(int(settings.seed))
-        offset = torch.rand(n_rays, generator=gen, dtype=torch.float64).to(device=device, dtype=dtype)
+        offset = torch.rand(n_rays, generator=gen, dtype=torch.float64).to(
+            device=device, dtype=dtype
+        )
     else:
         offset = torch.full((n_rays,), float(settings.start_offset), device=device, dtype=dtype)
     n_samples = torch.ceil((t_exit - t_entry) / step - offset).clamp(min=0).long()
@@ -403,8 +413,9 @@ def march(
         v_in, v_out = ray_box(origins, directions, textures.visible[1], textures.visible[0])
         k_first = (torch.floor((v_in - t_entry) / step - offset).long() - 1).clamp(min=0)
         k_last = torch.ceil((v_out - t_entry) / step - offset).long() + 1
-        n_samples = torch.where(v_out > v_in, torch.minimum(n_samples, k_last),
-                                torch.zeros_like(n_samples))
+        n_samples = torch.where(
+            v_out > v_in, torch.minimum(n_samples, k_last), torch.zeros_like(n_samples)
+        )
     # March in texture coordinates: c(t) = c0 + t·dc with c0 = 2·o/B − 1, dc = 2·d/B.
     coord0 = to_texture_coords(origins, textures.box)
     dcoord = directions * (2.0 / torch.tensor(textures.box, device=device, dtype=dtype))
@@ -418,7 +429,7 @@ def march(
     ks = torch.arange(settings.block_steps, device=device, dtype=dtype)
     todo = torch.nonzero(n_samples > k_first).flatten()
     for start in range(0, todo.numel(), settings.chunk_rays):
-        active = todo[start: start + settings.chunk_rays]
+        active = todo[start : start + settings.chunk_rays]
         color = torch.zeros(active.numel(), 3, device=device, dtype=dtype)
         trans = torch.ones(active.numel(), device=device, dtype=dtype)
         where = torch.arange(active.numel(), device=device)  # rays still marching, in this chunk
@@ -438,8 +449,14 @@ def march(
             if hits.numel():
                 ray_of_hit = torch.div(hits, t.shape[1], rounding_mode="floor")
                 view = -torch.index_select(directions, 0, rays[ray_of_hit]).T
-                c = _sample_color(textures, settings, torch.index_select(intensity, 0, hits),
-                                  torch.index_select(coords.reshape(-1, 3), 0, hits), view, light)
+                c = _sample_color(
+                    textures,
+                    settings,
+                    torch.index_select(intensity, 0, hits),
+                    torch.index_select(coords.reshape(-1, 3), 0, hits),
+                    view,
+                    light,
+                )
                 contrib = torch.zeros(t.numel(), 3, device=device, dtype=dtype)
                 contrib[hits] = (torch.index_select(weight.reshape(-1), 0, hits) * c).T
                 color[where] += contrib.reshape(*t.shape, 3).sum(dim=1)
@@ -457,12 +474,21 @@ def _sample_color(textures, settings, intensity, coords, view, light) -> torch.T
     attributes = _read_attributes(textures, coords)
     ao_s = 1.0
     if "occlusion" in attributes:
-        ao_s = ambient_factor(torch.clamp(attributes["occlusion"], 0.0, 1.0),
-                              float(settings.ao_strength))
+        ao_s = ambient_factor(
+            torch.clamp(attributes["occlusion"], 0.0, 1.0), float(settings.ao_strength)
+        )
     if settings.shading:
-        return blinn_phong(rgb, attributes["gradient"], view, light, ao_s,
-                           ambient=settings.ambient, diffuse=settings.diffuse,
-                           specular=settings.specular, shininess=settings.shininess)
+        return blinn_phong(
+            rgb,
+            attributes["gradient"],
+            view,
+            light,
+            ao_s,
+            ambient=settings.ambient,
+            diffuse=settings.diffuse,
+            specular=settings.specular,
+            shininess=settings.shininess,
+        )
     return unshaded(rgb, ao_s)
 
 
@@ -482,23 +508,34 @@ def render_tensors(
         raise DvaoError(f"tf must be a TransferFunction, got {type(tf).__name__}")
     intensity = _as_volume_tensor(volume_intensity, "volume")
     if min(intensity.shape) < 2:
-        raise DvaoError(f"a volume needs at least 2 voxels along every axis, got {tuple(intensity.shape)}")
+        raise DvaoError(
+            f"a volume needs at least 2 voxels along every axis, got {tuple(intensity.shape)}"
+        )
     ao_t = None
     if ao is not None:
         ao_t = _as_volume_tensor(ao, "AO volume").to(device=intensity.device, dtype=intensity.dtype)
         lo, hi = float(ao_t.min()), float(ao_t.max())
         if lo < -1e-3 or hi > 1 + 1e-3:
-            raise DvaoError(f"AO values must lie in [0, 1] (1 = unoccluded), got {lo:.4g} … {hi:.4g}")
+            raise DvaoError(
+                f"AO values must lie in [0, 1] (1 = unoccluded), got {lo:.4g} … {hi:.4g}"
+            )
         ao_t = torch.clamp(ao_t, 0.0, 1.0)
     textures = prepare_textures(intensity, spacing, tf, ao_t, settings)
-    origins, directions = generate_rays(camera, textures.box, settings.width, settings.height,
-                                        device=intensity.device, dtype=intensity.dtype)
+    origins, directions = generate_rays(
+        camera,
+        textures.box,
+        settings.width,
+        settings.height,
+        device=intensity.device,
+        dtype=intensity.dtype,
+    )
     color, trans = march(textures, origins, directions, settings)
     bg = torch.tensor(settings.background, device=color.device, dtype=color.dtype)
     rgb = torch.clamp(color + trans[:, None] * bg, 0.0, 1.0)
     alpha = 1.0 - trans
-    return rgb.reshape(settings.height, settings.width, 3), alpha.reshape(settings.height,
-                                                                           settings.width)
+    return rgb.reshape(settings.height, settings.width, 3), alpha.reshape(
+        settings.height, settings.width
+    )
 
 
 def render(
@@ -526,8 +563,9 @@ def render(
     Returns:
         float32 linear RGB ``(H, W, 3)`` in ``[0, 1]`` (and alpha when asked).
     """
-    rgb, alpha = render_tensors(volume_intensity, spacing, tf, ao=ao, camera=camera,
-                                settings=settings)
+    rgb, alpha = render_tensors(
+        volume_intensity, spacing, tf, ao=ao, camera=camera, settings=settings
+    )
     image = rgb.detach().to("cpu", torch.float32).numpy()
     if return_alpha:
         return image, alpha.detach().to("cpu", torch.float32).numpy()

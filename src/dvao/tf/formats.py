@@ -102,8 +102,10 @@ def format_for_path(path: str | os.PathLike, writing: bool = False) -> str:
             "ParaView), .itf (Inviwo), or .vp / .vp.json (3D Slicer, import only)"
         )
     if writing and fmt not in WRITE_FORMATS:
-        raise DvaoError(f"{Path(path).name}: 3D Slicer volume properties can only be imported; "
-                        "write .json (dvao / ParaView) or .itf (Inviwo)")
+        raise DvaoError(
+            f"{Path(path).name}: 3D Slicer volume properties can only be imported; "
+            "write .json (dvao / ParaView) or .itf (Inviwo)"
+        )
     return fmt
 
 
@@ -112,7 +114,9 @@ def read_tf(path: str | os.PathLike, format: str | None = None) -> TransferFunct
     path = Path(path)
     fmt = format or format_for_path(path)
     if fmt not in READ_FORMATS:
-        raise DvaoError(f"unknown transfer-function format {fmt!r}; one of {', '.join(READ_FORMATS)}")
+        raise DvaoError(
+            f"unknown transfer-function format {fmt!r}; one of {', '.join(READ_FORMATS)}"
+        )
     try:
         size = path.stat().st_size
     except FileNotFoundError:
@@ -120,7 +124,9 @@ def read_tf(path: str | os.PathLike, format: str | None = None) -> TransferFunct
     except OSError as exc:
         raise DvaoError(f"cannot read {path}: {exc.strerror or exc}") from None
     if size > MAX_BYTES:
-        raise DvaoError(f"{path.name} is {size} bytes; a transfer function over {MAX_BYTES} bytes is refused")
+        raise DvaoError(
+            f"{path.name} is {size} bytes; a transfer function over {MAX_BYTES} bytes is refused"
+        )
     try:
         data = path.read_bytes()
     except OSError as exc:
@@ -134,12 +140,16 @@ def write_tf(tf: TransferFunction, path: str | os.PathLike, format: str | None =
     implied = format_for_path(path, writing=True)
     fmt = format or implied
     if (fmt == "itf") != (implied == "itf"):
-        raise DvaoError(f"{Path(path).name}: format {fmt!r} does not match the extension "
-                        "(.json for dvao / paraview, .itf for itf)")
+        raise DvaoError(
+            f"{Path(path).name}: format {fmt!r} does not match the extension "
+            "(.json for dvao / paraview, .itf for itf)"
+        )
     atomic_write_text(path, dumps_tf(tf, fmt))
 
 
-def loads_tf(data: bytes | str, format: str = "dvao", source: str = "transfer function") -> TransferFunction:
+def loads_tf(
+    data: bytes | str, format: str = "dvao", source: str = "transfer function"
+) -> TransferFunction:
     """Parse a TF document held in memory (``format`` as in :func:`read_tf`; ``dvao`` and
     ``paraview`` both accept any ``.json`` document)."""
     if len(data) > MAX_BYTES:
@@ -160,20 +170,26 @@ def loads_tf(data: bytes | str, format: str = "dvao", source: str = "transfer fu
             return _read_vp(text, source)
     except RecursionError:
         raise DvaoError(f"{source}: nested too deeply") from None
-    raise DvaoError(f"unknown transfer-function format {format!r}; one of {', '.join(READ_FORMATS)}")
+    raise DvaoError(
+        f"unknown transfer-function format {format!r}; one of {', '.join(READ_FORMATS)}"
+    )
 
 
 def dumps_tf(tf: TransferFunction, format: str = "dvao") -> str:
     """Serialise ``tf`` as ``dvao`` JSON, a plain ``paraview`` preset or an Inviwo ``itf``."""
     if format in ("dvao", "paraview"):  # one key per line, point lists on one line
         doc = tf_to_document(tf, format)
-        items = (f"  {json.dumps(k)}: {json.dumps(v, default=_json_default)}" for k, v in doc.items())
+        items = (
+            f"  {json.dumps(k)}: {json.dumps(v, default=_json_default)}" for k, v in doc.items()
+        )
         return "[\n {\n" + ",\n".join(items) + "\n }\n]\n"
     if format == "itf":
         return _write_itf(tf)
     if format in ("slicer-vp", "slicer-vp-json"):
         raise DvaoError("3D Slicer volume properties can only be imported; write dvao JSON or .itf")
-    raise DvaoError(f"unknown transfer-function format {format!r}; one of {', '.join(WRITE_FORMATS)}")
+    raise DvaoError(
+        f"unknown transfer-function format {format!r}; one of {', '.join(WRITE_FORMATS)}"
+    )
 
 
 def tf_to_document(tf: TransferFunction, flavor: str = "dvao") -> dict[str, Any]:
@@ -194,7 +210,9 @@ def tf_to_document(tf: TransferFunction, flavor: str = "dvao") -> dict[str, Any]
         raise DvaoError(f"unknown JSON flavour {flavor!r}; use 'dvao' or 'paraview'")
     doc["Points"] = [v for x, o in zip(to_x(op[:, 0]), op[:, 1].tolist()) for v in (x, o, 0.5, 0.0)]
     if len(cp):
-        doc["RGBPoints"] = [v for x, rgb in zip(to_x(cp[:, 0]), cp[:, 1:].tolist()) for v in (x, *rgb)]
+        doc["RGBPoints"] = [
+            v for x, rgb in zip(to_x(cp[:, 0]), cp[:, 1:].tolist()) for v in (x, *rgb)
+        ]
     if flavor == "dvao" and tf.meta:
         doc["dvao"] = tf.meta
     return doc
@@ -212,10 +230,14 @@ def tf_from_document(doc: Any, source: str = "transfer function") -> TransferFun
     if not isinstance(doc, dict):
         raise DvaoError(f"{source}: expected a preset object, got {type(doc).__name__}")
     if "Points" not in doc:
-        raise DvaoError(f"{source}: the preset has no opacity 'Points' (a colour map alone is not a TF)")
+        raise DvaoError(
+            f"{source}: the preset has no opacity 'Points' (a colour map alone is not a TF)"
+        )
     pts = _numbers(doc["Points"], f"{source}: 'Points'")
     if len(pts) == 0 or len(pts) % 4:
-        raise DvaoError(f"{source}: 'Points' must hold groups of 4 numbers (x, opacity, midpoint, sharpness)")
+        raise DvaoError(
+            f"{source}: 'Points' must hold groups of 4 numbers (x, opacity, midpoint, sharpness)"
+        )
     pts = pts.reshape(-1, 4)
     rgb = _numbers(doc.get("RGBPoints", []), f"{source}: 'RGBPoints'")
     if len(rgb) % 4:
@@ -247,7 +269,11 @@ def tf_from_document(doc: Any, source: str = "transfer function") -> TransferFun
     if color_space != "RGB":
         meta["paraview_color_space"] = str(color_space)  # colours are interpolated in RGB
     op = _piecewise(pts[:, 0], pts[:, 1:2], pts[:, 2], pts[:, 3], source, "opacity")
-    cp = _piecewise(rgb[:, 0], rgb[:, 1:4], None, None, source, "colour") if len(rgb) else np.zeros((0, 4))
+    cp = (
+        _piecewise(rgb[:, 0], rgb[:, 1:4], None, None, source, "colour")
+        if len(rgb)
+        else np.zeros((0, 4))
+    )
     if space == "normalized":
         _check_unit_x(op, cp, source)
     return _make_tf(op, cp, lo, hi, data_range, name, meta, source)
@@ -319,7 +345,9 @@ def _piecewise(x, vals, mid, sharp, source: str, what: str) -> np.ndarray:
     if np.any(x[2:] == x[:-2]):
         raise DvaoError(f"{source}: {what} points repeat one position more than twice")
     if vals.min() < 0 or vals.max() > 1:
-        raise DvaoError(f"{source}: {what} values must lie in [0, 1], got {vals.min():.6g} … {vals.max():.6g}")
+        raise DvaoError(
+            f"{source}: {what} values must lie in [0, 1], got {vals.min():.6g} … {vals.max():.6g}"
+        )
     if mid is not None and (mid.min() < 0 or mid.max() > 1 or sharp.min() < 0 or sharp.max() > 1):
         raise DvaoError(f"{source}: {what} midpoint and sharpness must lie in [0, 1]")
     rows = [np.column_stack([x[:1], vals[:1]])]
@@ -429,8 +457,14 @@ def _read_itf(text: str, source: str) -> TransferFunction:
         raise DvaoError(f"{source}: malformed XML ({exc})") from None
     try:
         # Older Inviwo (<InviwoTreeData>) used <dataPoints><point><pos x=… y=…/>.
-        container = next((c for c in (root.find(t) for t in ("Points", "TFPrimitives", "dataPoints"))
-                          if c is not None), None)
+        container = next(
+            (
+                c
+                for c in (root.find(t) for t in ("Points", "TFPrimitives", "dataPoints"))
+                if c is not None
+            ),
+            None,
+        )
         if container is None:
             raise DvaoError(f"{source}: no <Points> element (not an Inviwo transfer function)")
         rows = []
@@ -439,14 +473,18 @@ def _read_itf(text: str, source: str) -> TransferFunction:
             if pos is None or rgba is None:
                 raise DvaoError(f"{source}: a <{point.tag}> lacks <pos> or <rgba>")
             key = "content" if pos.get("content") is not None or pos.get("x") is None else "x"
-            rows.append([_xml_float(pos, key, source)]
-                        + [_xml_float(rgba, k, source) for k in ("x", "y", "z", "w")])
+            rows.append(
+                [_xml_float(pos, key, source)]
+                + [_xml_float(rgba, k, source) for k in ("x", "y", "z", "w")]
+            )
         if not rows:
             raise DvaoError(f"{source}: the transfer function has no points")
         kind = _xml_setting(root, "type", 0.0, source)
         # Missing mask elements mean no mask (in either type's units).
-        mask = (_xml_setting(root, "maskMin", -math.inf, source),
-                _xml_setting(root, "maskMax", math.inf, source))
+        mask = (
+            _xml_setting(root, "maskMin", -math.inf, source),
+            _xml_setting(root, "maskMax", math.inf, source),
+        )
     except DvaoError:
         raise
     except (TypeError, ValueError, AttributeError) as exc:
@@ -513,18 +551,35 @@ def _apply_mask(tf: TransferFunction, lo: float, hi: float, source: str) -> Tran
 
 def _write_itf(tf: TransferFunction) -> str:
     op = _pad_ends(tf.opacity_points)
-    cp = _pad_ends(tf.color_points) if len(tf.color_points) else np.array([[0.0, 1, 1, 1], [1.0, 1, 1, 1]])
-    lines = ['<?xml version="1.0" ?>', '<InviwoWorkspace version="2">',
-             '    <maskMin content="0" />', '    <maskMax content="1" />',
-             '    <type content="0" />', "    <Points>"]
+    cp = (
+        _pad_ends(tf.color_points)
+        if len(tf.color_points)
+        else np.array([[0.0, 1, 1, 1], [1.0, 1, 1, 1]])
+    )
+    lines = [
+        '<?xml version="1.0" ?>',
+        '<InviwoWorkspace version="2">',
+        '    <maskMin content="0" />',
+        '    <maskMax content="1" />',
+        '    <type content="0" />',
+        "    <Points>",
+    ]
     for x in np.unique(np.concatenate([op[:, 0], cp[:, 0]])):
         (ol, orr), (cl, cr) = _limits(op, x), _limits(cp, x)
-        values = [(cl, ol)] if np.array_equal(ol, orr) and np.array_equal(cl, cr) else [(cl, ol), (cr, orr)]
+        values = (
+            [(cl, ol)]
+            if np.array_equal(ol, orr) and np.array_equal(cl, cr)
+            else [(cl, ol), (cr, orr)]
+        )
         for rgb, o in values:
-            lines += ["        <Point>", f'            <pos content="{float(x)!r}" />',
-                      '            <rgba x="{!r}" y="{!r}" z="{!r}" w="{!r}" />'.format(
-                          *(float(v) for v in rgb), float(o[0])),
-                      "        </Point>"]
+            lines += [
+                "        <Point>",
+                f'            <pos content="{float(x)!r}" />',
+                '            <rgba x="{!r}" y="{!r}" z="{!r}" w="{!r}" />'.format(
+                    *(float(v) for v in rgb), float(o[0])
+                ),
+                "        </Point>",
+            ]
     lines += ["    </Points>", "</InviwoWorkspace>", ""]
     return "\n".join(lines)
 
@@ -541,7 +596,11 @@ def _read_vp(text: str, source: str) -> TransferFunction:
     if len(lines) < 7:
         raise DvaoError(f"{source}: a Slicer .vp file needs at least 7 lines, got {len(lines)}")
     opacity = _vp_line(lines[6], 2, source, "scalar opacity")
-    color = _vp_line(lines[8], 4, source, "colour") if len(lines) > 8 and lines[8].strip() else np.zeros((0, 4))
+    color = (
+        _vp_line(lines[8], 4, source, "colour")
+        if len(lines) > 8 and lines[8].strip()
+        else np.zeros((0, 4))
+    )
     if len(opacity) == 0:
         raise DvaoError(f"{source}: the scalar opacity has no points")
     return _absolute_tf(opacity[:, 0], opacity[:, 1:2], None, None, color, None, None, source, {})
@@ -555,7 +614,12 @@ def _vp_line(line: str, width: int, source: str, what: str) -> np.ndarray:
     if not values:
         return np.zeros((0, width))
     count = values[0]
-    if not math.isfinite(count) or count != int(count) or int(count) != len(values) - 1 or count % width:
+    if (
+        not math.isfinite(count)
+        or count != int(count)
+        or int(count) != len(values) - 1
+        or count % width
+    ):
         raise DvaoError(
             f"{source}: the {what} line must be a count then that many numbers ({width} per point)"
         )
@@ -579,18 +643,31 @@ def _read_slicer_json(doc: dict, source: str) -> TransferFunction:
             raise DvaoError(f"{source}: the volume property has no components")
         comp = comps[0]
         opacity = _slicer_points(comp.get("scalarOpacity"), "y", source, "scalarOpacity")
-        color = (_slicer_points(comp["rgbTransferFunction"], "color", source, "rgbTransferFunction")
-                 if comp.get("rgbTransferFunction") is not None else np.zeros((0, 6)))
+        color = (
+            _slicer_points(comp["rgbTransferFunction"], "color", source, "rgbTransferFunction")
+            if comp.get("rgbTransferFunction") is not None
+            else np.zeros((0, 6))
+        )
     except (KeyError, TypeError, AttributeError) as exc:
-        raise DvaoError(f"{source}: malformed Slicer volume property ({type(exc).__name__}: {exc})") from None
+        raise DvaoError(
+            f"{source}: malformed Slicer volume property ({type(exc).__name__}: {exc})"
+        ) from None
     if len(opacity) == 0:
         raise DvaoError(f"{source}: the scalar opacity has no points")
     meta = {}
     if "effectiveRange" in props[0]:
         meta["slicer_effective_range"] = props[0]["effectiveRange"]
-    return _absolute_tf(opacity[:, 0], opacity[:, 1:2], opacity[:, 2], opacity[:, 3],
-                        color[:, :4], color[:, 4] if len(color) else None,
-                        color[:, 5] if len(color) else None, source, meta)
+    return _absolute_tf(
+        opacity[:, 0],
+        opacity[:, 1:2],
+        opacity[:, 2],
+        opacity[:, 3],
+        color[:, :4],
+        color[:, 4] if len(color) else None,
+        color[:, 5] if len(color) else None,
+        source,
+        meta,
+    )
 
 
 def _slicer_points(obj: Any, key: str, source: str, what: str) -> np.ndarray:
@@ -604,7 +681,9 @@ def _slicer_points(obj: Any, key: str, source: str, what: str) -> np.ndarray:
             raise DvaoError(f"{source}: each '{what}' point must be an object with 'x' and '{key}'")
         value = p[key] if key == "color" else [p[key]]
         if not isinstance(value, list) or len(value) != width:
-            raise DvaoError(f"{source}: '{what}' point '{key}' must be {'[r, g, b]' if width == 3 else 'a number'}")
+            raise DvaoError(
+                f"{source}: '{what}' point '{key}' must be {'[r, g, b]' if width == 3 else 'a number'}"
+            )
         row = [p["x"], *value, p.get("midpoint", 0.5), p.get("sharpness", 0.0)]
         rows.append(_numbers(row, f"{source}: '{what}' point"))
     return np.array(rows) if rows else np.zeros((0, width + 3))
@@ -613,6 +692,10 @@ def _slicer_points(obj: Any, key: str, source: str, what: str) -> np.ndarray:
 def _absolute_tf(ox, ov, om, osh, color, cm, csh, source, meta) -> TransferFunction:
     """A TF from absolute data-value points: own range → ``[0, 1]``, kept as ``data_range``."""
     op = _piecewise(ox, ov, om, osh, source, "opacity")
-    cp = _piecewise(color[:, 0], color[:, 1:4], cm, csh, source, "colour") if len(color) else np.zeros((0, 4))
+    cp = (
+        _piecewise(color[:, 0], color[:, 1:4], cm, csh, source, "colour")
+        if len(color)
+        else np.zeros((0, 4))
+    )
     lo, hi = _own_range(ox, color[:, 0])
     return _make_tf(op, cp, lo, hi, (lo, hi) if hi > lo else None, "", meta, source)

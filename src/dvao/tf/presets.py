@@ -31,7 +31,9 @@ from dvao.tf.transfer_function import TransferFunction
 HU_RANGE = (-1024.0, 3071.0)
 
 
-def _hu(name: str, opacity: list[tuple[float, float]], color: list[tuple[float, ...]]) -> TransferFunction:
+def _hu(
+    name: str, opacity: list[tuple[float, float]], color: list[tuple[float, ...]]
+) -> TransferFunction:
     lo, hi = HU_RANGE
 
     def norm(x: float) -> float:
@@ -46,7 +48,9 @@ def _hu(name: str, opacity: list[tuple[float, float]], color: list[tuple[float, 
     )
 
 
-def _norm(name: str, opacity: list[tuple[float, float]], color: list[tuple[float, ...]]) -> TransferFunction:
+def _norm(
+    name: str, opacity: list[tuple[float, float]], color: list[tuple[float, ...]]
+) -> TransferFunction:
     return TransferFunction(opacity, color, name=name, meta={"preset": name, "space": "normalized"})
 
 
@@ -61,7 +65,12 @@ PRESETS: dict[str, Callable[[], TransferFunction]] = {
     "ct-soft-tissue": lambda: _hu(
         "ct-soft-tissue",
         [(-1024, 0.0), (-150, 0.0), (-60, 0.05), (40, 0.15), (250, 0.25), (400, 0.6), (3071, 0.6)],
-        [(-150, 0.85, 0.65, 0.45), (40, 0.80, 0.35, 0.30), (250, 0.90, 0.55, 0.45), (400, 1.0, 1.0, 0.95)],
+        [
+            (-150, 0.85, 0.65, 0.45),
+            (40, 0.80, 0.35, 0.30),
+            (250, 0.90, 0.55, 0.45),
+            (400, 1.0, 1.0, 0.95),
+        ],
     ),
     "ct-lung": lambda: _hu(
         "ct-lung",
@@ -93,4 +102,6 @@ def preset(name: str) -> TransferFunction:
     try:
         return PRESETS[name]()
     except KeyError:
-        raise DvaoError(f"unknown transfer-function preset {name!r}; known: {', '.join(PRESETS)}") from None
+        raise DvaoError(
+            f"unknown transfer-function preset {name!r}; known: {', '.join(PRESETS)}"
+        ) from None

@@ -164,7 +164,9 @@ def sample_trapezoids(
         DvaoError: unknown variant, or no peak admits a trapezoid inside ``(lo, hi)``.
     """
     if variant not in VARIANTS:
-        raise DvaoError(f"unknown random TF variant {variant!r}; choose one of {', '.join(VARIANTS)}")
+        raise DvaoError(
+            f"unknown random TF variant {variant!r}; choose one of {', '.join(VARIANTS)}"
+        )
     if not isinstance(rng, np.random.Generator):
         rng = np.random.default_rng(_check_seed(rng))
     centers = _peak_positions(peaks)
@@ -208,7 +210,9 @@ def trapezoids_to_tf(
         if a.support[1] > b.support[0]:
             raise DvaoError(f"trapezoids at {a.center:.4g} and {b.center:.4g} overlap")
     for t in traps:
-        if not (0.0 <= t.h_bottom <= t.h_top <= 1.0 and 0.0 <= t.w_inner <= t.w_outer and t.ramp > 0):
+        if not (
+            0.0 <= t.h_bottom <= t.h_top <= 1.0 and 0.0 <= t.w_inner <= t.w_outer and t.ramp > 0
+        ):
             raise DvaoError(f"malformed trapezoid {t}")
     opacity = np.concatenate([t.points() for t in traps])
     colors = []
@@ -217,7 +221,11 @@ def trapezoids_to_tf(
         start, end = t.support
         colors += [(start, *rgb), (end, *rgb)]
     return TransferFunction(
-        opacity, np.array(colors, dtype=np.float64), data_range=data_range, name=name, meta=dict(meta or {})
+        opacity,
+        np.array(colors, dtype=np.float64),
+        data_range=data_range,
+        name=name,
+        meta=dict(meta or {}),
     )
 
 
@@ -272,7 +280,9 @@ def random_transfer_function(
         "peaks_used": used,
         "trapezoids": [dataclasses.asdict(t) for t in traps],
     }
-    return trapezoids_to_tf(traps, name=f"random-{variant}-{seed}", meta=meta, data_range=data_range)
+    return trapezoids_to_tf(
+        traps, name=f"random-{variant}-{seed}", meta=meta, data_range=data_range
+    )
 
 
 def _check_seed(seed: Any) -> int:

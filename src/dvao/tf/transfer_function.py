@@ -75,13 +75,17 @@ class TransferFunction:
                 raise DvaoError(f"{what} points repeat one position more than twice")
             vals = arr[:, 1:]
             if vals.min() < 0 or vals.max() > 1:
-                raise DvaoError(f"{what} values must lie in [0, 1], got {vals.min():.6g} … {vals.max():.6g}")
+                raise DvaoError(
+                    f"{what} values must lie in [0, 1], got {vals.min():.6g} … {vals.max():.6g}"
+                )
         self.opacity_points = op
         self.color_points = cp
         if self.data_range is not None:
             lo, hi = (float(v) for v in self.data_range)
             if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
-                raise DvaoError(f"data range must be two finite numbers low < high, got {self.data_range}")
+                raise DvaoError(
+                    f"data range must be two finite numbers low < high, got {self.data_range}"
+                )
             self.data_range = (lo, hi)
 
     def opacity(self, v: np.ndarray | float) -> np.ndarray:

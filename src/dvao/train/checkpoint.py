@@ -40,8 +40,13 @@ CONFIG_META_KEY = "dvao_model_config"
 # --- model folders -------------------------------------------------------------------------------
 
 
-def save_model_dir(directory: str | Path, model: torch.nn.Module, model_config, meta: dict[str, Any] | None = None,
-                   dtype: torch.dtype = torch.float32) -> Path:
+def save_model_dir(
+    directory: str | Path,
+    model: torch.nn.Module,
+    model_config,
+    meta: dict[str, Any] | None = None,
+    dtype: torch.dtype = torch.float32,
+) -> Path:
     """Write ``model.safetensors`` (weights cast to ``dtype``) and ``config.json`` into ``directory``."""
     from safetensors.torch import save_file
 
@@ -50,10 +55,15 @@ def save_model_dir(directory: str | Path, model: torch.nn.Module, model_config, 
     weights = {k: v.detach().to("cpu", dtype).contiguous() for k, v in model.state_dict().items()}
     cfg = model_config.to_dict()
     with atomic_path(directory / MODEL_FILE) as tmp:
-        save_file(weights, str(tmp), metadata={CONFIG_META_KEY: json.dumps(cfg),
-                                              "format": "dvao-model"})
-    doc = {"format": "dvao-model", "model": cfg, "weights_dtype": str(dtype).removeprefix("torch."),
-           "meta": meta or {}}
+        save_file(
+            weights, str(tmp), metadata={CONFIG_META_KEY: json.dumps(cfg), "format": "dvao-model"}
+        )
+    doc = {
+        "format": "dvao-model",
+        "model": cfg,
+        "weights_dtype": str(dtype).removeprefix("torch."),
+        "meta": meta or {},
+    }
     atomic_write_text(directory / CONFIG_FILE, json.dumps(doc, indent=2) + "\n")
     return directory
 
@@ -123,8 +133,13 @@ def _flatten_optimizer(state: dict[str, Any]) -> tuple[dict[str, torch.Tensor], 
     """Split a :class:`~dvao.train.optim.Lookahead` state dict into tensors and JSON."""
     tensors: dict[str, torch.Tensor] = {}
     inner = state["inner"]
-    json_state: dict[str, Any] = {"param_groups": inner["param_groups"], "state": {},
-                                  "counter": state["counter"], "k": state["k"], "alpha": state["alpha"]}
+    json_state: dict[str, Any] = {
+        "param_groups": inner["param_groups"],
+        "state": {},
+        "counter": state["counter"],
+        "k": state["k"],
+        "alpha": state["alpha"],
+    }
     for idx, entry in inner["state"].items():
         json_state["state"][str(idx)] = {}
         for key, value in entry.items():
@@ -146,9 +161,13 @@ def _unflatten_optimizer(tensors: dict[str, torch.Tensor], js: dict[str, Any]) -
             key: tensors[v["tensor"]] if isinstance(v, dict) and "tensor" in v else v
             for key, v in entry.items()
         }
-    return {"inner": {"state": inner_state, "param_groups": js["param_groups"]},
-            "counter": js["counter"], "k": js["k"], "alpha": js["alpha"],
-            "slow": [tensors[f"slow.{i}"] for i in range(js["slow"])]}
+    return {
+        "inner": {"state": inner_state, "param_groups": js["param_groups"]},
+        "counter": js["counter"],
+        "k": js["k"],
+        "alpha": js["alpha"],
+        "slow": [tensors[f"slow.{i}"] for i in range(js["slow"])],
+    }
 
 
 def rng_state() -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
@@ -165,8 +184,15 @@ def set_rng_state(tensors: dict[str, torch.Tensor], js: dict[str, Any]) -> None:
         torch.cuda.set_rng_state(tensors["rng.cuda"])
 
 
-def save_checkpoint(run: str | Path, step: int, model: torch.nn.Module, model_config,
-                    optimizer, state: dict[str, Any], keep: int = 2) -> Path:
+def save_checkpoint(
+    run: str | Path,
+    step: int,
+    model: torch.nn.Module,
+    model_config,
+    optimizer,
+    state: dict[str, Any],
+    keep: int = 2,
+) -> Path:
     """Write ``RUN/checkpoints/step-N`` completely, then point ``last.json`` at it.
 
     ``state`` holds the JSON-able loop state (epoch, scheduler, best loss, counters, ...).
@@ -183,8 +209,9 @@ def save_checkpoint(run: str | Path, step: int, model: torch.nn.Module, model_co
         save_file({**opt_tensors, **rng_tensors}, str(tmp))
     doc = {"step": step, "optimizer": opt_json, "rng": rng_json, "loop": state}
     atomic_write_text(ckpt / "state.json", json.dumps(doc) + "\n")
-    atomic_write_text(run / LAST_FILE, json.dumps({"checkpoint": str(ckpt.relative_to(run)),
-                                                   "step": step}) + "\n")
+    atomic_write_text(
+        run / LAST_FILE, json.dumps({"checkpoint": str(ckpt.relative_to(run)), "step": step}) + "\n"
+    )
     old = sorted((run / "checkpoints").glob("step-*"))
     for d in old[:-keep] if keep > 0 else []:
         if d != ckpt:
@@ -217,8 +244,10 @@ def load_checkpoint(run: str | Path, model: torch.nn.Module, optimizer) -> dict[
     model.load_state_dict(weights, strict=True)
     tensors = load_file(str(ckpt / "state.safetensors"))
     doc = json.loads((ckpt / "state.json").read_text())
-    opt_state = _unflatten_optimizer({k: v.to(device) if k.startswith(("opt.", "slow.")) else v
-                                      for k, v in tensors.items()}, doc["optimizer"])
+    opt_state = _unflatten_optimizer(
+        {k: v.to(device) if k.startswith(("opt.", "slow.")) else v for k, v in tensors.items()},
+        doc["optimizer"],
+    )
     optimizer.load_state_dict(opt_state)
     set_rng_state(tensors, doc["rng"])
     return {"step": doc["step"], **doc["loop"]}
@@ -239,7 +268,7 @@ def model_info(path: str | Path) -> dict[str, Any]:
         "weights_dtype": doc.get("weights_dtype", "float32"),
         "file_mb": file.stat().st_size / 1e6,
         "training": inner.get("training"),
-        "validation": inner.get("evaluation") or (
-            {"model": inner["validation"]} if isinstance(inner.get("validation"), dict) else None),
+        "validation": inner.get("evaluation")
+        or ({"model": inner["validation"]} if isinstance(inner.get("validation"), dict) else None),
         "dataset": inner.get("dataset"),
     }

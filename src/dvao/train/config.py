@@ -65,8 +65,14 @@ class TrainConfig:
             raise DvaoError(f"amp must be one of {AMP_MODES}, got {self.amp!r}")
         if not (self.lr > 0):
             raise DvaoError(f"learning rate must be positive, got {self.lr}")
-        for name in ("lookahead_k", "batch_size", "epochs", "plateau_patience",
-                     "early_stop_patience", "checkpoint_every"):
+        for name in (
+            "lookahead_k",
+            "batch_size",
+            "epochs",
+            "plateau_patience",
+            "early_stop_patience",
+            "checkpoint_every",
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise DvaoError(f"train config: {name} must be a positive integer, got {v!r}")

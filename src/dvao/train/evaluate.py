@@ -30,7 +30,9 @@ LAO_METHODS = ("lao-16", "lao-32", "lao-16/boundary", "lao-32/boundary")
 model with K rays, the variant whose numbers track the paper's Table 3, docs/ao.md)."""
 
 
-def evaluation_items(meta: dict[str, Any], manifest: dict[str, Any], split: str) -> tuple[list[str], str]:
+def evaluation_items(
+    meta: dict[str, Any], manifest: dict[str, Any], split: str
+) -> tuple[list[str], str]:
     """Names of the items to evaluate and where that choice came from."""
     if split == "all":
         return [it["name"] for it in manifest["items"]], "all items"
@@ -47,7 +49,9 @@ def evaluation_items(meta: dict[str, Any], manifest: dict[str, Any], split: str)
     return list(split_by_volume(manifest, seed).val), f"split by volume, seed {seed}"
 
 
-def lao_on_item(meta: dict[str, Any], intensity: np.ndarray, lut: np.ndarray, method: str) -> np.ndarray:
+def lao_on_item(
+    meta: dict[str, Any], intensity: np.ndarray, lut: np.ndarray, method: str
+) -> np.ndarray:
     """LAO (``lao-16``, ``lao-32/boundary``, ...) with the item's ground-truth world-space rules."""
     from dvao.ao import LAO_PRESETS, AOSettings, local_ambient_occlusion
 
@@ -57,14 +61,30 @@ def lao_on_item(meta: dict[str, Any], intensity: np.ndarray, lut: np.ndarray, me
         raise DvaoError(f"unknown LAO method {method!r}; use e.g. lao-32 or lao-32/boundary")
     preset = LAO_PRESETS[name]
     base = AOSettings(**gt["settings"]) if isinstance(gt.get("settings"), dict) else AOSettings()
-    settings = dataclasses.replace(base, rays=preset.rays, directions=preset.directions, seed=preset.seed)
-    return local_ambient_occlusion(intensity, lut, tuple(meta["spacing"]), settings, light=light or "spread",
-                                   unit=gt["unit_mm"], diagonal=gt["diagonal_mm"])
+    settings = dataclasses.replace(
+        base, rays=preset.rays, directions=preset.directions, seed=preset.seed
+    )
+    return local_ambient_occlusion(
+        intensity,
+        lut,
+        tuple(meta["spacing"]),
+        settings,
+        light=light or "spread",
+        unit=gt["unit_mm"],
+        diagonal=gt["diagonal_mm"],
+    )
 
 
-def evaluate(model_path: str | Path, data_dir: str | Path, *, split: str = "val",
-             lao: tuple[str, ...] = LAO_METHODS, amp: str = "bf16", limit: int | None = None,
-             progress: bool = False) -> dict[str, Any]:
+def evaluate(
+    model_path: str | Path,
+    data_dir: str | Path,
+    *,
+    split: str = "val",
+    lao: tuple[str, ...] = LAO_METHODS,
+    amp: str = "bf16",
+    limit: int | None = None,
+    progress: bool = False,
+) -> dict[str, Any]:
     """Scores of the model and of each LAO variant over the chosen items (means and per item)."""
     from dvao.metrics import ao_metrics
     from dvao.train.checkpoint import load_model
@@ -97,8 +117,10 @@ def evaluate(model_path: str | Path, data_dir: str | Path, *, split: str = "val"
             t0 = time.perf_counter()
             with autocast:
                 pred = model(**{k: batch[k] for k in model.inputs})
-            row["model"] = {**ao_metrics(pred.float()[0, 0].numpy(), target),
-                            "ms": 1e3 * (time.perf_counter() - t0)}
+            row["model"] = {
+                **ao_metrics(pred.float()[0, 0].numpy(), target),
+                "ms": 1e3 * (time.perf_counter() - t0),
+            }
             intensity = batch["intensity"][0, 0].numpy()
             lut = batch["tf_texture"][0].numpy()
             for method in lao:
@@ -107,19 +129,32 @@ def evaluate(model_path: str | Path, data_dir: str | Path, *, split: str = "val"
                 row[method] = {**ao_metrics(ao, target), "ms": 1e3 * (time.perf_counter() - t0)}
             per_item.append(row)
     summary = {
-        m: {k: float(np.mean([r[m][k] for r in per_item])) for k in ("ssim2d", "ssim3d", "mse", "ms")}
+        m: {
+            k: float(np.mean([r[m][k] for r in per_item]))
+            for k in ("ssim2d", "ssim3d", "mse", "ms")
+        }
         for m in methods
     }
     for m in methods:
         summary[m]["ms_median"] = float(np.median([r[m]["ms"] for r in per_item]))
-    return {"items": len(per_item), "items_from": source, "model_path": meta.get("path"),
-            "threads": torch.get_num_threads(), "summary": summary, "per_item": per_item}
+    return {
+        "items": len(per_item),
+        "items_from": source,
+        "model_path": meta.get("path"),
+        "threads": torch.get_num_threads(),
+        "summary": summary,
+        "per_item": per_item,
+    }
 
 
 def format_table(result: dict[str, Any]) -> str:
     """A plain-text table of the mean scores."""
-    lines = [f"{result['items']} items ({result['items_from']}), {result['threads']} thread(s)",
-             f"{'method':<16} {'SSIM-2D':>8} {'SSIM-3D':>8} {'MSE':>10} {'ms (median)':>12}"]
+    lines = [
+        f"{result['items']} items ({result['items_from']}), {result['threads']} thread(s)",
+        f"{'method':<16} {'SSIM-2D':>8} {'SSIM-3D':>8} {'MSE':>10} {'ms (median)':>12}",
+    ]
     for m, s in result["summary"].items():
-        lines.append(f"{m:<16} {s['ssim2d']:8.4f} {s['ssim3d']:8.4f} {s['mse']:10.2e} {s['ms_median']:12.1f}")
+        lines.append(
+            f"{m:<16} {s['ssim2d']:8.4f} {s['ssim3d']:8.4f} {s['mse']:10.2e} {s['ms_median']:12.1f}"
+        )
     return "\n".join(lines)

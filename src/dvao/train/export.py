@@ -31,8 +31,12 @@ def read_log(run: str | Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]
     return steps, vals
 
 
-def write_curves(run: str | Path, out_dir: str | Path, smooth: int = 50,
-                 references: dict[str, float] | None = None) -> None:
+def write_curves(
+    run: str | Path,
+    out_dir: str | Path,
+    smooth: int = 50,
+    references: dict[str, float] | None = None,
+) -> None:
     """``curves.csv`` (step, train loss, running mean, validation metrics) and ``curves.png``.
 
     ``references`` (e.g. ``{"LAO-16": 0.65}``) are drawn as horizontal SSIM-2D lines.
@@ -47,23 +51,45 @@ def write_curves(run: str | Path, out_dir: str | Path, smooth: int = 50,
     val_at = {v["step"]: v for v in vals}
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["step", "seconds", "train_loss", "train_loss_mean", "val_loss", "val_ssim2d", "val_ssim3d",
-                "val_mse", "lr"])
+    w.writerow(
+        [
+            "step",
+            "seconds",
+            "train_loss",
+            "train_loss_mean",
+            "val_loss",
+            "val_ssim2d",
+            "val_ssim3d",
+            "val_mse",
+            "lr",
+        ]
+    )
     losses = [s["loss"] for s in steps]
     means = []
     for i, s in enumerate(steps):
-        window = losses[max(0, i + 1 - smooth): i + 1]
+        window = losses[max(0, i + 1 - smooth) : i + 1]
         means.append(sum(window) / len(window))
         v = val_at.get(s["step"])
-        val_cols = ([f"{v['val'][k]:.6f}" for k in ("loss", "ssim2d", "ssim3d", "mse")] + [f"{v['lr']:.2e}"]
-                    if v else [""] * 5)
-        w.writerow([s["step"], f"{s['seconds']:.1f}", f"{s['loss']:.6f}", f"{means[-1]:.6f}", *val_cols])
+        val_cols = (
+            [f"{v['val'][k]:.6f}" for k in ("loss", "ssim2d", "ssim3d", "mse")] + [f"{v['lr']:.2e}"]
+            if v
+            else [""] * 5
+        )
+        w.writerow(
+            [s["step"], f"{s['seconds']:.1f}", f"{s['loss']:.6f}", f"{means[-1]:.6f}", *val_cols]
+        )
     atomic_write_text(out_dir / "curves.csv", buf.getvalue())
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.6), dpi=100)
     ax1.plot([s["step"] for s in steps], losses, color="0.8", lw=0.5, label="train (per step)")
     ax1.plot([s["step"] for s in steps], means, color="C0", label=f"train (mean of {smooth})")
-    ax1.plot([v["step"] for v in vals], [v["val"]["loss"] for v in vals], "o-", color="C3", label="validation")
+    ax1.plot(
+        [v["step"] for v in vals],
+        [v["val"]["loss"] for v in vals],
+        "o-",
+        color="C3",
+        label="validation",
+    )
     ax1.set_xlabel("step")
     ax1.set_ylabel("loss (DSSIM-2D + 5·MSE)")
     ax1.legend(fontsize=8)
@@ -80,8 +106,12 @@ def write_curves(run: str | Path, out_dir: str | Path, smooth: int = 50,
     plt.close(fig)
 
 
-def export_model(run: str | Path, out_dir: str | Path, extra_meta: dict[str, Any] | None = None,
-                 max_mb: float = 20.0) -> Path:
+def export_model(
+    run: str | Path,
+    out_dir: str | Path,
+    extra_meta: dict[str, Any] | None = None,
+    max_mb: float = 20.0,
+) -> Path:
     """Write the run's best weights as float16 to ``out_dir`` with config, curves and ``extra_meta``."""
     run = Path(run)
     model, config, meta = load_model(run)
@@ -99,8 +129,11 @@ def export_model(run: str | Path, out_dir: str | Path, extra_meta: dict[str, Any
     doc_meta = {
         "training": training,
         "validation": meta.get("validation"),
-        "dataset": {"manifest_hash": run_doc["manifest_hash"], "build": run_doc.get("build"),
-                    "split": run_doc["split"]},
+        "dataset": {
+            "manifest_hash": run_doc["manifest_hash"],
+            "build": run_doc.get("build"),
+            "split": run_doc["split"],
+        },
         "train_config": run_doc["train"],
         "run": {"split": run_doc["split"], "manifest_hash": run_doc["manifest_hash"]},
         **(extra_meta or {}),
@@ -118,6 +151,9 @@ def add_evaluation(model_dir: str | Path, evaluation: dict[str, Any]) -> None:
     path = Path(model_dir) / CONFIG_FILE
     doc = json.loads(path.read_text())
     doc.setdefault("meta", {})["evaluation"] = evaluation["summary"]
-    doc["meta"]["evaluation_items"] = {"count": evaluation["items"], "from": evaluation["items_from"],
-                                       "threads": evaluation["threads"]}
+    doc["meta"]["evaluation_items"] = {
+        "count": evaluation["items"],
+        "from": evaluation["items_from"],
+        "threads": evaluation["threads"],
+    }
     atomic_write_text(path, json.dumps(doc, indent=2) + "\n")

@@ -109,22 +109,33 @@ def validate(model, dataset: AODataset, loss_fn, device, amp: str, dist: Dist) -
     sums = _all_sum(sums, dist, device)
     model.train(was_training)
     n = max(sums[4], 1)
-    return {"loss": sums[0] / n, "ssim2d": sums[1] / n, "ssim3d": sums[2] / n, "mse": sums[3] / n,
-            "items": int(sums[4])}
+    return {
+        "loss": sums[0] / n,
+        "ssim2d": sums[1] / n,
+        "ssim3d": sums[2] / n,
+        "mse": sums[3] / n,
+        "items": int(sums[4]),
+    }
 
 
 def _check_resume_config(run: Path, doc: dict[str, Any]) -> None:
     old = json.loads((run / CONFIG_FILE).read_text())
     if old.get("model") != doc["model"]:
-        raise DvaoError(f"{run}: --resume with another model config than the run's ({old.get('model')})")
+        raise DvaoError(
+            f"{run}: --resume with another model config than the run's ({old.get('model')})"
+        )
     a = {k: v for k, v in old.get("train", {}).items() if k not in RESUME_MAY_CHANGE}
     b = {k: v for k, v in doc["train"].items() if k not in RESUME_MAY_CHANGE}
     if a != b:
         diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
-        raise DvaoError(f"{run}: --resume with other training settings ({', '.join(diff)}); "
-                        f"only {', '.join(RESUME_MAY_CHANGE)} may change")
+        raise DvaoError(
+            f"{run}: --resume with other training settings ({', '.join(diff)}); "
+            f"only {', '.join(RESUME_MAY_CHANGE)} may change"
+        )
     if old.get("manifest_hash") != doc["manifest_hash"]:
-        raise DvaoError(f"{run}: the dataset changed since this run started (manifest hash differs)")
+        raise DvaoError(
+            f"{run}: the dataset changed since this run started (manifest hash differs)"
+        )
 
 
 def _truncate_log(path: Path, step: int) -> None:
@@ -141,8 +152,14 @@ def _truncate_log(path: Path, step: int) -> None:
     atomic_write_text(path, "".join(line + "\n" for line in keep))
 
 
-def train(model_config, config: TrainConfig, out: str | Path, *, resume: bool = False,
-          progress: bool = True) -> dict[str, Any]:
+def train(
+    model_config,
+    config: TrainConfig,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
     """Train a model on ``config.data``, writing the run folder ``out``; returns a summary."""
     from torch.optim.lr_scheduler import ReduceLROnPlateau
     from torch.utils.data import DistributedSampler
@@ -166,43 +183,75 @@ def train(model_config, config: TrainConfig, out: str | Path, *, resume: bool = 
     manifest, split = open_split(config.data, config.split_seed, config.val_fraction)
     sizes = {it["size"] for it in manifest["items"]}
     if sizes != {model_config.size}:
-        raise DvaoError(f"dataset items are {sorted(sizes)}³ but the model expects {model_config.size}³")
+        raise DvaoError(
+            f"dataset items are {sorted(sizes)}³ but the model expects {model_config.size}³"
+        )
     if not split.val:
-        raise DvaoError("the dataset needs items from at least 2 volumes to hold one out for validation")
+        raise DvaoError(
+            "the dataset needs items from at least 2 volumes to hold one out for validation"
+        )
     if len(split.train) < config.batch_size * dist.world:
-        raise DvaoError(f"{len(split.train)} training items are too few for batch {config.batch_size} "
-                        f"× {dist.world} process(es)")
+        raise DvaoError(
+            f"{len(split.train)} training items are too few for batch {config.batch_size} "
+            f"× {dist.world} process(es)"
+        )
 
-    doc = {"format": "dvao-run", "model": model_config.to_dict(), "train": config.to_dict(),
-           "manifest_hash": manifest["hash"], "build": manifest.get("build"),
-           "split": split.to_dict(), "world_size": dist.world, "dvao_version": __version__,
-           "torch_version": torch.__version__}
+    doc = {
+        "format": "dvao-run",
+        "model": model_config.to_dict(),
+        "train": config.to_dict(),
+        "manifest_hash": manifest["hash"],
+        "build": manifest.get("build"),
+        "split": split.to_dict(),
+        "world_size": dist.world,
+        "dvao_version": __version__,
+        "torch_version": torch.__version__,
+    }
     if resume and has_checkpoint(out):
         _check_resume_config(out, doc)
     elif out.exists() and has_checkpoint(out):
-        raise DvaoError(f"{out} already holds a run; pass --resume to continue it or pick another --out")
+        raise DvaoError(
+            f"{out} already holds a run; pass --resume to continue it or pick another --out"
+        )
     if dist.main:
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / CONFIG_FILE, json.dumps(doc, indent=2) + "\n")
 
     torch.manual_seed(config.seed)
     model = build_model(model_config).to(device)
-    optimizer = ranger(model.parameters(), lr=config.lr, k=config.lookahead_k, alpha=config.lookahead_alpha)
-    scheduler = ReduceLROnPlateau(optimizer.inner, mode="min", factor=config.plateau_factor,
-                                  patience=config.plateau_patience)
+    optimizer = ranger(
+        model.parameters(), lr=config.lr, k=config.lookahead_k, alpha=config.lookahead_alpha
+    )
+    scheduler = ReduceLROnPlateau(
+        optimizer.inner, mode="min", factor=config.plateau_factor, patience=config.plateau_patience
+    )
     scaler = torch.amp.GradScaler("cuda") if config.amp == "fp16" else None
 
-    train_set = AODataset(config.data, split.train, augment_seed=config.seed if config.augment else None)
+    train_set = AODataset(
+        config.data, split.train, augment_seed=config.seed if config.augment else None
+    )
     val_names = split.val[: config.val_items] if config.val_items else split.val
     val_set = AODataset(config.data, val_names)
-    sampler = DistributedSampler(train_set, num_replicas=dist.world, rank=dist.rank, shuffle=True,
-                                 seed=config.seed, drop_last=True)
+    sampler = DistributedSampler(
+        train_set,
+        num_replicas=dist.world,
+        rank=dist.rank,
+        shuffle=True,
+        seed=config.seed,
+        drop_last=True,
+    )
     steps_per_epoch = len(sampler) // config.batch_size
     val_every = config.val_every or steps_per_epoch
     total = config.steps or steps_per_epoch * config.epochs
 
-    loop: dict[str, Any] = {"epoch": 0, "pos": 0, "best": None, "bad": 0, "stopped": None,
-                            "seconds": 0.0}
+    loop: dict[str, Any] = {
+        "epoch": 0,
+        "pos": 0,
+        "best": None,
+        "bad": 0,
+        "stopped": None,
+        "seconds": 0.0,
+    }
     step = 0
     if resume and has_checkpoint(out):
         restored = load_checkpoint(out, model, optimizer)
@@ -220,7 +269,9 @@ def train(model_config, config: TrainConfig, out: str | Path, *, resume: bool = 
     if dist.world > 1:
         from torch.nn.parallel import DistributedDataParallel
 
-        net = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
+        net = DistributedDataParallel(
+            model, device_ids=[device.index] if device.type == "cuda" else None
+        )
     log_file = open(out / LOG_FILE, "a") if dist.main else None  # noqa: SIM115
 
     def log(entry: dict[str, Any]) -> None:
@@ -230,8 +281,11 @@ def train(model_config, config: TrainConfig, out: str | Path, *, resume: bool = 
 
     def checkpoint() -> None:
         if dist.main:
-            state = {**loop, "scheduler": scheduler.state_dict(),
-                     "scaler": scaler.state_dict() if scaler is not None else None}
+            state = {
+                **loop,
+                "scheduler": scheduler.state_dict(),
+                "scaler": scaler.state_dict() if scaler is not None else None,
+            }
             save_checkpoint(out, step, model, model_config, optimizer, state)
 
     def run_validation() -> bool:
@@ -243,18 +297,36 @@ def train(model_config, config: TrainConfig, out: str | Path, *, resume: bool = 
             loop["best"] = {**metrics, "step": step, "epoch": loop["epoch"]}
             loop["bad"] = 0
             if dist.main:
-                save_model_dir(out / "best", model, model_config,
-                               meta={"step": step, "validation": metrics, "run": doc})
+                save_model_dir(
+                    out / "best",
+                    model,
+                    model_config,
+                    meta={"step": step, "validation": metrics, "run": doc},
+                )
         else:
             loop["bad"] += 1
-        log({"step": step, "epoch": loop["epoch"], "val": metrics, "lr": optimizer.param_groups[0]["lr"],
-             "seconds": loop["seconds"]})
+        log(
+            {
+                "step": step,
+                "epoch": loop["epoch"],
+                "val": metrics,
+                "lr": optimizer.param_groups[0]["lr"],
+                "seconds": loop["seconds"],
+            }
+        )
         return loop["bad"] >= config.early_stop_patience
 
     from tqdm import tqdm
 
-    bar = tqdm(total=total, initial=step, disable=not (progress and dist.main), desc="train",
-               unit="step", file=sys.stderr, dynamic_ncols=True)
+    bar = tqdm(
+        total=total,
+        initial=step,
+        disable=not (progress and dist.main),
+        desc="train",
+        unit="step",
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
     t_start = time.perf_counter() - loop["seconds"]
     stop_reason = None
     model.train()
@@ -267,13 +339,15 @@ def train(model_config, config: TrainConfig, out: str | Path, *, resume: bool = 
         order = list(sampler)
         while loop["pos"] < steps_per_epoch and step < total:
             b = loop["pos"] * config.batch_size
-            batch = collate([train_set[i] for i in order[b: b + config.batch_size]])
+            batch = collate([train_set[i] for i in order[b : b + config.batch_size]])
             optimizer.zero_grad(set_to_none=True)
             with _autocast(device, config.amp):
                 pred = net(**model_inputs(model, batch, device))
             loss = loss_fn(pred.float(), batch["ao"].to(device))
             if not torch.isfinite(loss):
-                raise DvaoError(f"training loss became {float(loss)} at step {step}; lower --lr or use --amp off")
+                raise DvaoError(
+                    f"training loss became {float(loss)} at step {step}; lower --lr or use --amp off"
+                )
             if scaler is not None:
                 scaler.scale(loss).backward()
                 scaler.step(optimizer.inner)
@@ -286,7 +360,14 @@ def train(model_config, config: TrainConfig, out: str | Path, *, resume: bool = 
             loop["pos"] += 1
             loop["seconds"] = time.perf_counter() - t_start
             train_loss = _all_sum([float(loss.detach())], dist, device)[0] / dist.world
-            log({"step": step, "epoch": loop["epoch"], "loss": train_loss, "seconds": loop["seconds"]})
+            log(
+                {
+                    "step": step,
+                    "epoch": loop["epoch"],
+                    "loss": train_loss,
+                    "seconds": loop["seconds"],
+                }
+            )
             bar.update(1)
             bar.set_postfix(loss=f"{train_loss:.4f}", lr=f"{optimizer.param_groups[0]['lr']:.1e}")
             over_time = config.max_minutes is not None and loop["seconds"] > 60 * config.max_minutes
@@ -312,10 +393,18 @@ def train(model_config, config: TrainConfig, out: str | Path, *, resume: bool = 
         checkpoint()
     if log_file is not None:
         log_file.close()
-    summary = {"out": str(out), "steps": step, "epochs": loop["epoch"] + loop["pos"] / max(steps_per_epoch, 1),
-               "stopped": stop_reason, "best": loop["best"], "seconds": loop["seconds"],
-               "parameters": count_parameters(model), "train_items": len(split.train),
-               "val_items": len(val_set), "world_size": dist.world}
+    summary = {
+        "out": str(out),
+        "steps": step,
+        "epochs": loop["epoch"] + loop["pos"] / max(steps_per_epoch, 1),
+        "stopped": stop_reason,
+        "best": loop["best"],
+        "seconds": loop["seconds"],
+        "parameters": count_parameters(model),
+        "train_items": len(split.train),
+        "val_items": len(val_set),
+        "world_size": dist.world,
+    }
     if dist.world > 1:
         import torch.distributed as td
 

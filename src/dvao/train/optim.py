@@ -49,8 +49,13 @@ class Lookahead:
             p.copy_(s)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"inner": self.inner.state_dict(), "counter": self.counter, "slow": self.slow,
-                "k": self.k, "alpha": self.alpha}
+        return {
+            "inner": self.inner.state_dict(),
+            "counter": self.counter,
+            "slow": self.slow,
+            "k": self.k,
+            "alpha": self.alpha,
+        }
 
     @torch.no_grad()
     def load_state_dict(self, state: dict[str, Any]) -> None:

@@ -136,8 +136,14 @@ class AOJobs:
 
     def _emit_superseded(self, job: int, method: str, seconds: float) -> None:
         """The final event of a job that a newer edit cancelled (caller holds the lock)."""
-        self._emit(job, method, "cancelled", seconds=seconds,
-                   message="superseded by a newer edit", final=True)
+        self._emit(
+            job,
+            method,
+            "cancelled",
+            seconds=seconds,
+            message="superseded by a newer edit",
+            final=True,
+        )
 
     def _emit(
         self,

@@ -86,8 +86,10 @@ def make_volume(
     return volume
 
 
-_ITK_NOISE = re.compile(r"\S+\.(?:hxx|cxx|h|cpp):\d+:?|\(0x[0-9a-fA-F]+\)|ITK ERROR:|"
-                        r"Exception thrown in SimpleITK \w+:")
+_ITK_NOISE = re.compile(
+    r"\S+\.(?:hxx|cxx|h|cpp):\d+:?|\(0x[0-9a-fA-F]+\)|ITK ERROR:|"
+    r"Exception thrown in SimpleITK \w+:"
+)
 
 
 def one_line(exc: BaseException) -> str:

@@ -38,11 +38,27 @@ from dvao.volume.volume import Volume
 
 _FORMATS = {
     # QVis
-    "CHAR": "i1", "UCHAR": "u1", "SHORT": "i2", "USHORT": "u2", "USHORT_12": "u2", "INT": "i4",
-    "UINT": "u4", "FLOAT": "f4", "DOUBLE": "f8",
+    "CHAR": "i1",
+    "UCHAR": "u1",
+    "SHORT": "i2",
+    "USHORT": "u2",
+    "USHORT_12": "u2",
+    "INT": "i4",
+    "UINT": "u4",
+    "FLOAT": "f4",
+    "DOUBLE": "f8",
     # Inviwo
-    "INT8": "i1", "UINT8": "u1", "INT16": "i2", "UINT16": "u2", "INT32": "i4", "UINT32": "u4",
-    "INT64": "i8", "UINT64": "u8", "FLOAT16": "f2", "FLOAT32": "f4", "FLOAT64": "f8",
+    "INT8": "i1",
+    "UINT8": "u1",
+    "INT16": "i2",
+    "UINT16": "u2",
+    "INT32": "i4",
+    "UINT32": "u4",
+    "INT64": "i8",
+    "UINT64": "u8",
+    "FLOAT16": "f2",
+    "FLOAT32": "f4",
+    "FLOAT64": "f8",
 }
 
 _MAX_HEADER = 1 << 20
@@ -94,23 +110,31 @@ def read_dat(path: str | os.PathLike) -> Volume:
     if res is None:
         raise DvaoError(f"{name}: header has no Resolution: X Y Z")
     if not np.all(res == np.round(res)) or np.any(res < 1):
-        raise DvaoError(f"{name}: Resolution must be three positive integers, got {fields['resolution']!r}")
+        raise DvaoError(
+            f"{name}: Resolution must be three positive integers, got {fields['resolution']!r}"
+        )
     nx, ny, nz = (int(v) for v in res)
     fmt = fields.get("format", "").split()
     if not fmt:
         raise DvaoError(f"{name}: header has no Format:")
     if fmt[0].upper() not in _FORMATS:
         if fmt[0].lower().startswith("vec"):
-            raise DvaoError(f"{name}: Format {fmt[0]} has several components; only scalar "
-                            "volumes are supported")
-        raise DvaoError(f"{name}: unknown Format {fmt[0]!r}; expected one of "
-                        f"{', '.join(sorted(_FORMATS))}")
+            raise DvaoError(
+                f"{name}: Format {fmt[0]} has several components; only scalar volumes are supported"
+            )
+        raise DvaoError(
+            f"{name}: unknown Format {fmt[0]!r}; expected one of {', '.join(sorted(_FORMATS))}"
+        )
     model = fields.get("objectmodel", "I").split()[0].upper()
     if model not in ("I", "SCALAR"):
-        raise DvaoError(f"{name}: ObjectModel {model} has several components; only scalar "
-                        "volumes are supported")
-    order = (fields.get("byteorder") or fields.get("endianess") or fields.get("endianness")
-             or "little").strip().lower()
+        raise DvaoError(
+            f"{name}: ObjectModel {model} has several components; only scalar volumes are supported"
+        )
+    order = (
+        (fields.get("byteorder") or fields.get("endianess") or fields.get("endianness") or "little")
+        .strip()
+        .lower()
+    )
     if order in ("littleendian", "little"):
         endian = "<"
     elif order in ("bigendian", "big"):
@@ -141,9 +165,16 @@ def read_dat(path: str | os.PathLike) -> Volume:
     data = np.fromfile(raw_path, dtype=dtype, count=nx * ny * nz, offset=offset)
     data = data.reshape(nz, ny, nx)
     spacing, origin, direction = _geometry(fields, (nx, ny, nz), name)
-    return make_volume(data, path, spacing=spacing, origin=origin, direction=direction,
-                       stored_dtype=dtype.newbyteorder("="), format="dat",
-                       raw_file=str(raw_path))
+    return make_volume(
+        data,
+        path,
+        spacing=spacing,
+        origin=origin,
+        direction=direction,
+        stored_dtype=dtype.newbyteorder("="),
+        format="dat",
+        raw_file=str(raw_path),
+    )
 
 
 def _geometry(fields: dict[str, str], dims: tuple[int, int, int], name: str):

@@ -44,8 +44,10 @@ def _read_header(path: Path):
         if "Rows" not in ds or "Columns" not in ds:
             return None
         if int(ds.get("NumberOfFrames", 1) or 1) > 1:
-            raise DvaoError(f"{path.name}: multi-frame DICOM is not supported; convert it to "
-                            "NIfTI or NRRD (e.g. with dcm2niix)")
+            raise DvaoError(
+                f"{path.name}: multi-frame DICOM is not supported; convert it to "
+                "NIfTI or NRRD (e.g. with dcm2niix)"
+            )
     except (TypeError, ValueError, AttributeError, KeyError):
         return None
     return ds
@@ -98,16 +100,18 @@ def read_dicom(path: str | os.PathLike) -> Volume:
     for p, ds in headers:
         series.setdefault(str(ds.get("SeriesInstanceUID", "")), []).append((p, ds))
     if path.is_file():
-        wanted = next((uid for uid, items in series.items() if any(p == path for p, _ in items)),
-                      None)
+        wanted = next(
+            (uid for uid, items in series.items() if any(p == path for p, _ in items)), None
+        )
         if wanted is None:
             raise DvaoError(f"{path.name}: is not a DICOM image file")
     else:
         wanted = max(series, key=lambda uid: len(series[uid]))
     slices = series[wanted]
     if len(slices) < 2:
-        raise DvaoError(f"{folder}: the series has only {len(slices)} slice; a volume needs at "
-                        "least 2")
+        raise DvaoError(
+            f"{folder}: the series has only {len(slices)} slice; a volume needs at least 2"
+        )
     return _assemble(folder, slices, wanted, n_series=len(series))
 
 
@@ -119,8 +123,10 @@ def _assemble(folder: Path, slices: list, uid: str, n_series: int) -> Volume:
         raise DvaoError(f"{slices[0][0].name}: bad Rows/Columns") from None
     for p, ds in slices:
         if (int(ds.Rows), int(ds.Columns)) != (rows, cols):
-            raise DvaoError(f"{p.name}: slice size {ds.Rows}x{ds.Columns} differs from "
-                            f"{rows}x{cols} of the rest of the series")
+            raise DvaoError(
+                f"{p.name}: slice size {ds.Rows}x{ds.Columns} differs from "
+                f"{rows}x{cols} of the rest of the series"
+            )
         if int(ds.get("SamplesPerPixel", 1) or 1) != 1:
             raise DvaoError(f"{p.name}: colour DICOM is not supported")
     bits = int(first.get("BitsAllocated", 16) or 16)
@@ -132,19 +138,24 @@ def _assemble(folder: Path, slices: list, uid: str, n_series: int) -> Volume:
         row_dir, col_dir = orient[:3], orient[3:]
         normal = np.cross(row_dir, col_dir)
         if np.linalg.norm(normal) < 1e-6:
-            raise DvaoError(f"{folder.name}: ImageOrientationPatient {orient.tolist()} is "
-                            "degenerate")
+            raise DvaoError(
+                f"{folder.name}: ImageOrientationPatient {orient.tolist()} is degenerate"
+            )
         normal /= np.linalg.norm(normal)
         along = np.array([float(normal @ pos) for pos in positions])
         order = np.argsort(along, kind="stable")
         gaps = np.diff(along[order])
         dz = float(np.median(gaps))
         if np.any(gaps <= 1e-6 * max(dz, 1.0)) or dz <= 0:
-            raise DvaoError(f"{folder.name}: several slices share one position; the folder may "
-                            "hold more than one volume")
+            raise DvaoError(
+                f"{folder.name}: several slices share one position; the folder may "
+                "hold more than one volume"
+            )
         if np.any(np.abs(gaps - dz) > 0.1 * dz):
-            raise DvaoError(f"{folder.name}: slices are unevenly spaced ({gaps.min():.3g} to "
-                            f"{gaps.max():.3g} mm); missing slices?")
+            raise DvaoError(
+                f"{folder.name}: slices are unevenly spaced ({gaps.min():.3g} to "
+                f"{gaps.max():.3g} mm); missing slices?"
+            )
         origin = positions[order[0]]
         direction = np.stack([row_dir, col_dir, normal], axis=1)
     else:
@@ -167,8 +178,10 @@ def _assemble(folder: Path, slices: list, uid: str, n_series: int) -> Volume:
         pixels, slope, intercept = _pixels(p)
         stored = stored or pixels.dtype
         if pixels.shape != (rows, cols):
-            raise DvaoError(f"{p.name}: pixel data has shape {list(pixels.shape)}, the header "
-                            f"says {rows}x{cols}")
+            raise DvaoError(
+                f"{p.name}: pixel data has shape {list(pixels.shape)}, the header "
+                f"says {rows}x{cols}"
+            )
         rescales.add((slope, intercept))
         if (slope, intercept) != (1.0, 0.0):
             data[k] = pixels.astype(np.float64) * slope + intercept
@@ -179,12 +192,20 @@ def _assemble(folder: Path, slices: list, uid: str, n_series: int) -> Volume:
         extra["series_in_folder"] = n_series
     if rescales != {(1.0, 0.0)}:
         slope, intercept = next(iter(rescales))
-        extra["rescale"] = ({"slope": slope, "intercept": intercept} if len(rescales) == 1
-                            else "per slice")
-    return make_volume(data, folder, spacing=(dz, dy, dx), origin=tuple(origin),
-                       direction=tuple(direction.ravel()), stored_dtype=stored,
-                       modality=str(first.get("Modality", "") or "") or None, format="dicom",
-                       **extra)
+        extra["rescale"] = (
+            {"slope": slope, "intercept": intercept} if len(rescales) == 1 else "per slice"
+        )
+    return make_volume(
+        data,
+        folder,
+        spacing=(dz, dy, dx),
+        origin=tuple(origin),
+        direction=tuple(direction.ravel()),
+        stored_dtype=stored,
+        modality=str(first.get("Modality", "") or "") or None,
+        format="dicom",
+        **extra,
+    )
 
 
 def _pixels(path: Path) -> tuple[np.ndarray, float, float]:
@@ -192,14 +213,18 @@ def _pixels(path: Path) -> tuple[np.ndarray, float, float]:
 
     try:
         ds = pydicom.dcmread(path, force=True)
-        if not hasattr(ds.file_meta, "TransferSyntaxUID") or "TransferSyntaxUID" not in ds.file_meta:
+        if (
+            not hasattr(ds.file_meta, "TransferSyntaxUID")
+            or "TransferSyntaxUID" not in ds.file_meta
+        ):
             # no file-meta header: the data set itself says how it was encoded
             from pydicom.uid import ExplicitVRLittleEndian, ImplicitVRLittleEndian
 
             implicit, little = ds.original_encoding
             if little is False:
-                raise DvaoError(f"{path.name}: big-endian DICOM without a file-meta header is "
-                                "not supported")
+                raise DvaoError(
+                    f"{path.name}: big-endian DICOM without a file-meta header is not supported"
+                )
             ds.file_meta.TransferSyntaxUID = (
                 ImplicitVRLittleEndian if implicit else ExplicitVRLittleEndian
             )

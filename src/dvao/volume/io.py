@@ -55,9 +55,21 @@ SUPPORTED_WRITE: dict[str, str] = {
 """Writable formats: name ending → description."""
 
 _READ_KINDS = {
-    ".nii": "nifti", ".nii.gz": "nifti", ".nrrd": "nrrd", ".nhdr": "nrrd", ".mha": "metaimage",
-    ".mhd": "metaimage", ".tif": "tiff", ".tiff": "tiff", ".vti": "vti", ".dat": "dat",
-    ".npy": "numpy", ".npz": "numpy", ".dcm": "dicom", ".dicom": "dicom", ".ima": "dicom",
+    ".nii": "nifti",
+    ".nii.gz": "nifti",
+    ".nrrd": "nrrd",
+    ".nhdr": "nrrd",
+    ".mha": "metaimage",
+    ".mhd": "metaimage",
+    ".tif": "tiff",
+    ".tiff": "tiff",
+    ".vti": "vti",
+    ".dat": "dat",
+    ".npy": "numpy",
+    ".npz": "numpy",
+    ".dcm": "dicom",
+    ".dicom": "dicom",
+    ".ima": "dicom",
 }
 
 
@@ -183,8 +195,9 @@ def write_volume(volume: Volume, path: str | os.PathLike) -> None:
     path = Path(path)
     ending = _ending(path, SUPPORTED_WRITE)
     if ending is None:
-        raise DvaoError(f"{path.name}: cannot write this format; writable: "
-                        f"{', '.join(SUPPORTED_WRITE)}")
+        raise DvaoError(
+            f"{path.name}: cannot write this format; writable: {', '.join(SUPPORTED_WRITE)}"
+        )
     if not isinstance(volume, Volume):
         raise DvaoError(f"write_volume needs a Volume, got {type(volume).__name__}")
     try:
@@ -202,8 +215,9 @@ def write_volume(volume: Volume, path: str | os.PathLike) -> None:
         raise DvaoError(f"cannot write {path}: {exc.strerror or one_line(exc)}") from None
 
 
-def load_volume(path: str | os.PathLike, window: tuple[float, float] | None = None,
-                **options: Any) -> Volume:
+def load_volume(
+    path: str | os.PathLike, window: tuple[float, float] | None = None, **options: Any
+) -> Volume:
     """Read a volume and normalise it to ``[0, 1]`` (:func:`dvao.volume.normalize`).
 
     ``window=(low, high)`` in data values (e.g. ``(-1024, 3071)`` for HU); ``None`` uses min–max.
@@ -213,5 +227,11 @@ def load_volume(path: str | os.PathLike, window: tuple[float, float] | None = No
     return normalize(read_volume(path, **options), window)
 
 
-__all__ = ["SUPPORTED_READ", "SUPPORTED_WRITE", "load_volume", "read_volume", "split_npz_key",
-           "write_volume"]
+__all__ = [
+    "SUPPORTED_READ",
+    "SUPPORTED_WRITE",
+    "load_volume",
+    "read_volume",
+    "split_npz_key",
+    "write_volume",
+]

@@ -25,9 +25,18 @@ from dvao.volume.volume import Volume
 _IO = {"nifti": "NiftiImageIO", "nrrd": "NrrdImageIO", "metaimage": "MetaImageIO"}
 
 _MET_TYPES = {
-    "MET_CHAR": "i1", "MET_UCHAR": "u1", "MET_SHORT": "i2", "MET_USHORT": "u2",
-    "MET_INT": "i4", "MET_UINT": "u4", "MET_LONG": "i4", "MET_ULONG": "u4",
-    "MET_LONG_LONG": "i8", "MET_ULONG_LONG": "u8", "MET_FLOAT": "f4", "MET_DOUBLE": "f8",
+    "MET_CHAR": "i1",
+    "MET_UCHAR": "u1",
+    "MET_SHORT": "i2",
+    "MET_USHORT": "u2",
+    "MET_INT": "i4",
+    "MET_UINT": "u4",
+    "MET_LONG": "i4",
+    "MET_ULONG": "u4",
+    "MET_LONG_LONG": "i8",
+    "MET_ULONG_LONG": "u8",
+    "MET_FLOAT": "f4",
+    "MET_DOUBLE": "f8",
 }
 
 
@@ -167,12 +176,16 @@ def read_itk(path: str | os.PathLike, kind: str) -> Volume:
             reader.SetFileName(str(path))
             reader.ReadImageInformation()
             if reader.GetNumberOfComponents() != 1:
-                raise DvaoError(f"{path.name}: has {reader.GetNumberOfComponents()} components "
-                                "per voxel; only scalar volumes are supported")
+                raise DvaoError(
+                    f"{path.name}: has {reader.GetNumberOfComponents()} components "
+                    "per voxel; only scalar volumes are supported"
+                )
             ndim = reader.GetDimension()
             if ndim not in (3, 4) or (ndim == 4 and reader.GetSize()[3] != 1):
-                raise DvaoError(f"{path.name}: image has size {list(reader.GetSize())}; only 3D "
-                                "volumes are supported")
+                raise DvaoError(
+                    f"{path.name}: image has size {list(reader.GetSize())}; only 3D "
+                    "volumes are supported"
+                )
             spacing = tuple(reversed(reader.GetSpacing()[:3]))
             origin = reader.GetOrigin()[:3]
             direction = np.reshape(reader.GetDirection(), (ndim, ndim))[:3, :3].ravel()
@@ -190,8 +203,16 @@ def read_itk(path: str | os.PathLike, kind: str) -> Volume:
             else:
                 detail = one_line(exc) + (f" ({messages()})" if messages() else "")
                 raise DvaoError(f"{path.name}: cannot read ({detail})") from None
-    return make_volume(data, path, spacing=spacing, origin=origin, direction=direction,
-                       stored_dtype=stored, format=kind, **extra)
+    return make_volume(
+        data,
+        path,
+        spacing=spacing,
+        origin=origin,
+        direction=direction,
+        stored_dtype=stored,
+        format=kind,
+        **extra,
+    )
 
 
 @contextlib.contextmanager

@@ -37,6 +37,4 @@ def resize_trilinear(data: np.ndarray, shape: tuple[int, int, int]) -> np.ndarra
 
 def box_spacing(box: Box, spacing: tuple[float, float, float], shape: tuple[int, int, int]):
     """Voxel size ``(dz, dy, dx)`` in mm after resizing the cropped ``box`` to ``shape``."""
-    return tuple(
-        (hi - lo) * s / n for (lo, hi), s, n in zip(box, spacing, shape)
-    )
+    return tuple((hi - lo) * s / n for (lo, hi), s, n in zip(box, spacing, shape))

@@ -32,9 +32,23 @@ from dvao.volume.volume import Volume
 TIFF_SUFFIXES = (".tif", ".tiff")
 
 _UNIT_MM = {
-    "mm": 1.0, "millimeter": 1.0, "millimetre": 1.0, "cm": 10.0, "centimeter": 10.0, "m": 1000.0,
-    "meter": 1000.0, "micron": 1e-3, "microns": 1e-3, "um": 1e-3, "µm": 1e-3, "\u03bcm": 1e-3,
-    "micrometer": 1e-3, "nm": 1e-6, "nanometer": 1e-6, "inch": 25.4, "in": 25.4,
+    "mm": 1.0,
+    "millimeter": 1.0,
+    "millimetre": 1.0,
+    "cm": 10.0,
+    "centimeter": 10.0,
+    "m": 1000.0,
+    "meter": 1000.0,
+    "micron": 1e-3,
+    "microns": 1e-3,
+    "um": 1e-3,
+    "µm": 1e-3,
+    "\u03bcm": 1e-3,
+    "micrometer": 1e-3,
+    "nm": 1e-6,
+    "nanometer": 1e-6,
+    "inch": 25.4,
+    "in": 25.4,
 }
 
 
@@ -44,8 +58,11 @@ def _natural_key(p: Path) -> list:
 
 def tiff_files(folder: Path) -> list[Path]:
     """The TIFF files of a folder in slice order."""
-    files = [p for p in folder.iterdir()
-             if p.suffix.lower() in TIFF_SUFFIXES and p.is_file() and not p.name.startswith(".")]
+    files = [
+        p
+        for p in folder.iterdir()
+        if p.suffix.lower() in TIFF_SUFFIXES and p.is_file() and not p.name.startswith(".")
+    ]
     return sorted(files, key=_natural_key)
 
 
@@ -111,22 +128,28 @@ def read_tiff(path: str | os.PathLike) -> Volume:
                 shape, dtype = tuple(first.shape), first.dtype
                 spacing = _resolution_mm(first)
             if len(shape) != 2:
-                raise DvaoError(f"{files[0].name}: slice has shape {list(shape)}; expected one "
-                                "grey-value image per file")
+                raise DvaoError(
+                    f"{files[0].name}: slice has shape {list(shape)}; expected one "
+                    "grey-value image per file"
+                )
             check_size((len(files), *shape), np.dtype(dtype).itemsize, path.name)
             slices = []
             for f in files:
                 s = tifffile.imread(f, key=0)
                 if s.shape != shape:
-                    raise DvaoError(f"{f.name}: slice shape {list(s.shape)} differs from "
-                                    f"{list(shape)} of {files[0].name}")
+                    raise DvaoError(
+                        f"{f.name}: slice shape {list(s.shape)} differs from "
+                        f"{list(shape)} of {files[0].name}"
+                    )
                 slices.append(s)
             data = np.stack(slices)
         else:
             with tifffile.TiffFile(path) as tf:
                 if int(tf.pages[0].photometric) not in (0, 1):
-                    raise DvaoError(f"{path.name}: is a colour TIFF ({tf.pages[0].photometric.name}); "
-                                    "a volume needs grey values")
+                    raise DvaoError(
+                        f"{path.name}: is a colour TIFF ({tf.pages[0].photometric.name}); "
+                        "a volume needs grey values"
+                    )
                 series = tf.series[0]
                 shape, dtype = tuple(series.shape), series.dtype
                 check_size(shape, np.dtype(dtype).itemsize, path.name)
@@ -142,5 +165,11 @@ def read_tiff(path: str | os.PathLike) -> Volume:
         raise
     except Exception as exc:  # tifffile raises many types on broken files
         raise DvaoError(f"{path.name}: not a readable TIFF stack ({one_line(exc)})") from None
-    return make_volume(data, path, spacing=spacing or (1.0, 1.0, 1.0), stored_dtype=dtype,
-                       format="tiff", spacing_source="tags" if spacing else "unset (1)")
+    return make_volume(
+        data,
+        path,
+        spacing=spacing or (1.0, 1.0, 1.0),
+        stored_dtype=dtype,
+        format="tiff",
+        spacing_source="tags" if spacing else "unset (1)",
+    )

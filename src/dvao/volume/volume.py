@@ -63,7 +63,9 @@ class Volume:
                 f"a volume needs at least 2 voxels along every axis, got shape [z, y, x] = "
                 f"{list(data.shape)}"
             )
-        if not np.issubdtype(data.dtype, np.number) or np.issubdtype(data.dtype, np.complexfloating):
+        if not np.issubdtype(data.dtype, np.number) or np.issubdtype(
+            data.dtype, np.complexfloating
+        ):
             raise DvaoError(f"voxel type {data.dtype} is not a real number type")
         self.data = np.ascontiguousarray(data, dtype=np.float32)
         spacing = tuple(float(s) for s in self.spacing)

@@ -35,8 +35,17 @@ from dvao.volume._io_common import check_size, make_volume, one_line
 from dvao.volume.volume import Volume
 
 _TYPES = {
-    "Int8": "i1", "UInt8": "u1", "Int16": "i2", "UInt16": "u2", "Int32": "i4", "UInt32": "u4",
-    "Int64": "i8", "UInt64": "u8", "Float32": "f4", "Float64": "f8", "Char": "i1",
+    "Int8": "i1",
+    "UInt8": "u1",
+    "Int16": "i2",
+    "UInt16": "u2",
+    "Int32": "i4",
+    "UInt32": "u4",
+    "Int64": "i8",
+    "UInt64": "u8",
+    "Float32": "f4",
+    "Float64": "f8",
+    "Char": "i1",
 }
 _COMPRESSORS = {"vtkZLibDataCompressor": "zlib", "vtkLZMADataCompressor": "lzma"}
 
@@ -56,10 +65,22 @@ def read_vti(path: str | os.PathLike) -> Volume:
         return _parse(raw, path)
     except DvaoError:
         raise
-    except (ET.ParseError, ValueError, TypeError, KeyError, IndexError, OverflowError,
-            binascii.Error, zlib.error, lzma.LZMAError, UnicodeDecodeError, _Fail) as exc:
-        raise DvaoError(f"{path.name}: not a readable VTK ImageData file ({one_line(exc)})") \
-            from None
+    except (
+        ET.ParseError,
+        ValueError,
+        TypeError,
+        KeyError,
+        IndexError,
+        OverflowError,
+        binascii.Error,
+        zlib.error,
+        lzma.LZMAError,
+        UnicodeDecodeError,
+        _Fail,
+    ) as exc:
+        raise DvaoError(
+            f"{path.name}: not a readable VTK ImageData file ({one_line(exc)})"
+        ) from None
 
 
 def _split_appended(raw: bytes) -> tuple[bytes, bytes | None, str | None]:
@@ -91,8 +112,9 @@ def _parse(raw: bytes, path: Path) -> Volume:
     xml, appended, encoding = _split_appended(raw)
     root = ET.fromstring(xml)
     if root.tag != "VTKFile" or root.get("type") != "ImageData":
-        raise DvaoError(f"{path.name}: not a VTK ImageData file (root <{root.tag} "
-                        f"type={root.get('type')!r}>)")
+        raise DvaoError(
+            f"{path.name}: not a VTK ImageData file (root <{root.tag} type={root.get('type')!r}>)"
+        )
     order = {"LittleEndian": "<", "BigEndian": ">"}.get(root.get("byte_order", "LittleEndian"))
     if order is None:
         raise DvaoError(f"{path.name}: unknown byte_order {root.get('byte_order')!r}")
@@ -102,8 +124,10 @@ def _parse(raw: bytes, path: Path) -> Volume:
     hdt = np.dtype(order + _TYPES[header_type])
     compressor = root.get("compressor")
     if compressor and compressor not in _COMPRESSORS:
-        raise DvaoError(f"{path.name}: compressor {compressor} is not supported (use zlib or "
-                        "LZMA compression, or none)")
+        raise DvaoError(
+            f"{path.name}: compressor {compressor} is not supported (use zlib or "
+            "LZMA compression, or none)"
+        )
     codec = _COMPRESSORS.get(compressor) if compressor else None
 
     image = root.find("ImageData")
@@ -112,8 +136,9 @@ def _parse(raw: bytes, path: Path) -> Volume:
     whole = _numbers(image.get("WholeExtent"), 6, "WholeExtent", int)
     origin = np.array(_numbers(image.get("Origin", "0 0 0"), 3, "Origin"))
     spacing = np.array(_numbers(image.get("Spacing", "1 1 1"), 3, "Spacing"))
-    direction = np.array(_numbers(image.get("Direction", "1 0 0 0 1 0 0 0 1"), 9,
-                                  "Direction")).reshape(3, 3)
+    direction = np.array(
+        _numbers(image.get("Direction", "1 0 0 0 1 0 0 0 1"), 9, "Direction")
+    ).reshape(3, 3)
     nx, ny, nz = (whole[1] - whole[0] + 1, whole[3] - whole[2] + 1, whole[5] - whole[4] + 1)
     if min(nx, ny, nz) < 1:
         raise DvaoError(f"{path.name}: WholeExtent {whole} is empty")
@@ -126,14 +151,19 @@ def _parse(raw: bytes, path: Path) -> Volume:
     stored = None
     for piece in pieces:
         ext = _numbers(piece.get("Extent"), 6, "Piece Extent", int)
-        if any(ext[2 * a] < whole[2 * a] or ext[2 * a + 1] > whole[2 * a + 1]
-               or ext[2 * a] > ext[2 * a + 1] for a in range(3)):
+        if any(
+            ext[2 * a] < whole[2 * a]
+            or ext[2 * a + 1] > whole[2 * a + 1]
+            or ext[2 * a] > ext[2 * a + 1]
+            for a in range(3)
+        ):
             raise DvaoError(f"{path.name}: Piece Extent {ext} lies outside WholeExtent {whole}")
         px, py, pz = (ext[1] - ext[0] + 1, ext[3] - ext[2] + 1, ext[5] - ext[4] + 1)
         array = _scalar_array(piece, path)
         if array.get("type") not in _TYPES:
-            raise DvaoError(f"{path.name}: DataArray type {array.get('type')!r} is not a number "
-                            "type")
+            raise DvaoError(
+                f"{path.name}: DataArray type {array.get('type')!r} is not a number type"
+            )
         dtype = np.dtype(order + _TYPES[array.get("type")])
         if out is None:
             check_size((nz, ny, nx), dtype.itemsize, path.name)
@@ -142,17 +172,26 @@ def _parse(raw: bytes, path: Path) -> Volume:
             stored = dtype.newbyteorder("=")
         count = px * py * pz
         values = _decode(array, count, dtype, hdt, codec, appended, encoding)
-        sl = (slice(ext[4] - whole[4], ext[5] - whole[4] + 1),
-              slice(ext[2] - whole[2], ext[3] - whole[2] + 1),
-              slice(ext[0] - whole[0], ext[1] - whole[0] + 1))
+        sl = (
+            slice(ext[4] - whole[4], ext[5] - whole[4] + 1),
+            slice(ext[2] - whole[2], ext[3] - whole[2] + 1),
+            slice(ext[0] - whole[0], ext[1] - whole[0] + 1),
+        )
         out[sl] = values.reshape(pz, py, px)
         covered[sl] = True
     if not covered.all():
         raise DvaoError(f"{path.name}: the pieces do not cover WholeExtent {whole}")
     first = origin + direction @ (np.array(whole[0::2], dtype=float) * spacing)
-    return make_volume(out, path, spacing=tuple(spacing[::-1]), origin=tuple(first),
-                       direction=tuple(direction.ravel()), stored_dtype=stored, format="vti",
-                       scalars=array.get("Name"))
+    return make_volume(
+        out,
+        path,
+        spacing=tuple(spacing[::-1]),
+        origin=tuple(first),
+        direction=tuple(direction.ravel()),
+        stored_dtype=stored,
+        format="vti",
+        scalars=array.get("Name"),
+    )
 
 
 def _scalar_array(piece: ET.Element, path: Path) -> ET.Element:
@@ -161,12 +200,15 @@ def _scalar_array(piece: ET.Element, path: Path) -> ET.Element:
     if not arrays:
         raise DvaoError(f"{path.name}: has no point data array (cell data is not supported)")
     active = point_data.get("Scalars")
-    chosen = next((a for a in arrays if a.get("Name") == active), arrays[0]) if active \
-        else arrays[0]
+    chosen = (
+        next((a for a in arrays if a.get("Name") == active), arrays[0]) if active else arrays[0]
+    )
     ncomp = int(chosen.get("NumberOfComponents", "1"))
     if ncomp != 1:
-        raise DvaoError(f"{path.name}: array {chosen.get('Name')!r} has {ncomp} components; "
-                        "only scalar volumes are supported")
+        raise DvaoError(
+            f"{path.name}: array {chosen.get('Name')!r} has {ncomp} components; "
+            "only scalar volumes are supported"
+        )
     return chosen
 
 
@@ -178,8 +220,15 @@ def _chars(nbytes: int) -> int:
     return 4 * ((nbytes + 2) // 3)
 
 
-def _decode(array: ET.Element, count: int, dtype: np.dtype, hdt: np.dtype, codec: str | None,
-            appended: bytes | None, encoding: str | None) -> np.ndarray:
+def _decode(
+    array: ET.Element,
+    count: int,
+    dtype: np.dtype,
+    hdt: np.dtype,
+    codec: str | None,
+    appended: bytes | None,
+    encoding: str | None,
+) -> np.ndarray:
     fmt = array.get("format", "ascii")
     nbytes = count * dtype.itemsize
     if fmt == "ascii":
@@ -265,8 +314,7 @@ def _raw_array(data: bytes, offset: int, nbytes: int, hdt: np.dtype, codec: str 
         raise DvaoError(str(exc)) from None
 
 
-def _base64_array(text: bytes, nbytes: int, hdt: np.dtype, codec: str | None,
-                  exact: bool) -> bytes:
+def _base64_array(text: bytes, nbytes: int, hdt: np.dtype, codec: str | None, exact: bool) -> bytes:
     """Decode a base64 array, header and data encoded jointly or separately."""
     text = b"".join(text.split())
     h = hdt.itemsize

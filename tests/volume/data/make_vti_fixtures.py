@@ -38,8 +38,11 @@ def write(name, mode, encode=True, compressor=None, header="UInt64", order="litt
     w = vtk.vtkXMLImageDataWriter()
     w.SetFileName(str(HERE / name))
     w.SetInputData(image())
-    {"ascii": w.SetDataModeToAscii, "binary": w.SetDataModeToBinary,
-     "appended": w.SetDataModeToAppended}[mode]()
+    {
+        "ascii": w.SetDataModeToAscii,
+        "binary": w.SetDataModeToBinary,
+        "appended": w.SetDataModeToAppended,
+    }[mode]()
     w.SetEncodeAppendedData(encode)
     if compressor == "zlib":
         w.SetCompressorTypeToZLib()
@@ -66,8 +69,9 @@ if __name__ == "__main__":
     write("appended_base64_zlib.vti", "appended", encode=True, compressor="zlib")
     write("binary_uint32.vti", "binary", header="UInt32")
     write("binary_zlib_uint32.vti", "binary", compressor="zlib", header="UInt32")
-    write("appended_raw_zlib_uint32.vti", "appended", encode=False, compressor="zlib",
-          header="UInt32")
+    write(
+        "appended_raw_zlib_uint32.vti", "appended", encode=False, compressor="zlib", header="UInt32"
+    )
     write("appended_base64_uint32.vti", "appended", encode=True, header="UInt32")
     write("appended_raw_bigendian.vti", "appended", encode=False, order="big")
     write("appended_raw_lzma.vti", "appended", encode=False, compressor="lzma")
