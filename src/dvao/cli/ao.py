@@ -112,13 +112,14 @@ def run(args: argparse.Namespace) -> int:
     from dvao.ao import AO_METHODS, ray_geometry
     from dvao.ao.devices import backend_for
     from dvao.ao.monte_carlo import estimate_bytes, nominal_samples, opaque_bits
-    from dvao.cli._common import print_json, write_ao_output
+    from dvao.cli._common import check_outputs, print_json, volume_output, write_ao_output
     from dvao.cli._tf_args import tf_for_volume
     from dvao.cli._volume_args import volume_from_args
     from dvao.errors import DvaoError
 
     method, settings = _settings(args)
     backend = backend_for(args.device)  # refuses an unknown device before any work
+    check_outputs(volume_output(args.output), [args.volume, args.tf])
     volume = volume_from_args(args, args.volume)
     tf = tf_for_volume(args.tf, volume)
     lut = tf.lookup_table()

@@ -79,14 +79,16 @@ def resize_longest(volume, n: int):
 
 def run(args: argparse.Namespace) -> int:
     from dvao.atomic import atomic_write_text
-    from dvao.cli._common import json_default, print_json
+    from dvao.cli._common import check_outputs, json_default, png_output, print_json
     from dvao.compare import compare, save_figure
-    from dvao.errors import DvaoError
     from dvao.infer import resolve_device
     from dvao.render import Camera, RenderSettings
 
-    if not str(args.output).lower().endswith(".png"):
-        raise DvaoError(f"{args.output}: the figure is written as PNG; give a .png file name")
+    check_outputs(
+        [png_output(args.output, "the figure"), args.table],
+        [args.volume, args.tf],
+        models=[args.model],
+    )
     resolve_device(args.device)
     volume = volume_from_args(args, args.volume)
     if args.resize:

@@ -46,10 +46,11 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dvao.cli._common import write_ao_output
+    from dvao.cli._common import check_outputs, volume_output, write_ao_output
     from dvao.infer import Predictor
 
     t0 = time.perf_counter()
+    check_outputs(volume_output(args.output), [args.volume, args.tf], models=[args.model])
     volume = volume_from_args(args, args.volume)
     tf = tf_for_volume(args.tf, volume)
     predictor = Predictor(args.model, device=args.device, precision=args.precision)

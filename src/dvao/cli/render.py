@@ -156,6 +156,7 @@ def compute_ao(volume, tf, method: str, device: str, model: str = "default"):
 def run(args: argparse.Namespace) -> int:
     import torch
 
+    from dvao.cli._common import check_outputs, png_output
     from dvao.cli._volume_args import volume_from_args
     from dvao.errors import DvaoError
     from dvao.render import Camera, RenderSettings, render, save_png
@@ -163,6 +164,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.device == "cuda" and not torch.cuda.is_available():
         raise DvaoError("--device cuda: no CUDA GPU is available; use --device cpu")
+    model = args.model if args.ao_method == "dvao" else None
+    check_outputs([png_output(args.output)], [args.volume, args.tf, args.ao], models=[model])
     settings = RenderSettings(
         width=args.size[0],
         height=args.size[1],

@@ -100,10 +100,12 @@ def load_tf(name: str):
 
 
 def run_random(args: argparse.Namespace) -> int:
+    from dvao.cli._common import check_outputs, tf_output
     from dvao.cli._volume_args import volume_from_args
     from dvao.tf.formats import format_for_path, write_tf
     from dvao.tf.random import random_transfer_function
 
+    check_outputs([tf_output(args.output, args.format)], [args.volume])
     fmt = args.format or format_for_path(args.output, writing=True)
     volume = volume_from_args(args, args.volume)
     norm = volume.meta["normalization"]
@@ -121,16 +123,20 @@ def run_random(args: argparse.Namespace) -> int:
 
 
 def run_convert(args: argparse.Namespace) -> int:
+    from dvao.cli._common import check_outputs, tf_output
     from dvao.tf.formats import format_for_path, write_tf
 
+    check_outputs([tf_output(args.output, args.format)], [args.input])
     fmt = args.format or format_for_path(args.output, writing=True)
     write_tf(load_tf(args.input), args.output, fmt)
     return 0
 
 
 def run_show(args: argparse.Namespace) -> int:
+    from dvao.cli._common import check_outputs, png_output
     from dvao.tf.plot import plot_tf
 
+    check_outputs([png_output(args.output, "the picture")], [args.tf, args.volume])
     tf = load_tf(args.tf)
     intensity = None
     if args.volume is not None:
