@@ -13,3 +13,88 @@ def default_model_dir() -> Path:
     if not (path / "model.safetensors").is_file():
         raise DvaoError(f"the default model is missing from this installation ({path})")
     return path
+
+
+CONFIG_FILE = "config.json"
+WEIGHTS_FILE = "model.safetensors"
+MAX_WEIGHTS_BYTES = 256 << 20
+"""Refuse model files larger than this (the shipped ones are a few MB)."""
+
+
+def model_kind(path: str | Path) -> str:
+    """``"denoiser"`` for an AO-denoiser folder, else ``"dvao"`` (the paper's network)."""
+    import json
+
+    cfg = Path(path) / CONFIG_FILE
+    if Path(path).is_dir() and cfg.is_file():
+        try:
+            doc = json.loads(cfg.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError, OSError) as exc:
+            raise DvaoError(f"{cfg}: not a readable model config ({exc})") from None
+        if isinstance(doc, dict) and doc.get("kind") == "denoiser":
+            return "denoiser"
+    return "dvao"
+
+
+def save_denoiser(folder: str | Path, model, doc: dict) -> Path:
+    """Write an AO-denoiser model folder: ``model.safetensors`` (float32) and ``config.json``.
+
+    ``doc`` holds training facts (data, steps, scores); ``kind`` and ``model`` are set here.
+    """
+    import json
+
+    from safetensors.torch import save_file
+
+    from dvao.atomic import atomic_path, atomic_write_text
+    from dvao.serialize import json_default
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().float().contiguous().cpu() for k, v in model.state_dict().items()}
+    with atomic_path(folder / WEIGHTS_FILE) as tmp:
+        save_file(state, str(tmp), metadata={"kind": "denoiser"})
+    full = {**doc, "kind": "denoiser", "model": model.config.to_dict()}
+    atomic_write_text(folder / CONFIG_FILE, json.dumps(full, indent=2, default=json_default) + "\n")
+    return folder
+
+
+def load_denoiser(folder: str | Path, device: str = "cpu"):
+    """``(model, doc)``: the :class:`~dvao.nn.denoiser.AODenoiser` of a model folder, eval mode.
+
+    Weights come from safetensors only; their names, shapes and values (finite) are checked
+    against the config before use.
+    """
+    import json
+
+    import torch
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    from dvao.nn.denoiser import AODenoiser, DenoiserConfig
+
+    folder = Path(folder)
+    file = folder / WEIGHTS_FILE
+    if not file.is_file():
+        raise DvaoError(f"{folder}: no {WEIGHTS_FILE} in this model folder")
+    if file.stat().st_size > MAX_WEIGHTS_BYTES:
+        raise DvaoError(f"{file}: larger than {MAX_WEIGHTS_BYTES >> 20} MiB; refused")
+    try:
+        doc = json.loads((folder / CONFIG_FILE).read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DvaoError(f"{folder / CONFIG_FILE}: not a readable model config ({exc})") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("model"), dict):
+        raise DvaoError(f"{folder / CONFIG_FILE}: no 'model' object")
+    model = AODenoiser(DenoiserConfig.from_dict(doc["model"]))
+    try:
+        weights = load_file(str(file))
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise DvaoError(f"{file}: not a readable safetensors file ({exc})") from None
+    for name, t in weights.items():
+        if not bool(torch.isfinite(t).all()):
+            raise DvaoError(f"{file}: weight {name} holds NaN or infinite values")
+    try:
+        model.load_state_dict({k: v.float() for k, v in weights.items()}, strict=True)
+    except RuntimeError as exc:
+        first = str(exc).strip().splitlines()[0]
+        raise DvaoError(f"{file}: weights do not fit the model config ({first})") from None
+    return model.to(device).eval(), doc

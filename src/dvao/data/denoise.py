@@ -1,0 +1,238 @@
+"""Training items for the AO denoiser: opacity, few-ray Monte Carlo hints and 512-ray ground truth.
+
+Unlike the paper's items (:mod:`dvao.data.build`: crop to the TF's box, resize to N³), a denoiser
+item is a whole volume resampled so that its longest axis has ``grid`` voxels — a scan in its own
+right (:func:`dvao.volume.grid.resample_to_grid`): AO unit = its smallest spacing, reach = 10 % of
+its diagonal. That is exactly what the network sees at inference, on any grid, so there is no
+crop-to-cube stretching and no scale the network is not told about: the hint carries the reach.
+
+One item = one ``.safetensors`` file (atomic), tensors float16 ``[Z, Y, X]``:
+
+=============== ====================================================================
+``opacity``     ``lut(intensity)``: the TF's opacity at each voxel (reference step)
+``hint_K``      Monte Carlo AO with K Fibonacci rays (K in ``hint_rays``), same settings otherwise
+``ao``          ground truth: 512 rays (``dvao.ao.GROUND_TRUTH``)
+=============== ====================================================================
+
+metadata ``dvao_denoise_item``: source path and sha256, grid, shape, spacing, TF document and how it
+was drawn, seeds, timings. Items are deterministic given the dataset seed, the file's sha256 and
+the item index, so an interrupted build resumes by skipping files that exist.
+
+TFs are drawn per item from three families (:func:`draw_tf`): the paper's random generator
+(trapezoids on histogram peaks), a single ramp, and a step — the shapes users make by hand.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dvao.atomic import atomic_path
+from dvao.errors import DvaoError
+from dvao.serialize import json_default
+
+META_KEY = "dvao_denoise_item"
+HINT_RAYS = (4, 8, 16)
+
+
+@dataclass(frozen=True)
+class GridPlan:
+    """How many items of a volume to build on grids drawn from ``[low, high]`` (longest axis)."""
+
+    low: int
+    high: int
+    items: int
+
+
+DEFAULT_PLAN = (GridPlan(48, 80, 12), GridPlan(80, 112, 6), GridPlan(112, 144, 2))
+"""Per volume: 12 items at 48–80 voxels, 6 at 80–112, 2 at 112–144 (cost grows as grid⁴)."""
+
+
+def item_rng(seed: int, sha256: str, k: int) -> np.random.Generator:
+    """The generator of item ``k`` of a volume (independent of build order)."""
+    digest = hashlib.sha256(f"denoise:{int(seed)}:{sha256}:{int(k)}".encode()).digest()
+    return np.random.default_rng(int.from_bytes(digest[:8], "little") >> 1)
+
+
+def draw_tf(intensity: np.ndarray, rng: np.random.Generator):
+    """A random TF for ``intensity`` (normalised): paper generator, ramp or step.
+
+    Returns ``(tf, origin)`` where ``origin`` says how it was drawn. Ramps and steps start at a
+    random quantile of the non-background voxels, so they always cut through the data.
+    """
+    from dvao.tf import TransferFunction, random_transfer_function
+
+    family = str(rng.choice(["paper", "paper", "ramp", "step"]))
+    if family == "paper":
+        seed = int(rng.integers(0, 2**31))
+        try:
+            return random_transfer_function(intensity, seed), {"family": "paper", "seed": seed}
+        except DvaoError:
+            family = "ramp"  # no usable histogram peak: fall back to a ramp
+    fg = intensity[intensity > 0.02]
+    values = fg if fg.size > 100 else intensity.ravel()
+    q = float(rng.uniform(0.3, 0.97))
+    a = float(np.quantile(values, q))
+    top = float(rng.uniform(0.3, 1.0))
+    if family == "ramp":
+        width = float(rng.uniform(0.02, 0.4))
+        points = [(0.0, 0.0), (min(a, 0.98), 0.0), (min(a + width, 0.99), top), (1.0, top)]
+    else:
+        points = [(0.0, 0.0), (min(a, 0.98), 0.0), (min(a + 0.005, 0.99), top), (1.0, top)]
+    tf = TransferFunction(points, [], name=f"{family}-{q:.3f}")
+    return tf, {"family": family, "quantile": q, "opacity": top}
+
+
+def build_item(volume, sha256: str, source: str, k: int, grid: int, seed: int) -> dict[str, Any]:
+    """Arrays and metadata of item ``k`` of ``volume`` (normalised) on a grid of ``grid`` voxels."""
+    from dvao.ao import GROUND_TRUTH, monte_carlo_ao
+    from dvao.tf import lookup
+    from dvao.tf.formats import tf_to_document
+    from dvao.volume.grid import resample_to_grid
+
+    rng = item_rng(seed, sha256, k)
+    v = resample_to_grid(volume, grid)
+    for _ in range(8):  # redraw TFs that leave (almost) nothing visible
+        tf, origin = draw_tf(v.data, rng)
+        lut = tf.lookup_table()
+        opacity = lookup(lut, v.data)
+        if float((opacity > 0.05).mean()) > 0.002:
+            break
+    else:
+        raise DvaoError(f"{source}: no TF of 8 draws leaves anything visible")
+    t0 = time.perf_counter()
+    ao = monte_carlo_ao(v.data, lut, v.spacing, GROUND_TRUTH)
+    timings = {"ground_truth": time.perf_counter() - t0}
+    arrays = {"opacity": opacity, "ao": ao}
+    for rays in HINT_RAYS:
+        t0 = time.perf_counter()
+        arrays[f"hint_{rays}"] = monte_carlo_ao(
+            v.data, lut, v.spacing, GROUND_TRUTH.replace(rays=rays)
+        )
+        timings[f"hint_{rays}"] = time.perf_counter() - t0
+    meta = {
+        "source": source,
+        "sha256": sha256,
+        "k": k,
+        "grid": grid,
+        "shape": list(v.shape),
+        "spacing": list(v.spacing),
+        "seed": seed,
+        "tf": tf_to_document(tf),
+        "tf_origin": origin,
+        "settings": GROUND_TRUTH.to_dict(),
+        "hint_rays": list(HINT_RAYS),
+        "seconds": timings,
+    }
+    return {"arrays": arrays, "meta": meta}
+
+
+def write_item(path: str | Path, item: dict[str, Any]) -> None:
+    """Write an item (float16 volumes) atomically."""
+    from safetensors.numpy import save_file
+
+    tensors = {k: np.ascontiguousarray(a, dtype=np.float16) for k, a in item["arrays"].items()}
+    with atomic_path(path) as tmp:
+        save_file(
+            tensors, str(tmp), metadata={META_KEY: json.dumps(item["meta"], default=json_default)}
+        )
+
+
+def read_item(path: str | Path) -> dict[str, Any]:
+    """``{"arrays": {name: float32 array}, "meta": {...}}`` of an item file."""
+    from safetensors import SafetensorError, safe_open
+
+    try:
+        with safe_open(str(path), framework="numpy") as f:
+            meta = json.loads((f.metadata() or {})[META_KEY])
+            arrays = {k: f.get_tensor(k).astype(np.float32) for k in f.keys()}  # noqa: SIM118
+    except (SafetensorError, OSError, ValueError, KeyError) as exc:
+        raise DvaoError(f"{path}: not a readable denoiser item ({exc})") from None
+    return {"arrays": arrays, "meta": meta}
+
+
+def plan_items(plan=DEFAULT_PLAN, seed: int = 0, sha256: str = "") -> list[tuple[int, int]]:
+    """``(k, grid)`` for every item of one volume: grids drawn per item from the plan's ranges."""
+    out = []
+    k = 0
+    for part in plan:
+        for _ in range(part.items):
+            rng = item_rng(seed + 7919, sha256, k)
+            out.append((k, int(rng.integers(part.low, part.high + 1))))
+            k += 1
+    return out
+
+
+def build_items(
+    sources: list[str | Path],
+    out: str | Path,
+    plan=DEFAULT_PLAN,
+    seed: int = 0,
+    shard: tuple[int, int] = (0, 1),
+    log=print,
+) -> int:
+    """Build every planned item of ``sources`` into ``out``; existing items are kept (resume).
+
+    ``shard = (i, n)`` builds every n-th item starting at i, so n processes can share a build.
+    Returns the number of items written by this call.
+    """
+    from dvao.data.build import source_sha256
+    from dvao.volume import load_volume
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = 0
+    index = 0
+    for src in sources:
+        src = Path(src)
+        try:
+            sha = source_sha256(src)
+            volume = None
+            for k, grid in plan_items(plan, seed, sha):
+                index += 1
+                if (index - 1) % shard[1] != shard[0]:
+                    continue
+                name = f"{src.name.split('.')[0]}-{sha[:10]}-{k:03d}.safetensors"
+                if (out / name).exists():
+                    continue
+                if volume is None:
+                    volume = load_volume(src)
+                t0 = time.perf_counter()
+                item = build_item(volume, sha, str(src), k, grid, seed)
+                write_item(out / name, item)
+                written += 1
+                log(f"{name}: grid {grid} {item['meta']['shape']} {time.perf_counter() - t0:.1f} s")
+        except DvaoError as exc:
+            log(f"skipped {src}: {exc}")
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m dvao.data.denoise OUT [--shard I N] [--items A B C] -- VOLUME...``."""
+    import argparse
+    import os
+
+    p = argparse.ArgumentParser(prog="python -m dvao.data.denoise", description=main.__doc__)
+    p.add_argument("out")
+    p.add_argument("volumes", nargs="+")
+    p.add_argument("--shard", nargs=2, type=int, default=(0, 1), metavar=("I", "N"))
+    p.add_argument("--items", nargs=3, type=int, default=None, metavar=("SMALL", "MID", "LARGE"))
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args(argv)
+    plan = DEFAULT_PLAN
+    if args.items:
+        plan = tuple(GridPlan(g.low, g.high, n) for g, n in zip(DEFAULT_PLAN, args.items))
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    n = build_items(args.volumes, args.out, plan, args.seed, tuple(args.shard))
+    print(f"{n} items written to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,166 @@
+"""The AO denoiser: a small fully convolutional 3D U-Net that corrects few-ray Monte Carlo AO.
+
+Where the paper's DVAO network (:mod:`dvao.nn.unet`) invents AO from the classified volume alone,
+this network is told an estimate: its inputs are the opacity volume ``α = lut(intensity)`` and
+a Monte Carlo AO with a few rays (``hint_rays``, e.g. 8), and its output is that estimate plus a
+learned correction, ``AO = clamp(hint + Δ(α, hint), 0, 1)`` (a denoiser in the spirit of the
+paper's ref. [4]). Two consequences:
+
+- **Scale.** The hint is computed on the volume's own grid with its own reach (10 % of the
+  diagonal), so the network never has to guess the AO's scale from a resized crop.
+- **Locality and any grid.** The network is fully convolutional (no level below ``1/2^levels``
+  of the grid, no normalisation over the whole volume, no global pooling), so one model runs on
+  any shape; inputs are padded to a multiple of :meth:`AODenoiser.multiple` and cropped back.
+
+Cost is kept low for CPUs: the full-resolution volume is folded into ``r³`` channels at ``1/r`` of
+the resolution (pixel unshuffle; ``r = 2``), so every convolution runs at half resolution or
+coarser, and unfolded again at the end. The last convolution is initialised to zero, so an
+untrained network returns the hint.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from dvao.errors import DvaoError
+
+KIND = "denoiser"
+"""The ``kind`` of a model folder holding an :class:`AODenoiser`."""
+
+
+@dataclass(frozen=True)
+class DenoiserConfig:
+    """Architecture of an :class:`AODenoiser` (stored in the model folder's ``config.json``)."""
+
+    hint_rays: int = 8
+    """Rays of the Monte Carlo estimate the network corrects (Fibonacci set, ground-truth rules)."""
+    filters: tuple[int, ...] = (16, 32, 64)
+    """Channels per level; level 0 runs at ``1/unshuffle`` of the grid, each next level at half."""
+    unshuffle: int = 2
+    """Fold factor ``r`` of the pixel unshuffle (1 = no folding: level 0 at full resolution)."""
+    activation: str = "gelu"
+    """``gelu``, ``mish`` or ``relu``."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.hint_rays, int) or not 1 <= self.hint_rays <= 4096:
+            raise DvaoError(f"hint_rays must be a whole number in 1…4096, got {self.hint_rays!r}")
+        filters = tuple(self.filters)
+        if not 1 <= len(filters) <= 6 or not all(
+            isinstance(f, int) and 1 <= f <= 512 for f in filters
+        ):
+            raise DvaoError(f"filters must be 1–6 whole numbers in 1…512, got {self.filters!r}")
+        object.__setattr__(self, "filters", filters)
+        if self.unshuffle not in (1, 2, 4):
+            raise DvaoError(f"unshuffle must be 1, 2 or 4, got {self.unshuffle!r}")
+        if self.activation not in _ACTIVATIONS:
+            raise DvaoError(
+                f"unknown activation {self.activation!r}; one of {', '.join(_ACTIVATIONS)}"
+            )
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["filters"] = list(self.filters)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> DenoiserConfig:
+        if not isinstance(d, dict):
+            raise DvaoError(f"a denoiser config must be a JSON object, got {type(d).__name__}")
+        names = {f.name for f in dataclasses.fields(cls)}
+        extra = set(d) - names
+        if extra:
+            raise DvaoError(f"unknown denoiser config keys: {sorted(extra)}")
+        d = dict(d)
+        if "filters" in d:
+            if not isinstance(d["filters"], list | tuple):
+                raise DvaoError(f"filters must be a list of whole numbers, got {d['filters']!r}")
+            d["filters"] = tuple(d["filters"])
+        return cls(**d)
+
+
+_ACTIVATIONS = {"gelu": nn.GELU, "mish": nn.Mish, "relu": nn.ReLU}
+
+
+def unshuffle3d(x: torch.Tensor, r: int) -> torch.Tensor:
+    """``[B, C, D, H, W]`` → ``[B, C·r³, D/r, H/r, W/r]`` (each r³ block becomes channels)."""
+    b, c, d, h, w = x.shape
+    x = x.reshape(b, c, d // r, r, h // r, r, w // r, r).permute(0, 1, 3, 5, 7, 2, 4, 6)
+    return x.reshape(b, c * r**3, d // r, h // r, w // r)
+
+
+def shuffle3d(x: torch.Tensor, r: int) -> torch.Tensor:
+    """Inverse of :func:`unshuffle3d`."""
+    b, c, d, h, w = x.shape
+    co = c // r**3
+    x = x.reshape(b, co, r, r, r, d, h, w).permute(0, 1, 5, 2, 6, 3, 7, 4)
+    return x.reshape(b, co, d * r, h * r, w * r)
+
+
+def _block(cin: int, cout: int, act: type[nn.Module], convs: int = 2) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i in range(convs):
+        layers += [nn.Conv3d(cin if i == 0 else cout, cout, 3, padding=1), act()]
+    return nn.Sequential(*layers)
+
+
+class AODenoiser(nn.Module):
+    """``forward(opacity, hint) -> ao``, tensors ``[B, 1, Z, Y, X]`` (any Z, Y, X ≥ 1)."""
+
+    inputs = ("opacity", "hint")
+
+    def __init__(self, config: DenoiserConfig = DenoiserConfig()) -> None:
+        super().__init__()
+        self.config = config
+        f, r = config.filters, config.unshuffle
+        act = _ACTIVATIONS[config.activation]
+        self.encoders = nn.ModuleList(
+            [_block(2 * r**3 if i == 0 else f[i - 1], f[i], act) for i in range(len(f))]
+        )
+        self.decoders = nn.ModuleList(
+            [_block(f[i + 1] + f[i], f[i], act, convs=1) for i in range(len(f) - 1)]
+        )
+        self.head = nn.Conv3d(f[0], r**3, 1)
+        nn.init.zeros_(self.head.weight)
+        nn.init.zeros_(self.head.bias)
+
+    @property
+    def multiple(self) -> int:
+        """Inputs are padded to a multiple of this along every axis."""
+        return self.config.unshuffle * 2 ** (len(self.config.filters) - 1)
+
+    def forward(self, opacity: torch.Tensor, hint: torch.Tensor) -> torch.Tensor:
+        if opacity.shape != hint.shape or opacity.ndim != 5 or opacity.shape[1] != 1:
+            raise DvaoError(
+                f"opacity and hint must both be [B, 1, Z, Y, X], got {list(opacity.shape)} and "
+                f"{list(hint.shape)}"
+            )
+        shape = opacity.shape[2:]
+        m = self.multiple
+        pad = [p for n in reversed(shape) for p in (0, (-n) % m)]
+        x = torch.cat([opacity, hint], 1)
+        if any(pad):
+            x = F.pad(x, pad, mode="replicate")
+        r = self.config.unshuffle
+        x = unshuffle3d(x, r) if r > 1 else x
+        skips = []
+        for i, enc in enumerate(self.encoders):
+            if i:
+                x = F.avg_pool3d(x, 2)
+            x = enc(x)
+            skips.append(x)
+        for i in reversed(range(len(self.decoders))):
+            up = F.interpolate(x, scale_factor=2, mode="trilinear", align_corners=False)
+            x = self.decoders[i](torch.cat([up, skips[i]], 1))
+        delta = self.head(x)
+        delta = shuffle3d(delta, r) if r > 1 else delta
+        delta = delta[:, :, : shape[0], : shape[1], : shape[2]]
+        return (hint + delta.to(hint.dtype)).clamp(0.0, 1.0)
+
+
+def count_parameters(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())

@@ -1,0 +1,288 @@
+"""Training the AO denoiser (:mod:`dvao.nn.denoiser`) on items of :mod:`dvao.data.denoise`.
+
+Random patches (``patch³``, biased to where something is visible) of whole-volume items, random
+flips and axis permutations, bf16 autocast on the CPU, Adam with a cosine learning-rate decay
+over a fixed step budget, loss ``DSSIM-2D + w · MSE``. Every ``eval_every`` steps the model is
+scored on the tune items (whole volumes, never the validation set); the best weights are kept.
+
+Resumable: ``RUN/last.safetensors`` (weights and Adam moments) and ``RUN/last.json`` (step, RNG
+states, history) are written atomically every ``eval_every`` steps; ``resume=True`` continues from
+them bit for bit. ``RUN/best/`` is an exported model folder (:func:`dvao.models.save_denoiser`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from dvao.errors import DvaoError
+from dvao.nn.denoiser import AODenoiser, DenoiserConfig
+
+
+@dataclass
+class DenoiserTraining:
+    """Training settings (recorded in the run and the exported model)."""
+
+    steps: int = 3000
+    batch: int = 4
+    patch: int = 48
+    lr: float = 2e-3
+    lr_final: float = 5e-5
+    mse_weight: float = 10.0
+    eval_every: int = 250
+    seed: int = 0
+    threads: int = 2
+    model: dict[str, Any] = field(default_factory=lambda: DenoiserConfig().to_dict())
+
+
+def load_items(folder: str | Path, hint_rays: int) -> list[dict[str, Any]]:
+    """Items of a folder as float16 arrays ``opacity``, ``hint``, ``ao`` (+ ``meta``)."""
+    from dvao.data.denoise import read_item
+
+    files = sorted(Path(folder).glob("*.safetensors"))
+    if not files:
+        raise DvaoError(f"{folder}: no denoiser items (*.safetensors)")
+    items = []
+    for f in files:
+        it = read_item(f)
+        a = it["arrays"]
+        key = f"hint_{hint_rays}"
+        if key not in a:
+            raise DvaoError(f"{f}: no {key} (the item has {sorted(a)})")
+        items.append(
+            {
+                "opacity": a["opacity"].astype(np.float16),
+                "hint": a[key].astype(np.float16),
+                "ao": a["ao"].astype(np.float16),
+                "meta": it["meta"],
+                "name": f.name,
+            }
+        )
+    return items
+
+
+def _patch(item: dict[str, Any], size: int, rng: np.random.Generator) -> list[np.ndarray]:
+    shape = item["ao"].shape
+    # Centre on a voxel that is occluded or visible 90 % of the time, anywhere otherwise.
+    if rng.random() < 0.9:
+        mask = item.get("_interest")
+        if mask is None:
+            mask = np.flatnonzero((item["ao"] < 0.98) | (item["opacity"] > 0.02))
+            item["_interest"] = mask
+        if len(mask):
+            c = np.unravel_index(mask[rng.integers(len(mask))], shape)
+        else:
+            c = tuple(rng.integers(0, n) for n in shape)
+    else:
+        c = tuple(rng.integers(0, n) for n in shape)
+    sl = []
+    for ci, n in zip(c, shape):
+        s = min(size, n)
+        lo = int(np.clip(ci - s // 2, 0, n - s))
+        sl.append(slice(lo, lo + s))
+    out = [np.asarray(item[k][tuple(sl)], np.float32) for k in ("opacity", "hint", "ao")]
+    if any(o.shape != (size,) * 3 for o in out[:1]):  # small volume: pad (edge) to the patch size
+        pads = [(0, size - n) for n in out[0].shape]
+        out = [np.pad(o, pads, mode="edge") for o in out]
+    perm = rng.permutation(3)
+    flips = tuple(i for i in range(3) if rng.random() < 0.5)
+    out = [np.flip(np.transpose(o, perm), flips) if flips else np.transpose(o, perm) for o in out]
+    return [np.ascontiguousarray(o) for o in out]
+
+
+def batch(items, size: int, n: int, rng: np.random.Generator) -> list[torch.Tensor]:
+    """``[opacity, hint, ao]``, each ``[n, 1, size, size, size]``; items weighted by voxel count."""
+    w = np.array([it["ao"].size for it in items], float) ** 0.5
+    idx = rng.choice(len(items), size=n, p=w / w.sum())
+    parts = [_patch(items[i], size, rng) for i in idx]
+    return [torch.from_numpy(np.stack([p[j] for p in parts]))[:, None] for j in range(3)]
+
+
+def loss_fn(pred: torch.Tensor, target: torch.Tensor, mse_weight: float) -> torch.Tensor:
+    from dvao.metrics.ssim import mse, ssim2d
+
+    return 1.0 - ssim2d(pred, target) + mse_weight * mse(pred, target)
+
+
+def evaluate(model: AODenoiser, items, threads: int | None = None) -> dict[str, float]:
+    """Mean SSIM-2D, SSIM-3D and MSE of the model (bf16, whole volumes) and of the hint alone."""
+    from dvao.metrics.evaluate import ao_metrics
+
+    scores: dict[str, list[float]] = {}
+    model.eval()
+    for it in items:
+        op = torch.from_numpy(it["opacity"].astype(np.float32))[None, None]
+        hint = torch.from_numpy(it["hint"].astype(np.float32))[None, None]
+        with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16):
+            pred = model(op, hint).float()[0, 0].numpy()
+        gt = it["ao"].astype(np.float32)
+        for prefix, a in (("", pred), ("hint_", hint[0, 0].numpy())):
+            for k, v in ao_metrics(a, gt).items():
+                scores.setdefault(prefix + k, []).append(v)
+    model.train()
+    return {k: float(np.mean(v)) for k, v in scores.items()}
+
+
+def _lr(settings: DenoiserTraining, step: int) -> float:
+    t = min(1.0, step / max(1, settings.steps))
+    return settings.lr_final + 0.5 * (settings.lr - settings.lr_final) * (1 + math.cos(math.pi * t))
+
+
+def _save_last(run: Path, model, opt, step: int, rng, history, best) -> None:
+    from safetensors.torch import save_file
+
+    from dvao.atomic import atomic_path, atomic_write_text
+
+    tensors = {f"model.{k}": v.detach().contiguous() for k, v in model.state_dict().items()}
+    for i, p in enumerate(model.parameters()):
+        st = opt.state.get(p, {})
+        for key in ("exp_avg", "exp_avg_sq"):
+            if key in st:
+                tensors[f"opt.{i}.{key}"] = st[key].contiguous()
+    with atomic_path(run / "last.safetensors") as tmp:
+        save_file(tensors, str(tmp))
+    state = {
+        "step": step,
+        "rng": rng.bit_generator.state,
+        "torch_rng": torch.get_rng_state().tolist(),
+        "opt_step": {
+            str(i): float(opt.state[p]["step"])
+            for i, p in enumerate(model.parameters())
+            if p in opt.state
+        },
+        "history": history,
+        "best": best,
+    }
+    atomic_write_text(run / "last.json", json.dumps(state) + "\n")
+
+
+def _load_last(run: Path, model, opt):
+    from safetensors.torch import load_file
+
+    state = json.loads((run / "last.json").read_text())
+    tensors = load_file(str(run / "last.safetensors"))
+    model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
+    for i, p in enumerate(model.parameters()):
+        if str(i) in state["opt_step"]:
+            opt.state[p] = {
+                "step": torch.tensor(state["opt_step"][str(i)]),
+                "exp_avg": tensors[f"opt.{i}.exp_avg"].clone(),
+                "exp_avg_sq": tensors[f"opt.{i}.exp_avg_sq"].clone(),
+            }
+    rng = np.random.default_rng()
+    rng.bit_generator.state = state["rng"]
+    torch.set_rng_state(torch.tensor(state["torch_rng"], dtype=torch.uint8))
+    return state["step"], rng, state["history"], state["best"]
+
+
+def train_denoiser(
+    train_dir: str | Path,
+    tune_dir: str | Path,
+    run: str | Path,
+    settings: DenoiserTraining = DenoiserTraining(),
+    resume: bool = False,
+    max_minutes: float | None = None,
+    log=print,
+) -> dict[str, Any]:
+    """Train to ``settings.steps`` (or ``max_minutes``); returns the run's summary."""
+    from dvao.models import save_denoiser
+
+    run = Path(run)
+    if (run / "last.json").exists() and not resume:
+        raise DvaoError(f"{run}: a run is already there; pass resume=True (--resume) to continue")
+    run.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(settings.threads)
+    torch.manual_seed(settings.seed)
+    config = DenoiserConfig.from_dict(settings.model)
+    model = AODenoiser(config).to(memory_format=torch.channels_last_3d)
+    opt = torch.optim.Adam(model.parameters(), lr=settings.lr)
+    items = load_items(train_dir, config.hint_rays)
+    tune = load_items(tune_dir, config.hint_rays)
+    step, rng, history, best = 0, np.random.default_rng(settings.seed), [], None
+    if resume and (run / "last.json").exists():
+        step, rng, history, best = _load_last(run, model, opt)
+        log(f"resumed at step {step}")
+    (run / "settings.json").write_text(json.dumps(asdict(settings), indent=2) + "\n")
+    t_start = time.perf_counter()
+    model.train()
+    losses = []
+    while step < settings.steps:
+        for g in opt.param_groups:
+            g["lr"] = _lr(settings, step)
+        op, hint, gt = batch(items, settings.patch, settings.batch, rng)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            pred = model(
+                op.to(memory_format=torch.channels_last_3d),
+                hint.to(memory_format=torch.channels_last_3d),
+            )
+        loss = loss_fn(pred.float(), gt, settings.mse_weight)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        step += 1
+        losses.append(float(loss.detach()))
+        if step % settings.eval_every == 0 or step == settings.steps:
+            scores = evaluate(model, tune)
+            entry = {
+                "step": step,
+                "loss": float(np.mean(losses)),
+                "lr": _lr(settings, step),
+                "minutes": (time.perf_counter() - t_start) / 60,
+                **scores,
+            }
+            losses = []
+            history.append(entry)
+            log(json.dumps(entry))
+            if best is None or scores["ssim2d"] > best["ssim2d"]:
+                best = {"step": step, **scores}
+                save_denoiser(
+                    run / "best",
+                    model,
+                    {"training": asdict(settings), "tune": best, "train_items": len(items)},
+                )
+            _save_last(run, model, opt, step, rng, history, best)
+            if max_minutes is not None and (time.perf_counter() - t_start) / 60 > max_minutes:
+                log(f"stopped at step {step}: the {max_minutes}-minute budget is spent")
+                break
+    return {"step": step, "best": best, "history": history}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m dvao.train.denoiser TRAIN TUNE RUN [--steps N] [--resume] ...``."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m dvao.train.denoiser", description=main.__doc__)
+    p.add_argument("train")
+    p.add_argument("tune")
+    p.add_argument("run")
+    d = DenoiserTraining()
+    for name in ("steps", "batch", "patch", "eval_every", "seed", "threads"):
+        p.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(d, name))
+    for name in ("lr", "lr_final", "mse_weight"):
+        p.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(d, name))
+    p.add_argument("--hint-rays", type=int, default=8)
+    p.add_argument("--filters", type=int, nargs="+", default=[16, 32, 64])
+    p.add_argument("--unshuffle", type=int, default=2)
+    p.add_argument("--resume", action="store_true")
+    p.add_argument("--max-minutes", type=float, default=None)
+    a = p.parse_args(argv)
+    model = DenoiserConfig(hint_rays=a.hint_rays, filters=tuple(a.filters), unshuffle=a.unshuffle)
+    settings = DenoiserTraining(
+        **{k: getattr(a, k) for k in ("steps", "batch", "patch", "eval_every", "seed", "threads")},
+        **{k: getattr(a, k) for k in ("lr", "lr_final", "mse_weight")},
+        model=model.to_dict(),
+    )
+    out = train_denoiser(a.train, a.tune, a.run, settings, a.resume, a.max_minutes)
+    print(json.dumps(out["best"]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
