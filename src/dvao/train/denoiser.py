@@ -186,14 +186,17 @@ def train_denoiser(
     train_dir: str | Path,
     tune_dir: str | Path,
     run: str | Path,
-    settings: DenoiserTraining = DenoiserTraining(),
+    settings: DenoiserTraining | None = None,
     resume: bool = False,
     max_minutes: float | None = None,
     log=print,
 ) -> dict[str, Any]:
     """Train to ``settings.steps`` (or ``max_minutes``); returns the run's summary."""
     from dvao.models import save_denoiser
+    from dvao.nn.inference import keep_freed_memory
 
+    settings = DenoiserTraining() if settings is None else settings
+    keep_freed_memory()
     run = Path(run)
     if (run / "last.json").exists() and not resume:
         raise DvaoError(f"{run}: a run is already there; pass resume=True (--resume) to continue")
