@@ -38,5 +38,11 @@ def tf_for_volume(path: str, volume):
         tf = read_tf(path)
     if is_data_space(tf):
         norm = normalization_of(volume)
+        if not norm["high"] > norm["low"]:  # a constant volume: min-max has no range to map
+            source = volume.meta.get("source") or "the volume"
+            raise DvaoError(
+                f"{source}: every voxel holds {norm['low']:g}, so the data-unit TF {path} has no "
+                "intensity range to be placed on; give --window LOW HIGH in data units"
+            )
         tf = tf.to_normalized(norm["low"], norm["high"])
     return tf
