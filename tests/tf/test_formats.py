@@ -168,11 +168,16 @@ def test_plain_paraview_preset_uses_its_own_range():
         }
     ]
     tf = loads_tf(json.dumps(doc))
-    assert tf.data_range is None and tf.meta["paraview_range"] == [100.0, 500.0]
+    # ParaView rescales Points and RGBPoints each by its own range (issue 16, item 20).
+    assert tf.data_range is None and tf.meta["paraview_range"] == [100.0, 300.0]
+    assert tf.meta["paraview_color_range"] == [100.0, 500.0]
     assert tf.meta["paraview_color_space"] == "Diverging"
-    np.testing.assert_allclose(tf.opacity_points, [[0.0, 0.0], [0.5, 1.0]])
+    np.testing.assert_allclose(tf.opacity_points, [[0.0, 0.0], [1.0, 1.0]])
+    np.testing.assert_allclose(tf.color_points, [[0.0, 0, 0, 0], [1.0, 1, 1, 1]])
     doc[0]["AbsoluteRange"] = True  # vtk.js medical presets: absolute data values
-    assert loads_tf(json.dumps(doc)).data_range == (100.0, 500.0)
+    absolute = loads_tf(json.dumps(doc))
+    assert absolute.data_range == (100.0, 500.0)
+    np.testing.assert_allclose(absolute.opacity_points, [[0.0, 0.0], [0.5, 1.0]])
     out = tf_to_document(tf, "paraview")
     assert "space" not in out and "dvao" not in out
     assert out["Points"][:4] == [0.0, 0.0, 0.5, 0.0] and out["Points"][-4:] == [1.0, 1.0, 0.5, 0.0]

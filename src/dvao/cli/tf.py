@@ -3,11 +3,12 @@
 ::
 
     dvao tf random VOLUME --seed N -o TF.json [--variant paper|authors-code] [--window LO HI]
-    dvao tf convert IN OUT [--format dvao|paraview|itf]
+    dvao tf convert IN OUT [--format dvao|paraview|itf] [--colors FILE[:NAME]]
     dvao tf show TF [--volume VOLUME] [--window LO HI] -o PNG
     dvao tf presets [--json]
 
-``TF`` and ``IN`` may be a file (.json, .itf, .vp, .vp.json) or a preset name.
+``TF`` and ``IN`` may be a file (.json, .itf, .vp, .vp.json, Slicer presets .xml), ``FILE:NAME``
+(the preset ``NAME`` of a preset list) or a preset name.
 """
 
 from __future__ import annotations
@@ -67,6 +68,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="output format; 'paraview' writes a plain ParaView preset",
     )
+    c.add_argument(
+        "--colors",
+        metavar="FILE[:NAME]",
+        default=None,
+        help="replace the colours by those of a TF file or colour-only preset, e.g. "
+        "ColorMaps.json:Viridis (ParaView colour maps, IndexedColors included)",
+    )
     c.set_defaults(func=run_convert)
 
     s = sub.add_parser("show", help="plot a TF over a volume's histogram (PNG)")
@@ -89,10 +97,10 @@ def load_tf(name: str):
     from pathlib import Path
 
     from dvao.errors import DvaoError
-    from dvao.tf.formats import read_tf
+    from dvao.tf.formats import read_tf, tf_spec_exists
     from dvao.tf.presets import PRESETS, preset
 
-    if Path(name).exists():
+    if Path(name).exists() or tf_spec_exists(name):
         return read_tf(name)
     if name in PRESETS:
         return preset(name)
@@ -124,19 +132,41 @@ def run_random(args: argparse.Namespace) -> int:
 
 def run_convert(args: argparse.Namespace) -> int:
     from dvao.cli._common import check_outputs, tf_output
-    from dvao.tf.formats import format_for_path, write_tf
+    from dvao.errors import DvaoError
+    from dvao.tf.formats import (
+        apply_colors,
+        format_for_path,
+        read_colors,
+        split_tf_spec,
+        tf_spec_exists,
+        write_tf,
+    )
 
-    check_outputs([tf_output(args.output, args.format)], [args.input])
+    inputs = [split_tf_spec(args.input)[0]]
+    if args.colors is not None:
+        inputs.append(split_tf_spec(args.colors)[0])
+    check_outputs([tf_output(args.output, args.format)], inputs)
     fmt = args.format or format_for_path(args.output, writing=True)
-    write_tf(load_tf(args.input), args.output, fmt)
+    colors = None
+    if args.colors is not None:
+        if not tf_spec_exists(args.colors):
+            raise DvaoError(f"--colors: no such file: {args.colors}")
+        colors = read_colors(args.colors)
+    tf = load_tf(args.input)
+    if colors is not None:
+        tf = apply_colors(tf, colors)
+    write_tf(tf, args.output, fmt)
     return 0
 
 
 def run_show(args: argparse.Namespace) -> int:
     from dvao.cli._common import check_outputs, png_output
+    from dvao.tf.formats import split_tf_spec
     from dvao.tf.plot import plot_tf
 
-    check_outputs([png_output(args.output, "the picture")], [args.tf, args.volume])
+    check_outputs(
+        [png_output(args.output, "the picture")], [split_tf_spec(args.tf)[0], args.volume]
+    )
     tf = load_tf(args.tf)
     intensity = None
     if args.volume is not None:

@@ -1,5 +1,5 @@
-"""Transfer-function files: dvao's native JSON (ParaView-compatible), ParaView presets, Inviwo
-``.itf`` and 3D Slicer ``.vp`` / ``.vp.json``.
+"""Transfer-function files: dvao's native JSON (ParaView-compatible), ParaView and VolView presets,
+Inviwo ``.itf`` and 3D Slicer ``.vp`` / ``.vp.json`` / ``presets.xml``.
 
 Formats (chosen by file name, or ``format=``)
 
@@ -11,7 +11,21 @@ format                  extension   read / write       x values in the file
 ``itf`` (Inviwo)        ``.itf``    read, write        relative [0, 1] (or absolute data)
 ``slicer-vp``           ``.vp``     read               data values (e.g. HU)
 ``slicer-vp-json``      ``.vp.json``  read             data values (e.g. HU)
+``slicer-xml``          ``.xml``    read               data values (Slicer's presets.xml)
 ======================  ==========  =================  ===================================
+
+Preset lists (a ParaView ``ColorMaps.json``, VolView's ``MedicalColorPresets.json``, Slicer's
+``presets.xml``): ``FILE:NAME`` picks the preset ``NAME``; where a name repeats the first wins,
+with a warning; without a name the first preset is used, with a warning when there are more.
+ParaView's trailing commas (``[1, 2,]``) are accepted, as ParaView's reader accepts them.
+
+Colour-only presets (``RGBPoints`` or ``IndexedColors`` without opacity) are not TFs:
+:func:`read_tf` refuses them saying so, and :func:`read_colors` reads them as a
+:class:`ColorMap` to combine with an opacity (:func:`apply_colors`, ``dvao tf convert TF OUT
+--colors FILE:NAME``). ``IndexedColors`` (``N`` categorical colours) become ``N`` equal steps over
+the range. Colour spaces: ``RGB`` is exact; ``Step`` is exact (VTK: between two points the later
+point's colour holds); ``Lab``, ``Diverging``, ``HSV`` and the rest are interpolated in RGB
+between the preset's points, which a one-line warning says.
 
 A ``.json`` file is recognised by content: a Slicer document has ``volumeProperties``; a preset
 with the key ``space`` is native; any other preset is a plain ParaView preset.
@@ -35,10 +49,12 @@ Writing uses ``"data"`` when the TF has a ``data_range`` and ``"normalized"`` ot
 ``dvao`` holds ``tf.meta`` (provenance, e.g. the random generator's seed).
 
 Plain ParaView presets and Slicer files carry data values without a stated normalisation. For
-ParaView, the preset's own ``x`` range (min and max over ``Points`` and ``RGBPoints``) is
-taken to map onto the volume's normalised range ``[0, 1]`` (what ParaView does when it applies
-a preset to data), so the TF has no ``data_range``; a preset marked ``"AbsoluteRange": true``
-(vtk.js medical presets) holds absolute data values and is treated like Slicer's. Slicer TFs
+ParaView, ``Points`` and ``RGBPoints`` each map their own ``x`` range onto the volume's
+normalised range ``[0, 1]`` (what ParaView does when it applies a preset to data: it rescales
+the opacity and the colour function separately), so the TF has no ``data_range``; a preset
+marked ``"AbsoluteRange": true`` (vtk.js / VolView medical presets, whose opacity is
+``OpacityPoints`` = (x, opacity) pairs; ``EffectiveRange`` is kept in ``meta``) holds absolute
+data values and is treated like Slicer's. Slicer TFs
 are absolute data values (HU for CT presets): their own range becomes ``data_range``, so
 consumers re-express them on the volume's normalisation. Inviwo ``type`` 0 (relative) positions are normalised already;
 ``type`` 1 (absolute) positions are data values, treated like Slicer's. Inviwo's
@@ -49,15 +65,22 @@ Non-linear segments. ParaView and Slicer points carry VTK's ``midpoint`` and ``s
 with a kink at its midpoint: imported exactly as one extra point. Any other segment is sampled
 with VTK's formula (midpoint shift, power squeeze ``1 + 10·sharpness``, Hermite with tangent
 ``(1 − sharpness)·slope``, clamped to the segment's end values) at
-:data:`SEGMENT_SAMPLES` = 256 evenly spaced points per segment. Export always writes
-``(0.5, 0)``: dvao TFs are piecewise linear.
+:data:`SEGMENT_SAMPLES` = 256 evenly spaced points per segment. The expanded size is computed
+before expanding and refused beyond :data:`MAX_POINTS`. Export always writes ``(0.5, 0)``: dvao
+TFs are piecewise linear. Three or more points at one position keep their first and last (VTK
+never interpolates between the middle ones). Slicer's gradient opacity is not used; when it is
+not constant, a warning line says so.
 
 Exports to ParaView and Inviwo also write points at ``x = 0`` and ``x = 1`` (with the end
 values) so that the preset's own range is the full range and re-import is exact. Inviwo stores
 one RGBA list: the writer emits the union of the opacity and colour positions (twice at a step).
+A TF with a ``data_range`` is written to ``.itf`` as Inviwo's absolute type (``type`` 1, positions
+in data values) so that it stays anchored to its data values; otherwise relative (``type`` 0).
 
 Bad input (malformed JSON or XML, missing keys, wrong types, NaN, unsorted points, values
-outside ``[0, 1]``, files over :data:`MAX_BYTES`) raises :class:`DvaoError` with one line.
+outside ``[0, 1]``, positions whose span overflows float64 such as ±1e308, files over
+:data:`MAX_BYTES`) raises :class:`DvaoError` with one line; warnings are one line each
+(``dvao: warning: ...`` on stderr).
 """
 
 from __future__ import annotations
@@ -65,7 +88,10 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
+import sys
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -75,12 +101,47 @@ from dvao.atomic import atomic_write_text
 from dvao.errors import DvaoError
 from dvao.tf.transfer_function import TransferFunction
 
-READ_FORMATS = ("dvao", "paraview", "itf", "slicer-vp", "slicer-vp-json")
+READ_FORMATS = ("dvao", "paraview", "itf", "slicer-vp", "slicer-vp-json", "slicer-xml")
 WRITE_FORMATS = ("dvao", "paraview", "itf")
 SEGMENT_SAMPLES = 256
 """Samples per non-linear (midpoint/sharpness) segment on import."""
 MAX_BYTES = 64 * 1024 * 1024
 """Larger TF files are refused."""
+MAX_POINTS = 1 << 18
+"""Most points one imported function (opacity or colour) may have once its non-linear segments
+are expanded; checked before expanding. Its JSON export stays well under :data:`MAX_BYTES`."""
+
+
+def warn(message: str) -> None:
+    """One warning line on stderr (``dvao: warning: ...``)."""
+    print(f"dvao: warning: {' '.join(str(message).split())}", file=sys.stderr)
+
+
+@dataclass
+class ColorMap:
+    """Colours alone (a ParaView colour-only preset, or the colours of a TF file).
+
+    ``points`` are rows ``(x, r, g, b)`` with ``x`` in ``[0, 1]``; ``data_range`` says which data
+    values ``x = 0`` and ``x = 1`` stand for (absolute presets), else the map stretches over
+    whatever range it is applied to. Combine it with an opacity by :func:`apply_colors`.
+    """
+
+    points: np.ndarray
+    data_range: tuple[float, float] | None = None
+    name: str = ""
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        # TransferFunction validates colour rows the same way.
+        check = TransferFunction([[0.0, 1.0]], self.points, data_range=self.data_range)
+        if len(check.color_points) == 0:
+            raise DvaoError("a colour map needs at least one colour point")
+        self.points, self.data_range = check.color_points, check.data_range
+
+    def color(self, v: np.ndarray | float) -> np.ndarray:
+        """RGB at normalised position ``v`` (shape ``v.shape + (3,)``)."""
+        return TransferFunction([[0.0, 1.0]], self.points).color(v)
+
 
 # ---------------------------------------------------------------- public API
 
@@ -96,10 +157,12 @@ def format_for_path(path: str | os.PathLike, writing: bool = False) -> str:
         fmt = "itf"
     elif name.endswith(".json"):
         fmt = "dvao"
+    elif name.endswith(".xml"):
+        fmt = "slicer-xml"
     else:
         raise DvaoError(
             f"cannot tell the transfer-function format of {Path(path).name!r}: use .json (dvao / "
-            "ParaView), .itf (Inviwo), or .vp / .vp.json (3D Slicer, import only)"
+            "ParaView), .itf (Inviwo), or .vp / .vp.json / presets .xml (3D Slicer, import only)"
         )
     if writing and fmt not in WRITE_FORMATS:
         raise DvaoError(
@@ -109,10 +172,90 @@ def format_for_path(path: str | os.PathLike, writing: bool = False) -> str:
     return fmt
 
 
-def read_tf(path: str | os.PathLike, format: str | None = None) -> TransferFunction:
-    """Read a TF file (format by extension unless given; see the module docstring)."""
-    path = Path(path)
+def split_tf_spec(spec: str | os.PathLike) -> tuple[Path, str | None]:
+    """``"ColorMaps.json:Viridis (matplotlib)"`` → ``(Path("ColorMaps.json"), "Viridis ...")``.
+
+    A name that exists as a file is a plain path; otherwise the text is cut at the first ``:``
+    whose left part is an existing file (so preset names may hold ``:``).
+    """
+    text = os.fspath(spec)
+    if Path(text).exists() or ":" not in text:
+        return Path(text), None
+    i = text.find(":")
+    while i >= 0:
+        base = text[:i]
+        if base and Path(base).is_file():
+            return Path(base), (text[i + 1 :] or None)
+        i = text.find(":", i + 1)
+    return Path(text), None
+
+
+def tf_spec_exists(spec: str | os.PathLike) -> bool:
+    """Whether ``spec`` names an existing TF file, alone or as ``FILE:NAME``."""
+    return split_tf_spec(spec)[0].exists()
+
+
+def read_tf(
+    path: str | os.PathLike, format: str | None = None, name: str | None = None
+) -> TransferFunction:
+    """Read a TF file (format by extension unless given; see the module docstring).
+
+    ``path`` may be ``FILE:NAME`` to pick the preset ``NAME`` of a preset list (ParaView or VolView
+    JSON, Slicer ``presets.xml``); ``name=`` does the same.
+    """
+    path, spec_name = split_tf_spec(path)
     fmt = format or format_for_path(path)
+    return loads_tf(_read_bytes(path, fmt), fmt, source=path.name, name=name or spec_name)
+
+
+def read_colors(
+    path: str | os.PathLike, format: str | None = None, name: str | None = None
+) -> ColorMap:
+    """The colours of a TF file or of a colour-only preset (``FILE:NAME`` as in :func:`read_tf`).
+
+    ParaView ``RGBPoints`` presets and ``IndexedColors`` presets (``N`` colours as ``N`` equal
+    steps over the range) are read without any opacity.
+    """
+    path, spec_name = split_tf_spec(path)
+    fmt = format or format_for_path(path)
+    data = _read_bytes(path, fmt)
+    name = name or spec_name
+    if fmt in ("dvao", "paraview", "slicer-vp-json"):
+        doc = _parse_json(_decode(data, path.name), path.name)
+        if not (isinstance(doc, dict) and "volumeProperties" in doc):
+            return colors_from_document(doc, path.name, name)
+    tf = loads_tf(data, fmt, source=path.name, name=name)
+    if len(tf.color_points) == 0:
+        raise DvaoError(f"{path.name}: holds no colours")
+    return ColorMap(tf.color_points, tf.data_range, tf.name, dict(tf.meta))
+
+
+def apply_colors(tf: TransferFunction, colors: ColorMap) -> TransferFunction:
+    """``tf`` with its colours replaced by ``colors``.
+
+    A colour map with a ``data_range`` is placed by data value on a TF that has one too; a
+    relative map stretches over the TF's range.
+    """
+    cp = colors.points
+    if colors.data_range is not None:
+        if tf.data_range is not None:
+            cp = (
+                TransferFunction([[0.0, 1.0]], cp, data_range=colors.data_range)
+                .to_normalized(*tf.data_range)
+                .color_points
+            )
+        else:
+            lo, hi = colors.data_range
+            warn(
+                f"the colours{f' of {colors.name!r}' if colors.name else ''} are given for data "
+                f"values {lo:g} .. {hi:g} but the transfer function has no data range: they are "
+                "stretched over its range"
+            )
+    meta = {**tf.meta, "colors": colors.name} if colors.name else dict(tf.meta)
+    return TransferFunction(tf.opacity_points, cp, tf.data_range, tf.name, meta)
+
+
+def _read_bytes(path: Path, fmt: str) -> bytes:
     if fmt not in READ_FORMATS:
         raise DvaoError(
             f"unknown transfer-function format {fmt!r}; one of {', '.join(READ_FORMATS)}"
@@ -128,10 +271,20 @@ def read_tf(path: str | os.PathLike, format: str | None = None) -> TransferFunct
             f"{path.name} is {size} bytes; a transfer function over {MAX_BYTES} bytes is refused"
         )
     try:
-        data = path.read_bytes()
+        return path.read_bytes()
     except OSError as exc:
         raise DvaoError(f"cannot read {path}: {exc.strerror or exc}") from None
-    return loads_tf(data, fmt, source=path.name)
+
+
+def _decode(data: bytes | str, source: str) -> str:
+    if len(data) > MAX_BYTES:
+        raise DvaoError(f"{source}: over {MAX_BYTES} bytes; refused")
+    if isinstance(data, str):
+        return data
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise DvaoError(f"{source}: not UTF-8 text") from None
 
 
 def write_tf(tf: TransferFunction, path: str | os.PathLike, format: str | None = None) -> None:
@@ -148,26 +301,25 @@ def write_tf(tf: TransferFunction, path: str | os.PathLike, format: str | None =
 
 
 def loads_tf(
-    data: bytes | str, format: str = "dvao", source: str = "transfer function"
+    data: bytes | str,
+    format: str = "dvao",
+    source: str = "transfer function",
+    name: str | None = None,
 ) -> TransferFunction:
     """Parse a TF document held in memory (``format`` as in :func:`read_tf`; ``dvao`` and
-    ``paraview`` both accept any ``.json`` document)."""
-    if len(data) > MAX_BYTES:
-        raise DvaoError(f"{source}: over {MAX_BYTES} bytes; refused")
-    if isinstance(data, bytes):
-        try:
-            text = data.decode("utf-8-sig")
-        except UnicodeDecodeError:
-            raise DvaoError(f"{source}: not UTF-8 text") from None
-    else:
-        text = data
+    ``paraview`` both accept any ``.json`` document; ``name`` picks a preset of a list)."""
+    text = _decode(data, source)
     try:
         if format in ("dvao", "paraview", "slicer-vp-json"):
-            return tf_from_document(_parse_json(text, source), source)
-        if format == "itf":
-            return _read_itf(text, source)
-        if format == "slicer-vp":
-            return _read_vp(text, source)
+            return tf_from_document(_parse_json(text, source), source, name)
+        if format == "slicer-xml":
+            return _read_slicer_xml(text, source, name)
+        if format in ("itf", "slicer-vp"):
+            if name is not None:
+                raise DvaoError(
+                    f"{source}: holds one transfer function; there is no preset {name!r} to pick"
+                )
+            return _read_itf(text, source) if format == "itf" else _read_vp(text, source)
     except RecursionError:
         raise DvaoError(f"{source}: nested too deeply") from None
     raise DvaoError(
@@ -185,7 +337,7 @@ def dumps_tf(tf: TransferFunction, format: str = "dvao") -> str:
         return "[\n {\n" + ",\n".join(items) + "\n }\n]\n"
     if format == "itf":
         return _write_itf(tf)
-    if format in ("slicer-vp", "slicer-vp-json"):
+    if format in ("slicer-vp", "slicer-vp-json", "slicer-xml"):
         raise DvaoError("3D Slicer volume properties can only be imported; write dvao JSON or .itf")
     raise DvaoError(
         f"unknown transfer-function format {format!r}; one of {', '.join(WRITE_FORMATS)}"
@@ -218,65 +370,244 @@ def tf_to_document(tf: TransferFunction, flavor: str = "dvao") -> dict[str, Any]
     return doc
 
 
-def tf_from_document(doc: Any, source: str = "transfer function") -> TransferFunction:
-    """A TF from a parsed JSON document: a native or ParaView preset (or a list of them; the
-    first is used) or a Slicer ``volumeProperties`` document."""
+def tf_from_document(
+    doc: Any, source: str = "transfer function", name: str | None = None
+) -> TransferFunction:
+    """A TF from a parsed JSON document: a native, ParaView or VolView preset (or a list of them;
+    ``name`` picks one, else the first is used, with a warning when there are several) or a
+    Slicer ``volumeProperties`` document."""
     if isinstance(doc, dict) and "volumeProperties" in doc:
+        if name is not None:
+            raise DvaoError(
+                f"{source}: holds one Slicer volume property; there is no preset {name!r} to pick"
+            )
         return _read_slicer_json(doc, source)
+    preset, notes = _select_preset(doc, name, source)
+    if "Points" not in preset and "OpacityPoints" not in preset:
+        label = preset.get("Name") if isinstance(preset.get("Name"), str) else ""
+        if any(k in preset for k in ("RGBPoints", "IndexedColors")):
+            raise DvaoError(
+                f"{source}: {label or 'the preset'!r} is a colour map only (no opacity 'Points'); "
+                "a transfer function needs an opacity too: give it one with `dvao tf convert TF "
+                f"OUT --colors {source}:{label or 'NAME'}`"
+            )
+        raise DvaoError(f"{source}: the preset has no opacity 'Points'")
+    p = _preset_parts(preset, source)
+    tf = _make_tf(
+        p["op"], p["cp"], p["orange"], p["crange"], p["data_range"], p["name"], p["meta"], source
+    )
+    for note in notes + p["notes"]:
+        warn(note)
+    return tf
+
+
+def colors_from_document(doc: Any, source: str = "colour map", name: str | None = None) -> ColorMap:
+    """The colours of a ParaView / VolView / native preset (opacity, if any, is ignored)."""
+    preset, notes = _select_preset(doc, name, source)
+    p = _preset_parts(preset, source)
+    if len(p["cp"]) == 0:
+        raise DvaoError(f"{source}: {p['name'] or 'the preset'!r} holds no colours")
+    op = np.array([[0.0, 1.0]])
+    tf = _make_tf(
+        op, p["cp"], (0.0, 1.0), p["crange"], p["data_range"], p["name"], p["meta"], source
+    )
+    for note in notes + p["notes"]:
+        warn(note)
+    return ColorMap(tf.color_points, tf.data_range, tf.name, dict(tf.meta))
+
+
+# ---------------------------------------------------------------- presets
+
+
+def _preset_names(items: list, names: list) -> str:
+    shown = [n for n in names if n is not None][:8]
+    more = f", … ({len(items)} in all)" if len(items) > len(shown) else ""
+    return ", ".join(repr(n) for n in shown) + more
+
+
+def _pick(items: list, names: list, name: str | None, source: str) -> tuple[Any, list[str]]:
+    """The item called ``name`` (the first of that name, with a warning if it repeats); without
+    a name the first item, with a warning when there are several. Returns the item and the
+    warnings to print once it has been read."""
+    if not items:
+        raise DvaoError(f"{source}: empty preset list")
+    if name is None:
+        notes = []
+        if len(items) > 1:
+            first = f" {names[0]!r}" if names[0] is not None else ""
+            notes.append(
+                f"{source} holds {len(items)} presets; using the first{first} "
+                f"(pick one with {source}:NAME)"
+            )
+        return items[0], notes
+    hits = [i for i, n in enumerate(names) if n == name]
+    if not hits:
+        raise DvaoError(
+            f"{source}: no preset named {name!r}; it holds {_preset_names(items, names)}"
+        )
+    notes = []
+    if len(hits) > 1:
+        notes.append(f"{source}: {len(hits)} presets are named {name!r}; using the first")
+    return items[hits[0]], notes
+
+
+def _select_preset(doc: Any, name: str | None, source: str) -> tuple[dict, list[str]]:
+    notes: list[str] = []
     if isinstance(doc, list):
-        if not doc:
-            raise DvaoError(f"{source}: empty preset list")
-        doc = doc[0]
+        names = [p.get("Name") if isinstance(p, dict) else None for p in doc]
+        doc, notes = _pick(doc, names, name, source)
+    elif isinstance(doc, dict) and name is not None and doc.get("Name") != name:
+        raise DvaoError(
+            f"{source}: no preset named {name!r}; it holds {_preset_names([doc], [doc.get('Name')])}"
+        )
     if not isinstance(doc, dict):
         raise DvaoError(f"{source}: expected a preset object, got {type(doc).__name__}")
-    if "Points" not in doc:
-        raise DvaoError(
-            f"{source}: the preset has no opacity 'Points' (a colour map alone is not a TF)"
-        )
-    pts = _numbers(doc["Points"], f"{source}: 'Points'")
-    if len(pts) == 0 or len(pts) % 4:
-        raise DvaoError(
-            f"{source}: 'Points' must hold groups of 4 numbers (x, opacity, midpoint, sharpness)"
-        )
-    pts = pts.reshape(-1, 4)
-    rgb = _numbers(doc.get("RGBPoints", []), f"{source}: 'RGBPoints'")
-    if len(rgb) % 4:
-        raise DvaoError(f"{source}: 'RGBPoints' must hold groups of 4 numbers (x, r, g, b)")
-    rgb = rgb.reshape(-1, 4)
+    return doc, notes
+
+
+def _groups(doc: dict, key: str, width: int, what: str, source: str) -> np.ndarray:
+    arr = _numbers(doc[key], f"{source}: '{key}'")
+    if len(arr) == 0 or len(arr) % width:
+        raise DvaoError(f"{source}: '{key}' must hold groups of {width} numbers ({what})")
+    return arr.reshape(-1, width)
+
+
+def _preset_parts(doc: dict, source: str) -> dict[str, Any]:
+    """Opacity and colour points of one preset, in the preset's units, and how they map to
+    ``[0, 1]`` (``orange``, ``crange``: the ``x`` that become 0 and 1)."""
     name = doc.get("Name", "")
     name = name if isinstance(name, str) else str(name)
     meta = doc.get("dvao", {})
     if not isinstance(meta, dict):
         raise DvaoError(f"{source}: 'dvao' must be an object")
     meta = dict(meta)
+    if "Points" in doc:
+        pts = _groups(doc, "Points", 4, "x, opacity, midpoint, sharpness", source)
+    elif "OpacityPoints" in doc:  # VolView / vtk.js: (x, opacity) pairs
+        pairs = _groups(doc, "OpacityPoints", 2, "x, opacity", source)
+        pts = np.column_stack([pairs, np.full(len(pairs), 0.5), np.zeros(len(pairs))])
+    else:
+        pts = None
+    color_space = doc.get("ColorSpace", "RGB")
+    if not isinstance(color_space, str):
+        raise DvaoError(f"{source}: 'ColorSpace' must be a string")
+    indexed = None
+    if "RGBPoints" in doc and doc["RGBPoints"] != []:
+        rgb = _groups(doc, "RGBPoints", 4, "x, r, g, b", source)
+        if np.all(np.diff(rgb[:, 0]) >= 0):
+            rgb = _drop_inner_repeats(rgb)
+    elif "IndexedColors" in doc:  # categorical: N colours, shown as N equal steps
+        indexed = _groups(doc, "IndexedColors", 3, "r, g, b", source)
+        rgb = np.zeros((0, 4))
+    else:
+        rgb = np.zeros((0, 4))
+    if pts is None and len(rgb) == 0 and indexed is None:
+        raise DvaoError(
+            f"{source}: the preset has neither opacity ('Points', 'OpacityPoints') nor colours "
+            "('RGBPoints', 'IndexedColors')"
+        )
+    ox = pts[:, 0] if pts is not None else np.zeros(0)
+    notes: list[str] = []
     space = doc.get("space")
-    if space is None:  # plain ParaView: the own range maps onto [0, 1]
-        lo, hi = _own_range(pts[:, 0], rgb[:, 0])
-        meta["paraview_range"] = [lo, hi]
-        # "AbsoluteRange": true (vtk.js medical presets) means the x are absolute data values.
-        data_range = (lo, hi) if doc.get("AbsoluteRange") is True and hi > lo else None
+    data_range = None
+    if space is None:  # plain ParaView: Points and RGBPoints each map their own range onto [0, 1]
+        if doc.get("AbsoluteRange") is True:  # vtk.js / VolView: absolute data values
+            orange = crange = _own_range(source, ox, rgb[:, 0])
+            data_range = orange if orange[1] > orange[0] else None
+            meta["paraview_range"] = list(orange)
+            if "EffectiveRange" in doc:
+                meta["effective_range"] = list(_range(doc["EffectiveRange"], source))
+        else:
+            orange = _own_range(source, ox) if len(ox) else (0.0, 1.0)
+            crange = _own_range(source, rgb[:, 0]) if len(rgb) else (0.0, 1.0)
+            if len(ox):
+                meta["paraview_range"] = list(orange)
+            if len(rgb):
+                meta["paraview_color_range"] = list(crange)
     elif space == "normalized":
         if doc.get("range") is not None:
             meta["range"] = list(_range(doc["range"], source))
-        data_range, lo, hi = None, 0.0, 1.0
+        orange = crange = (0.0, 1.0)
     elif space == "data":
         if doc.get("range") is None:
             raise DvaoError(f"{source}: 'space': 'data' needs 'range': [low, high]")
-        lo, hi = data_range = _range(doc["range"], source)
+        orange = crange = data_range = _range(doc["range"], source)
     else:
         raise DvaoError(f"{source}: 'space' must be 'normalized' or 'data', got {space!r}")
-    color_space = doc.get("ColorSpace", "RGB")
-    if color_space != "RGB":
-        meta["paraview_color_space"] = str(color_space)  # colours are interpolated in RGB
-    op = _piecewise(pts[:, 0], pts[:, 1:2], pts[:, 2], pts[:, 3], source, "opacity")
-    cp = (
-        _piecewise(rgb[:, 0], rgb[:, 1:4], None, None, source, "colour")
-        if len(rgb)
-        else np.zeros((0, 4))
+    op = (
+        _piecewise(ox, pts[:, 1:2], pts[:, 2], pts[:, 3], source, "opacity")
+        if pts is not None
+        else None
     )
+    if indexed is not None:
+        cp = _indexed_points(indexed, source)
+        crange = (0.0, 1.0)  # the steps cover the range as given
+        if data_range is not None:  # ... which for a data-space preset is the data range
+            cp = np.column_stack(
+                [data_range[0] + cp[:, 0] * (data_range[1] - data_range[0]), cp[:, 1:]]
+            )
+            crange = data_range
+        meta["indexed_colors"] = len(indexed)
+    elif len(rgb):
+        cp = _piecewise(rgb[:, 0], rgb[:, 1:4], None, None, source, "colour")
+        if color_space == "Step":  # VTK: the colour of the next point holds up to it
+            cp = _step_points(rgb[:, 0], rgb[:, 1:4])
+        elif color_space != "RGB":
+            meta["paraview_color_space"] = color_space
+            if len(np.unique(rgb[:, 1:4], axis=0)) > 1:
+                label = f"{name!r}" if name else "the preset"
+                notes.append(
+                    f"{source}: {label} asks for {color_space} colour interpolation; dvao "
+                    "interpolates colours in RGB between the preset's points"
+                )
+    else:
+        cp = np.zeros((0, 4))
     if space == "normalized":
-        _check_unit_x(op, cp, source)
-    return _make_tf(op, cp, lo, hi, data_range, name, meta, source)
+        _check_unit_x(op if op is not None else np.zeros((0, 2)), cp, source)
+    return {
+        "op": op,
+        "cp": cp,
+        "orange": orange,
+        "crange": crange,
+        "data_range": data_range,
+        "name": name,
+        "meta": meta,
+        "notes": notes,
+    }
+
+
+def _indexed_points(colors: np.ndarray, source: str) -> np.ndarray:
+    """``N`` colours as ``N`` equal steps over ``[0, 1]`` (colour ``i`` on ``[i/N, (i+1)/N)``)."""
+    if colors.min() < 0 or colors.max() > 1:
+        raise DvaoError(f"{source}: 'IndexedColors' values must lie in [0, 1]")
+    n = len(colors)
+    if n > MAX_POINTS // 2:
+        raise DvaoError(f"{source}: {n} indexed colours, over the limit of {MAX_POINTS // 2}")
+    rows = [np.concatenate([[0.0], colors[0]])]
+    for i in range(1, n):
+        rows += [np.concatenate([[i / n], colors[i - 1]]), np.concatenate([[i / n], colors[i]])]
+    rows.append(np.concatenate([[1.0], colors[-1]]))
+    return np.array(rows)
+
+
+def _step_points(x: np.ndarray, vals: np.ndarray) -> np.ndarray:
+    """VTK's ``Step`` colour space as points: between ``x[i]`` and ``x[i+1]`` the colour is that
+    of point ``i + 1`` (a step at every point)."""
+    n = len(x)
+    rows = np.empty((2 * n - 1, 1 + vals.shape[1]))
+    rows[0::2, 0], rows[0::2, 1:] = x, vals
+    rows[1::2, 0], rows[1::2, 1:] = x[:-1], vals[1:]
+    return _drop_inner_repeats(rows)
+
+
+def _drop_inner_repeats(rows: np.ndarray) -> np.ndarray:
+    """Of three or more points at one position keep the first and the last: VTK sorts such
+    points and never interpolates between those in the middle (ParaView's "Muted Blue-Green"
+    has four colours at 0.5)."""
+    px = rows[:, 0]
+    inner = np.zeros(len(rows), dtype=bool)
+    inner[1:-1] = (px[1:-1] == px[:-2]) & (px[1:-1] == px[2:])
+    return rows[~inner] if inner.any() else rows
 
 
 # ---------------------------------------------------------------- piecewise helpers
@@ -292,13 +623,25 @@ def _json_default(o: Any) -> Any:
     return str(o)
 
 
+# A string literal (kept) or a comma before a closing bracket (dropped).
+_TRAILING_COMMA = re.compile(r'("(?:[^"\\]|\\.)*")|,(\s*[\]}])')
+
+
 def _parse_json(text: str, source: str) -> Any:
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise DvaoError(f"{source}: malformed JSON ({exc.msg} at line {exc.lineno})") from None
+        first = exc
     except ValueError as exc:
         raise DvaoError(f"{source}: malformed JSON ({exc})") from None
+    # ParaView's reader accepts a trailing comma before ] or } (its own ColorMaps.json has one).
+    relaxed = _TRAILING_COMMA.sub(lambda m: m.group(1) or m.group(2), text)
+    if relaxed != text:
+        try:
+            return json.loads(relaxed)
+        except ValueError:
+            pass
+    raise DvaoError(f"{source}: malformed JSON ({first.msg} at line {first.lineno})") from None
 
 
 def _numbers(value: Any, what: str) -> np.ndarray:
@@ -319,12 +662,24 @@ def _range(value: Any, source: str) -> tuple[float, float]:
     arr = _numbers(value, f"{source}: 'range'")
     if len(arr) != 2 or not arr[1] > arr[0]:
         raise DvaoError(f"{source}: 'range' must be [low, high] with low < high")
-    return float(arr[0]), float(arr[1])
+    lo, hi = float(arr[0]), float(arr[1])
+    if not math.isfinite(hi - lo):
+        raise DvaoError(f"{source}: 'range' [{lo:g}, {hi:g}] is too wide for float64 arithmetic")
+    return lo, hi
 
 
-def _own_range(*xs: np.ndarray) -> tuple[float, float]:
+def _own_range(source: str, *xs: np.ndarray) -> tuple[float, float]:
+    """Min and max over ``xs`` (``(0, 1)`` when empty); a span that overflows is refused."""
+    if not any(len(x) for x in xs):
+        return 0.0, 1.0
     allx = np.concatenate([x for x in xs if len(x)])
-    return float(allx.min()), float(allx.max())
+    lo, hi = float(allx.min()), float(allx.max())
+    if not math.isfinite(hi - lo):
+        raise DvaoError(
+            f"{source}: positions run from {lo:g} to {hi:g}, a span too wide for float64 "
+            "arithmetic; refused"
+        )
+    return lo, hi
 
 
 def _vtk_weight(t: np.ndarray, midpoint: float, sharpness: float) -> np.ndarray:
@@ -339,31 +694,65 @@ def _vtk_weight(t: np.ndarray, midpoint: float, sharpness: float) -> np.ndarray:
 
 
 def _piecewise(x, vals, mid, sharp, source: str, what: str) -> np.ndarray:
-    """Validated ``(n, 1 + c)`` points, non-linear VTK segments expanded into linear pieces."""
+    """Validated ``(n, 1 + c)`` points, non-linear VTK segments expanded into linear pieces.
+
+    The expanded size is computed first and refused beyond :data:`MAX_POINTS`.
+    """
+    n = len(x)
+    if n > MAX_POINTS:
+        raise DvaoError(f"{source}: {n} {what} points, over the limit of {MAX_POINTS}")
     if np.any(np.diff(x) < 0):
         raise DvaoError(f"{source}: {what} point positions are not sorted in increasing order")
     if np.any(x[2:] == x[:-2]):
         raise DvaoError(f"{source}: {what} points repeat one position more than twice")
-    if vals.min() < 0 or vals.max() > 1:
+    if n and (vals.min() < 0 or vals.max() > 1):
         raise DvaoError(
             f"{source}: {what} values must lie in [0, 1], got {vals.min():.6g} … {vals.max():.6g}"
         )
     if mid is not None and (mid.min() < 0 or mid.max() > 1 or sharp.min() < 0 or sharp.max() > 1):
         raise DvaoError(f"{source}: {what} midpoint and sharpness must lie in [0, 1]")
-    rows = [np.column_stack([x[:1], vals[:1]])]
-    for i in range(len(x) - 1):
-        x1, x2, y1, y2 = x[i], x[i + 1], vals[i], vals[i + 1]
-        m, s = (0.5, 0.0) if mid is None else (float(mid[i]), float(sharp[i]))
-        if x2 > x1 and not (m == 0.5 and s == 0.0) and np.any(y1 != y2):
-            if s < 0.01:  # linear with a kink at the midpoint: exact
-                t = np.array([min(max(m, 1e-5), 1 - 1e-5)])
-                w = np.array([0.5])
-            else:
-                t = np.linspace(0.0, 1.0, SEGMENT_SAMPLES + 1)[1:-1]
-                w = _vtk_weight(t, m, s)
-            rows.append(np.column_stack([x1 + t * (x2 - x1), y1 + w[:, None] * (y2 - y1)]))
-        rows.append(np.column_stack([[x2], vals[i + 1 : i + 2]]))
-    return np.concatenate(rows)
+    if n > 1:
+        _own_range(source, x)  # refuses a span that overflows (e.g. x = ±1e308)
+    base = np.column_stack([x, vals])
+    if mid is None or n < 2:
+        return base
+    m, s = mid[:-1], sharp[:-1]
+    nonlinear = (
+        (np.diff(x) > 0) & ~((m == 0.5) & (s == 0.0)) & np.any(vals[1:] != vals[:-1], axis=1)
+    )
+    kink = nonlinear & (s < 0.01)  # linear with a kink at the midpoint: one exact point
+    curve = nonlinear & ~kink  # sampled at SEGMENT_SAMPLES - 1 inner points
+    total = n + int(kink.sum()) + int(curve.sum()) * (SEGMENT_SAMPLES - 1)
+    if total > MAX_POINTS:
+        raise DvaoError(
+            f"{source}: the {what} function's {int(nonlinear.sum())} non-linear (midpoint/"
+            f"sharpness) segments would expand to {total} points, over the limit of "
+            f"{MAX_POINTS}; use fewer non-linear segments"
+        )
+    if not nonlinear.any():
+        return base
+    rows, seg, order = [base], [np.arange(n)], [np.zeros(n, dtype=np.int64)]
+    ki = np.flatnonzero(kink)
+    if len(ki):
+        t = np.clip(m[ki], 1e-5, 1 - 1e-5)
+        rows.append(
+            np.column_stack(
+                [x[ki] + t * (x[ki + 1] - x[ki]), vals[ki] + 0.5 * (vals[ki + 1] - vals[ki])]
+            )
+        )
+        seg.append(ki)
+        order.append(np.ones(len(ki), dtype=np.int64))
+    ci = np.flatnonzero(curve)
+    if len(ci):
+        t = np.linspace(0.0, 1.0, SEGMENT_SAMPLES + 1)[1:-1]
+        w = np.stack([_vtk_weight(t, float(m[i]), float(s[i])) for i in ci])
+        xs = x[ci, None] + t[None, :] * (x[ci + 1] - x[ci])[:, None]
+        ys = vals[ci, None, :] + w[:, :, None] * (vals[ci + 1] - vals[ci])[:, None, :]
+        rows.append(np.column_stack([xs.ravel(), ys.reshape(-1, vals.shape[1])]))
+        seg.append(np.repeat(ci, len(t)))
+        order.append(np.tile(np.arange(1, len(t) + 1), len(ci)))
+    allrows = np.concatenate(rows)
+    return allrows[np.lexsort((np.concatenate(order), np.concatenate(seg)))]
 
 
 def _limits(points: np.ndarray, x: float) -> tuple[np.ndarray, np.ndarray]:
@@ -425,15 +814,19 @@ def _check_unit_x(op: np.ndarray, cp: np.ndarray, source: str) -> None:
             )
 
 
-def _make_tf(op, cp, lo, hi, data_range, name, meta, source) -> TransferFunction:
-    """Map ``x`` from ``[lo, hi]`` to ``[0, 1]``, cut there, build the TF (errors → one line)."""
+def _to_unit(points: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Map ``x`` from ``[lo, hi]`` to ``[0, 1]`` and cut there (one position: a constant)."""
+    if len(points) == 0:
+        return points
     if hi > lo:
-        op = np.column_stack([(op[:, 0] - lo) / (hi - lo), op[:, 1:]])
-        cp = np.column_stack([(cp[:, 0] - lo) / (hi - lo), cp[:, 1:]]) if len(cp) else cp
-        op, cp = _clip_unit(op), _clip_unit(cp)
-    else:  # all points at one position: a constant TF
-        op = np.concatenate([[0.0], op[-1, 1:]])[None]
-        cp = np.concatenate([[0.0], cp[-1, 1:]])[None] if len(cp) else cp
+        return _clip_unit(np.column_stack([(points[:, 0] - lo) / (hi - lo), points[:, 1:]]))
+    return np.concatenate([[0.0], points[-1, 1:]])[None]
+
+
+def _make_tf(op, cp, orange, crange, data_range, name, meta, source) -> TransferFunction:
+    """Map opacity ``x`` from ``orange`` and colour ``x`` from ``crange`` onto ``[0, 1]``, cut
+    there, build the TF (errors → one line)."""
+    op, cp = _to_unit(op, *orange), _to_unit(cp, *crange)
     try:
         return TransferFunction(op, cp, data_range=data_range, name=name, meta=meta)
     except DvaoError as exc:
@@ -495,14 +888,14 @@ def _read_itf(text: str, source: str) -> TransferFunction:
     cp = _piecewise(x, arr[:, 1:4], None, None, source, "colour")
     meta: dict[str, Any] = {}
     if kind == 1.0:  # absolute: data values, own range
-        lo, hi = _own_range(x)
+        lo, hi = _own_range(source, x)
         data_range = (lo, hi) if hi > lo else None
     elif kind == 0.0:
         lo, hi, data_range = 0.0, 1.0, None
         _check_unit_x(op, cp, source)
     else:
         raise DvaoError(f"{source}: <type> must be 0 (relative) or 1 (absolute), got {kind:g}")
-    tf = _make_tf(op, cp, lo, hi, data_range, "", meta, source)
+    tf = _make_tf(op, cp, (lo, hi), (lo, hi), data_range, "", meta, source)
     if hi > lo:
         mask = tuple(float(np.clip((m - lo) / (hi - lo), -1.0, 2.0)) for m in mask)
     if mask[0] > 0.0 or mask[1] < 1.0:  # Inviwo zeroes the opacity outside the mask
@@ -550,18 +943,23 @@ def _apply_mask(tf: TransferFunction, lo: float, hi: float, source: str) -> Tran
 
 
 def _write_itf(tf: TransferFunction) -> str:
+    """Inviwo XML: relative positions (``type`` 0) for a TF without a data range; absolute data
+    values (``type`` 1, mask = the data range) for one with a data range, so that a TF made in HU
+    stays anchored to HU."""
     op = _pad_ends(tf.opacity_points)
     cp = (
         _pad_ends(tf.color_points)
         if len(tf.color_points)
         else np.array([[0.0, 1, 1, 1], [1.0, 1, 1, 1]])
     )
+    absolute = tf.data_range is not None
+    lo, hi = tf.data_range if absolute else (0.0, 1.0)
     lines = [
         '<?xml version="1.0" ?>',
         '<InviwoWorkspace version="2">',
-        '    <maskMin content="0" />',
-        '    <maskMax content="1" />',
-        '    <type content="0" />',
+        f'    <maskMin content="{lo!r}" />' if absolute else '    <maskMin content="0" />',
+        f'    <maskMax content="{hi!r}" />' if absolute else '    <maskMax content="1" />',
+        f'    <type content="{1 if absolute else 0}" />',
         "    <Points>",
     ]
     for x in np.unique(np.concatenate([op[:, 0], cp[:, 0]])):
@@ -574,7 +972,7 @@ def _write_itf(tf: TransferFunction) -> str:
         for rgb, o in values:
             lines += [
                 "        <Point>",
-                f'            <pos content="{float(x)!r}" />',
+                f'            <pos content="{float(lo + x * (hi - lo) if absolute else x)!r}" />',
                 '            <rgba x="{!r}" y="{!r}" z="{!r}" w="{!r}" />'.format(
                     *(float(v) for v in rgb), float(o[0])
                 ),
@@ -603,7 +1001,59 @@ def _read_vp(text: str, source: str) -> TransferFunction:
     )
     if len(opacity) == 0:
         raise DvaoError(f"{source}: the scalar opacity has no points")
+    if len(lines) > 7 and lines[7].strip():
+        _warn_gradient(_vp_line(lines[7], 2, source, "gradient opacity"), source, "")
     return _absolute_tf(opacity[:, 0], opacity[:, 1:2], None, None, color, None, None, source, {})
+
+
+def _warn_gradient(rows: np.ndarray, source: str, name: str) -> None:
+    """One warning line when a gradient opacity that is not constant is dropped."""
+    if len(rows) > 1 and np.ptp(rows[:, 1]) > 0:
+        label = f"{name!r}: " if name else ""
+        warn(
+            f"{source}: {label}the gradient opacity (opacity by gradient magnitude) is not "
+            "constant and is ignored; dvao uses the scalar opacity only"
+        )
+
+
+def _read_slicer_xml(text: str, source: str, name: str | None) -> TransferFunction:
+    # Slicer's presets.xml (Slicer/Slicer, Modules/Loadable/VolumeRendering/Resources/
+    # presets.xml): <MRML> with <VolumeProperty name=… scalarOpacity="2N x y …"
+    # gradientOpacity="…" colorTransfer="4N x r g b …" effectiveRange="lo hi"/>, the
+    # attributes in the .vp line encoding.
+    if "<!DOCTYPE" in text or "<!ENTITY" in text:
+        raise DvaoError(f"{source}: XML with a DOCTYPE or entities is refused")
+    try:
+        root = ET.fromstring(text)
+    except (ET.ParseError, ValueError) as exc:
+        raise DvaoError(f"{source}: malformed XML ({exc})") from None
+    nodes = list(root.iter("VolumeProperty"))
+    if not nodes:
+        raise DvaoError(f"{source}: no <VolumeProperty> element (not a Slicer presets file)")
+    node, notes = _pick(nodes, [n.get("name") for n in nodes], name, source)
+    label = node.get("name") or ""
+    where = f"{source}:{label}" if label else source
+    if node.get("scalarOpacity") is None:
+        raise DvaoError(f"{where}: the volume property has no scalarOpacity")
+    opacity = _vp_line(node.get("scalarOpacity"), 2, where, "scalar opacity")
+    if len(opacity) == 0:
+        raise DvaoError(f"{where}: the scalar opacity has no points")
+    color = _vp_line(node.get("colorTransfer", ""), 4, where, "colour")
+    _warn_gradient(
+        _vp_line(node.get("gradientOpacity", ""), 2, where, "gradient opacity"), source, label
+    )
+    meta: dict[str, Any] = {}
+    try:  # informative only (Slicer's own CT-X-ray preset has "-250.0.0 1550.0")
+        effective = [float(v) for v in node.get("effectiveRange", "").split()]
+    except ValueError:
+        effective = []
+    if len(effective) == 2 and all(math.isfinite(v) for v in effective):
+        meta["slicer_effective_range"] = effective
+    tf = _absolute_tf(opacity[:, 0], opacity[:, 1:2], None, None, color, None, None, where, meta)
+    tf.name = label
+    for note in notes:
+        warn(note)
+    return tf
 
 
 def _vp_line(line: str, width: int, source: str, what: str) -> np.ndarray:
@@ -657,6 +1107,10 @@ def _read_slicer_json(doc: dict, source: str) -> TransferFunction:
     meta = {}
     if "effectiveRange" in props[0]:
         meta["slicer_effective_range"] = props[0]["effectiveRange"]
+    if comp.get("gradientOpacity") is not None:
+        _warn_gradient(
+            _slicer_points(comp["gradientOpacity"], "y", source, "gradientOpacity"), source, ""
+        )
     return _absolute_tf(
         opacity[:, 0],
         opacity[:, 1:2],
@@ -697,5 +1151,5 @@ def _absolute_tf(ox, ov, om, osh, color, cm, csh, source, meta) -> TransferFunct
         if len(color)
         else np.zeros((0, 4))
     )
-    lo, hi = _own_range(ox, color[:, 0])
-    return _make_tf(op, cp, lo, hi, (lo, hi) if hi > lo else None, "", meta, source)
+    lo, hi = _own_range(source, ox, color[:, 0])
+    return _make_tf(op, cp, (lo, hi), (lo, hi), (lo, hi) if hi > lo else None, "", meta, source)
