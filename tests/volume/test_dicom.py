@@ -126,6 +126,25 @@ def test_series_without_position_tags_sorts_by_instance_number(tmp_path):
     assert v.origin == (0.0, 0.0, 0.0)
 
 
+def test_missing_positions_are_said_in_one_warning_line(tmp_path, capsys):
+    uid = generate_uid()
+    for k in range(NZ):
+        _write_slice(tmp_path / f"s{k}.dcm", k, uid, None, geometry=False)
+    read_volume(tmp_path)
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith("dvao: warning: ") and "no ImagePositionPatient" in line
+    assert "InstanceNumber" in line and "identity direction" in line and "4 mm" in line
+
+
+def test_partly_missing_positions_are_refused(tmp_path):
+    uid = generate_uid()
+    for k in range(NZ):
+        pos = ORIGIN + k * DZ * NORMAL
+        _write_slice(tmp_path / f"s{k}.dcm", k, uid, pos, geometry=(k != 1))
+    with pytest.raises(DvaoError, match="1 of 5 slices lack ImagePositionPatient"):
+        read_volume(tmp_path)
+
+
 def test_two_series_in_one_folder_reads_the_larger(tmp_path):
     uid = _series(tmp_path)
     other = generate_uid()

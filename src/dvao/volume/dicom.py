@@ -9,7 +9,8 @@ Rules:
   recorded in ``meta["series_uid"]``); pointing at one file reads that file's series;
 - slices are sorted by their position along the slice normal, ``n = row × column`` of
   ``ImageOrientationPatient``, i.e. by ``n · ImagePositionPatient``; without position tags, by
-  ``InstanceNumber``;
+  ``InstanceNumber`` with identity direction and origin 0, which a warning line says; a series
+  where only some slices have a position is refused;
 - ``RescaleSlope``/``RescaleIntercept`` are applied per slice (CT → HU);
 - spacing: ``PixelSpacing`` gives ``(dy, dx)`` (row spacing, column spacing); ``dz`` is the
   median difference of the sorted slice positions (``SpacingBetweenSlices`` or
@@ -27,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from dvao.errors import DvaoError
-from dvao.volume._io_common import check_size, make_volume, one_line
+from dvao.volume._io_common import check_size, make_volume, one_line, warn
 from dvao.volume.volume import Volume
 
 DICOM_SUFFIXES = (".dcm", ".dicom", ".ima")
@@ -159,6 +160,12 @@ def _assemble(folder: Path, slices: list, uid: str, n_series: int) -> Volume:
         origin = positions[order[0]]
         direction = np.stack([row_dir, col_dir, normal], axis=1)
     else:
+        missing = sum(pos is None for pos in positions)
+        if 0 < missing < len(positions):
+            raise DvaoError(
+                f"{folder.name}: {missing} of {len(positions)} slices lack ImagePositionPatient; "
+                "the series cannot be put in order"
+            )
         numbers = [int(ds.get("InstanceNumber", i) or i) for i, (_, ds) in enumerate(slices)]
         order = np.argsort(numbers, kind="stable")
         dz_tag = _floats(first, "SpacingBetweenSlices", 1)
@@ -167,6 +174,11 @@ def _assemble(folder: Path, slices: list, uid: str, n_series: int) -> Volume:
         dz = float(dz_tag[0]) if dz_tag is not None and dz_tag[0] > 0 else 1.0
         origin = np.zeros(3)
         direction = np.eye(3)
+        lacking = "ImagePositionPatient" if missing else "ImageOrientationPatient"
+        warn(
+            f"{folder.name}: the slices have no {lacking}: ordered by InstanceNumber, with "
+            f"identity direction, origin 0 and a slice spacing of {dz:g} mm"
+        )
     pixel = _floats(first, "PixelSpacing", 2)
     dy, dx = (float(pixel[0]), float(pixel[1])) if pixel is not None else (1.0, 1.0)
 

@@ -34,6 +34,7 @@ SUPPORTED_READ: dict[str, str] = {
     ".tif": "TIFF stack",
     ".tiff": "TIFF stack",
     ".vti": "VTK XML ImageData",
+    ".vtk": "legacy VTK (STRUCTURED_POINTS)",
     ".dat": "raw volume with QVis or Inviwo .dat header",
     ".npy": "NumPy array",
     ".npz": "NumPy archive (key 'data', the only array, or file.npz:key)",
@@ -64,6 +65,7 @@ _READ_KINDS = {
     ".tif": "tiff",
     ".tiff": "tiff",
     ".vti": "vti",
+    ".vtk": "vtk",
     ".dat": "dat",
     ".npy": "numpy",
     ".npz": "numpy",
@@ -152,6 +154,12 @@ def _read(path: Path, key: str | None) -> Volume:
         if is_dicom_folder(path):
             return read_dicom(path)
         raise DvaoError(f"{path}: folder holds neither DICOM files nor TIFF slices")
+    try:
+        empty = path.stat().st_size == 0
+    except OSError as exc:
+        raise DvaoError(f"cannot read {path}: {exc.strerror or one_line(exc)}") from None
+    if empty:
+        raise DvaoError(f"{path.name}: the file is empty (0 bytes)")
     kind = _READ_KINDS.get(_ending(path, _READ_KINDS) or "")
     if kind is None:
         from dvao.volume.dicom import is_dicom_file
@@ -162,7 +170,7 @@ def _read(path: Path, key: str | None) -> Volume:
         raise DvaoError(
             f"{path.name}: unknown volume format; readable: {', '.join(SUPPORTED_READ)}"
         )
-    if kind in ("nifti", "nrrd", "metaimage"):
+    if kind in ("nifti", "nrrd", "metaimage", "vtk"):
         from dvao.volume.itk_formats import read_itk
 
         return read_itk(path, kind)

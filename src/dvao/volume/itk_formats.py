@@ -1,10 +1,15 @@
-"""NIfTI, NRRD and MetaImage through SimpleITK, which returns ``[z, y, x]`` arrays with LPS geometry.
+"""NIfTI, NRRD, MetaImage and legacy VTK through SimpleITK, which returns ``[z, y, x]`` arrays with
+LPS geometry.
 
 SimpleITK handles the geometry the way 3D Slicer does (NIfTI's RAS q/s-form and NRRD's ``space``
 are converted to LPS; ``scl_slope``/``scl_inter`` are applied). Before a file reaches SimpleITK its
-header is checked by a pure-Python parser (nibabel, pynrrd, our own MetaImage header reader), so
-that random or truncated bytes fail with a clear message and the claimed size is checked before
-allocation.
+header is checked by a pure-Python parser (nibabel, pynrrd, our own MetaImage and legacy VTK
+header readers), so that random or truncated bytes fail with a clear message and the claimed size
+is checked before allocation: against the bytes present in the file (compressed data: against the
+most it can expand to) and against the memory available.
+
+Legacy VTK (``.vtk``): only ``DATASET STRUCTURED_POINTS`` with point ``SCALARS`` of one
+component (the first scalars array when there are several); no direction (identity).
 """
 
 from __future__ import annotations
@@ -19,10 +24,31 @@ import numpy as np
 
 from dvao.atomic import atomic_path
 from dvao.errors import DvaoError
-from dvao.volume._io_common import check_size, make_volume, one_line
+from dvao.volume._io_common import check_bytes_present, check_size, make_volume, one_line
 from dvao.volume.volume import Volume
 
-_IO = {"nifti": "NiftiImageIO", "nrrd": "NrrdImageIO", "metaimage": "MetaImageIO"}
+_IO = {
+    "nifti": "NiftiImageIO",
+    "nrrd": "NrrdImageIO",
+    "metaimage": "MetaImageIO",
+    "vtk": "VTKImageIO",
+}
+
+_VTK_TYPES = {
+    "unsigned_char": "u1",
+    "char": "i1",
+    "signed_char": "i1",
+    "unsigned_short": "u2",
+    "short": "i2",
+    "unsigned_int": "u4",
+    "int": "i4",
+    "unsigned_long": "u8",
+    "long": "i8",
+    "vtktypeuint64": "u8",
+    "vtktypeint64": "i8",
+    "float": "f4",
+    "double": "f8",
+}
 
 _MET_TYPES = {
     "MET_CHAR": "i1",
@@ -68,6 +94,15 @@ def _read_nifti_data(path: Path) -> tuple[np.ndarray, np.dtype, dict, object]:
         raise DvaoError(
             f"{path.name}: NIfTI image has shape {list(shape)}; only 3D scalar volumes are supported"
         )
+    try:
+        offset = int(header["vox_offset"])
+        size = path.stat().st_size
+    except (OSError, KeyError, TypeError, ValueError) as exc:
+        raise DvaoError(f"{path.name}: not a readable NIfTI file ({one_line(exc)})") from None
+    if path.name.lower().endswith(".gz"):
+        check_bytes_present(path.name, shape, dtype.itemsize, size, "gzip")
+    else:
+        check_bytes_present(path.name, shape, dtype.itemsize, size - offset)
     check_size(shape[:3], dtype.itemsize, path.name)
     try:
         data = np.asanyarray(img.dataobj)
@@ -100,16 +135,131 @@ def _nrrd_header(path: Path) -> np.dtype:
     import nrrd
 
     try:
-        header = nrrd.read_header(str(path))
+        with open(path, "rb") as fh:
+            header = nrrd.read_header(fh)
+            data_start = fh.tell()
         sizes = [int(s) for s in np.atleast_1d(header["sizes"])]
         dtype = np.dtype(nrrd.reader._determine_datatype(header))
+    except StopIteration:  # the header ends before its blank line (or the file is empty)
+        raise DvaoError(
+            f"{path.name}: not a readable NRRD file (the header is incomplete)"
+        ) from None
+    except KeyError as exc:
+        raise DvaoError(
+            f"{path.name}: not a readable NRRD file (the header is incomplete: no {exc.args[0]!r})"
+        ) from None
     except Exception as exc:
         raise DvaoError(f"{path.name}: not a readable NRRD file ({one_line(exc)})") from None
     if len(sizes) != 3:
         raise DvaoError(
             f"{path.name}: NRRD image has sizes {sizes}; only 3D scalar volumes are supported"
         )
+    _nrrd_check_bytes(path, header, sizes, dtype, data_start)
     check_size(sizes, dtype.itemsize, path.name)
+    return dtype
+
+
+def _nrrd_check_bytes(path: Path, header: dict, sizes, dtype: np.dtype, data_start: int) -> None:
+    """The claimed voxels against the data bytes there are (attached or one detached file)."""
+    encoding = str(header.get("encoding", "raw")).lower()
+    kind = {
+        "raw": "raw",
+        "gzip": "gzip",
+        "gz": "gzip",
+        "bzip2": "bzip2",
+        "bz2": "bzip2",
+        "ascii": "text",
+        "text": "text",
+        "txt": "text",
+        "hex": "hex",
+    }.get(encoding)
+    if kind is None:
+        return  # SimpleITK refuses it with its own message
+    datafile = header.get("data file", header.get("datafile"))
+    if datafile is None:
+        data_path, start = path, data_start
+    elif isinstance(datafile, str) and not any(c.isspace() for c in datafile.strip()):
+        data_path = Path(datafile.strip())
+        data_path = data_path if data_path.is_absolute() else path.parent / data_path
+        start = 0
+        if not data_path.is_file():
+            raise DvaoError(f"{path.name}: its data file {data_path.name} is missing")
+    else:
+        return  # lists or patterns of data files: SimpleITK checks them
+    try:
+        skip = int(header.get("byte skip", header.get("byteskip", 0)))
+    except (TypeError, ValueError):
+        skip = 0
+    present = data_path.stat().st_size - start - (skip if kind == "raw" and skip > 0 else 0)
+    if kind == "bzip2":
+        with open(data_path, "rb") as fh:
+            fh.seek(start)
+            check_bytes_present(path.name, sizes, dtype.itemsize, present, kind, stream=fh)
+    else:
+        check_bytes_present(path.name, sizes, dtype.itemsize, max(present, 0), kind)
+
+
+def _vtk_header(path: Path) -> np.dtype:
+    """Check a legacy VTK header (``# vtk DataFile Version``, title, ``ASCII``/``BINARY``,
+    ``DATASET STRUCTURED_POINTS``, ``DIMENSIONS``, …, ``POINT_DATA n``, ``SCALARS name type
+    [ncomp]``, ``LOOKUP_TABLE``) and the bytes its scalars need."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(65536)
+        size = path.stat().st_size
+    except OSError as exc:
+        raise DvaoError(f"{path.name}: cannot read ({one_line(exc)})") from None
+    lines = head.split(b"\n")
+    if not lines[0].startswith(b"# vtk DataFile Version") or len(lines) < 3:
+        raise DvaoError(f"{path.name}: not a legacy VTK file (no '# vtk DataFile Version' line)")
+    dims = dtype = form = None
+    ncomp, points, offset = 1, None, len(lines[0]) + len(lines[1]) + 2
+    for raw in lines[2:]:
+        offset += len(raw) + 1
+        words = raw.decode("latin-1").split()
+        if not words:
+            continue
+        key = words[0].upper()
+        if form is None:  # the first line after the title (blank lines allowed)
+            form = key
+            if form not in ("ASCII", "BINARY"):
+                raise DvaoError(f"{path.name}: legacy VTK format must be ASCII or BINARY")
+            continue
+        try:
+            if key == "DATASET" and (len(words) < 2 or words[1].upper() != "STRUCTURED_POINTS"):
+                raise DvaoError(
+                    f"{path.name}: legacy VTK dataset {' '.join(words[1:2]) or '?'} is not "
+                    "supported; only STRUCTURED_POINTS (an image) is a volume"
+                )
+            if key == "DIMENSIONS":
+                dims = [int(v) for v in words[1:4]]
+            elif key == "POINT_DATA":
+                points = int(words[1])
+            elif key == "SCALARS":
+                dtype = np.dtype(_VTK_TYPES[words[2].lower()])
+                ncomp = int(words[3]) if len(words) > 3 else 1
+            elif key == "LOOKUP_TABLE" and dtype is not None:
+                break
+        except (IndexError, ValueError, KeyError):
+            raise DvaoError(f"{path.name}: malformed legacy VTK line {raw[:60]!r}") from None
+    else:
+        raise DvaoError(f"{path.name}: the legacy VTK file holds no point SCALARS")
+    if dims is None or len(dims) != 3 or points is None:
+        raise DvaoError(f"{path.name}: the legacy VTK header lacks DIMENSIONS or POINT_DATA")
+    if points != int(np.prod(dims)):
+        raise DvaoError(
+            f"{path.name}: POINT_DATA {points} does not match DIMENSIONS {' '.join(map(str, dims))}"
+        )
+    if ncomp != 1:
+        raise DvaoError(f"{path.name}: the scalars have {ncomp} components; only 1 is supported")
+    check_bytes_present(
+        path.name,
+        tuple(dims[::-1]),
+        dtype.itemsize,
+        size - offset,
+        "raw" if form == "BINARY" else "text",
+    )
+    check_size(dims, dtype.itemsize, path.name)
     return dtype
 
 
@@ -156,7 +306,8 @@ def _metaimage_header(path: Path) -> tuple[np.dtype, dict]:
 
 
 def read_itk(path: str | os.PathLike, kind: str) -> Volume:
-    """Read a NIfTI (``kind="nifti"``), NRRD/NHDR (``"nrrd"``) or MetaImage (``"metaimage"``)."""
+    """Read a NIfTI (``kind="nifti"``), NRRD/NHDR (``"nrrd"``), MetaImage (``"metaimage"``) or
+    legacy VTK (``"vtk"``) file."""
     path = Path(path)
     extra: dict = {}
     data = nifti = None
@@ -166,6 +317,8 @@ def read_itk(path: str | os.PathLike, kind: str) -> Volume:
         stored = _nrrd_header(path)
     elif kind == "metaimage":
         stored, extra = _metaimage_header(path)
+    elif kind == "vtk":
+        stored = _vtk_header(path)
     else:  # pragma: no cover - programming error
         raise ValueError(kind)
     sitk = _sitk()

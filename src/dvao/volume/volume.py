@@ -70,7 +70,8 @@ class Volume:
         self.data = np.ascontiguousarray(data, dtype=np.float32)
         spacing = tuple(float(s) for s in self.spacing)
         if len(spacing) != 3 or not all(np.isfinite(s) and s > 0 for s in spacing):
-            raise DvaoError(f"spacing must be three positive numbers, got {self.spacing}")
+            shown = ", ".join(f"{s:g}" for s in spacing)
+            raise DvaoError(f"spacing (dz, dy, dx) must be three positive numbers, got ({shown})")
         self.spacing = spacing  # type: ignore[assignment]
         self.origin = tuple(float(o) for o in self.origin)  # type: ignore[assignment]
         direction = tuple(float(d) for d in np.asarray(self.direction, dtype=float).ravel())

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from dvao.errors import DvaoError
-from dvao.volume._io_common import check_size, make_volume, one_line
+from dvao.volume._io_common import check_size, check_voxel_count, make_volume, one_line
 from dvao.volume.volume import Volume
 
 _TYPES = {
@@ -63,8 +63,11 @@ def read_vti(path: str | os.PathLike) -> Volume:
         raise DvaoError(f"{path.name}: cannot read ({exc.strerror or exc})") from None
     try:
         return _parse(raw, path)
-    except DvaoError:
-        raise
+    except DvaoError as exc:  # every message names the file
+        text = str(exc)
+        if text.startswith(f"{path.name}:"):
+            raise
+        raise DvaoError(f"{path.name}: {text}") from None
     except (
         ET.ParseError,
         ValueError,
@@ -166,6 +169,7 @@ def _parse(raw: bytes, path: Path) -> Volume:
             )
         dtype = np.dtype(order + _TYPES[array.get("type")])
         if out is None:
+            _check_plausible(path.name, (nz, ny, nx), dtype, array, codec, len(raw))
             check_size((nz, ny, nx), dtype.itemsize, path.name)
             out = np.zeros((nz, ny, nx), dtype=dtype.newbyteorder("="))
             covered = np.zeros((nz, ny, nx), dtype=bool)
@@ -192,6 +196,27 @@ def _parse(raw: bytes, path: Path) -> Volume:
         format="vti",
         scalars=array.get("Name"),
     )
+
+
+# The most a byte of the file can stand for, by encoding (LZMA: far beyond what it reaches on
+# runs of zeros; deflate: its limit of about 1032).
+_MAX_EXPANSION = {None: 1, "zlib": 1032, "lzma": 1 << 16}
+
+
+def _check_plausible(name: str, dims, dtype: np.dtype, array: ET.Element, codec, size: int):
+    """Refuse an extent that the file's bytes cannot hold (corrupt, not too big), before the
+    memory check: text needs a character per value, binary the bytes themselves (or, compressed,
+    a bounded fraction of them)."""
+    count = check_voxel_count(dims, name)
+    if array.get("format", "ascii") == "ascii":
+        need = count
+    else:
+        need = -(-count * dtype.itemsize // _MAX_EXPANSION.get(codec, 1))
+    if size < need:
+        raise DvaoError(
+            f"{name}: WholeExtent claims {count} values ({' x '.join(map(str, dims[::-1]))}) but "
+            f"the file is only {size} bytes: it is corrupt or truncated"
+        )
 
 
 def _scalar_array(piece: ET.Element, path: Path) -> ET.Element:
@@ -279,8 +304,13 @@ def _inflate(blocks: bytes, head: np.ndarray, nbytes: int, codec: str) -> bytes:
             raise _Fail("compressed array has no blocks")
         return b""
     full = (nblocks - 1) * block_size + (last_size or block_size)
-    if full != nbytes or min(sizes) < 0 or sum(sizes) > len(blocks):
+    if full != nbytes:
         raise _Fail(f"compressed array unpacks to {full} bytes, the extent needs {nbytes}")
+    if min(sizes) < 0 or sum(sizes) > len(blocks):
+        raise _Fail(
+            f"compressed data is truncated: the header lists {sum(sizes)} bytes of blocks, "
+            f"{len(blocks)} are there"
+        )
     out, pos = [], 0
     for i, size in enumerate(sizes):
         want = last_size if (i == nblocks - 1 and last_size) else block_size
