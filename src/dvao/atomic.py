@@ -1,16 +1,30 @@
 """Atomic file output: write to a temporary file beside the target, then rename.
 
 An interrupted or failed write never leaves a half-written file under the final name, and never
-destroys a file already there.
+destroys a file already there. Outputs get the usual mode (``0666`` less the umask), also when the
+writer (safetensors, say) replaced the temporary file by one of its own.
+
+The temporary file is ``.NAME.part-PID-XXXXXXXX`` (same folder, same suffixes as ``NAME``): a
+process killed mid-write leaves it behind, and :func:`remove_stale_temporaries` deletes those whose
+writer is gone (its PID no longer runs) on the next run, never those of a writer still running.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
+import shutil
 import tempfile
-from collections.abc import Iterator
+import time
+from collections.abc import Iterable, Iterator
 from pathlib import Path
+
+STALE_MARGIN_S = 10.0
+"""Temporaries without a PID (other writers' naming) are stale this long before the run started."""
+
+_PART = re.compile(r"^\.(?P<name>.+)\.part-(?:(?P<pid>\d+)-)?[^/]*$")
+_SAFETENSORS_TMP = re.compile(r"^\.tmp[A-Za-z0-9]{6}$")  # safetensors' own temporary beside a file
 
 
 @contextlib.contextmanager
@@ -23,12 +37,16 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     suffix = "".join(path.suffixes) if path.suffixes else ""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.part-", suffix=suffix, dir=path.parent)
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{path.name}.part-{os.getpid()}-", suffix=suffix, dir=path.parent
+    )
     os.close(fd)
     tmp_path = Path(tmp)
-    os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
+    mode = 0o666 & ~_umask()
+    os.chmod(tmp_path, mode)  # mkstemp makes 0600; outputs get the usual mode
     try:
         yield tmp_path
+        os.chmod(tmp_path, mode)  # the writer may have replaced the file (safetensors: 0600)
         os.replace(tmp_path, path)
     finally:
         tmp_path.unlink(missing_ok=True)
@@ -49,3 +67,84 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _pid_running(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: it runs
+        return True
+    except OverflowError:
+        return False
+    return True
+
+
+def _newest_mtime(path: Path) -> float:
+    newest = path.lstat().st_mtime
+    if path.is_dir() and not path.is_symlink():
+        for p in path.rglob("*"):
+            with contextlib.suppress(OSError):
+                newest = max(newest, p.lstat().st_mtime)
+    return newest
+
+
+def is_stale_temporary(path: Path, started: float) -> bool:
+    """Whether ``path`` is a temporary of dvao's naming whose writer is gone.
+
+    ``.NAME.part-PID-...``: when process PID no longer runs. ``.NAME.part-...`` without a PID
+    (folders of two-file writers) and safetensors' ``.tmpXXXXXX``: when nothing in it changed since
+    :data:`STALE_MARGIN_S` before ``started`` (the current run's start, ``time.time()``).
+    """
+    name = path.name
+    match = _PART.match(name)
+    if match is None and not _SAFETENSORS_TMP.match(name):
+        return False
+    if match is not None and match.group("pid") is not None:
+        return not _pid_running(int(match.group("pid")))
+    try:
+        return _newest_mtime(path) < started - STALE_MARGIN_S
+    except OSError:
+        return False
+
+
+def remove_stale_temporaries(
+    folder: str | os.PathLike,
+    names: Iterable[str] | None = None,
+    *,
+    started: float | None = None,
+    safetensors: bool = False,
+) -> int:
+    """Delete the stale temporaries (:func:`is_stale_temporary`) in ``folder``; returns how many.
+
+    ``names``: only the temporaries of these output names (``None``: of any name).
+    ``safetensors``: also safetensors' ``.tmpXXXXXX`` files (folders only dvao writes into).
+    ``started``: the run's start time (default now). A missing folder has none.
+    """
+    folder = Path(folder)
+    started = time.time() if started is None else started
+    wanted = None if names is None else set(names)
+    removed = 0
+    try:
+        entries = list(folder.iterdir())
+    except OSError:
+        return 0
+    for p in entries:
+        match = _PART.match(p.name)
+        if match is not None:
+            if wanted is not None and match.group("name") not in wanted:
+                continue
+        elif not (safetensors and _SAFETENSORS_TMP.match(p.name)):
+            continue
+        if not is_stale_temporary(p, started):
+            continue
+        with contextlib.suppress(OSError):
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p)
+            else:
+                p.unlink()
+            removed += 1
+    return removed

@@ -62,3 +62,42 @@ def assert_one_line_error(rc: int, err: str, *words: str) -> None:
     assert "Traceback" not in err
     for w in words:
         assert w in lines[0], err
+
+
+def make_dataset(folder: Path, volumes: int = 3, tfs: int = 2, n: int = 16) -> Path:
+    """A tiny dataset folder in the real item format (as ``dvao dataset build`` writes it)."""
+    from dvao.data.build import rebuild_manifest
+    from dvao.data.item import Item, write_item
+
+    rng = np.random.default_rng(0)
+    folder.mkdir(parents=True, exist_ok=True)
+    for v in range(volumes):
+        for k in range(tfs):
+            intensity = rng.random((n, n, n), dtype=np.float32)
+            opacity = (intensity > 0.5).astype(np.float32)
+            name = f"vol{v}-{v:010d}-tf{k:03d}"
+            meta = {
+                "name": name,
+                "source": {"path": f"/synthetic/vol{v}", "sha256": f"{v:064x}"},
+                "tf_index": k,
+                "seed": {"tf": k},
+                "size": n,
+                "spacing": [1.0, 1.0, 1.0],
+                "gt": {
+                    "seconds": 0.0,
+                    "unit_mm": 1.0,
+                    "diagonal_mm": float(np.sqrt(3) * n),
+                    "settings": {"rays": 16},
+                },
+            }
+            lut = np.zeros(4096, np.float32)
+            lut[2048:] = 1
+            points = np.array([[0, 0], [0.5, 0], [0.5, 1], [1, 1]])
+            item = Item(intensity, opacity, 1 - 0.6 * opacity, lut, points, meta)
+            write_item(folder / f"{name}.safetensors", item)
+    rebuild_manifest(folder)
+    return folder
+
+
+TRAIN = ["--filters", "4", "--max-filters", "8", "--threads", "1", "--no-progress"]
+"""Options of a tiny, quick ``dvao train``."""

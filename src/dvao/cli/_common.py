@@ -197,7 +197,7 @@ def _default_model() -> Path | None:
         from dvao.models import default_model_dir
 
         return default_model_dir()
-    except DvaoError:
+    except Exception:  # no default model here: nothing to protect (the loader reports it)
         return None
 
 
@@ -296,11 +296,23 @@ def write_ao_output(volume, ao, path, record: dict[str, Any]) -> None:
     """Write an AO volume on ``volume``'s grid and its record as a sidecar ``PATH.json``.
 
     The sidecar holds the method, settings, seeds and timings that made the volume, for every
-    output format (``.npy`` has no room for them inside).
+    output format (``.npy`` has no room for them inside). AO that is not finite everywhere (a model
+    with NaN weights, say) is refused: the output is documented as float32 in ``[0, 1]``.
+    Temporaries that a killed earlier write of this output left behind are removed first.
     """
-    from dvao.atomic import atomic_write_text
+    import numpy as np
+
+    from dvao.atomic import atomic_write_text, remove_stale_temporaries
     from dvao.volume.io import write_volume
 
+    bad = int(np.size(ao) - np.count_nonzero(np.isfinite(ao)))
+    if bad:
+        raise DvaoError(
+            f"the AO for {path} holds {bad} NaN or infinite value(s) of {np.size(ao)}; "
+            "nothing was written"
+        )
+    path = Path(path)
+    remove_stale_temporaries(path.parent, [f.name for f in volume_output(path)])
     write_volume(volume.with_data(ao, ao=record), path)
     atomic_write_text(
         str(path) + ".json", json.dumps(record, indent=2, default=json_default) + "\n"

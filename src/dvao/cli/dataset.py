@@ -78,10 +78,53 @@ def register(subparsers) -> None:
     p.set_defaults(func=lambda args: p.print_help() or 2)
 
 
-def run_build(args: argparse.Namespace) -> int:
-    from dvao.cli._common import print_json
-    from dvao.data.build import BuildConfig, build_dataset
+def check_dataset_files(folder, names=("build.json", "manifest.json")) -> None:
+    """Refuse a dataset folder whose ``build.json`` or ``manifest.json`` is not a JSON object
+    with the parts dvao reads (one line, instead of a crash deep in the build or training)."""
+    import json
+    from pathlib import Path
 
+    from dvao.errors import DvaoError
+
+    for name in names:
+        path = Path(folder) / name
+        if not path.is_file():
+            continue
+        try:
+            doc = json.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise DvaoError(f"{path}: corrupt ({exc}); remove it or use another folder") from None
+        problem = None
+        if not isinstance(doc, dict):
+            problem = f"holds a {type(doc).__name__}, not a JSON object"
+        elif name == "build.json" and not isinstance(doc.get("config"), dict | None):
+            problem = "its 'config' is not an object"
+        elif name == "manifest.json" and not (
+            isinstance(doc.get("items"), list)
+            and all(isinstance(it, dict) for it in doc["items"])
+            and isinstance(doc.get("hash"), str)
+        ):
+            problem = "no list of items and hash"
+        if problem:
+            fix = "delete it to rebuild it" if name == "manifest.json" else "remove it"
+            raise DvaoError(f"{path}: corrupt ({problem}); {fix} or use another folder")
+
+
+def run_build(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from dvao.cli._common import check_output_folder, print_json
+    from dvao.data.build import BUILD_FILE, MANIFEST, BuildConfig, build_dataset
+    from dvao.errors import DvaoError
+    from dvao.volume.io import split_npz_key
+
+    missing = [v for v in args.volumes if not split_npz_key(v)[0].exists()]
+    if missing:
+        more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+        raise DvaoError(f"no such volume file or folder: {missing[0]}{more}; nothing was built")
+    check_output_folder(args.out, args.volumes, files=[BUILD_FILE, MANIFEST])
+    if Path(args.out).is_dir():
+        check_dataset_files(args.out, names=(BUILD_FILE,))
     config = BuildConfig(
         size=args.size,
         gt_resolution=args.gt_resolution,
@@ -123,6 +166,7 @@ def run_info(args: argparse.Namespace) -> int:
 
     if not pathlib.Path(args.data).is_dir():
         raise DvaoError(f"{args.data}: no such dataset folder")
+    check_dataset_files(args.data, names=("build.json",))
     m = rebuild_manifest(args.data)
     info = {
         "items": len(m["items"]),

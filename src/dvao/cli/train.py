@@ -76,15 +76,47 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def check_model_fits(model_config) -> None:
+    """Refuse a network whose weights and optimiser state would not fit in memory (counted on a
+    network built on the meta device: nothing is allocated)."""
+    import torch
+
+    from dvao.errors import DvaoError
+    from dvao.nn import build_model, count_parameters
+    from dvao.resources import available_memory
+
+    with torch.device("meta"):
+        params = count_parameters(build_model(model_config))
+    need = params * 4 * 5  # weights, gradients, two RAdam moments, Lookahead's slow weights
+    have = available_memory()
+    if have is not None and need > have:
+        raise DvaoError(
+            f"a network with --filters {model_config.filters} and --max-filters "
+            f"{model_config.max_filters} has {params:,} parameters and needs about "
+            f"{need / 2**30:.1f} GiB to train, but {have / 2**30:.1f} GiB are available"
+        )
+
+
 def run(args: argparse.Namespace) -> int:
-    from dvao.cli._common import print_json
+    from pathlib import Path
+
+    from dvao.atomic import remove_stale_temporaries
+    from dvao.cli._common import check_output_folder, print_json
+    from dvao.cli.dataset import check_dataset_files
     from dvao.data.build import read_manifest
+    from dvao.errors import DvaoError
     from dvao.nn import ModelConfig
     from dvao.train.config import TrainConfig
     from dvao.train.loop import train
 
-    sizes = {it["size"] for it in read_manifest(args.data)["items"]}
+    if not Path(args.data).is_dir():
+        raise DvaoError(f"{args.data}: no such dataset folder")
+    check_output_folder(args.out, [args.data], files=["config.json", "log.jsonl", "last.json"])
+    check_dataset_files(args.data)
+    sizes = {it.get("size") for it in read_manifest(args.data)["items"]}
     size = sizes.pop() if len(sizes) == 1 else 64
+    if not isinstance(size, int) or isinstance(size, bool):
+        raise DvaoError(f"{args.data}: corrupt manifest (item size {size!r}); delete it to rebuild")
     model_config = ModelConfig(
         injection=args.injection,
         filters=args.filters,
@@ -93,6 +125,9 @@ def run(args: argparse.Namespace) -> int:
         downsample=args.downsample,
         block_order=args.block_order,
     )
+    check_model_fits(model_config)
+    for folder in (Path(args.out), Path(args.out) / "best"):
+        remove_stale_temporaries(folder)  # of writes a killed run left (their PID is gone)
     config = TrainConfig(
         data=str(args.data),
         loss=args.loss,

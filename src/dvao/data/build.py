@@ -346,13 +346,14 @@ def check_build_file(out: Path, config: BuildConfig) -> None:
         atomic_write_text(path, json.dumps(want, indent=2) + "\n")
 
 
-def remove_partial_files(out: Path) -> int:
-    """Delete temporary files that a killed build left behind (``.NAME.part-*``)."""
-    n = 0
-    for p in out.glob(".*.part-*"):
-        p.unlink(missing_ok=True)
-        n += 1
-    return n
+def remove_partial_files(out: Path, started: float | None = None) -> int:
+    """Delete temporary files that a killed build left behind: dvao's ``.NAME.part-PID-*`` whose
+    process is gone, and safetensors' ``.tmpXXXXXX`` (and PID-less ``.part-`` names) older than
+    this run's start; a concurrent build's temporaries are left alone
+    (:func:`dvao.atomic.remove_stale_temporaries`)."""
+    from dvao.atomic import remove_stale_temporaries
+
+    return remove_stale_temporaries(out, started=started, safetensors=True)
 
 
 def write_result(out: Path, result: Result) -> None:
@@ -400,14 +401,22 @@ def build_dataset(
     if engine not in ("local", "dask"):
         raise DvaoError(f"engine must be 'local' or 'dask', got {engine!r}")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    check_build_file(out, config)
-    remove_partial_files(out)
+    started = time.time()
 
     def log(msg: str) -> None:
         print(msg, file=sys.stderr)
 
+    paths = list(paths)
     sources = resolve_sources(paths, window, log)
+    if not sources:  # a dataset of nothing is an error, not an empty success
+        raise DvaoError(
+            f"none of the {len(paths)} volume(s) could be read; nothing was built"
+            if paths
+            else "no volumes given; nothing was built"
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    check_build_file(out, config)
+    remove_partial_files(out, started)
     tasks = plan(sources, out, config, tfs_per_volume)
     t0 = time.perf_counter()
     built = skipped = 0
@@ -440,6 +449,8 @@ def build_dataset(
             else:
                 skipped += 1
     manifest = rebuild_manifest(out)
+    if failed and len(failed) >= len(sources) and not manifest["items"]:
+        raise DvaoError(f"none of the {len(sources)} volume(s) could be read; nothing was built")
     return {
         "out": str(out),
         "volumes": len(sources),

@@ -1,6 +1,6 @@
 """Model files and resumable training checkpoints, without pickle.
 
-*Model folder* (what ``load_model`` reads, and what ships in ``dvao/models/default``):
+*Model folder* (what ``load_model`` reads, and what ships in ``dvao/models/paper``):
 ``model.safetensors`` (weights; the model config is also in its metadata, key
 ``"dvao_model_config"``, so the file alone is enough) and ``config.json``
 (``{"format": "dvao-model", "model": ModelConfig, "meta": {...}}``).
@@ -23,12 +23,13 @@ from __future__ import annotations
 
 import json
 import shutil
+import sys
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from dvao.atomic import atomic_path, atomic_write_text
+from dvao.atomic import atomic_write_bytes, atomic_write_text
 from dvao.errors import DvaoError
 
 MODEL_FILE = "model.safetensors"
@@ -48,16 +49,18 @@ def save_model_dir(
     dtype: torch.dtype = torch.float32,
 ) -> Path:
     """Write ``model.safetensors`` (weights cast to ``dtype``) and ``config.json`` into ``directory``."""
-    from safetensors.torch import save_file
+    from safetensors.torch import save
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     weights = {k: v.detach().to("cpu", dtype).contiguous() for k, v in model.state_dict().items()}
     cfg = model_config.to_dict()
-    with atomic_path(directory / MODEL_FILE) as tmp:
-        save_file(
-            weights, str(tmp), metadata={CONFIG_META_KEY: json.dumps(cfg), "format": "dvao-model"}
-        )
+    # bytes, then dvao's atomic write: safetensors' save_file would leave its own ``.tmpXXXXXX``
+    # behind when killed, and make the file 0600 whatever the umask
+    atomic_write_bytes(
+        directory / MODEL_FILE,
+        save(weights, metadata={CONFIG_META_KEY: json.dumps(cfg), "format": "dvao-model"}),
+    )
     doc = {
         "format": "dvao-model",
         "model": cfg,
@@ -87,6 +90,11 @@ def load_model(path: str | Path, device: str | torch.device = "cpu"):
 
     Returns ``(model, ModelConfig, meta)``: the model in eval mode, float32, on ``device``;
     ``meta`` is the ``config.json`` beside the weights (or ``{}``), with ``"path"`` added.
+
+    Refused, in one line: an unreadable file or config, a config that is not a valid
+    :class:`~dvao.nn.ModelConfig`, weights whose names or shapes do not fit it (checked on the
+    file's header against a network built without memory, so an absurd config allocates nothing),
+    and weights that are NaN or infinite.
     """
     from safetensors import SafetensorError, safe_open
     from safetensors.torch import load_file
@@ -97,33 +105,87 @@ def load_model(path: str | Path, device: str | torch.device = "cpu"):
     try:
         with safe_open(str(file), framework="pt") as f:
             header = f.metadata() or {}
-        weights = load_file(str(file))
+            shapes = {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}  # noqa: SIM118
     except (SafetensorError, OSError, ValueError) as exc:
-        raise DvaoError(f"{file}: not a readable model file ({exc})") from None
+        raise DvaoError(f"{file}: not a readable model file ({_one_line(exc)})") from None
     doc: dict[str, Any] = {}
     if (file.parent / CONFIG_FILE).is_file():
-        try:
-            doc = json.loads((file.parent / CONFIG_FILE).read_text())
-        except json.JSONDecodeError as exc:
-            raise DvaoError(f"{file.parent / CONFIG_FILE}: corrupt ({exc})") from None
+        doc = _read_json_object(file.parent / CONFIG_FILE)
     if CONFIG_META_KEY in header:
-        cfg_dict = json.loads(header[CONFIG_META_KEY])
+        try:
+            cfg_dict = json.loads(header[CONFIG_META_KEY])
+        except json.JSONDecodeError as exc:
+            raise DvaoError(f"{file}: corrupt model config in the file ({exc})") from None
     elif isinstance(doc.get("model"), dict):
         cfg_dict = doc["model"]
     else:
         raise DvaoError(f"{file}: no model config (neither in the file nor in {CONFIG_FILE})")
-    config = ModelConfig.from_dict(cfg_dict)
+    try:
+        config = ModelConfig.from_dict(cfg_dict)
+    except DvaoError as exc:
+        raise DvaoError(f"{file}: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise DvaoError(f"{file}: invalid model config ({_one_line(exc)})") from None
+    _check_weight_shapes(file, config, shapes)
+    try:
+        weights = load_file(str(file))
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise DvaoError(f"{file}: not a readable model file ({_one_line(exc)})") from None
+    _check_finite(file, weights)
     model = build_model(config)
     try:
         model.load_state_dict({k: v.float() for k, v in weights.items()}, strict=True)
     except RuntimeError as exc:
-        first = str(exc).strip().splitlines()[0]
-        raise DvaoError(f"{file}: weights do not fit the model config ({first})") from None
+        raise DvaoError(f"{file}: weights do not fit the model config ({_one_line(exc)})") from None
     model.to(device).eval()
-    meta = {**doc.get("meta", {}), "path": str(file)} if doc else {"path": str(file)}
+    inner = doc.get("meta") if isinstance(doc.get("meta"), dict) else {}
+    meta = {**inner, "path": str(file)} if doc else {"path": str(file)}
     if doc:
         meta["config"] = doc
     return model, config, meta
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _read_json_object(path: Path) -> dict[str, Any]:
+    """A JSON file that must hold one object; anything else is a one-line :class:`DvaoError`."""
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DvaoError(f"{path}: corrupt ({_one_line(exc)})") from None
+    if not isinstance(doc, dict):
+        raise DvaoError(f"{path}: corrupt (holds a {type(doc).__name__}, not a JSON object)")
+    return doc
+
+
+def _check_weight_shapes(file: Path, config, shapes: dict[str, tuple[int, ...]]) -> None:
+    """Refuse weights whose names or shapes differ from ``config``'s network (built on the meta
+    device: no memory, whatever the config claims)."""
+    from dvao.nn import build_model
+
+    with torch.device("meta"):
+        want = {k: tuple(v.shape) for k, v in build_model(config).state_dict().items()}
+    missing = sorted(set(want) - set(shapes))
+    extra = sorted(set(shapes) - set(want))
+    wrong = sorted(k for k in set(want) & set(shapes) if want[k] != shapes[k])
+    if missing or extra or wrong:
+        if wrong:
+            k = wrong[0]
+            what = f"{k} is {list(shapes[k])}, the config needs {list(want[k])}"
+        elif missing:
+            what = f"{len(missing)} missing, e.g. {missing[0]}"
+        else:
+            what = f"{len(extra)} unexpected, e.g. {extra[0]}"
+        raise DvaoError(f"{file}: weights do not fit the model config ({what})")
+
+
+def _check_finite(file: Path, tensors: dict[str, torch.Tensor]) -> None:
+    for name, t in tensors.items():
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            raise DvaoError(f"{file}: tensor {name} holds NaN or infinite values; refused")
 
 
 # --- training checkpoints ------------------------------------------------------------------------
@@ -198,15 +260,14 @@ def save_checkpoint(
     ``state`` holds the JSON-able loop state (epoch, scheduler, best loss, counters, ...).
     Older checkpoints beyond ``keep`` are removed.
     """
-    from safetensors.torch import save_file
+    from safetensors.torch import save
 
     run = Path(run)
     ckpt = run / "checkpoints" / f"step-{step:08d}"
     save_model_dir(ckpt, model, model_config)
     opt_tensors, opt_json = _flatten_optimizer(optimizer.state_dict())
     rng_tensors, rng_json = rng_state()
-    with atomic_path(ckpt / "state.safetensors") as tmp:
-        save_file({**opt_tensors, **rng_tensors}, str(tmp))
+    atomic_write_bytes(ckpt / "state.safetensors", save({**opt_tensors, **rng_tensors}))
     doc = {"step": step, "optimizer": opt_json, "rng": rng_json, "loop": state}
     atomic_write_text(ckpt / "state.json", json.dumps(doc) + "\n")
     atomic_write_text(
@@ -220,11 +281,12 @@ def save_checkpoint(
 
 
 def _last_checkpoint(run: Path) -> Path:
-    try:
-        last = json.loads((run / LAST_FILE).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise DvaoError(f"{run / LAST_FILE}: unreadable ({exc})") from None
-    ckpt = run / last["checkpoint"]
+    """The checkpoint ``last.json`` names (refused in one line if it is unreadable or incomplete)."""
+    last = _read_json_object(run / LAST_FILE)
+    name = last.get("checkpoint")
+    if not isinstance(name, str) or not name:
+        raise DvaoError(f"{run / LAST_FILE}: corrupt (no 'checkpoint' folder name)")
+    ckpt = run / name
     if not (ckpt / "state.json").is_file():
         raise DvaoError(f"{ckpt}: checkpoint named by {LAST_FILE} is incomplete")
     return ckpt
@@ -234,23 +296,82 @@ def has_checkpoint(run: str | Path) -> bool:
     return (Path(run) / LAST_FILE).is_file()
 
 
-def load_checkpoint(run: str | Path, model: torch.nn.Module, optimizer) -> dict[str, Any]:
-    """Restore weights, optimiser and RNG state of the last checkpoint; returns its loop state."""
+def _checkpoint_candidates(run: Path) -> tuple[list[Path], list[str]]:
+    """The checkpoint ``last.json`` names, then the older ones kept beside it, newest first."""
+    problems: list[str] = []
+    order: list[Path] = []
+    try:
+        order.append(_last_checkpoint(run))
+    except DvaoError as exc:
+        problems.append(str(exc))
+    for d in sorted((run / "checkpoints").glob("step-*"), reverse=True):
+        if d.is_dir() and all(d.resolve() != o.resolve() for o in order):
+            order.append(d)
+    return order, problems
+
+
+def _read_checkpoint(ckpt: Path, model: torch.nn.Module):
+    """Read and check one checkpoint completely, changing nothing; raises DvaoError if unusable."""
+    from safetensors import SafetensorError
     from safetensors.torch import load_file
 
-    ckpt = _last_checkpoint(Path(run))
-    weights = load_file(str(ckpt / MODEL_FILE))
+    try:
+        weights = load_file(str(ckpt / MODEL_FILE))
+        tensors = load_file(str(ckpt / "state.safetensors"))
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise DvaoError(f"{ckpt}: unreadable ({_one_line(exc)})") from None
+    doc = _read_json_object(ckpt / "state.json")
+    if not (
+        isinstance(doc.get("step"), int)
+        and isinstance(doc.get("optimizer"), dict)
+        and isinstance(doc.get("loop"), dict)
+        and "rng.torch" in tensors
+    ):
+        raise DvaoError(f"{ckpt / 'state.json'}: corrupt (missing step, optimizer or loop state)")
+    want = {k: tuple(v.shape) for k, v in model.state_dict().items()}
+    if {k: tuple(v.shape) for k, v in weights.items()} != want:
+        raise DvaoError(f"{ckpt}: weights do not fit the run's model config")
+    _check_finite(ckpt / MODEL_FILE, weights)
+    return weights, tensors, doc
+
+
+def load_checkpoint(run: str | Path, model: torch.nn.Module, optimizer) -> dict[str, Any]:
+    """Restore weights, optimiser and RNG state of the last checkpoint; returns its loop state.
+
+    When the checkpoint ``last.json`` names is unreadable (truncated, garbage), the newest older
+    checkpoint that reads completely is used instead, with one warning line on stderr.
+    """
+    run = Path(run)
+    candidates, problems = _checkpoint_candidates(run)
     device = next(model.parameters()).device
-    model.load_state_dict(weights, strict=True)
-    tensors = load_file(str(ckpt / "state.safetensors"))
-    doc = json.loads((ckpt / "state.json").read_text())
-    opt_state = _unflatten_optimizer(
-        {k: v.to(device) if k.startswith(("opt.", "slow.")) else v for k, v in tensors.items()},
-        doc["optimizer"],
+    for i, ckpt in enumerate(candidates):
+        try:
+            weights, tensors, doc = _read_checkpoint(ckpt, model)
+            opt_state = _unflatten_optimizer(
+                {
+                    k: v.to(device) if k.startswith(("opt.", "slow.")) else v
+                    for k, v in tensors.items()
+                },
+                doc["optimizer"],
+            )
+            model.load_state_dict(weights, strict=True)
+            optimizer.load_state_dict(opt_state)
+            set_rng_state(tensors, doc.get("rng") or {})
+        except DvaoError as exc:
+            problems.append(str(exc))
+            continue
+        except (KeyError, TypeError, ValueError, RuntimeError, IndexError) as exc:
+            problems.append(f"{ckpt}: corrupt optimiser state ({_one_line(exc)})")
+            continue
+        if i > 0 or problems:
+            print(
+                f"dvao: warning: {problems[0]}; resuming from the older checkpoint {ckpt}",
+                file=sys.stderr,
+            )
+        return {"step": doc["step"], **doc["loop"]}
+    raise DvaoError(
+        f"{run}: no usable checkpoint to resume from ({problems[0] if problems else 'none'})"
     )
-    optimizer.load_state_dict(opt_state)
-    set_rng_state(tensors, doc["rng"])
-    return {"step": doc["step"], **doc["loop"]}
 
 
 def model_info(path: str | Path) -> dict[str, Any]:

@@ -253,7 +253,9 @@ def train(
         "seconds": 0.0,
     }
     step = 0
+    resumed = False
     if resume and has_checkpoint(out):
+        resumed = True
         restored = load_checkpoint(out, model, optimizer)
         step = restored.pop("step")
         scheduler.load_state_dict(restored.pop("scheduler"))
@@ -272,7 +274,10 @@ def train(
         net = DistributedDataParallel(
             model, device_ids=[device.index] if device.type == "cuda" else None
         )
-    log_file = open(out / LOG_FILE, "a") if dist.main else None  # noqa: SIM115
+    # A fresh run starts its log afresh: lines of a run killed before its first checkpoint are
+    # not continued (a resumed run's log was cut back to its checkpoint above).
+    log_mode = "a" if resumed else "w"
+    log_file = open(out / LOG_FILE, log_mode) if dist.main else None  # noqa: SIM115
 
     def log(entry: dict[str, Any]) -> None:
         if log_file is not None:
