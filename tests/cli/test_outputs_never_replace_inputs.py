@@ -275,3 +275,18 @@ def test_an_unwritable_folder_is_refused_before_any_work(work, dvao, command):
     args[1] = str(work / "missing.nrrd")
     rc, _, err = dvao(*args)
     assert_one_line_error(rc, err, "cannot write in /proc")
+
+
+@pytest.mark.parametrize("command", ["tf random", "tf show"])
+def test_tf_outputs_are_checked_before_the_volume_is_read(work, dvao, command):
+    build, _, _ = COMMANDS[command]
+    args = [str(a) for a in build(work, work / "out.txt")]
+    args = [str(work / "missing.nrrd") if a == str(work / "vol.nrrd") else a for a in args]
+    rc, _, err = dvao(*args)
+    assert_one_line_error(rc, err, "out.txt")
+    assert "missing.nrrd" not in err
+
+
+def test_demo_checks_its_output_folder_before_any_work(work, dvao):
+    rc, _, err = dvao("demo", "--out", work / "vol.npy")
+    assert_one_line_error(rc, err, "is a file")

@@ -23,7 +23,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dvao.atomic import atomic_write_text
-    from dvao.cli._common import json_default, write_ao_output
+    from dvao.cli._common import check_output_folder, json_default, write_ao_output
     from dvao.cli.compare import format_table
     from dvao.compare import compare, save_figure
     from dvao.render import Camera, RenderSettings
@@ -35,6 +35,8 @@ def run(args: argparse.Namespace) -> int:
 
     t_start = time.perf_counter()
     out = Path(args.out)
+    names = ["random-tf.json", "compare.png", "compare.json"]
+    check_output_folder(out, [], files=names)  # before minutes of work, not after
     out.mkdir(parents=True, exist_ok=True)
     volume = load_volume(SAMPLE_VOLUME)
     lo, hi = volume.meta["value_range"]
