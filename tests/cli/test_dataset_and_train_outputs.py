@@ -119,3 +119,10 @@ def test_files_written_through_atomic_paths_honour_the_umask(tmp_path, dvao):
     modes = {str(p.relative_to(tmp_path)): oct(p.stat().st_mode & 0o777) for p in files}
     assert set(modes.values()) == {"0o644"}, modes
     assert not [p for p in run.rglob(".*")], "temporaries left behind"
+
+
+def test_a_corrupt_manifest_is_one_line_for_evaluate(tmp_path, dvao, model_dir):
+    data = make_dataset(tmp_path / "data")
+    (data / "manifest.json").write_text("[1]")
+    rc, _, err = dvao("evaluate", "--data", data, "--model", model_dir, "--no-lao")
+    assert_one_line_error(rc, err, "manifest.json")

@@ -32,11 +32,18 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     import torch
 
     from dvao.cli._common import print_json
+    from dvao.cli.dataset import check_dataset_files
+    from dvao.errors import DvaoError
     from dvao.train.evaluate import LAO_METHODS, evaluate, format_table
 
+    if not Path(args.data).is_dir():
+        raise DvaoError(f"{args.data}: no such dataset folder")
+    check_dataset_files(args.data)
     if args.threads:
         torch.set_num_threads(args.threads)
     model = args.model
