@@ -38,7 +38,7 @@ class Client:
         r = conn.getresponse()
         data = r.read()
         conn.close()
-        return r.status, dict(r.getheaders()), data
+        return r.status, r.headers, data  # names are case-insensitive (RFC 9110)
 
     def json(self, verb, path, body=None, **kw):
         status, _, data = self.request(verb, path, body, **kw)

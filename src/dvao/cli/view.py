@@ -19,7 +19,16 @@ def register(subparsers) -> None:
     p.add_argument(
         "--host",
         default="127.0.0.1",
-        help="address to bind (default 127.0.0.1; anything else is reachable by others)",
+        help="address to bind (default 127.0.0.1; ::1 for IPv6; anything else is reachable by "
+        "others, and every API call then needs the token printed in the address)",
+    )
+    p.add_argument(
+        "--allow-host",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a host name the browser may use to reach the viewer (repeatable; IP addresses and "
+        "localhost are always accepted off loopback, only 127.0.0.1/localhost/::1 on loopback)",
     )
     p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
     p.add_argument("--no-browser", action="store_true", help="only print the address")
@@ -58,6 +67,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import signal
     import sys
     import webbrowser
     from pathlib import Path
@@ -75,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
         port=args.port,
         open_root=Path(args.open_root) if args.open_root else None,
         max_upload=args.max_upload_mib << 20,
+        allow_hosts=tuple(args.allow_host),
         session=session.SessionConfig(
             max_ao=args.ao_grid,
             window=window,
@@ -98,20 +109,27 @@ def run(args: argparse.Namespace) -> int:
         raise DvaoError(
             f"cannot listen on {args.host}:{args.port}: {exc.strerror or exc}"
         ) from None
-    if not server.is_loopback(args.host):
+    if not httpd.loopback:
         print(
-            f"dvao: warning: listening on {args.host}: other machines can reach this viewer",
+            f"dvao: warning: listening on {args.host}: other machines can reach this viewer; "
+            "every API call needs the token in the address below (keep it secret), and the "
+            "browser must name this machine by an IP address or a name given with --allow-host",
             file=sys.stderr,
         )
     print(f"dvao view: {current.name} at {httpd.url}  (Ctrl-C stops)", flush=True)
     if not args.no_browser:
         webbrowser.open(httpd.url)
+
+    def interrupt(signum, frame):  # SIGTERM stops as cleanly as Ctrl-C
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
     try:
         httpd.serve_forever()
     except KeyboardInterrupt:
         print("dvao view: stopped", file=sys.stderr)
     finally:
+        signal.signal(signal.SIGTERM, previous)
+        httpd.shutdown()
         httpd.server_close()
-        current = httpd.session
-        current.close()
     return 0

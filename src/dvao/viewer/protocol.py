@@ -48,12 +48,41 @@ def _validator(name: str):
     return jsonschema.Draft202012Validator({**root, "$ref": f"#/$defs/{name}"})
 
 
+MAX_SHOWN = 80
+"""Longest value an error message quotes; longer ones are described ("an array of 4097 items")."""
+
+
+def _describe(value: Any) -> str:
+    if isinstance(value, list):
+        return f"an array of {len(value)} items"
+    if isinstance(value, dict):
+        return f"an object with {len(value)} properties"
+    if isinstance(value, str):
+        return f"a string of {len(value)} characters"
+    return f"a {type(value).__name__}"
+
+
+def _short_message(error) -> str:
+    """jsonschema's message without a long value quoted whole (4,097 TF points, say)."""
+    message = error.message
+    for value in (error.instance, error.validator_value):
+        text = repr(value)
+        if len(text) > MAX_SHOWN and text in message:
+            message = message.replace(text, _describe(value))
+    if len(message) > 200:
+        message = message[:199] + "…"
+    return message
+
+
 def validate(name: str, message: Any) -> Any:
     """Check ``message`` against ``$defs/name``; raise ``ProtocolError(400, ...)`` naming the first fault."""
-    error = next(iter(_validator(name).iter_errors(message)), None)
+    try:
+        error = next(iter(_validator(name).iter_errors(message)), None)
+    except RecursionError:
+        raise ProtocolError(400, f"invalid {name}: nested too deeply") from None
     if error is not None:
-        where = "/".join(str(p) for p in error.absolute_path) or "(top level)"
-        raise ProtocolError(400, f"invalid {name} at {where}: {error.message}")
+        where = "/".join(str(p) for p in error.absolute_path)[:100] or "(top level)"
+        raise ProtocolError(400, f"invalid {name} at {where}: {_short_message(error)}")
     return message
 
 
@@ -62,7 +91,9 @@ def parse_json(body: bytes, name: str) -> Any:
     try:
         message = json.loads(body.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ProtocolError(400, f"request body is not JSON: {exc}") from None
+        raise ProtocolError(400, f"request body is not JSON: {str(exc)[:200]}") from None
+    except RecursionError:
+        raise ProtocolError(400, "request body is JSON nested too deeply") from None
     return validate(name, message)
 
 

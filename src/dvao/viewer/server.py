@@ -1,28 +1,60 @@
 """HTTP server of ``dvao view``: routes requests to the session, the protocol and the AO jobs.
 
-Standard library only (:class:`http.server.ThreadingHTTPServer`): the viewer is a local, single-user
-tool with a dozen routes, long-polling covers AO updates, and no extra dependency has to be kept.
+Built on uvicorn (its h11 HTTP/1.1 implementation: framing, keep-alive, pipelining, HEAD) with
+Starlette's request and response types; the route handlers are plain functions run on Starlette's
+thread pool, because the session and the AO jobs are synchronous. ``serve_in_thread`` runs it on a
+background thread for tests and benchmarks.
 
-Security: binds to 127.0.0.1 by default; serves only the files of its own ``static/`` folder (by
-exact name, no directory listing) and the volume the user opened; JSON bodies are bounded
-(``MAX_JSON``) and validated against ``protocol.schema.json``; uploads are bounded (``max_upload``);
-POSTs must carry the ``X-Dvao-Client`` header (a cross-site form cannot send it); the ``Host``
-header must name this server (against DNS rebinding) when bound to loopback.
+Security (see docs/viewer.md, "Security"):
+
+* binds to 127.0.0.1 by default (``::1`` and other addresses work too); off loopback every API
+  call needs a per-start random token (``?token=``, the ``X-Dvao-Token`` header or the cookie the
+  page sets when it is opened with the token), as Jupyter does;
+* the ``Host`` header must name this server (DNS rebinding): on loopback 127.0.0.1, localhost or
+  ::1, elsewhere an IP address, localhost or a name given with ``--allow-host``;
+* a state-changing request (any method but GET, HEAD, OPTIONS) needs the ``X-Dvao-Client`` header
+  and, from a browser, an ``Origin`` equal to the server's own origin (scheme, host and port), or
+  without ``Origin`` a ``Sec-Fetch-Site`` of ``same-origin`` or ``none``; no CORS is ever granted;
+* a reply to a request whose body was not read to its end closes the connection, so a body can
+  never be parsed as a second request (h11 frames the body; the close makes sure);
+* bodies are bounded (``MAX_JSON``, ``max_upload``; 413 names the size sent), JSON is validated
+  against ``protocol.schema.json`` (too deep → 400); error messages are short and never show the
+  server's temporary paths;
+* idle connections (no complete request head within ``idle_timeout``, also between keep-alive
+  requests and between body chunks) are closed, and at most ``max_connections`` are open at once
+  (503 beyond);
+* serves only the files of its own ``static/`` folder (by exact name, no directory listing) and
+  the volume the user opened; every reply has ``Cache-Control: no-store``, ``nosniff`` and a CSP
+  with ``frame-ancestors 'none'``.
 """
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
+import hmac
+import ipaddress
 import json
 import mimetypes
 import re
+import secrets
+import socket
+import tempfile
 import threading
+import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
-from urllib.parse import parse_qs, urlsplit
+from urllib.parse import urlsplit
+
+import h11
+import uvicorn
+from starlette.concurrency import run_in_threadpool
+from starlette.requests import Request
+from starlette.responses import Response
+from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from dvao.errors import DvaoError
 from dvao.viewer import protocol, session
@@ -34,9 +66,33 @@ MAX_JSON = 1 << 20
 MAX_UPLOAD = 512 << 20
 """Default largest volume upload (512 MiB)."""
 DRAIN_LIMIT = 64 << 20
-"""Oversized bodies up to this size are read and discarded before the 413; larger ones are not."""
+"""A refused body up to this size is read and discarded before the reply (so that the client sees
+the reply rather than a reset connection); a larger one is not read, the connection just closes."""
 LONG_POLL_MAX = 30.0
+IDLE_TIMEOUT = 20.0
+"""Seconds a connection may wait for a complete request head, or for the next body chunk."""
+MAX_CONNECTIONS = 64
+"""Open connections at most; more are answered 503 and closed."""
+SHUTDOWN_GRACE = 3.0
+"""Seconds ``shutdown`` waits for running requests before cancelling them."""
+MAX_ERROR = 300
+"""Longest error message in a reply (characters)."""
+SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+LOOPBACK_NAMES = frozenset({"127.0.0.1", "localhost", "::1"})
+CSP = (
+    "default-src 'self'; img-src 'self' data: blob:; style-src 'self' 'unsafe-inline'; "
+    "frame-ancestors 'none'; base-uri 'none'; form-action 'none'"
+)
+COMMON_HEADERS = {
+    "Cache-Control": "no-store",
+    "X-Content-Type-Options": "nosniff",
+    "Content-Security-Policy": CSP,
+    "X-Frame-Options": "DENY",
+    "Referrer-Policy": "no-referrer",
+    "Cross-Origin-Resource-Policy": "same-origin",
+}
 _STATIC_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+_TEMP_PATH = re.compile(re.escape(tempfile.gettempdir()) + r"[/\\][^\s'\":,;)]*")
 
 
 @dataclass(frozen=True)
@@ -53,12 +109,135 @@ class ServerConfig:
     """Largest volume upload in bytes."""
     session: session.SessionConfig = session.SessionConfig()
     """Grids and AO settings of each opened volume."""
+    allow_hosts: tuple[str, ...] = ()
+    """Extra names the ``Host`` header may carry (``--allow-host``)."""
+    token: str | None = None
+    """API token; None: a random one per start off loopback, none on loopback."""
+    idle_timeout: float = IDLE_TIMEOUT
+    """See :data:`IDLE_TIMEOUT`."""
+    max_connections: int = MAX_CONNECTIONS
+    """See :data:`MAX_CONNECTIONS`."""
 
 
-class ViewerServer(ThreadingHTTPServer):
+class _Disconnected(Exception):
+    """The client went away while its request was read."""
+
+
+class _Body:
+    """The request body as the ASGI server delivers it, read at most once, with limits."""
+
+    def __init__(self, scope: dict[str, Any], receive: Callable, idle: float) -> None:
+        self._receive = receive
+        self.idle = idle
+        headers = {k.lower(): v for k, v in scope["headers"]}
+        length = headers.get(b"content-length")
+        self.length = int(length) if length is not None else None  # h11 checked it is a number
+        self.chunked = b"transfer-encoding" in headers
+        self.done = not self.chunked and not self.length
+        self.timed_out = False
+
+    async def _next(self) -> bytes:
+        try:
+            message = await asyncio.wait_for(self._receive(), self.idle)
+        except TimeoutError:
+            self.timed_out = True
+            raise ProtocolError(408, "the request body stopped arriving") from None
+        if message["type"] == "http.disconnect":
+            raise _Disconnected
+        if not message.get("more_body", False):
+            self.done = True
+        return message.get("body", b"")
+
+    async def read(self, limit: int) -> bytes:
+        if self.length is None:
+            raise ProtocolError(411, "a Content-Length header is required")
+        if self.length > limit:
+            if self.length <= DRAIN_LIMIT:
+                await self.drain()
+            raise ProtocolError(
+                413, f"request body of {self.length} bytes exceeds the limit of {limit} bytes"
+            )
+        chunks = []
+        while not self.done:
+            chunks.append(await self._next())
+        return b"".join(chunks)
+
+    async def drain(self) -> None:
+        """Read and discard what is left, up to ``DRAIN_LIMIT`` bytes."""
+        seen = 0
+        while not self.done and seen <= DRAIN_LIMIT:
+            seen += len(await self._next())
+
+
+class _Protocol(H11Protocol):
+    """uvicorn's h11 protocol plus an idle deadline and a bound on open connections.
+
+    The deadline runs from the moment the connection opens, or its last reply ends, until a complete
+    request head has arrived: a client that trickles header bytes does not renew it (uvicorn's own
+    keep-alive timer restarts on every byte and does not run before the first request).
+    """
+
+    idle: float = IDLE_TIMEOUT
+    max_connections: int = MAX_CONNECTIONS
+    _idle_timer: asyncio.TimerHandle | None = None
+    _refused = False
+
+    def connection_made(self, transport) -> None:  # type: ignore[override]
+        if len(self.server_state.connections) >= self.max_connections:
+            self._refused = True
+            self.transport = transport
+            body = b'{"error": "too many open connections"}'
+            transport.write(
+                b"HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/json\r\n"
+                b"content-length: %d\r\nconnection: close\r\n\r\n%s" % (len(body), body)
+            )
+            transport.close()
+            return
+        super().connection_made(transport)
+        self._sync_idle()
+
+    def data_received(self, data: bytes) -> None:
+        if self._refused:
+            return
+        super().data_received(data)
+        self._sync_idle()
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self._cancel_idle()
+        if not self._refused:
+            super().connection_lost(exc)
+
+    def on_response_complete(self) -> None:
+        super().on_response_complete()
+        self._sync_idle()
+
+    def _busy(self) -> bool:
+        return self.cycle is not None and not self.cycle.response_complete
+
+    def _cancel_idle(self) -> None:
+        if self._idle_timer is not None:
+            self._idle_timer.cancel()
+            self._idle_timer = None
+
+    def _sync_idle(self) -> None:
+        if self._busy():
+            self._cancel_idle()
+        elif self._idle_timer is None and not self.transport.is_closing():
+            self._idle_timer = self.loop.call_later(self.idle, self._idle_expired)
+
+    def _idle_expired(self) -> None:
+        self._idle_timer = None
+        if self._busy() or self.transport.is_closing():
+            return
+        try:
+            self.conn.send(h11.ConnectionClosed())
+        except h11.LocalProtocolError:
+            pass
+        self.transport.close()
+
+
+class ViewerServer:
     """The running viewer: the HTTP server plus the current :class:`session.Session`."""
-
-    daemon_threads = True
 
     def __init__(
         self,
@@ -71,13 +250,44 @@ class ViewerServer(ThreadingHTTPServer):
         self.initial_tf = initial_tf
         self.lock = threading.Lock()
         self.static_files = {p.name: p for p in STATIC.glob("*") if p.is_file()}
-        super().__init__((config.host, config.port), Handler)
+        self.loopback = is_loopback(config.host)
+        self.token = config.token or (None if self.loopback else secrets.token_urlsafe(24))
+        self.allow_hosts = frozenset(h.lower().rstrip(".") for h in config.allow_hosts)
+        self.socket = _listen(config.host, config.port)
+        self.server_address = self.socket.getsockname()[:2]
+        self.cookie = f"dvao-token-{self.server_address[1]}"
+        self.stopping = threading.Event()
+        self._stopped = threading.Event()
+        self._stopped.set()
+        protocol_class = type(
+            "ViewerProtocol",
+            (_Protocol,),
+            {"idle": float(config.idle_timeout), "max_connections": int(config.max_connections)},
+        )
+        self._uvicorn = uvicorn.Server(
+            uvicorn.Config(
+                _App(self),
+                http=protocol_class,
+                ws="none",
+                lifespan="off",
+                loop="asyncio",
+                interface="asgi3",
+                log_config=None,
+                log_level="error",
+                access_log=False,
+                proxy_headers=False,
+                server_header=False,
+                timeout_keep_alive=max(1, int(config.idle_timeout)),
+                timeout_graceful_shutdown=int(SHUTDOWN_GRACE),
+            )
+        )
 
     @property
     def url(self) -> str:
+        """The address to open; off loopback it carries the token (``?token=…``)."""
         host, port = self.server_address[:2]
         shown = f"[{host}]" if ":" in str(host) else host
-        return f"http://{shown}:{port}/"
+        return f"http://{shown}:{port}/" + (f"?token={self.token}" if self.token else "")
 
     def replace_session(self, new: session.Session) -> None:
         with self.lock:
@@ -85,72 +295,237 @@ class ViewerServer(ThreadingHTTPServer):
             self.initial_tf = None
         old.close()
 
+    def serve_forever(self) -> None:
+        """Serve until :meth:`shutdown`. Signals are left to the caller (KeyboardInterrupt on the
+        main thread reaches it as usual)."""
+        self._stopped.clear()
+        if threading.current_thread() is threading.main_thread():
+            # uvicorn takes over SIGINT/SIGTERM on the main thread and re-raises them after
+            # stopping; the CLI wants one clean path for both, so it serves from a helper thread.
+            worker = threading.Thread(target=self._serve, name="dvao-view-http", daemon=True)
+            worker.start()
+            while worker.is_alive():
+                worker.join(0.2)
+        else:
+            self._serve()
+
+    def _serve(self) -> None:
+        try:
+            self._uvicorn.run(sockets=[self.socket])
+        finally:
+            self._stopped.set()
+
     def shutdown(self) -> None:
-        super().shutdown()
+        """Stop serving (running requests get ``SHUTDOWN_GRACE`` s), then close the session."""
+        self.stopping.set()
+        self._uvicorn.should_exit = True
+        self._stopped.wait(SHUTDOWN_GRACE + 5)
         self.session.close()
 
+    def server_close(self) -> None:
+        self.socket.close()
 
-class Handler(BaseHTTPRequestHandler):
-    server: ViewerServer
-    protocol_version = "HTTP/1.1"
-    server_version = "dvao-view"
-    sys_version = ""
-
-    def log_message(
-        self, format: str, *args: Any
-    ) -> None:  # quiet: the terminal shows the URL only
-        pass
-
-    # ---------------------------------------------------------------- dispatch
-    def do_GET(self) -> None:
-        self._dispatch("GET")
-
-    def do_POST(self) -> None:
-        self._dispatch("POST")
-
-    def do_PUT(self) -> None:
-        self._dispatch("PUT")
-
-    def do_DELETE(self) -> None:
-        self._dispatch("DELETE")
-
-    def _dispatch(self, verb: str) -> None:
-        url = urlsplit(self.path)
-        path, query = url.path, parse_qs(url.query)
+    # ------------------------------------------------------------------ checks
+    def host_allowed(self, name: str) -> bool:
+        name = name.lower().rstrip(".")
+        if name in self.allow_hosts:
+            return True
+        if self.loopback:
+            return name in LOOPBACK_NAMES
+        if name == "localhost":
+            return True
         try:
-            self._check_host()
-            if verb == "POST" and not self.headers.get("X-Dvao-Client"):
-                raise ProtocolError(403, "POST requests need the X-Dvao-Client header")
-            route = ROUTES.get((verb, path))
-            if route is not None:
-                route(self, query)
-            elif verb == "GET" and path.startswith("/api/ao/volume/"):
-                self.ao_volume(path.rsplit("/", 1)[-1])
-            elif verb == "GET" and path.startswith("/api/presets/"):
-                self.preset(path.rsplit("/", 1)[-1])
-            elif verb == "GET" and (path == "/" or path.startswith("/static/")):
-                self.static(path)
-            elif path.startswith("/api/"):
-                raise ProtocolError(404, f"no API route {verb} {path}")
-            else:
-                raise ProtocolError(404, "not found")
+            ipaddress.ip_address(name)
+        except ValueError:
+            return False
+        return True
+
+    def token_ok(self, request: Request) -> bool:
+        given = (
+            request.headers.get("x-dvao-token")
+            or request.query_params.get("token")
+            or request.cookies.get(self.cookie)
+        )
+        return given is not None and hmac.compare_digest(
+            given.encode("utf-8"), str(self.token).encode("utf-8")
+        )
+
+    def check(self, request: Request) -> None:
+        """The checks every request passes before routing; a refusal raises ProtocolError(403)."""
+        host, port = _split_host(request.headers.get("host", ""))
+        if not self.host_allowed(host):
+            names = "127.0.0.1, localhost or ::1" if self.loopback else "an IP address, localhost"
+            raise ProtocolError(
+                403,
+                f"requests must address this server as {names}"
+                + ("" if self.loopback else " or a name given with --allow-host"),
+            )
+        path = request.url.path
+        if self.token and path.startswith("/api/") and not self.token_ok(request):
+            raise ProtocolError(
+                403, "this server needs its token: open the address dvao view printed (…?token=…)"
+            )
+        if request.method in SAFE_METHODS:
+            return
+        origin = request.headers.get("origin")
+        if origin is not None:
+            if not _same_origin(origin, host, port):
+                raise ProtocolError(403, f"requests from origin {origin[:100]!r} are refused")
+        else:
+            site = request.headers.get("sec-fetch-site")
+            if site is not None and site not in ("same-origin", "none"):
+                raise ProtocolError(403, f"requests from another origin ({site[:30]}) are refused")
+        if not request.headers.get("x-dvao-client"):
+            raise ProtocolError(
+                403, f"{request.method[:20]} requests need the X-Dvao-Client header"
+            )
+
+
+def _split_host(value: str) -> tuple[str, int]:
+    """A Host header → (name without brackets, port; 80 when absent)."""
+    value = value.strip()
+    if value.startswith("["):
+        name, _, rest = value[1:].partition("]")
+        port = rest[1:] if rest.startswith(":") else ""
+    elif value.count(":") == 1:
+        name, port = value.split(":")
+    else:
+        name, port = value, ""
+    try:
+        number = int(port) if port else 80
+    except ValueError:
+        number = -1
+    return name.lower(), number
+
+
+def _same_origin(origin: str, host: str, port: int) -> bool:
+    """Whether ``Origin`` is ``http://host:port`` (the origin the browser addressed)."""
+    try:
+        parts = urlsplit(origin)
+        origin_port = parts.port or 80
+    except ValueError:
+        return False
+    return (
+        parts.scheme == "http"
+        and (parts.hostname or "").lower() == host
+        and origin_port == port
+        and not parts.path.strip("/")
+        and not parts.username
+    )
+
+
+def _clean(message: str, filename: str = "") -> str:
+    """An error message fit for a reply: no server temporary paths, at most ``MAX_ERROR`` long."""
+    shown = filename or "the uploaded file"
+    message = _TEMP_PATH.sub(lambda _: shown, message)
+    if filename:
+        message = re.sub(
+            r"\b(upload|tf)\.[A-Za-z0-9.]*[A-Za-z0-9]\b", lambda _: filename, message, count=1
+        )
+    if len(message) > MAX_ERROR:
+        message = message[: MAX_ERROR - 1] + "…"
+    return message
+
+
+def _listen(host: str, port: int) -> socket.socket:
+    """A listening TCP socket for ``host`` (IPv4 or IPv6; names are resolved)."""
+    infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    family, kind, proto, _, address = infos[0]
+    sock = socket.socket(family, kind, proto)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind(address)
+        sock.listen(128)
+        sock.setblocking(False)
+    except OSError:
+        sock.close()
+        raise
+    return sock
+
+
+# ------------------------------------------------------------------------- the app
+class _App:
+    """The ASGI application: checks, routing, bodies, errors."""
+
+    def __init__(self, server: ViewerServer) -> None:
+        self.server = server
+
+    async def __call__(self, scope, receive, send) -> None:
+        if scope["type"] != "http":
+            return
+        body = _Body(scope, receive, self.server.config.idle_timeout)
+        request = Request(scope)
+        refused = False
+        try:
+            try:
+                self.server.check(request)
+            except ProtocolError:
+                refused = True
+                raise
+            response = await self.route(request, body)
         except ProtocolError as exc:
-            self.send_json({"error": exc.message}, exc.status)
+            response = error_reply(exc.status, exc.message, request)
         except DvaoError as exc:
-            self.send_json({"error": str(exc)}, 400)
-        except (BrokenPipeError, ConnectionResetError):
-            pass
+            response = error_reply(400, str(exc), request)
+        except _Disconnected:
+            return
         except Exception as exc:  # noqa: BLE001 - a bug answers 500 with one line, the server lives on
             traceback.print_exc()
-            self.send_json({"error": f"internal error {type(exc).__name__}: {exc}"}, 500)
+            response = error_reply(500, f"internal error {type(exc).__name__}: {exc}", request)
+        if refused or not body.done:
+            # The body was not read to its end (refused, or the route takes none): close the
+            # connection, so that no byte of it is ever taken for a request. Read small ones away
+            # first, so that the client sees the reply and not a reset.
+            try:
+                if not body.timed_out and body.length is not None and body.length <= DRAIN_LIMIT:
+                    await body.drain()
+            except (ProtocolError, _Disconnected):
+                pass
+            response.headers["Connection"] = "close"
+        await response(scope, receive, send)
 
-    def _check_host(self) -> None:
-        host = str(self.server.server_address[0])
-        if host not in ("127.0.0.1", "::1", "localhost"):
-            return
-        name = (self.headers.get("Host") or "").rsplit(":", 1)[0].strip("[]")
-        if name not in ("127.0.0.1", "localhost", "::1"):
-            raise ProtocolError(403, "requests must address this server as 127.0.0.1 or localhost")
+    async def route(self, request: Request, body: _Body) -> Response:
+        verb, path = request.method, request.url.path
+        lookup = "GET" if verb == "HEAD" else verb
+        if verb == "OPTIONS":
+            allowed = _allowed(path)
+            if not allowed:
+                raise ProtocolError(404, "not found")
+            return Response(status_code=204, headers={**COMMON_HEADERS, "Allow": allowed})
+        found = _find(lookup, path)
+        if found is None:
+            allowed = _allowed(path)
+            if allowed:
+                response = error_reply(405, f"{verb[:20]} is not allowed on {path[:100]}", request)
+                response.headers["Allow"] = allowed
+                return response
+            if path.startswith("/api/"):
+                raise ProtocolError(404, f"no API route {verb[:20]} {path[:100]}")
+            raise ProtocolError(404, "not found")
+        handler, limit, arg = found
+        data = None
+        if limit is not None:
+            data = await body.read(
+                self.server.config.max_upload if limit == "upload" else int(limit)
+            )
+        return await run_in_threadpool(handler, Handler(self.server, request, data), arg)
+
+
+def error_reply(status: int, message: str, request: Request | None = None) -> Response:
+    filename = request.headers.get("x-dvao-filename", "")[:100] if request is not None else ""
+    body = json.dumps({"error": _clean(message, filename)}).encode("utf-8")
+    return Response(body, status, headers=COMMON_HEADERS, media_type="application/json")
+
+
+class Handler:
+    """One request's view of the server for the route functions (run on a worker thread)."""
+
+    def __init__(self, server: ViewerServer, request: Request, body: bytes | None) -> None:
+        self.server = server
+        self.request = request
+        self.headers = request.headers
+        self.query = request.query_params
+        self.body = body
 
     # --------------------------------------------------------------- replies
     def send_bytes(
@@ -159,50 +534,19 @@ class Handler(BaseHTTPRequestHandler):
         content_type: str,
         status: int = 200,
         headers: dict[str, str] | None = None,
-    ) -> None:
-        self.send_response(status)
-        self.send_header("Content-Type", content_type)
-        self.send_header("Content-Length", str(len(body)))
-        self.send_header("Cache-Control", "no-store")
-        self.send_header("X-Content-Type-Options", "nosniff")
-        self.send_header(
-            "Content-Security-Policy",
-            "default-src 'self'; img-src 'self' data: blob:; style-src 'self' 'unsafe-inline'",
+    ) -> Response:
+        return Response(
+            body, status, headers={**COMMON_HEADERS, **(headers or {})}, media_type=content_type
         )
-        for key, value in (headers or {}).items():
-            self.send_header(key, value)
-        self.end_headers()
-        if self.command != "HEAD":
-            self.wfile.write(body)
 
-    def send_json(self, obj: Any, status: int = 200) -> None:
-        self.send_bytes(json.dumps(obj).encode("utf-8"), "application/json", status)
-
-    def read_body(self, limit: int) -> bytes:
-        length = self.headers.get("Content-Length")
-        if length is None:
-            raise ProtocolError(411, "a Content-Length header is required")
-        try:
-            n = int(length)
-        except ValueError:
-            raise ProtocolError(400, "Content-Length is not a number") from None
-        if n < 0:
-            raise ProtocolError(400, "Content-Length is negative")
-        if n > limit:
-            if n <= DRAIN_LIMIT:  # read it away, so the client sees the 413 and not a broken pipe
-                while n > 0:
-                    n -= len(self.rfile.read(min(n, 1 << 20)) or b"\0" * n)
-            self.close_connection = True
-            raise ProtocolError(
-                413, f"request body of {n} bytes exceeds the limit of {limit} bytes"
-            )
-        return self.rfile.read(n)
+    def send_json(self, obj: Any, status: int = 200) -> Response:
+        return self.send_bytes(json.dumps(obj).encode("utf-8"), "application/json", status)
 
     def read_json(self, name: str) -> Any:
-        return protocol.parse_json(self.read_body(MAX_JSON), name)
+        return protocol.parse_json(self.body or b"", name)
 
     # ----------------------------------------------------------------- routes
-    def static(self, path: str) -> None:
+    def static(self, path: str) -> Response:
         name = "index.html" if path == "/" else path[len("/static/") :]
         file = self.server.static_files.get(name) if _STATIC_NAME.match(name) else None
         if file is None:
@@ -210,90 +554,104 @@ class Handler(BaseHTTPRequestHandler):
         kind = mimetypes.guess_type(name)[0] or "application/octet-stream"
         if kind.startswith("text/") or kind.endswith("javascript"):
             kind += "; charset=utf-8"
-        self.send_bytes(file.read_bytes(), kind)
+        response = self.send_bytes(file.read_bytes(), kind)
+        if path == "/" and self.server.token and self.server.token_ok(self.request):
+            # Opened with ?token=…: the page's own API calls then carry it as a cookie, which
+            # no other site's requests carry (SameSite=Strict) and no script can read (HttpOnly).
+            response.set_cookie(
+                self.server.cookie, self.server.token, httponly=True, samesite="strict", path="/"
+            )
+        return response
 
-    def health(self, query) -> None:
-        self.send_json({"status": "ok"})
+    def health(self, _=None) -> Response:
+        return self.send_json({"status": "ok"})
 
-    def info(self, query) -> None:
+    def info(self, _=None) -> Response:
         info = self.server.session.info()
         info["presets"] = session.preset_names()
         info["export_formats"] = sorted(session.EXPORT_FORMATS)
         info["open_path"] = self.server.config.open_root is not None
         info["max_upload"] = self.server.config.max_upload
-        self.send_json(info)
+        return self.send_json(info)
 
-    def histogram(self, query) -> None:
-        self.send_json(self.server.session.histogram)
+    def histogram(self, _=None) -> Response:
+        return self.send_json(self.server.session.histogram)
 
-    def intensity(self, query) -> None:
+    def intensity(self, _=None) -> Response:
         body, headers = protocol.volume_payload(self.server.session.display)
-        self.send_bytes(body, "application/octet-stream", headers=headers)
+        return self.send_bytes(body, "application/octet-stream", headers=headers)
 
-    def initial_tf(self, query) -> None:
+    def initial_tf(self, _=None) -> Response:
         current = self.server.session
         tf = self.server.initial_tf or session.default_tf()
-        self.send_json(protocol.tf_to_message(current.normalized_tf(tf)))
+        return self.send_json(protocol.tf_to_message(current.normalized_tf(tf)))
 
-    def preset(self, name: str) -> None:
+    def preset(self, name: str) -> Response:
         if name not in session.preset_names():
-            raise ProtocolError(404, f"no preset {name!r}")
+            raise ProtocolError(404, f"no preset {name[:100]!r}")
         current = self.server.session
-        self.send_json(protocol.tf_to_message(current.normalized_tf(session.preset_tf(name))))
+        return self.send_json(
+            protocol.tf_to_message(current.normalized_tf(session.preset_tf(name)))
+        )
 
-    def ao_submit(self, query) -> None:
+    def ao_submit(self, _=None) -> Response:
         request = self.read_json("AORequest")
         tf = protocol.tf_from_message(request["tf"])
         refine = request.get("refine", request["method"] == "dvao")
         job = self.server.session.jobs.submit(tf, request["method"], refine)
-        self.send_json({"job": job})
+        return self.send_json({"job": job})
 
-    def ao_events(self, query) -> None:
+    def ao_events(self, _=None) -> Response:
         try:
-            after = int(query.get("after", ["0"])[0])
-            timeout = min(LONG_POLL_MAX, max(0.0, float(query.get("timeout", ["0"])[0])))
+            after = int(self.query.get("after", "0"))
+            timeout = min(LONG_POLL_MAX, max(0.0, float(self.query.get("timeout", "0"))))
         except ValueError:
             raise ProtocolError(400, "after and timeout must be numbers") from None
-        events, last = self.server.session.jobs.events(after, timeout)
-        self.send_json(protocol.validate("AOEvents", {"events": events, "last": last}))
+        deadline = time.monotonic() + timeout
+        while True:  # in slices, so that a shutdown does not wait for a 30 s poll
+            jobs = self.server.session.jobs
+            left = deadline - time.monotonic()
+            events, last = jobs.events(after, max(0.0, min(0.5, left)))
+            if events or left <= 0.5 or self.server.stopping.is_set():
+                break
+        return self.send_json(protocol.validate("AOEvents", {"events": events, "last": last}))
 
-    def ao_volume(self, seq: str) -> None:
+    def ao_volume(self, seq: str) -> Response:
         if not seq.isdigit():
             raise ProtocolError(404, "no such AO result")
         ao = self.server.session.jobs.result(int(seq))
         if ao is None:
-            raise ProtocolError(404, f"AO result {seq} is gone or never existed")
+            raise ProtocolError(404, f"AO result {seq[:20]} is gone or never existed")
         body, headers = protocol.volume_payload(ao)
-        self.send_bytes(body, "application/octet-stream", headers=headers)
+        return self.send_bytes(body, "application/octet-stream", headers=headers)
 
-    def tf_random(self, query) -> None:
+    def tf_random(self, _=None) -> Response:
         request = self.read_json("RandomTFRequest")
         current = self.server.session
         tf = session.random_tf(
             current.volume.data, request["seed"], request.get("variant", "paper")
         )
-        self.send_json(protocol.tf_to_message(current.normalized_tf(tf)))
+        return self.send_json(protocol.tf_to_message(current.normalized_tf(tf)))
 
-    def tf_import(self, query) -> None:
-        body = self.read_body(MAX_JSON)
+    def tf_import(self, _=None) -> Response:
         name = self.headers.get("X-Dvao-Filename") or ""
-        tf = session.read_tf_bytes(body, name)
-        self.send_json(protocol.tf_to_message(self.server.session.normalized_tf(tf)))
+        tf = session.read_tf_bytes(self.body or b"", name)
+        return self.send_json(protocol.tf_to_message(self.server.session.normalized_tf(tf)))
 
-    def tf_export(self, query) -> None:
+    def tf_export(self, _=None) -> Response:
         request = self.read_json("ExportRequest")
         tf = protocol.tf_from_message(request["tf"])
         norm = self.server.session.volume.meta.get("normalization") or {}
         if norm.get("high", 0) > norm.get("low", 0):  # lets data-space formats export data values
             tf = dataclasses.replace(tf, data_range=(float(norm["low"]), float(norm["high"])))
         body, filename = session.write_tf_bytes(tf, request["format"])
-        self.send_bytes(
+        return self.send_bytes(
             body,
             "application/octet-stream",
             headers={"Content-Disposition": f'attachment; filename="{filename}"'},
         )
 
-    def volume_open(self, query) -> None:
+    def volume_open(self, _=None) -> Response:
         request = self.read_json("OpenPathRequest")
         root = self.server.config.open_root
         if root is None:
@@ -307,30 +665,55 @@ class Handler(BaseHTTPRequestHandler):
         if not target.exists():
             raise ProtocolError(404, f"no such file below the open root: {request['path']}")
         self.server.replace_session(session.Session.open(target, self.server.config.session))
-        self.info(query)
+        return self.info()
 
-    def volume_upload(self, query) -> None:
-        body = self.read_body(self.server.config.max_upload)
+    def volume_upload(self, _=None) -> Response:
         name = self.headers.get("X-Dvao-Filename") or ""
-        new = session.Session.from_upload(body, name, self.server.config.session)
+        new = session.Session.from_upload(self.body or b"", name, self.server.config.session)
         self.server.replace_session(new)
-        self.info(query)
+        return self.info()
 
 
-ROUTES = {
-    ("GET", "/api/health"): Handler.health,
-    ("GET", "/api/info"): Handler.info,
-    ("GET", "/api/histogram"): Handler.histogram,
-    ("GET", "/api/volume/intensity"): Handler.intensity,
-    ("GET", "/api/tf/initial"): Handler.initial_tf,
-    ("POST", "/api/ao"): Handler.ao_submit,
-    ("GET", "/api/ao/events"): Handler.ao_events,
-    ("POST", "/api/tf/random"): Handler.tf_random,
-    ("POST", "/api/tf/import"): Handler.tf_import,
-    ("POST", "/api/tf/export"): Handler.tf_export,
-    ("POST", "/api/volume/open"): Handler.volume_open,
-    ("POST", "/api/volume/upload"): Handler.volume_upload,
+ROUTES: dict[tuple[str, str], tuple[Callable, int | str | None]] = {
+    ("GET", "/api/health"): (Handler.health, None),
+    ("GET", "/api/info"): (Handler.info, None),
+    ("GET", "/api/histogram"): (Handler.histogram, None),
+    ("GET", "/api/volume/intensity"): (Handler.intensity, None),
+    ("GET", "/api/tf/initial"): (Handler.initial_tf, None),
+    ("POST", "/api/ao"): (Handler.ao_submit, MAX_JSON),
+    ("GET", "/api/ao/events"): (Handler.ao_events, None),
+    ("POST", "/api/tf/random"): (Handler.tf_random, MAX_JSON),
+    ("POST", "/api/tf/import"): (Handler.tf_import, MAX_JSON),
+    ("POST", "/api/tf/export"): (Handler.tf_export, MAX_JSON),
+    ("POST", "/api/volume/open"): (Handler.volume_open, MAX_JSON),
+    ("POST", "/api/volume/upload"): (Handler.volume_upload, "upload"),
 }
+"""(method, path) → (handler, body limit: bytes, "upload" for ``max_upload``, None = no body)."""
+PREFIX_ROUTES: dict[tuple[str, str], Callable] = {
+    ("GET", "/api/ao/volume/"): Handler.ao_volume,
+    ("GET", "/api/presets/"): Handler.preset,
+}
+"""(method, path prefix) → handler of the last path segment."""
+
+
+def _find(verb: str, path: str) -> tuple[Callable, int | str | None, Any] | None:
+    if (verb, path) in ROUTES:
+        handler, limit = ROUTES[verb, path]
+        return handler, limit, None
+    for (method, prefix), handler in PREFIX_ROUTES.items():
+        if verb == method and path.startswith(prefix):
+            return handler, None, path.rsplit("/", 1)[-1]
+    if verb == "GET" and (path == "/" or path.startswith("/static/")):
+        return Handler.static, None, path
+    return None
+
+
+def _allowed(path: str) -> str:
+    """The Allow header for ``path`` ("" when nothing is served there)."""
+    verbs = [v for v in ("GET", "POST") if _find(v, path) is not None]
+    if "GET" in verbs:
+        verbs.insert(verbs.index("GET") + 1, "HEAD")
+    return ", ".join([*verbs, "OPTIONS"]) if verbs else ""
 
 
 def serve_in_thread(
@@ -338,14 +721,13 @@ def serve_in_thread(
 ) -> tuple[ViewerServer, threading.Thread]:
     """Start a server on a background thread (tests, benchmarks); stop it with ``server.shutdown()``."""
     server = ViewerServer(viewer_session, config, initial_tf)
+    server._stopped.clear()  # shutdown() waits for this thread even if it has not started yet
     thread = threading.Thread(target=server.serve_forever, name="dvao-view", daemon=True)
     thread.start()
     return server, thread
 
 
 def is_loopback(host: str) -> bool:
-    import ipaddress
-
     if host == "localhost":
         return True
     try:
