@@ -141,8 +141,9 @@ def test_a_page_on_another_local_origin_cannot_change_the_viewer():
         results = json.loads(found.group(1).replace("&quot;", '"'))
         assert len(results) == 7, results  # every attempt ran (no-cors ones resolve opaque)
         assert results[-2].startswith("error"), results  # the preflight is never granted
-        events, last = srv.session.jobs.events(0, 1.5)
-        assert events == [] and last == 0, f"a cross-origin request started AO: {events}"
+        events, last = srv.session.jobs.events(0, 0)  # event numbers are global
+        events += srv.session.jobs.events(last, 1.5)[0]
+        assert events == [], f"a cross-origin request started AO: {events}"
         info = srv.session.info()
         assert info["name"] == "mine" and info["shape"] == [8, 8, 8], info
     finally:

@@ -95,8 +95,11 @@ def statuses(data: bytes) -> list[int]:
 
 
 def no_ao_job(s: server.ViewerServer, wait: float = 1.0) -> bool:
-    events, last = s.session.jobs.events(0, wait)
-    return events == [] and last == 0
+    """No AO event so far, nor within ``wait`` s (event numbers are global across sessions)."""
+    events, last = s.session.jobs.events(0, 0)
+    if events:
+        return False
+    return s.session.jobs.events(last, wait)[0] == []
 
 
 def post(s, path, message, headers=None, host=None):
