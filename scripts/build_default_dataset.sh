@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The exact commands that built the training set of the shipped default model
-# (src/dvao/models/default/MODEL_CARD.md). Run from the repository root:
+# (src/dvao/models/paper/MODEL_CARD.md). Run from the repository root:
 #     scripts/build_default_dataset.sh [OUT]        (default OUT: data-build/default-64)
 # Two passes: 6 TFs per volume for every volume first, then up to K (default 10), so that a build
 # cut short still covers every volume. Each pass is one resumable call per window group, under the

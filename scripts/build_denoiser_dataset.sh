@@ -21,4 +21,4 @@ for i in $(seq 0 $((SHARDS - 1))); do
   nice -n 5 "$PY" -m dvao.data.denoise "$OUT/train" --shard "$i" "$SHARDS" -- "${TRAIN[@]}" &
 done
 wait
-"$PY" -m dvao.data.denoise "$OUT/tune" --shard 0 1 --items 4 2 0 -- "${TUNE[@]}"
+"$PY" -m dvao.data.denoise "$OUT/tune" --shard 0 1 --items 4 2 1 -- "${TUNE[@]}"

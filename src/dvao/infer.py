@@ -1,4 +1,8 @@
-"""Predict AO for any volume and TF with a trained DVAO model.
+"""Orchestration of AO: one front door for every method (:func:`ambient_occlusion`), and the
+learned models behind it (:class:`Predictor` for the paper's network, :class:`Denoiser` for the
+AO denoiser).
+
+The paper's network (DVAO, :class:`Predictor`):
 
 The pipeline mirrors dataset building (:mod:`dvao.data.build`, paper Sect. 3.1):
 
@@ -25,27 +29,10 @@ from typing import Any
 import numpy as np
 
 from dvao.errors import DvaoError
+from dvao.models import resolve_model  # noqa: E402,F401 (re-exported: the old home)
 from dvao.tf import TEXELS, TransferFunction
 from dvao.tf.crop import crop_to_tf
 from dvao.volume import Volume, normalization_of, resize_trilinear
-
-DEFAULT_MODEL = Path(__file__).with_name("models") / "default"
-"""The model shipped with dvao (see its MODEL_CARD.md)."""
-
-
-def resolve_model(model: str | Path) -> Path:
-    """``"default"`` → the shipped model folder; anything else is a path (model folder, run, file)."""
-    if str(model) == "default":
-        if not (DEFAULT_MODEL / "model.safetensors").is_file():
-            raise DvaoError(
-                f"no default model is installed (expected {DEFAULT_MODEL}/model.safetensors); "
-                "train one with `dvao train` and pass --model RUN"
-            )
-        return DEFAULT_MODEL
-    path = Path(model)
-    if not path.exists():
-        raise DvaoError(f"{path}: no such model file or folder")
-    return path
 
 
 def resolve_device(device: str) -> str:
@@ -81,7 +68,7 @@ class Prediction:
 class Predictor:
     """A loaded DVAO model that predicts AO volumes (state: the model and the encoder cache)."""
 
-    def __init__(self, model: str | Path = "default", device: str = "cpu", precision: str = "bf16"):
+    def __init__(self, model: str | Path = "paper", device: str = "cpu", precision: str = "bf16"):
         import torch
 
         from dvao.nn.inference import prepare_model
@@ -184,5 +171,293 @@ def predict_ao(
     device: str = "cpu",
     precision: str = "bf16",
 ) -> np.ndarray:
-    """Predicted AO (float32, volume's grid, 1 = unoccluded); the model stays loaded between calls."""
-    return _predictor(str(model), device, precision).predict(volume, tf).ao
+    """Learned AO (float32, volume's grid, 1 = unoccluded) by any model kind; models stay loaded."""
+    method = Method("dvao", model=str(model))
+    return ambient_occlusion(volume, tf, method, device=device, precision=precision).ao
+
+
+# --- the AO denoiser ------------------------------------------------------------------------------
+
+
+class Denoiser:
+    """A loaded AO denoiser (:mod:`dvao.nn.denoiser`): few-ray Monte Carlo, then the network."""
+
+    def __init__(self, model: str | Path = "default", device: str = "cpu", precision: str = "bf16"):
+        from dvao.models import load_denoiser
+        from dvao.nn.inference import keep_freed_memory
+
+        if precision not in PRECISIONS:
+            raise DvaoError(f"unknown precision {precision!r}; use {', '.join(PRECISIONS)}")
+        self.device = resolve_device(device)
+        self.path = resolve_model(model)
+        self.model, self.doc = load_denoiser(self.path, device=self.device)
+        if precision != "float32":
+            import torch
+
+            self.model = self.model.to(memory_format=torch.channels_last_3d)
+        if self.device == "cpu":
+            keep_freed_memory()
+        self.precision = precision
+        self.hint_rays = self.model.config.hint_rays
+
+    def __call__(
+        self, volume: Volume, tf: TransferFunction, progress: bool = False, cancel=None
+    ) -> np.ndarray:
+        """AO on ``volume``'s grid (normalised volume, normalised-space TF)."""
+        import torch
+
+        from dvao.ao import GROUND_TRUTH, monte_carlo_ao
+        from dvao.nn.measure import autocast
+        from dvao.tf import lookup
+
+        lut = tf.lookup_table(TEXELS)
+        hint = monte_carlo_ao(
+            volume.data,
+            lut,
+            volume.spacing,
+            GROUND_TRUTH.replace(rays=self.hint_rays),
+            device="cpu" if self.device == "cpu" else self.device,
+            progress=progress,
+            cancel=cancel,
+        )
+        opacity = lookup(lut, volume.data)
+        if not opacity.any():
+            return hint
+        dev = torch.device(self.device)
+        fmt = torch.contiguous_format if self.precision == "float32" else torch.channels_last_3d
+
+        def tensor(a: np.ndarray) -> torch.Tensor:
+            return torch.from_numpy(a)[None, None].to(dev).to(memory_format=fmt)
+
+        with torch.inference_mode(), autocast(dev, self.precision):
+            out = self.model(tensor(opacity), tensor(hint))
+        ao = out[0, 0].float().cpu().numpy()
+        if not np.isfinite(ao).all():
+            raise DvaoError(f"{self.path}: the model produced non-finite AO")
+        return np.ascontiguousarray(ao, dtype=np.float32)
+
+
+@functools.lru_cache(maxsize=4)
+def _denoiser(model: str, device: str, precision: str) -> Denoiser:
+    return Denoiser(model, device, precision)
+
+
+# --- one front door for every AO method ---------------------------------------------------------
+
+PRECISIONS = ("float32", "bf16", "fp16")
+DEFAULT_PRECISION = "bf16"
+"""Arithmetic of learned methods everywhere (CLI, viewer, benchmarks): bf16 autocast, as trained."""
+
+METHOD_HELP = (
+    "mc (ground truth, 512 rays), mc-N (Monte Carlo with N rays), mc-N+filter (then a guided "
+    "filter), lao / lao-N (Hernell's LAO, spread light; default 32 rays), lao-boundary[-N] "
+    "(= mc-N), dvao[:MODEL] (learned; MODEL = default, denoiser, paper or a path), auto "
+    "(the fastest method whose benchmarked SSIM-2D ≥ 0.90 at the nearest grid)"
+)
+
+
+@dataclass(frozen=True)
+class Method:
+    """A parsed AO method name (:func:`parse_method`)."""
+
+    family: str
+    """``mc``, ``lao`` or ``dvao``."""
+    rays: int | None = None
+    """Rays per voxel (mc, lao)."""
+    filter: bool = False
+    """Guided filter after Monte Carlo (``mc-N+filter``)."""
+    model: str | None = None
+    """Learned model name or path (dvao)."""
+
+    @property
+    def name(self) -> str:
+        """The canonical name (``mc-512`` for ``mc``, ``mc-32`` for ``lao-boundary``)."""
+        if self.family == "dvao":
+            return "dvao" if self.model in (None, "default") else f"dvao:{self.model}"
+        return f"{self.family}-{self.rays}" + ("+filter" if self.filter else "")
+
+
+def _rays(text: str, name: str) -> int:
+    from dvao.ao.settings import MAX_RAYS
+
+    try:
+        n = int(text)
+    except ValueError:
+        raise DvaoError(f"unknown AO method {name!r}: {text!r} is not a ray count") from None
+    if not 1 <= n <= MAX_RAYS:
+        raise DvaoError(f"AO method {name!r}: rays must be between 1 and {MAX_RAYS}, got {n}")
+    return n
+
+
+def parse_method(name: str, rays: int | None = None) -> Method:
+    """Parse an AO method name (see :data:`METHOD_HELP`); ``rays`` overrides the ray count.
+
+    >>> parse_method("lao-boundary").name, parse_method("mc").name, parse_method("mc-8+filter").name
+    ('mc-32', 'mc-512', 'mc-8+filter')
+    """
+    if rays is not None and (isinstance(rays, bool) or not isinstance(rays, int) or rays <= 0):
+        raise DvaoError(f"--rays must be a positive number of rays, got {rays}")
+    text = str(name).strip()
+    if text == "dvao" or text.startswith("dvao:"):
+        model = text[5:] or "default"
+        if rays is not None:
+            raise DvaoError("--rays does not apply to a learned method (its model fixes it)")
+        return Method("dvao", model=model)
+    filt = text.endswith("+filter")
+    base = text[: -len("+filter")] if filt else text
+    for prefix, family, default in (
+        ("lao-boundary", "mc", 32),
+        ("lao", "lao", 32),
+        ("mc", "mc", 512),
+    ):
+        if base == prefix or base.startswith(prefix + "-"):
+            n = _rays(base[len(prefix) + 1 :], text) if base != prefix else default
+            if filt and family != "mc":
+                raise DvaoError(f"unknown AO method {name!r}: +filter applies to mc-N only")
+            return Method(family, rays if rays is not None else n, filt)
+    raise DvaoError(f"unknown AO method {name!r}; use {METHOD_HELP}")
+
+
+@dataclass
+class AOResult:
+    """An AO volume on the input's grid with the record of how it was made."""
+
+    ao: np.ndarray
+    """float32 ``[z, y, x]`` in ``[0, 1]``, 1 = unoccluded."""
+    record: dict[str, Any]
+    """``method``, ``rays``, ``device``, ``shape``, ``grid``, ``seconds`` (all compute from the
+    loaded volume and TF to the AO on the volume's grid; no file I/O, no model loading),
+    ``settings`` and, for learned methods, ``model`` and ``precision``."""
+
+
+def ambient_occlusion(
+    volume: Volume,
+    tf: TransferFunction,
+    method: str | Method = "mc",
+    *,
+    rays: int | None = None,
+    step: float | None = None,
+    device: str = "cpu",
+    precision: str = DEFAULT_PRECISION,
+    progress: bool = False,
+    cancel=None,
+) -> AOResult:
+    """AO of a normalised ``volume`` under a normalised-space ``tf`` by any method.
+
+    >>> import numpy as np
+    >>> from dvao.volume import Volume, normalize
+    >>> from dvao.tf import preset
+    >>> v = normalize(Volume(np.random.default_rng(0).random((16, 16, 16), np.float32)))
+    >>> r = ambient_occlusion(v, preset("ramp"), "mc-8")
+    >>> r.ao.shape, r.record["method"], r.record["rays"]
+    ((16, 16, 16), 'mc-8', 8)
+    """
+    from dvao.ao import GROUND_TRUTH, LAO_PRESETS, local_ambient_occlusion, monte_carlo_ao
+
+    chosen = None
+    if method == "auto":
+        method, chosen = choose_method(volume.shape)
+    m = parse_method(method, rays) if not isinstance(method, Method) else method
+    normalization_of(volume)
+    record: dict[str, Any] = {
+        "method": m.name,
+        "rays": m.rays,
+        "device": device,
+        "shape": list(volume.shape),
+        "grid": int(max(volume.shape)),
+    }
+    if chosen is not None:
+        record["auto"] = chosen
+    if m.family == "dvao":
+        if step is not None:
+            raise DvaoError("--step does not apply to a learned method")
+        path = resolve_model(m.model or "default")
+        from dvao.models import model_kind
+
+        kind = model_kind(path)
+        if kind == "denoiser":
+            net = _denoiser(str(path), device, precision)
+            t0 = time.perf_counter()
+            ao = net(volume, tf, progress=progress, cancel=cancel)
+            seconds = time.perf_counter() - t0
+            record.update(rays=net.hint_rays, model_config=net.model.config.to_dict())
+        else:
+            pred = _predictor(str(path), device, precision)
+            t0 = time.perf_counter()
+            p = pred.predict(volume, tf)
+            seconds = time.perf_counter() - t0
+            ao = p.ao
+            record.update(grid=pred.size, network_seconds=p.seconds, box=p.box)
+            record.update(model_config=pred.config.to_dict(), injection=pred.config.injection)
+        record.update(model=str(path), kind=kind, precision=precision, seconds=seconds)
+        return AOResult(ao, record)
+    base = GROUND_TRUTH if m.family == "mc" else LAO_PRESETS["lao-32"]
+    changes: dict[str, Any] = {"rays": m.rays}
+    if step is not None:
+        changes["step"] = step
+    settings = base.replace(**changes)
+    t0 = time.perf_counter()
+    lut = tf.lookup_table(TEXELS)
+    kw = dict(device=device, progress=progress, cancel=cancel)
+    if m.family == "mc":
+        ao = monte_carlo_ao(volume.data, lut, volume.spacing, settings, **kw)
+    else:
+        ao = local_ambient_occlusion(volume.data, lut, volume.spacing, settings, **kw)
+    if m.filter:
+        from dvao.ao.filter import fitted_parameters, guided_filter
+        from dvao.tf import lookup
+
+        radius, eps = fitted_parameters(m.rays)
+        ao = guided_filter(ao, lookup(lut, volume.data), radius, eps)
+        record["filter"] = {"kind": "guided", "radius": radius, "eps": eps, "guide": "opacity"}
+    record.update(seconds=time.perf_counter() - t0, settings=settings.to_dict())
+    return AOResult(ao, record)
+
+
+# --- the default method, from the committed quality benchmark ------------------------------------
+
+FRONT_FILE = Path(__file__).with_name("models") / "front.json"
+"""Per grid, each method's mean SSIM-2D and median seconds on the pinned validation set: written
+by ``dvao bench quality --front`` (see BENCHMARKS.md, "Quality against time")."""
+
+AUTO_MIN_SSIM = 0.90
+
+
+def choose_method(
+    shape: tuple[int, ...], min_ssim: float = AUTO_MIN_SSIM, front: Path = FRONT_FILE
+) -> tuple[str, str]:
+    """``(method, why)``: the fastest benchmarked method with mean SSIM-2D ≥ ``min_ssim`` at the
+    benchmarked grid nearest to ``max(shape)`` (ground truth when none qualifies)."""
+    import json
+
+    try:
+        doc = json.loads(Path(front).read_text())
+        grids = {int(g): m for g, m in doc["grids"].items()}
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise DvaoError(
+            f"{front}: no usable committed benchmark for --method auto ({exc})"
+        ) from None
+    longest = int(max(shape))
+    grid = min(grids, key=lambda g: (abs(np.log(g / longest)), g))
+    ok = [
+        (s["seconds"], m) for m, s in grids[grid].items() if s["ssim2d"] >= min_ssim and _usable(m)
+    ]
+    if not ok:
+        return "mc", f"auto: mc (no benchmarked method reaches SSIM-2D {min_ssim} at grid {grid})"
+    seconds, method = min(ok)
+    s = grids[grid][method]
+    return method, (
+        f"auto: {method} (fastest with mean SSIM-2D ≥ {min_ssim:.2f} at grid {grid} in the "
+        f"committed benchmark: {s['ssim2d']:.3f}, {seconds:.2f} s)"
+    )
+
+
+def _usable(method: str) -> bool:
+    """A benchmarked method that this installation can run (its model is installed)."""
+    try:
+        m = parse_method(method)
+        if m.family == "dvao":
+            resolve_model(m.model or "default")
+    except DvaoError:
+        return False
+    return True

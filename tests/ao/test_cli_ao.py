@@ -49,7 +49,7 @@ def test_mc_writes_the_kernels_result_on_the_input_grid(case, capsys):
     norm = (vol.data - vol.data.min()) / (vol.data.max() - vol.data.min())
     want = monte_carlo_ao(norm, TF.lookup_table(), vol.spacing, AOSettings(rays=24))
     assert np.abs(ao.data - want).max() <= 1e-5
-    assert record["rays"] == 24 and record["method"] == "mc" and record["device"] == "cpu"
+    assert record["rays"] == 24 and record["method"] == "mc-24" and record["device"] == "cpu"
     assert record["backend"] == "numba"
     assert record["seconds"] > 0 and record["samples_per_second"] > 0
     assert (
@@ -77,7 +77,7 @@ def test_lao_preset_and_npy_output(case):
     norm = (vol.data - vol.data.min()) / (vol.data.max() - vol.data.min())
     want = local_ambient_occlusion(norm, TF.lookup_table(), vol.spacing, AOSettings(rays=16))
     assert np.abs(got - want).max() <= 1e-5
-    assert json.loads((tmp / "lao.npy.json").read_text())["method"] == "lao"
+    assert json.loads((tmp / "lao.npy.json").read_text())["method"].startswith("lao-")
 
 
 @pytest.mark.parametrize(

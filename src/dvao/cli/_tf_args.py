@@ -20,12 +20,11 @@ def tf_for_volume(path: str, volume):
 
     A name from :data:`dvao.tf.presets.PRESETS` is accepted in place of a path.
     """
-    from pathlib import Path
 
-    from dvao.tf.formats import read_tf
+    from dvao.tf.formats import read_tf, tf_spec_exists
     from dvao.volume import normalization_of
 
-    if not Path(path).exists():
+    if not tf_spec_exists(path):
         from dvao.tf import presets
 
         if path in presets.PRESETS:

@@ -14,9 +14,8 @@ from __future__ import annotations
 import argparse
 
 from dvao.cli._volume_args import VOLUME_HELP, add_volume_arguments
+from dvao.infer import METHOD_HELP, PRECISIONS
 from dvao.resources import available_memory
-
-METHODS = ("mc", "lao", "lao-boundary")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -40,16 +39,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--method",
-        choices=METHODS,
         default=None,
-        help="mc = ground truth (default), lao = LAO with spread light, "
-        "lao-boundary = LAO with light at the ray's end",
+        metavar="NAME",
+        help="AO method (default mc, the 512-ray ground truth): " + METHOD_HELP,
     )
     p.add_argument(
         "--preset",
         default=None,
         metavar="NAME",
         help="LAO preset: lao-16, lao-32 (default for LAO) or lao-190; implies --method lao",
+    )
+    p.add_argument(
+        "--model",
+        default=None,
+        metavar="NAME|DIR",
+        help="learned model for --method dvao (default, denoiser, paper, or a model folder)",
+    )
+    p.add_argument(
+        "--precision",
+        default=None,
+        choices=PRECISIONS,
+        help="arithmetic of a learned method (default bf16, as trained)",
     )
     p.add_argument("--rays", type=int, default=None, help="rays per voxel (default 512 for mc)")
     p.add_argument(
@@ -76,13 +86,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _settings(args: argparse.Namespace):
-    from dvao.ao import GROUND_TRUTH, LAO_PRESETS
+def _method(args: argparse.Namespace):
+    """The parsed method of ``--method``/``--preset``/``--rays``/``--model`` (refusals first)."""
+    from dvao.ao import LAO_PRESETS
     from dvao.errors import DvaoError
+    from dvao.infer import Method, parse_method
 
-    method = args.method or ("lao" if args.preset else "mc")
+    name = args.method or ("lao" if args.preset else "mc")
     if args.preset is not None:
-        if method == "mc":
+        if not name.startswith("lao"):
             raise DvaoError(
                 "--preset chooses an LAO ray count; use it with --method lao or lao-boundary"
             )
@@ -90,39 +102,46 @@ def _settings(args: argparse.Namespace):
             raise DvaoError(
                 f"unknown preset {args.preset!r}; choose one of {', '.join(LAO_PRESETS)}"
             )
-    base = GROUND_TRUTH if method == "mc" else LAO_PRESETS[args.preset or "lao-32"]
-    changes = {}
-    if args.rays is not None:
-        if args.rays <= 0:
-            raise DvaoError(f"--rays must be a positive number of rays, got {args.rays}")
-        changes["rays"] = args.rays
-    if args.step is not None:
-        if not args.step > 0:
-            raise DvaoError(f"--step must be a positive distance in world units, got {args.step}")
-        changes["step"] = args.step
-    return method, base.replace(**changes) if changes else base
+        name = name.split("-")[0] + ("-boundary" if "boundary" in name else "")
+        name += "-" + args.preset.split("-")[1]
+    method = parse_method(name, args.rays)
+    if args.model is not None:
+        if method.family != "dvao":
+            raise DvaoError("--model applies to --method dvao only")
+        method = Method("dvao", model=args.model)
+    if args.precision is not None and method.family != "dvao":
+        raise DvaoError("--precision applies to --method dvao only")
+    if args.step is not None and not args.step > 0:
+        raise DvaoError(f"--step must be a positive distance in world units, got {args.step}")
+    return method
 
 
 def run(args: argparse.Namespace) -> int:
-    import time
     from pathlib import Path
 
     import numpy as np
 
-    from dvao.ao import AO_METHODS, ray_geometry
+    from dvao.ao import GROUND_TRUTH, LAO_PRESETS, ray_geometry
     from dvao.ao.devices import backend_for
     from dvao.ao.monte_carlo import estimate_bytes, nominal_samples, opaque_bits
     from dvao.cli._common import check_outputs, print_json, volume_output, write_ao_output
     from dvao.cli._tf_args import tf_for_volume
     from dvao.cli._volume_args import volume_from_args
     from dvao.errors import DvaoError
+    from dvao.infer import DEFAULT_PRECISION, ambient_occlusion, resolve_model
 
-    method, settings = _settings(args)
+    method = _method(args)
     backend = backend_for(args.device)  # refuses an unknown device before any work
-    check_outputs(volume_output(args.output), [args.volume, args.tf])
+    inputs = [args.volume, args.tf]
+    if method.family == "dvao":
+        inputs.append(str(resolve_model(method.model or "default")))
+    check_outputs(volume_output(args.output), inputs)
     volume = volume_from_args(args, args.volume)
     tf = tf_for_volume(args.tf, volume)
     lut = tf.lookup_table()
+    rays = method.rays if method.family != "dvao" else 16
+    base = GROUND_TRUTH if method.family != "lao" else LAO_PRESETS["lao-32"]
+    settings = base.replace(rays=rays, **({"step": args.step} if args.step else {}))
     geo = ray_geometry(volume.shape, volume.spacing, settings)
     need = estimate_bytes(volume.shape, settings.rays, geo.samples)
     have = available_memory()
@@ -134,7 +153,6 @@ def run(args: argparse.Namespace) -> int:
     padded = np.pad(volume.data, 1)
     transparent = not opaque_bits(padded, lut).any()
     del padded
-    start = time.perf_counter()
     if transparent:
         if not args.allow_transparent:
             raise DvaoError(
@@ -142,35 +160,36 @@ def run(args: argparse.Namespace) -> int:
                 "everywhere; pass --allow-transparent to write that volume"
             )
         ao = np.ones(volume.shape, np.float32)
+        record = {"method": method.name, "rays": method.rays, "seconds": 0.0}
+        record.update(device=args.device, shape=list(volume.shape), grid=max(volume.shape))
     else:
-        ao = AO_METHODS[method](
-            volume.data,
-            lut,
-            volume.spacing,
-            settings,
+        result = ambient_occlusion(
+            volume,
+            tf,
+            method,
+            step=args.step,
             device=args.device,
+            precision=args.precision or DEFAULT_PRECISION,
             progress=not args.no_progress and not args.json,
         )
-    seconds = time.perf_counter() - start
-    samples = nominal_samples(volume.shape, settings.rays, geo.samples)
+        ao, record = result.ao, dict(result.record)
+    seconds = record["seconds"]
+    if method.family != "dvao":
+        samples = nominal_samples(volume.shape, settings.rays, geo.samples)
+        record["samples_per_ray"] = geo.samples
+        record["samples_per_second"] = samples / seconds if seconds > 0 else None
     out = Path(args.output)
-    record = {
-        "method": method,
-        "device": args.device,
-        "backend": backend,
-        "rays": settings.rays,
-        "samples_per_ray": geo.samples,
-        "seconds": seconds,
-        "samples_per_second": samples / seconds if seconds > 0 else None,
-        "shape": list(volume.shape),
-        "spacing": list(volume.spacing),
-        "settings": settings.to_dict(),
-        "transparent_tf": transparent,
-        "input": str(args.volume),
-        "tf": str(args.tf),
-        "normalization": volume.meta.get("normalization"),
-        "output": str(out),
-    }
+    record.update(
+        {
+            "backend": backend,
+            "spacing": list(volume.spacing),
+            "transparent_tf": transparent,
+            "input": str(args.volume),
+            "tf": str(args.tf),
+            "normalization": volume.meta.get("normalization"),
+            "output": str(out),
+        }
+    )
     write_ao_output(volume, ao, out, record)
     if args.json:
         print_json(record)

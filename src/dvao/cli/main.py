@@ -31,6 +31,7 @@ COMMANDS = (
     "render",
     "compare",
     "view",
+    "bench",
     "demo",
 )
 

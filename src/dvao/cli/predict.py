@@ -35,7 +35,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--precision",
         default="bf16",
-        choices=("float32", "bf16", "fp16"),
+        choices=("float32", "bf16", "fp16"),  # dvao.infer.PRECISIONS; bf16 = DEFAULT_PRECISION
         help="network arithmetic, as in training (normalisation layers stay float32); default bf16",
     )
     p.add_argument(
@@ -46,37 +46,34 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """The same computation as ``dvao ao --method dvao --model MODEL`` (one front door)."""
     from dvao.cli._common import check_outputs, volume_output, write_ao_output
-    from dvao.infer import Predictor
+    from dvao.infer import Method, ambient_occlusion, resolve_model
 
     t0 = time.perf_counter()
     check_outputs(volume_output(args.output), [args.volume, args.tf], models=[args.model])
+    resolve_model(args.model)  # refuses a missing model before the volume is read
     volume = volume_from_args(args, args.volume)
     tf = tf_for_volume(args.tf, volume)
-    predictor = Predictor(args.model, device=args.device, precision=args.precision)
-    pred = predictor.predict(volume, tf)
-    settings = {
+    result = ambient_occlusion(
+        volume, tf, Method("dvao", model=args.model), device=args.device, precision=args.precision
+    )
+    rec = result.record
+    box = rec.get("box")
+    report = {
+        **rec,
         "method": "dvao",
-        "model": str(predictor.path),
-        "model_config": predictor.config.to_dict(),
-        "device": args.device,
-        "precision": args.precision,
-        "crop_box": [list(b) for b in pred.box] if pred.box else None,
+        "total_seconds": time.perf_counter() - t0,
+        "output": str(args.output),
         "normalization": volume.meta.get("normalization"),
     }
-    report = {
-        "seconds": pred.seconds,
-        "total_seconds": time.perf_counter() - t0,
-        "device": args.device,
-        "method": "dvao",
-        "output": str(args.output),
-        "shape": list(volume.shape),
-        **{k: v for k, v in settings.items() if k not in ("method", "device")},
-    }
-    if pred.box is None:
+    if "box" in report:
+        report["crop_box"] = [list(b) for b in box] if box else None
+        del report["box"]
+    if rec.get("kind") == "dvao" and box is None:
         report["note"] = "the TF makes every voxel transparent: AO is 1 everywhere"
     write_ao_output(
-        volume, pred.ao, args.output, {**report, "input": str(args.volume), "tf": str(args.tf)}
+        volume, result.ao, args.output, {**report, "input": str(args.volume), "tf": str(args.tf)}
     )
     if args.json:
         from dvao.cli._common import print_json
@@ -84,9 +81,9 @@ def run(args: argparse.Namespace) -> int:
         print_json(report)
     else:
         print(
-            f"wrote {args.output}: DVAO prediction in {pred.seconds * 1000:.0f} ms "
-            f"({predictor.config.injection}, {predictor.size}³, {args.device})"
+            f"wrote {args.output}: learned AO ({rec['kind']}, {rec['model']}) in "
+            f"{rec['seconds'] * 1000:.0f} ms on {args.device}"
         )
-        if pred.box is None:
+        if "note" in report:
             print(report["note"])
     return 0

@@ -50,8 +50,8 @@ class GridPlan:
     items: int
 
 
-DEFAULT_PLAN = (GridPlan(48, 80, 12), GridPlan(80, 112, 6), GridPlan(112, 144, 2))
-"""Per volume: 12 items at 48–80 voxels, 6 at 80–112, 2 at 112–144 (cost grows as grid⁴)."""
+DEFAULT_PLAN = (GridPlan(48, 80, 10), GridPlan(80, 112, 3), GridPlan(112, 144, 1))
+"""Per volume: 10 items at 48–80 voxels, 3 at 80–112, 1 at 112–144 (cost grows as grid⁴)."""
 
 
 def item_rng(seed: int, sha256: str, k: int) -> np.random.Generator:

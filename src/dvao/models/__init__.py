@@ -1,4 +1,13 @@
-"""Shipped models. ``default/`` holds the default DVAO model (weights, config, model card)."""
+"""Shipped models and model folders.
+
+Each shipped model is a folder beside this file (weights, ``config.json``, ``MODEL_CARD.md``):
+
+- ``denoiser/``: the default learned AO (:mod:`dvao.nn.denoiser`; what ``--method dvao`` runs);
+- ``paper/``: the paper's DVAO network (Preclassified U-Net, 64³ crops; ``--method dvao:paper``).
+
+A model is named by one of these names, ``default``, or a path (model folder, training run or
+``.safetensors`` file): :func:`resolve_model`.
+"""
 
 from __future__ import annotations
 
@@ -6,12 +15,37 @@ from pathlib import Path
 
 from dvao.errors import DvaoError
 
+DEFAULT_MODEL = "denoiser"
+"""The shipped model that ``default`` names."""
+
+SHIPPED = ("denoiser", "paper")
+
+
+def shipped_model_dir(name: str) -> Path:
+    """The folder of a shipped model (``denoiser``, ``paper``; ``default`` = :data:`DEFAULT_MODEL`)."""
+    name = DEFAULT_MODEL if name == "default" else name
+    if name not in SHIPPED:
+        raise DvaoError(f"unknown shipped model {name!r}; one of default, {', '.join(SHIPPED)}")
+    path = Path(__file__).resolve().parent / name
+    if not (path / "model.safetensors").is_file():
+        raise DvaoError(f"the shipped model {name!r} is missing from this installation ({path})")
+    return path
+
 
 def default_model_dir() -> Path:
     """The folder of the shipped default model (``model.safetensors`` + ``config.json``)."""
-    path = Path(__file__).resolve().parent / "default"
-    if not (path / "model.safetensors").is_file():
-        raise DvaoError(f"the default model is missing from this installation ({path})")
+    return shipped_model_dir("default")
+
+
+def resolve_model(model: str | Path) -> Path:
+    """A shipped model's name (``default``, ``denoiser``, ``paper``) → its folder; else a path."""
+    if str(model) == "default" or str(model) in SHIPPED:
+        return shipped_model_dir(str(model))
+    path = Path(model)
+    if not path.exists():
+        raise DvaoError(
+            f"{path}: no such model file or folder (shipped models: default, {', '.join(SHIPPED)})"
+        )
     return path
 
 

@@ -45,6 +45,9 @@ class DenoiserConfig:
     """Fold factor ``r`` of the pixel unshuffle (1 = no folding: level 0 at full resolution)."""
     activation: str = "gelu"
     """``gelu``, ``mish`` or ``relu``."""
+    norm: bool = False
+    """GroupNorm (groups of 8 channels) after each convolution; its statistics are per input, so
+    a model trained on patches sees other statistics on a whole volume."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.hint_rays, int) or not 1 <= self.hint_rays <= 4096:
@@ -101,10 +104,15 @@ def shuffle3d(x: torch.Tensor, r: int) -> torch.Tensor:
     return x.reshape(b, co, d * r, h * r, w * r)
 
 
-def _block(cin: int, cout: int, act: type[nn.Module], convs: int = 2) -> nn.Sequential:
+def _block(
+    cin: int, cout: int, act: type[nn.Module], convs: int = 2, norm: bool = False
+) -> nn.Sequential:
     layers: list[nn.Module] = []
     for i in range(convs):
-        layers += [nn.Conv3d(cin if i == 0 else cout, cout, 3, padding=1), act()]
+        layers.append(nn.Conv3d(cin if i == 0 else cout, cout, 3, padding=1))
+        if norm:
+            layers.append(nn.GroupNorm(max(1, cout // 8), cout))
+        layers.append(act())
     return nn.Sequential(*layers)
 
 
@@ -119,10 +127,16 @@ class AODenoiser(nn.Module):
         f, r = config.filters, config.unshuffle
         act = _ACTIVATIONS[config.activation]
         self.encoders = nn.ModuleList(
-            [_block(2 * r**3 if i == 0 else f[i - 1], f[i], act) for i in range(len(f))]
+            [
+                _block(2 * r**3 if i == 0 else f[i - 1], f[i], act, norm=config.norm)
+                for i in range(len(f))
+            ]
         )
         self.decoders = nn.ModuleList(
-            [_block(f[i + 1] + f[i], f[i], act, convs=1) for i in range(len(f) - 1)]
+            [
+                _block(f[i + 1] + f[i], f[i], act, convs=1, norm=config.norm)
+                for i in range(len(f) - 1)
+            ]
         )
         self.head = nn.Conv3d(f[0], r**3, 1)
         nn.init.zeros_(self.head.weight)

@@ -33,7 +33,8 @@ class DenoiserTraining:
     steps: int = 3000
     batch: int = 4
     patch: int = 48
-    lr: float = 2e-3
+    lr: float = 1e-3
+    warmup: int = 100
     lr_final: float = 5e-5
     mse_weight: float = 10.0
     eval_every: int = 250
@@ -105,10 +106,15 @@ def batch(items, size: int, n: int, rng: np.random.Generator) -> list[torch.Tens
     return [torch.from_numpy(np.stack([p[j] for p in parts]))[:, None] for j in range(3)]
 
 
-def loss_fn(pred: torch.Tensor, target: torch.Tensor, mse_weight: float) -> torch.Tensor:
+def loss_fn(
+    pred: torch.Tensor, target: torch.Tensor, mse_weight: float, slices: int = 2
+) -> torch.Tensor:
+    """``DSSIM-2D + w · MSE``; SSIM-2D over every ``slices``-th z-slice (an unbiased estimate of
+    the mean over all slices at a fraction of the cost: SSIM dominates a step's time)."""
     from dvao.metrics.ssim import mse, ssim2d
 
-    return 1.0 - ssim2d(pred, target) + mse_weight * mse(pred, target)
+    s = slice(None, None, slices)
+    return 1.0 - ssim2d(pred[:, :, s], target[:, :, s]) + mse_weight * mse(pred, target)
 
 
 def evaluate(model: AODenoiser, items, threads: int | None = None) -> dict[str, float]:
@@ -131,7 +137,10 @@ def evaluate(model: AODenoiser, items, threads: int | None = None) -> dict[str, 
 
 
 def _lr(settings: DenoiserTraining, step: int) -> float:
-    t = min(1.0, step / max(1, settings.steps))
+    """Linear warm-up over ``warmup`` steps, then a cosine decay to ``lr_final``."""
+    if step < settings.warmup:
+        return settings.lr * (step + 1) / settings.warmup
+    t = min(1.0, (step - settings.warmup) / max(1, settings.steps - settings.warmup))
     return settings.lr_final + 0.5 * (settings.lr - settings.lr_final) * (1 + math.cos(math.pi * t))
 
 
@@ -266,19 +275,25 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("tune")
     p.add_argument("run")
     d = DenoiserTraining()
-    for name in ("steps", "batch", "patch", "eval_every", "seed", "threads"):
+    for name in ("steps", "batch", "patch", "eval_every", "seed", "threads", "warmup"):
         p.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(d, name))
     for name in ("lr", "lr_final", "mse_weight"):
         p.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(d, name))
     p.add_argument("--hint-rays", type=int, default=8)
     p.add_argument("--filters", type=int, nargs="+", default=[16, 32, 64])
     p.add_argument("--unshuffle", type=int, default=2)
+    p.add_argument("--norm", action="store_true", help="GroupNorm after each convolution")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--max-minutes", type=float, default=None)
     a = p.parse_args(argv)
-    model = DenoiserConfig(hint_rays=a.hint_rays, filters=tuple(a.filters), unshuffle=a.unshuffle)
+    model = DenoiserConfig(
+        hint_rays=a.hint_rays, filters=tuple(a.filters), unshuffle=a.unshuffle, norm=a.norm
+    )
     settings = DenoiserTraining(
-        **{k: getattr(a, k) for k in ("steps", "batch", "patch", "eval_every", "seed", "threads")},
+        **{
+            k: getattr(a, k)
+            for k in ("steps", "batch", "patch", "eval_every", "seed", "threads", "warmup")
+        },
         **{k: getattr(a, k) for k in ("lr", "lr_final", "mse_weight")},
         model=model.to_dict(),
     )

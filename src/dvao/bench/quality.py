@@ -1,0 +1,374 @@
+"""``dvao bench quality``: every AO method's quality against its time, on the same items.
+
+For each volume, grid and TF: the 512-ray ground truth on that grid (cached on disk), then every
+method through the one front door (:func:`dvao.infer.ambient_occlusion`), scored with SSIM-2D,
+SSIM-3D and MSE over the TF's non-transparent bounding box (as the paper's crops) and SSIM-2D over
+the whole grid. ``seconds`` is the median of ``repeats`` warm runs, interleaved across methods
+after one warm-up run of each, of the front door's own ``seconds`` (all compute from the loaded
+volume and TF to the AO on the volume's grid).
+
+A grid ``N`` resamples the volume so that its longest axis has N voxels; the resampled volume is
+then a scan in its own right (unit = its smallest spacing, reach = 10 % of its diagonal). Grid
+``native`` keeps the file's grid.
+
+Method docs: ``docs/benchmarks.md`` ("Quality against time"). Output: a table on stdout, JSON
+(one record per volume, TF, grid and method, plus the machine) and a Pareto plot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import resource
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dvao.errors import DvaoError
+
+DEFAULT_METHODS = (
+    "mc-4",
+    "mc-8",
+    "mc-16",
+    "mc-32",
+    "mc-64",
+    "mc-128",
+    "lao-16",
+    "lao-32",
+    "mc-4+filter",
+    "mc-8+filter",
+    "mc-16+filter",
+    "dvao",
+    "dvao:paper",
+)
+REPO_SET = Path(__file__).resolve().parents[3] / "docs" / "benchmarks" / "validation.json"
+
+
+def family(method: str) -> str:
+    """The curve a method belongs to in the plot: mc, mc+filter, lao, or the model."""
+    if method.startswith("dvao"):
+        return method
+    base = method.split("-")[0]
+    return base + ("+filter" if method.endswith("+filter") else "")
+
+
+def _grid_volume(volume, grid):
+    from dvao.volume.grid import resample_to_grid
+
+    return volume if grid == "native" else resample_to_grid(volume, int(grid))
+
+
+def _digest(volume, tf) -> str:
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(volume.data).tobytes())
+    h.update(repr((volume.shape, volume.spacing)).encode())
+    h.update(tf.lookup_table().tobytes())
+    return h.hexdigest()[:24]
+
+
+def ground_truth(volume, tf, cache: Path | None) -> tuple[np.ndarray, float | None]:
+    """512-ray AO of ``volume`` (cached in ``cache`` by a digest of volume, spacing and TF)."""
+    from dvao.infer import ambient_occlusion
+
+    path = cache / f"gt-{_digest(volume, tf)}.npy" if cache is not None else None
+    if path is not None and path.exists():
+        return np.load(path), None
+    r = ambient_occlusion(volume, tf, "mc")
+    if path is not None:
+        from dvao.atomic import atomic_path
+
+        cache.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path) as tmp:
+            np.save(tmp, r.ao)
+    return r.ao, r.record["seconds"]
+
+
+def score(ao: np.ndarray, gt: np.ndarray, opacity: np.ndarray) -> dict[str, float]:
+    """SSIM-2D, SSIM-3D, MSE over the TF's non-transparent box; SSIM-2D over the whole grid."""
+    from dvao.tf import opacity_bounding_box
+
+    box = opacity_bounding_box(opacity)
+    if box is None:
+        raise DvaoError("the TF leaves every voxel of this volume transparent")
+    sl = tuple(slice(*_widen(lo, hi, n)) for (lo, hi), n in zip(box, ao.shape))
+    crop = _metrics(ao[sl], gt[sl])
+    whole = _metrics(ao, gt)
+    return {**crop, "ssim2d_whole": whole["ssim2d"], "mse_whole": whole["mse"]}
+
+
+SSIM_WINDOW = 11
+"""SSIM's Gaussian window needs this many voxels along each windowed axis."""
+
+
+def _widen(lo: int, hi: int, n: int) -> tuple[int, int]:
+    """A box side widened (centred, within ``[0, n)``) to at least :data:`SSIM_WINDOW` voxels."""
+    need = min(n, SSIM_WINDOW) - (hi - lo)
+    if need <= 0:
+        return lo, hi
+    lo = max(0, lo - need // 2)
+    hi = min(n, lo + max(hi - lo + need, 0))
+    return max(0, hi - max(SSIM_WINDOW, 0) if hi - lo < SSIM_WINDOW else lo), hi
+
+
+def _metrics(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
+    """:func:`dvao.metrics.evaluate.ao_metrics`; SSIM-3D is NaN for volumes thinner than the
+    window (a few-slice MR), SSIM-2D needs only the slices' rows and columns."""
+    import torch
+
+    from dvao.metrics.ssim import mse, ssim2d, ssim3d
+
+    p = torch.from_numpy(np.ascontiguousarray(a, np.float64))[None, None]
+    t = torch.from_numpy(np.ascontiguousarray(b, np.float64))[None, None]
+    thin = min(a.shape) < SSIM_WINDOW
+    return {
+        "ssim2d": float(ssim2d(p, t)),
+        "ssim3d": float("nan") if thin else float(ssim3d(p, t)),
+        "mse": float(mse(p, t)),
+    }
+
+
+def run_item(volume, tf, methods, repeats: int, cache: Path | None, log) -> list[dict]:
+    """Records of every method on one (volume on its grid, TF)."""
+    from dvao.infer import ambient_occlusion, parse_method
+    from dvao.tf import lookup
+
+    opacity = lookup(tf.lookup_table(), volume.data)
+    gt, gt_seconds = ground_truth(volume, tf, cache)
+    parsed = [parse_method(m) for m in methods]
+    scores, times, records = {}, {m: [] for m in methods}, {}
+    for name, m in zip(methods, parsed):  # warm-up run, scored
+        r = ambient_occlusion(volume, tf, m)
+        scores[name] = score(r.ao, gt, opacity)
+        records[name] = r.record
+    for _ in range(repeats):  # interleaved timed runs
+        for name, m in zip(methods, parsed):
+            times[name].append(ambient_occlusion(volume, tf, m).record["seconds"])
+    out = []
+    for name in methods:
+        t = times[name]
+        out.append(
+            {
+                "method": name,
+                **{k: float(v) for k, v in scores[name].items()},
+                "seconds": statistics.median(t),
+                "seconds_min": min(t),
+                "seconds_max": max(t),
+                "rays": records[name].get("rays"),
+                "model": records[name].get("model"),
+            }
+        )
+        log(
+            f"  {name:14s} SSIM-2D {scores[name]['ssim2d']:.4f}  MSE {scores[name]['mse']:.2e}  "
+            f"{statistics.median(t):.3f} s"
+        )
+    if gt_seconds is not None:
+        log(f"  (ground truth {gt_seconds:.1f} s)")
+    return out
+
+
+def items_from_set(set_path: Path, data_root: Path, volumes: list[str] | None):
+    """``(name, path, [(tf_name, tf), ...])`` of the pinned validation set (sha256 checked)."""
+    from dvao.data.build import source_sha256
+    from dvao.tf.formats import tf_from_document
+
+    doc = json.loads(Path(set_path).read_text())
+    out = []
+    for v in doc["volumes"]:
+        if volumes and v["name"] not in volumes:
+            continue
+        path = data_root / v["path"]
+        if not path.exists():
+            raise DvaoError(f"{path}: validation volume missing (is --data right?)")
+        if source_sha256(path) != v["sha256"]:
+            raise DvaoError(f"{path}: sha256 differs from {set_path}; the set is pinned")
+        tfs = [(t["name"], tf_from_document(t["tf"], t["name"])) for t in v["tfs"]]
+        out.append((v["name"], path, tfs))
+    return out, doc.get("native")
+
+
+def items_from_args(paths: list[str], tf_files: list[str], tfs: int):
+    """``(name, path, [(tf_name, tf), ...])`` for volumes given on the command line."""
+    from dvao.cli._tf_args import tf_for_volume
+    from dvao.tf import random_transfer_function
+    from dvao.volume import load_volume
+
+    out = []
+    for p in paths:
+        v = load_volume(p)
+        chosen = [(Path(f).name, tf_for_volume(f, v)) for f in tf_files]
+        chosen += [(f"random-{s}", random_transfer_function(v.data, s)) for s in range(tfs)]
+        if not chosen:
+            raise DvaoError("no TF to score: give --tf FILE and/or --tfs N")
+        out.append((Path(p).name, Path(p), chosen))
+    return out
+
+
+def summarize(records: list[dict]) -> dict[str, dict[str, dict[str, float]]]:
+    """``grid → method → means`` (ssim2d, ssim3d, mse, ssim2d_whole, median seconds, items)."""
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for grid in dict.fromkeys(str(r["grid"]) for r in records):
+        rows = [r for r in records if str(r["grid"]) == grid]
+        out[grid] = {}
+        for m in dict.fromkeys(r["method"] for r in rows):
+            sel = [r for r in rows if r["method"] == m]
+            out[grid][m] = {
+                k: float(np.nanmean([r[k] for r in sel]))
+                for k in ("ssim2d", "ssim3d", "mse", "ssim2d_whole")
+            }
+            out[grid][m]["seconds"] = float(np.median([r["seconds"] for r in sel]))
+            out[grid][m]["items"] = len(sel)
+    return out
+
+
+def table(summary) -> str:
+    lines = []
+    for grid, methods in summary.items():
+        n = next(iter(methods.values()))["items"]
+        lines.append(f"\ngrid {grid} ({n} items)")
+        lines.append("| method | SSIM-2D | SSIM-3D | MSE | SSIM-2D whole | median s |")
+        lines.append("|---|---|---|---|---|---|")
+        for m, s in sorted(methods.items(), key=lambda kv: kv[1]["seconds"]):
+            lines.append(
+                f"| {m} | {s['ssim2d']:.4f} | {s['ssim3d']:.4f} | {s['mse']:.2e} | "
+                f"{s['ssim2d_whole']:.4f} | {s['seconds']:.3f} |"
+            )
+    return "\n".join(lines)
+
+
+def plot(summary, path: str | Path, title: str = "") -> None:
+    """SSIM-2D against seconds (log), one curve per method family and grid, points labelled."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from dvao.atomic import atomic_path
+
+    grids = list(summary)
+    fig, axes = plt.subplots(1, len(grids), figsize=(6 * len(grids), 4.8), squeeze=False)
+    for ax, grid in zip(axes[0], grids):
+        by_family: dict[str, list] = {}
+        for m, s in summary[grid].items():
+            by_family.setdefault(family(m), []).append((s["seconds"], s["ssim2d"], m))
+        for fam, pts in sorted(by_family.items()):
+            pts.sort()
+            xs, ys, names = zip(*pts)
+            ax.plot(xs, ys, "o-" if len(pts) > 1 else "s", label=fam)
+            for x, y, n in pts:
+                ax.annotate(n, (x, y), textcoords="offset points", xytext=(4, -10), fontsize=7)
+        ax.set_xscale("log")
+        ax.set_xlabel("seconds (warm median, log scale)")
+        ax.set_ylabel("mean SSIM-2D (TF box)")
+        ax.set_title(f"grid {grid}")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8, loc="lower right")
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    from dvao.bench._method import machine_info, write_json
+    from dvao.infer import parse_method
+
+    methods = args.methods or list(DEFAULT_METHODS)
+    for m in methods:
+        parse_method(m)  # unknown names refused before any work
+    if args.repeats < 1:
+        raise DvaoError(f"--repeats must be at least 1, got {args.repeats}")
+    grids = []
+    for g in args.grid or ["64"]:
+        if g != "native" and not (g.isdigit() and 8 <= int(g) <= 1024):
+            raise DvaoError(f"--grid takes a longest axis in 8…1024 or 'native', got {g!r}")
+        grids.append(g)
+    for out in (args.json, args.plot):
+        if out is not None and Path(out).is_dir():
+            raise DvaoError(f"{out}: is a folder, not an output file")
+    if args.volumes:
+        items = items_from_args(args.volumes, args.tf or [], args.tfs)
+        native = None
+    else:
+        items, native = items_from_set(Path(args.set), Path(args.data), args.only)
+    cache = Path(args.cache) if args.cache else None
+    log = print if not args.quiet else (lambda *a, **k: None)
+    from dvao.volume import load_volume
+
+    records = []
+    peak = {}
+    for name, path, tfs in items:
+        volume = load_volume(path)
+        for grid in grids:
+            if grid == "native" and args.native_only_set and native and name != native:
+                continue
+            v = _grid_volume(volume, grid)
+            for tf_name, tf in tfs[: args.max_tfs] if args.max_tfs else tfs:
+                log(f"{name} grid {grid} {list(v.shape)} TF {tf_name}")
+                before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+                for r in run_item(v, tf, methods, args.repeats, cache, log):
+                    records.append(
+                        {"volume": name, "tf": tf_name, "grid": grid, "shape": list(v.shape), **r}
+                    )
+                if grid == "native":
+                    peak[name] = max(before, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+    summary = summarize(records)
+    print(table(summary))
+    doc = {
+        "benchmark": "quality",
+        "command": " ".join(sys.argv),
+        "machine": machine_info(),
+        "methods": methods,
+        "repeats": args.repeats,
+        "peak_rss_mib_native": {k: v / 1024 for k, v in peak.items()},
+        "summary": summary,
+        "records": records,
+    }
+    if args.json:
+        write_json(args.json, doc)
+    if args.plot:
+        plot(summary, args.plot, title=f"{len(records)} records, {time.strftime('%Y-%m-%d')}")
+    return 0
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("volumes", nargs="*", metavar="VOLUME", help="volumes (default: the pinned set)")
+    p.add_argument("--tf", action="append", metavar="FILE", help="a TF file or preset to score")
+    p.add_argument("--tfs", type=int, default=0, help="random TFs (paper generator) per volume")
+    p.add_argument(
+        "--grid", action="append", metavar="N", help="longest axis N, or 'native' (repeatable)"
+    )
+    p.add_argument("--methods", nargs="+", metavar="M", help="method names (dvao ao --method)")
+    p.add_argument("--repeats", type=int, default=5, help="timed runs per method (default 5)")
+    p.add_argument("--json", metavar="OUT", help="write every record and the summary")
+    p.add_argument("--plot", metavar="OUT.png", help="write the Pareto plot")
+    p.add_argument("--set", default=str(REPO_SET), help="the pinned validation set (JSON)")
+    p.add_argument("--data", default="../shared/data", help="folder the set's paths are under")
+    p.add_argument("--only", nargs="+", metavar="NAME", help="only these volumes of the set")
+    p.add_argument("--max-tfs", type=int, default=None, help="at most this many TFs per volume")
+    p.add_argument(
+        "--native-only-set",
+        action="store_true",
+        help="grid 'native' only for the set's designated largest volume",
+    )
+    p.add_argument("--cache", default=None, help="folder to cache ground truths in")
+    p.add_argument("--quiet", action="store_true")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m dvao.bench.quality", description=__doc__)
+    add_arguments(p)
+    try:
+        return run(p.parse_args(argv))
+    except DvaoError as exc:
+        print(f"dvao bench quality: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
