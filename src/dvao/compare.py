@@ -1,13 +1,12 @@
 """Side-by-side comparison of AO methods (the paper's Fig. 4, Fig. 8 and Table 3 in one run).
 
-For one volume and TF: the ground truth (Monte Carlo, 512 rays), the DVAO prediction and LAO, each
-timed; SSIM-2D, SSIM-3D and MSE of each against the ground truth; and renders without AO, with
+For one volume and TF: the ground truth (Monte Carlo, 512 rays) and other methods through the one
+front door (by default the quality benchmark's pick, the learned default and LAO-32), each timed; SSIM-2D, SSIM-3D and MSE of each against the ground truth; and renders without AO, with
 each AO, AO-only views and render differences against the ground truth.
 """
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -16,8 +15,6 @@ import numpy as np
 from dvao.errors import DvaoError
 from dvao.tf import TransferFunction
 from dvao.volume import Volume
-
-GROUND_TRUTH = "mc"
 
 
 @dataclass
@@ -52,52 +49,82 @@ def ao_only_tf(tf: TransferFunction) -> TransferFunction:
     return replace(tf, color_points=np.array([[0.0, 1, 1, 1], [1.0, 1, 1, 1]]))
 
 
+def label(method: str) -> str:
+    """The name a method has in figures and tables (``DVAO``, ``LAO-32``, ``mc-16``, ...)."""
+    if method == "dvao":
+        return "DVAO"
+    if method.startswith("dvao:"):
+        return "DVAO " + method[5:]
+    if method.startswith("lao-") and method[4:].isdigit():
+        return method.upper()
+    return method
+
+
+DEFAULT_METHODS = ("auto", "dvao", "lao-32")
+"""What ``dvao compare`` sets beside the ground truth: the benchmark's pick, the learned default
+and the paper's classical baseline."""
+
+
 def compute_methods(
     volume: Volume,
     tf: TransferFunction,
     *,
-    model: str = "default",
+    methods: tuple[str, ...] | list[str] | None = None,
+    model: str | None = None,
     lao: str = "lao-32",
     device: str = "cpu",
     progress: bool = False,
     notes: list[str] | None = None,
 ) -> dict[str, MethodResult]:
-    """Ground truth, DVAO (skipped with a note when no model is installed) and LAO, timed."""
-    from dvao.ao import LAO_PRESETS, ambient_occlusion
+    """Ground truth and ``methods`` (names of :func:`dvao.infer.parse_method`, or ``auto``), each
+    through the front door and timed on a second (warm) run; a learned method without a usable
+    model is skipped with a note. ``model`` replaces the default of ``dvao``; ``lao`` names the
+    LAO preset of the default set."""
+    from dvao.ao import LAO_PRESETS
+    from dvao.infer import Method, ambient_occlusion, parse_method
     from dvao.metrics.evaluate import ao_metrics
 
     notes = notes if notes is not None else []
     if lao not in LAO_PRESETS:
         raise DvaoError(f"unknown LAO preset {lao!r}; choose one of {', '.join(LAO_PRESETS)}")
+    if methods is None:
+        methods = [lao if m == "lao-32" else m for m in DEFAULT_METHODS]
+    for m in methods:
+        if m != "auto":
+            parse_method(m)  # unknown names refused before any work
     results: dict[str, MethodResult] = {}
-    t0 = time.perf_counter()
-    gt = ambient_occlusion(volume, tf, method="mc", device=device, progress=progress)
+    gt = ambient_occlusion(volume, tf, "mc", device=device, progress=progress)
     results["ground truth"] = MethodResult(
-        "ground truth", gt, time.perf_counter() - t0, info={"rays": 512}
+        "ground truth", gt.ao, gt.record["seconds"], info={"rays": 512}
     )
-    try:
-        from dvao.infer import Predictor
+    for name in methods:
+        if name == "auto":
+            from dvao.infer import choose_method
 
-        predictor = Predictor(model, device=device)
-    except DvaoError as exc:
-        notes.append(f"DVAO skipped: {exc}")
-    else:
-        predictor.predict(volume, tf)  # warm-up: first-call allocations are not the method's cost
-        pred = predictor.predict(volume, tf)
-        results["DVAO"] = MethodResult(
-            "DVAO",
-            pred.ao,
-            pred.seconds,
-            info={"model": str(predictor.path), "size": predictor.size},
-        )
-    preset = LAO_PRESETS[lao]
-    t0 = time.perf_counter()
-    lao_ao = ambient_occlusion(volume, tf, method="lao", settings=preset, device=device)
-    results[lao.upper()] = MethodResult(
-        lao.upper(), lao_ao, time.perf_counter() - t0, info={"rays": preset.rays}
-    )
+            try:
+                name, why = choose_method(volume.shape)
+            except DvaoError as exc:
+                notes.append(f"auto skipped: {exc}")
+                continue
+            notes.append(why)
+        m = parse_method(name)
+        if m.family == "dvao" and model is not None and m.model in (None, "default"):
+            m = Method("dvao", model=model)
+        key = label(m.name)
+        if key in results:
+            continue
+        try:
+            ambient_occlusion(volume, tf, m, device=device)  # warm-up: allocations, model load
+        except DvaoError as exc:
+            if m.family != "dvao":
+                raise
+            notes.append(f"{key} skipped: {exc}")
+            continue
+        r = ambient_occlusion(volume, tf, m, device=device)
+        info = {k: r.record[k] for k in ("rays", "model", "grid") if r.record.get(k) is not None}
+        results[key] = MethodResult(key, r.ao, r.record["seconds"], info=info)
     for r in results.values():
-        r.metrics = ao_metrics(r.ao, gt)
+        r.metrics = ao_metrics(r.ao, gt.ao)
     return results
 
 
@@ -105,7 +132,8 @@ def compare(
     volume: Volume,
     tf: TransferFunction,
     *,
-    model: str = "default",
+    methods: tuple[str, ...] | list[str] | None = None,
+    model: str | None = None,
     lao: str = "lao-32",
     device: str = "cpu",
     camera=None,
@@ -119,7 +147,14 @@ def compare(
     settings = settings or RenderSettings(width=384, height=384)
     notes: list[str] = []
     methods = compute_methods(
-        volume, tf, model=model, lao=lao, device=device, progress=progress, notes=notes
+        volume,
+        tf,
+        methods=methods,
+        model=model,
+        lao=lao,
+        device=device,
+        progress=progress,
+        notes=notes,
     )
 
     def draw(ao, tf_used, s):

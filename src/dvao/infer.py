@@ -341,8 +341,14 @@ def ambient_occlusion(
     precision: str = DEFAULT_PRECISION,
     progress: bool = False,
     cancel=None,
+    unit: float | None = None,
+    diagonal: float | None = None,
 ) -> AOResult:
     """AO of a normalised ``volume`` under a normalised-space ``tf`` by any method.
+
+    ``unit`` and ``diagonal`` (mm) let Monte Carlo and LAO on a reduced grid keep the world
+    units of the volume it was reduced from (:func:`dvao.ao.ray_geometry`); learned methods
+    always work on the grid they are given, as a scan in its own right.
 
     >>> import numpy as np
     >>> from dvao.volume import Volume, normalize
@@ -398,7 +404,7 @@ def ambient_occlusion(
     settings = base.replace(**changes)
     t0 = time.perf_counter()
     lut = tf.lookup_table(TEXELS)
-    kw = dict(device=device, progress=progress, cancel=cancel)
+    kw = dict(device=device, progress=progress, cancel=cancel, unit=unit, diagonal=diagonal)
     if m.family == "mc":
         ao = monte_carlo_ao(volume.data, lut, volume.spacing, settings, **kw)
     else:

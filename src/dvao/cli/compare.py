@@ -22,7 +22,17 @@ def register(subparsers) -> None:
     p.add_argument("--tf", required=True, help="transfer function file or preset name")
     p.add_argument("-o", "--output", required=True, help="figure to write (.png)")
     p.add_argument(
-        "--model", default="default", help="DVAO model ('default', a folder, run or file)"
+        "--model",
+        default=None,
+        help="learned model for dvao (default, denoiser, paper, or a model folder)",
+    )
+    p.add_argument(
+        "--methods",
+        nargs="+",
+        metavar="M",
+        default=None,
+        help="methods beside the ground truth (default: auto dvao lao-32; names as dvao ao "
+        "--method)",
     )
     p.add_argument("--lao", default="lao-32", help="LAO preset: lao-16, lao-32 or lao-190")
     p.add_argument(
@@ -57,26 +67,6 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def resize_longest(volume, n: int):
-    """Resample ``volume`` so that its longest axis has ``n`` voxels (the box stays the same)."""
-    from dvao.errors import DvaoError
-    from dvao.volume import resize_trilinear
-
-    if n < 2:
-        raise DvaoError(f"--resize must be at least 2, got {n}")
-    scale = n / max(volume.shape)
-    shape = tuple(max(2, round(s * scale)) for s in volume.shape)
-    spacing = tuple(sp * s / t for sp, s, t in zip(volume.spacing, volume.shape, shape))
-    import dataclasses
-
-    return dataclasses.replace(
-        volume,
-        data=resize_trilinear(volume.data, shape),
-        spacing=spacing,
-        meta={**volume.meta, "resized_from": list(volume.shape)},
-    )
-
-
 def run(args: argparse.Namespace) -> int:
     from dvao.atomic import atomic_write_text
     from dvao.cli._common import check_outputs, json_default, png_output, print_json
@@ -92,13 +82,19 @@ def run(args: argparse.Namespace) -> int:
     resolve_device(args.device)
     volume = volume_from_args(args, args.volume)
     if args.resize:
-        volume = resize_longest(volume, args.resize)
+        from dvao.errors import DvaoError
+        from dvao.volume.grid import resample_to_grid
+
+        if args.resize < 2:
+            raise DvaoError(f"--resize must be at least 2, got {args.resize}")
+        volume = resample_to_grid(volume, args.resize)
     tf = tf_for_volume(args.tf, volume)
     camera = Camera(azimuth=args.azimuth, elevation=args.elevation, zoom=args.zoom)
     settings = RenderSettings(width=args.size[0], height=args.size[1])
     result = compare(
         volume,
         tf,
+        methods=args.methods,
         model=args.model,
         lao=args.lao,
         device=args.device,

@@ -1,7 +1,8 @@
 """``dvao render VOLUME --tf TF -o PNG``: a direct volume rendering with ambient occlusion.
 
 The AO comes from a file (``--ao FILE``: any resolution covering the volume's box) or is computed
-(``--ao-method lao|mc|dvao``). An AO file covers the box when it has the volume's shape (its
+(``--ao-method NAME``: any method of ``dvao ao --method``, or ``auto``: the fastest method the
+committed quality benchmark puts at mean SSIM-2D ≥ 0.90 at the nearest grid). An AO file covers the box when it has the volume's shape (its
 geometry is then not consulted: ``.npy`` files carry none) or when its physical extent
 (shape × spacing, per axis) matches the volume's within 1 %; anything else is refused.
 """
@@ -12,8 +13,6 @@ import argparse
 import time
 
 from dvao.cli._volume_args import VOLUME_HELP, add_volume_arguments
-
-AO_METHODS = ("none", "lao", "mc", "dvao")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -37,14 +36,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     ao.add_argument(
         "--ao-method",
-        choices=AO_METHODS,
         default="none",
-        help="compute the AO: none (default), lao, mc (ground truth), dvao (network)",
+        metavar="NAME",
+        help="compute the AO: none (default), auto, or a method of `dvao ao --method` "
+        "(mc, mc-N, mc-N+filter, lao, lao-N, dvao, dvao:MODEL)",
     )
     p.add_argument(
         "--model",
-        default="default",
-        help="DVAO model for --ao-method dvao ('default', a folder, run or file)",
+        default=None,
+        help="learned model for --ao-method dvao (default, denoiser, paper, or a model folder)",
     )
     p.add_argument("--azimuth", type=float, default=30.0, help="degrees around +z (default 30)")
     p.add_argument("--elevation", type=float, default=20.0, help="degrees above xy (default 20)")
@@ -118,39 +118,18 @@ def check_same_box(ao, volume, what: str = "AO volume") -> None:
             )
 
 
-def compute_ao(volume, tf, method: str, device: str, model: str = "default"):
-    """AO in ``[0, 1]`` for ``method`` (``lao``, ``mc`` or ``dvao``) as a numpy array."""
-    import numpy as np
+def compute_ao(volume, tf, method: str, device: str, model: str | None = None):
+    """``(ao, record)`` for ``method`` through the one front door (:mod:`dvao.infer`)."""
+    from dvao.infer import Method, ambient_occlusion, parse_method
 
-    from dvao.errors import DvaoError
-    from dvao.volume import Volume
-
-    if method == "dvao":
-        try:
-            from dvao.infer import predict_ao
-        except ModuleNotFoundError as exc:
-            if exc.name not in ("dvao.infer",):
-                raise
-            raise DvaoError(
-                "--ao-method dvao needs a trained model (dvao.infer), which is not "
-                "installed; use --ao-method lao or mc, or --ao FILE"
-            ) from None
-        from dvao.infer import resolve_model
-
-        ao = predict_ao(volume, tf, model=str(resolve_model(model)), device=device)
+    if method == "auto":
+        result = ambient_occlusion(volume, tf, "auto", device=device)
     else:
-        try:
-            from dvao.ao import ambient_occlusion
-        except ImportError:
-            raise DvaoError(
-                f"--ao-method {method} needs dvao.ao.ambient_occlusion, which is not "
-                "available in this installation"
-            ) from None
-        ao = ambient_occlusion(volume, tf, method=method, device=device)
-    if isinstance(ao, Volume):
-        check_same_box(ao, volume, f"AO from --ao-method {method}")
-        ao = ao.data
-    return np.asarray(ao, dtype=np.float32)
+        m = parse_method(method)
+        if model is not None:
+            m = Method("dvao", model=model)
+        result = ambient_occlusion(volume, tf, m, device=device)
+    return result.ao, result.record
 
 
 def run(args: argparse.Namespace) -> int:
@@ -164,7 +143,14 @@ def run(args: argparse.Namespace) -> int:
 
     if args.device == "cuda" and not torch.cuda.is_available():
         raise DvaoError("--device cuda: no CUDA GPU is available; use --device cpu")
-    model = args.model if args.ao_method == "dvao" else None
+    from dvao.infer import parse_method
+
+    model = None
+    if args.ao_method not in ("none", "auto"):
+        m = parse_method(args.ao_method)  # unknown names refused before any work
+        if args.model is not None and m.family != "dvao":
+            raise DvaoError("--model applies to --ao-method dvao only")
+        model = args.model or (m.model if m.family == "dvao" else None)
     check_outputs([png_output(args.output)], [args.volume, args.tf, args.ao], models=[model])
     settings = RenderSettings(
         width=args.size[0],
@@ -190,7 +176,9 @@ def run(args: argparse.Namespace) -> int:
         check_same_box(ao_volume, volume)
         ao = ao_volume.data
     elif args.ao_method != "none":
-        ao = compute_ao(volume, tf, args.ao_method, args.device, args.model)
+        ao, record = compute_ao(volume, tf, args.ao_method, args.device, args.model)
+        if "auto" in record:
+            print(record["auto"])
     ao_seconds = time.perf_counter() - start
     intensity = torch.from_numpy(volume.data).to(args.device)
     start = time.perf_counter()

@@ -39,12 +39,21 @@ class DenoiserConfig:
 
     hint_rays: int = 8
     """Rays of the Monte Carlo estimate the network corrects (Fibonacci set, ground-truth rules)."""
-    filters: tuple[int, ...] = (16, 32, 64)
+    filters: tuple[int, ...] = (8, 16, 32, 64)
     """Channels per level; level 0 runs at ``1/unshuffle`` of the grid, each next level at half."""
-    unshuffle: int = 2
+    unshuffle: int = 1
     """Fold factor ``r`` of the pixel unshuffle (1 = no folding: level 0 at full resolution)."""
     activation: str = "gelu"
     """``gelu``, ``mish`` or ``relu``."""
+    arch: str = "fast"
+    """``fast``: strided 2³ convolutions down, transposed 2³ convolutions up, skips added (not
+    concatenated), one 3³ convolution per level on the way down and up but at level 0 — the
+    memory-bound resampling, concatenation and activation passes at full resolution cost more
+    than the convolutions on a CPU (profiled), so they are what this layout removes. ``unet``:
+    average pooling, trilinear upsampling and concatenated skips (the probe's layout)."""
+    light_top: bool = False
+    """Level 0 (the finest) gets one 3³ convolution in the encoder and a 1×1×1 convolution in
+    the decoder: most of a full-resolution network's cost sits in those two layers."""
     norm: bool = False
     """GroupNorm (groups of 8 channels) after each convolution; its statistics are per input, so
     a model trained on patches sees other statistics on a whole volume."""
@@ -60,6 +69,8 @@ class DenoiserConfig:
         object.__setattr__(self, "filters", filters)
         if self.unshuffle not in (1, 2, 4):
             raise DvaoError(f"unshuffle must be 1, 2 or 4, got {self.unshuffle!r}")
+        if self.arch not in ("fast", "unet"):
+            raise DvaoError(f"arch must be 'fast' or 'unet', got {self.arch!r}")
         if self.activation not in _ACTIVATIONS:
             raise DvaoError(
                 f"unknown activation {self.activation!r}; one of {', '.join(_ACTIVATIONS)}"
@@ -86,6 +97,9 @@ class DenoiserConfig:
         return cls(**d)
 
 
+INPUT_GAIN = 4.0
+"""Scale of the occlusion input ``1 − hint`` (typical values 0…0.25 → 0…1)."""
+
 _ACTIVATIONS = {"gelu": nn.GELU, "mish": nn.Mish, "relu": nn.ReLU}
 
 
@@ -102,6 +116,10 @@ def shuffle3d(x: torch.Tensor, r: int) -> torch.Tensor:
     co = c // r**3
     x = x.reshape(b, co, r, r, r, d, h, w).permute(0, 1, 5, 2, 6, 3, 7, 4)
     return x.reshape(b, co, d * r, h * r, w * r)
+
+
+def _conv_act(c: int, act: type[nn.Module]) -> list[nn.Module]:
+    return [nn.Conv3d(c, c, 3, padding=1), act()]
 
 
 def _block(
@@ -126,21 +144,67 @@ class AODenoiser(nn.Module):
         self.config = config
         f, r = config.filters, config.unshuffle
         act = _ACTIVATIONS[config.activation]
+        if config.arch == "fast":
+            self._build_fast(config, act)
+            return
+        light = config.light_top
         self.encoders = nn.ModuleList(
             [
-                _block(2 * r**3 if i == 0 else f[i - 1], f[i], act, norm=config.norm)
+                _block(
+                    2 * r**3 if i == 0 else f[i - 1],
+                    f[i],
+                    act,
+                    convs=1 if (light and i == 0) else 2,
+                    norm=config.norm,
+                )
                 for i in range(len(f))
             ]
         )
-        self.decoders = nn.ModuleList(
+        decoders: list[nn.Module] = []
+        for i in range(len(f) - 1):
+            if light and i == 0:
+                decoders.append(nn.Sequential(nn.Conv3d(f[1] + f[0], f[0], 1), act()))
+            else:
+                decoders.append(_block(f[i + 1] + f[i], f[i], act, convs=1, norm=config.norm))
+        self.decoders = nn.ModuleList(decoders)
+        self.head = nn.Conv3d(f[0], r**3, 1)
+        nn.init.zeros_(self.head.weight)
+        nn.init.zeros_(self.head.bias)
+
+    def _build_fast(self, config: DenoiserConfig, act) -> None:
+        f, r = config.filters, config.unshuffle
+        self.stem = nn.Sequential(nn.Conv3d(2 * r**3, f[0], 3, padding=1), act())
+        self.downs = nn.ModuleList(
             [
-                _block(f[i + 1] + f[i], f[i], act, convs=1, norm=config.norm)
+                nn.Sequential(
+                    nn.Conv3d(f[i - 1], f[i], 2, stride=2),
+                    act(),
+                    *[m for _ in range(2 if i == len(f) - 1 else 1) for m in _conv_act(f[i], act)],
+                )
+                for i in range(1, len(f))
+            ]
+        )
+        self.ups = nn.ModuleList(
+            [nn.ConvTranspose3d(f[i + 1], f[i], 2, stride=2) for i in range(len(f) - 1)]
+        )
+        self.refine = nn.ModuleList(
+            [
+                nn.Sequential(*_conv_act(f[i], act)) if (i or not config.light_top) else act()
                 for i in range(len(f) - 1)
             ]
         )
         self.head = nn.Conv3d(f[0], r**3, 1)
         nn.init.zeros_(self.head.weight)
         nn.init.zeros_(self.head.bias)
+
+    def _forward_fast(self, x: torch.Tensor) -> torch.Tensor:
+        skips = [self.stem(x)]
+        for down in self.downs:
+            skips.append(down(skips[-1]))
+        y = skips[-1]
+        for i in reversed(range(len(self.ups))):
+            y = self.refine[i](self.ups[i](y) + skips[i])
+        return self.head(y)
 
     @property
     def multiple(self) -> int:
@@ -156,11 +220,18 @@ class AODenoiser(nn.Module):
         shape = opacity.shape[2:]
         m = self.multiple
         pad = [p for n in reversed(shape) for p in (0, (-n) % m)]
-        x = torch.cat([opacity, hint], 1)
+        # Occlusion 1 − hint is ≈ 0 over most of a volume; fed as is, the hint's constant part
+        # (≈ 1) swamps its variations in every feature of an unnormalised network.
+        x = torch.cat([opacity, (1.0 - hint) * INPUT_GAIN], 1)
         if any(pad):
             x = F.pad(x, pad, mode="replicate")
         r = self.config.unshuffle
         x = unshuffle3d(x, r) if r > 1 else x
+        if self.config.arch == "fast":
+            delta = self._forward_fast(x)
+            delta = shuffle3d(delta, r) if r > 1 else delta
+            delta = delta[:, :, : shape[0], : shape[1], : shape[2]]
+            return (hint + delta.to(hint.dtype)).clamp(0.0, 1.0)
         skips = []
         for i, enc in enumerate(self.encoders):
             if i:

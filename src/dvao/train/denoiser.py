@@ -40,6 +40,7 @@ class DenoiserTraining:
     eval_every: int = 250
     seed: int = 0
     threads: int = 2
+    augment: bool = False
     model: dict[str, Any] = field(default_factory=lambda: DenoiserConfig().to_dict())
 
 
@@ -69,7 +70,9 @@ def load_items(folder: str | Path, hint_rays: int) -> list[dict[str, Any]]:
     return items
 
 
-def _patch(item: dict[str, Any], size: int, rng: np.random.Generator) -> list[np.ndarray]:
+def _patch(
+    item: dict[str, Any], size: int, rng: np.random.Generator, augment: bool = False
+) -> list[np.ndarray]:
     shape = item["ao"].shape
     # Centre on a voxel that is occluded or visible 90 % of the time, anywhere otherwise.
     if rng.random() < 0.9:
@@ -92,17 +95,22 @@ def _patch(item: dict[str, Any], size: int, rng: np.random.Generator) -> list[np
     if any(o.shape != (size,) * 3 for o in out[:1]):  # small volume: pad (edge) to the patch size
         pads = [(0, size - n) for n in out[0].shape]
         out = [np.pad(o, pads, mode="edge") for o in out]
-    perm = rng.permutation(3)
-    flips = tuple(i for i in range(3) if rng.random() < 0.5)
-    out = [np.flip(np.transpose(o, perm), flips) if flips else np.transpose(o, perm) for o in out]
+    if augment:
+        # Flips and axis permutations also turn the hint's direction set, whose artefacts the
+        # network learns to remove; at inference the set is fixed, so this is off by default.
+        perm = rng.permutation(3)
+        flips = tuple(i for i in range(3) if rng.random() < 0.5)
+        out = [np.flip(np.transpose(o, perm), flips) for o in out]
     return [np.ascontiguousarray(o) for o in out]
 
 
-def batch(items, size: int, n: int, rng: np.random.Generator) -> list[torch.Tensor]:
+def batch(
+    items, size: int, n: int, rng: np.random.Generator, augment: bool = False
+) -> list[torch.Tensor]:
     """``[opacity, hint, ao]``, each ``[n, 1, size, size, size]``; items weighted by voxel count."""
     w = np.array([it["ao"].size for it in items], float) ** 0.5
     idx = rng.choice(len(items), size=n, p=w / w.sum())
-    parts = [_patch(items[i], size, rng) for i in idx]
+    parts = [_patch(items[i], size, rng, augment) for i in idx]
     return [torch.from_numpy(np.stack([p[j] for p in parts]))[:, None] for j in range(3)]
 
 
@@ -228,7 +236,7 @@ def train_denoiser(
     while step < settings.steps:
         for g in opt.param_groups:
             g["lr"] = _lr(settings, step)
-        op, hint, gt = batch(items, settings.patch, settings.batch, rng)
+        op, hint, gt = batch(items, settings.patch, settings.batch, rng, settings.augment)
         with torch.autocast("cpu", dtype=torch.bfloat16):
             pred = model(
                 op.to(memory_format=torch.channels_last_3d),
@@ -280,14 +288,24 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("lr", "lr_final", "mse_weight"):
         p.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(d, name))
     p.add_argument("--hint-rays", type=int, default=8)
-    p.add_argument("--filters", type=int, nargs="+", default=[16, 32, 64])
-    p.add_argument("--unshuffle", type=int, default=2)
+    p.add_argument("--filters", type=int, nargs="+", default=[8, 16, 32, 64])
+    p.add_argument("--unshuffle", type=int, default=1)
     p.add_argument("--norm", action="store_true", help="GroupNorm after each convolution")
+    p.add_argument("--light-top", action="store_true", help="one conv at level 0 (cheaper)")
+    p.add_argument("--arch", default="fast", choices=("fast", "unet"))
+    p.add_argument("--activation", default="gelu", choices=("gelu", "mish", "relu"))
+    p.add_argument("--augment", action="store_true", help="random flips and axis permutations")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--max-minutes", type=float, default=None)
     a = p.parse_args(argv)
     model = DenoiserConfig(
-        hint_rays=a.hint_rays, filters=tuple(a.filters), unshuffle=a.unshuffle, norm=a.norm
+        hint_rays=a.hint_rays,
+        filters=tuple(a.filters),
+        unshuffle=a.unshuffle,
+        norm=a.norm,
+        light_top=a.light_top,
+        arch=a.arch,
+        activation=a.activation,
     )
     settings = DenoiserTraining(
         **{
@@ -295,6 +313,7 @@ def main(argv: list[str] | None = None) -> int:
             for k in ("steps", "batch", "patch", "eval_every", "seed", "threads", "warmup")
         },
         **{k: getattr(a, k) for k in ("lr", "lr_final", "mse_weight")},
+        augment=a.augment,
         model=model.to_dict(),
     )
     out = train_denoiser(a.train, a.tune, a.run, settings, a.resume, a.max_minutes)

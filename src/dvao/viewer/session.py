@@ -47,8 +47,9 @@ class SessionConfig:
     """Intensity window ``(low, high)`` in data values; None = min-max."""
     model: str = "default"
     """DVAO model for ``dvao.infer.predict_ao``: ``"default"`` or a model folder, run or file."""
-    precision: str = "float32"
-    """DVAO inference precision: ``float32``, ``bf16`` or ``fp16`` (autocast)."""
+    precision: str = "bf16"
+    """Learned-AO precision: ``float32``, ``bf16`` or ``fp16`` (autocast); bf16 is the one default
+    of every learned method (``dvao.infer.DEFAULT_PRECISION``)."""
     device: str = "cpu"
     """Where AO and DVAO run: ``cpu`` or ``cuda``."""
 
@@ -139,79 +140,51 @@ class Session:
         }
 
     # ------------------------------------------------------------------- AO
+    def front_door_method(self, mode: str):
+        """The :class:`dvao.infer.Method` behind a viewer AO mode (``lao``, ``mc``, ``dvao``)."""
+        from dvao.ao import LAO_PRESETS
+        from dvao.infer import Method
+
+        if mode == "dvao":
+            return Method("dvao", model=self.config.model)
+        if mode == "lao":
+            return Method("lao", rays=LAO_PRESETS[self.config.lao_preset].rays)
+        if mode == "mc":
+            return Method("mc", rays=self.config.gt_rays)
+        raise DvaoError(f"unknown AO method {mode!r}")
+
     def compute_ao(self, method: str, tf: TransferFunction, cancel) -> np.ndarray:
-        """AO of the AO grid for ``tf`` with ``method`` (``lao``, ``mc`` or ``dvao``)."""
-        if method == "dvao":
+        """AO of the AO grid for ``tf`` in viewer mode ``method``, through the one front door."""
+        from dvao.infer import ambient_occlusion
+
+        m = self.front_door_method(method)
+        kw: dict[str, Any] = {"cancel": cancel, "device": self.config.device}
+        if m.family == "dvao":
             try:
-                from dvao.infer import predict_ao
-            except ModuleNotFoundError:
-                raise Unavailable("no model installed (dvao.infer is missing)") from None
-            try:
-                return predict_ao(
-                    self.ao_volume,
-                    tf,
-                    model=self.config.model,
-                    device=self.config.device,
-                    precision=self.config.precision,
-                )
+                return ambient_occlusion(
+                    self.ao_volume, tf, m, precision=self.config.precision, **kw
+                ).ao
             except DvaoError as exc:
                 raise Unavailable(f"no model installed: {exc}") from None
-        import dvao.ao as ao_engine
-
-        if method == "lao":
-            if not hasattr(ao_engine, "LAO_PRESETS"):
-                raise Unavailable("LAO is not installed (dvao.ao has no LAO yet)")
-            settings = ao_engine.LAO_PRESETS[self.config.lao_preset]
-        elif method == "mc":
-            settings = ao_engine.AOSettings(rays=self.config.gt_rays)
-        else:
-            raise DvaoError(f"unknown AO method {method!r}")
+        step = None
         if self.reduced:
             voxel = min(self.ao_volume.spacing) / self.unit  # AO-grid voxel in world units
-            settings = _with_step(settings, max(settings.step, 0.5 * voxel))
-        kw = {
-            "unit": self.unit,
-            "diagonal": self.diagonal,
-            "cancel": cancel,
-            "device": self.config.device,
-        }
-        if hasattr(ao_engine, "ambient_occlusion"):
-            return ao_engine.ambient_occlusion(
-                self.ao_volume, tf, method=method, settings=settings, **kw
-            )
-        # Until the method interface lands: the ground-truth kernel itself.
-        return ao_engine.monte_carlo_ao(
-            self.ao_volume.data, tf.lookup_table(), self.ao_volume.spacing, settings, **kw
-        )
-
-
-def _with_step(settings, step: float):
-    import dataclasses
-
-    return dataclasses.replace(settings, step=float(step))
+            step = max(0.5, 0.5 * voxel)
+        return ambient_occlusion(
+            self.ao_volume, tf, m, step=step, unit=self.unit, diagonal=self.diagonal, **kw
+        ).ao
 
 
 def available_methods(model: str = "default") -> dict[str, str]:
     """Each AO mode → ``"ok"`` or why it cannot run here."""
-    mc = "ok" if _has("dvao.ao", "monte_carlo_ao") else "the AO engine is not installed"
-    lao = "ok" if _has("dvao.ao", "LAO_PRESETS") else "LAO is not installed"
-    try:
-        from dvao.infer import resolve_model
+    from dvao.infer import resolve_model
 
+    try:
         resolve_model(model)
         dvao_ok = "ok"
-    except (ImportError, DvaoError):
-        dvao_ok = "no model installed"
-    return {"none": "ok", "lao": lao, "mc": mc, "dvao": dvao_ok}
-
-
-def _has(module: str, name: str) -> bool:
-    import importlib
-
-    try:
-        return hasattr(importlib.import_module(module), name)
-    except ImportError:
-        return False
+    except DvaoError as exc:
+        dvao_ok = f"no model installed: {exc}"
+    return {"none": "ok", "lao": "ok", "mc": "ok", "dvao": dvao_ok}
 
 
 # ---------------------------------------------------------------------- TF files and generators

@@ -1,0 +1,176 @@
+"""Denoiser items, training (resume bit for bit), model folders and the learned front door."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from dvao.ao import GROUND_TRUTH, monte_carlo_ao
+from dvao.data.denoise import GridPlan, build_items, read_item
+from dvao.errors import DvaoError
+from dvao.infer import Method, ambient_occlusion
+from dvao.models import load_denoiser, model_kind, save_denoiser
+from dvao.nn.denoiser import AODenoiser, DenoiserConfig
+from dvao.tf import TransferFunction
+from dvao.tf.formats import tf_from_document
+from dvao.train.denoiser import DenoiserTraining, train_denoiser
+from dvao.volume import Volume, load_volume, normalize
+from dvao.volume.grid import resample_to_grid
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+PLAN = (GridPlan(16, 20, 2), GridPlan(20, 24, 1))
+
+
+@pytest.fixture(scope="module")
+def volumes(tmp_path_factory):
+    d = tmp_path_factory.mktemp("vols")
+    rng = np.random.default_rng(0)
+    paths = []
+    for i in range(2):
+        z, y, x = np.mgrid[:24, :28, :20].astype(np.float32)
+        blob = np.exp(-((z - 12) ** 2 + (y - 14 + i) ** 2 + (x - 10) ** 2) / (20 + 10 * i))
+        p = d / f"blob{i}.npy"
+        np.save(p, (blob + 0.2 * rng.random(blob.shape)).astype(np.float32))
+        paths.append(p)
+    return paths
+
+
+@pytest.fixture(scope="module")
+def items(volumes, tmp_path_factory):
+    out = tmp_path_factory.mktemp("items")
+    assert build_items(volumes, out / "train", PLAN, log=lambda *a: None) == 6
+    assert build_items(volumes[:1], out / "tune", PLAN, seed=5, log=lambda *a: None) == 3
+    return out
+
+
+def test_an_item_is_the_volume_on_its_grid_with_its_hints_and_ground_truth(volumes, items):
+    f = sorted((items / "train").glob("blob0-*.safetensors"))[0]
+    it = read_item(f)
+    meta, a = it["meta"], it["arrays"]
+    v = resample_to_grid(load_volume(volumes[0]), meta["grid"])
+    assert list(v.shape) == meta["shape"] == list(a["ao"].shape)
+    tf = tf_from_document(meta["tf"])
+    lut = tf.lookup_table()
+    gt = monte_carlo_ao(v.data, lut, v.spacing, GROUND_TRUTH)
+    np.testing.assert_allclose(a["ao"], gt, atol=5e-4)  # float16 storage
+    hint = monte_carlo_ao(v.data, lut, v.spacing, GROUND_TRUTH.replace(rays=8))
+    np.testing.assert_allclose(a["hint_8"], hint, atol=5e-4)
+
+
+def test_a_second_build_writes_nothing_and_items_are_deterministic(volumes, items, tmp_path):
+    assert build_items(volumes, items / "train", PLAN, log=lambda *a: None) == 0
+    build_items(volumes[:1], tmp_path, PLAN, log=lambda *a: None)
+    for f in tmp_path.glob("*.safetensors"):
+        a, b = read_item(f)["arrays"], read_item(items / "train" / f.name)["arrays"]
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k])
+
+
+def _settings(**kw):
+    base = dict(steps=6, batch=2, patch=16, eval_every=3, threads=1, warmup=2)
+    base["model"] = DenoiserConfig(filters=(4, 8)).to_dict()
+    return DenoiserTraining(**{**base, **kw})
+
+
+def test_training_resumes_bit_for_bit(items, tmp_path):
+    full = train_denoiser(items / "train", items / "tune", tmp_path / "a", _settings(), log=print)
+    part = _settings(steps=3)
+    train_denoiser(items / "train", items / "tune", tmp_path / "b", part, log=print)
+    rest = train_denoiser(
+        items / "train", items / "tune", tmp_path / "b", _settings(), resume=True, log=print
+    )
+    assert [h["loss"] for h in full["history"]] == [h["loss"] for h in rest["history"]]
+    wa = load_denoiser(tmp_path / "a" / "best")[0].state_dict()
+    wb = load_denoiser(tmp_path / "b" / "best")[0].state_dict()
+    for k in wa:
+        torch.testing.assert_close(wa[k], wb[k], rtol=0, atol=0)
+
+
+def test_a_second_run_into_the_same_folder_is_refused(items, tmp_path):
+    train_denoiser(items / "train", items / "tune", tmp_path, _settings(steps=3), log=print)
+    with pytest.raises(DvaoError, match="resume"):
+        train_denoiser(items / "train", items / "tune", tmp_path, _settings(steps=3), log=print)
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory):
+    torch.manual_seed(0)
+    model = AODenoiser(DenoiserConfig(hint_rays=4, filters=(4, 8)))
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    return save_denoiser(tmp_path_factory.mktemp("model") / "m", model, {"about": "test"})
+
+
+def test_model_folder_round_trip(model_dir):
+    assert model_kind(model_dir) == "denoiser"
+    model, doc = load_denoiser(model_dir)
+    assert doc["kind"] == "denoiser" and doc["model"]["hint_rays"] == 4
+
+
+def test_nan_weights_are_refused(model_dir, tmp_path):
+    from safetensors.torch import load_file, save_file
+
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "config.json").write_text((model_dir / "config.json").read_text())
+    w = load_file(str(model_dir / "model.safetensors"))
+    next(iter(w.values()))[...] = float("nan")
+    save_file(w, str(bad / "model.safetensors"))
+    with pytest.raises(DvaoError, match="NaN"):
+        load_denoiser(bad)
+
+
+def test_learned_method_is_hint_plus_network(model_dir):
+    rng = np.random.default_rng(1)
+    v = normalize(Volume(rng.random((14, 18, 16), np.float32)))
+    tf = TransferFunction([(0.0, 0.0), (0.5, 0.0), (0.7, 0.8), (1.0, 0.8)], [])
+    r = ambient_occlusion(v, tf, Method("dvao", model=str(model_dir)), precision="float32")
+    model, _ = load_denoiser(model_dir)
+    lut = tf.lookup_table()
+    hint = monte_carlo_ao(v.data, lut, v.spacing, GROUND_TRUTH.replace(rays=4))
+    from dvao.tf import lookup
+
+    with torch.no_grad():
+        want = model(
+            torch.from_numpy(lookup(lut, v.data))[None, None], torch.from_numpy(hint)[None, None]
+        )[0, 0].numpy()
+    np.testing.assert_allclose(r.ao, want, atol=1e-6)
+    assert r.record["kind"] == "denoiser" and r.record["rays"] == 4
+    assert np.abs(r.ao - hint).max() > 1e-4  # the network does change the estimate
+
+
+def test_dvao_ao_and_predict_give_the_same_volume(model_dir, tmp_path):
+    from dvao.cli.main import main
+
+    rng = np.random.default_rng(2)
+    np.save(tmp_path / "v.npy", rng.random((12, 16, 14), np.float32))
+    (tmp_path / "tf.json").write_text(
+        json.dumps({"Points": [0, 0, 0.5, 0, 0.5, 0, 0.5, 0, 0.7, 0.8, 0.5, 0, 1, 0.8, 0.5, 0]})
+    )
+    v, tf = str(tmp_path / "v.npy"), str(tmp_path / "tf.json")
+    common = ["--tf", tf, "--json"]
+    assert (
+        main(
+            [
+                "ao",
+                v,
+                *common,
+                "--method",
+                "dvao",
+                "--model",
+                str(model_dir),
+                "-o",
+                str(tmp_path / "a.npy"),
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(["predict", v, *common, "--model", str(model_dir), "-o", str(tmp_path / "b.npy")]) == 0
+    )
+    np.testing.assert_array_equal(np.load(tmp_path / "a.npy"), np.load(tmp_path / "b.npy"))
