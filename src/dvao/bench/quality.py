@@ -288,7 +288,7 @@ def run(args: argparse.Namespace) -> int:
         if g != "native" and not (g.isdigit() and 8 <= int(g) <= 1024):
             raise DvaoError(f"--grid takes a longest axis in 8…1024 or 'native', got {g!r}")
         grids.append(g)
-    for out in (args.json, args.plot):
+    for out in (args.json, args.plot, args.front):
         if out is not None and Path(out).is_dir():
             raise DvaoError(f"{out}: is a folder, not an output file")
     if args.volumes:
@@ -333,7 +333,36 @@ def run(args: argparse.Namespace) -> int:
         write_json(args.json, doc)
     if args.plot:
         plot(summary, args.plot, title=f"{len(records)} records, {time.strftime('%Y-%m-%d')}")
+    if args.front:
+        write_front(args.front, summary, doc["machine"], doc["command"])
     return 0
+
+
+def write_front(path, summary, machine, command: str) -> None:
+    """The summary ``--method auto`` chooses from (:func:`dvao.infer.choose_method`): per
+    numeric grid, each method's mean SSIM-2D and median seconds; merged into an existing file."""
+    from dvao.atomic import atomic_write_text
+
+    path = Path(path)
+    doc = {"grids": {}}
+    if path.exists():
+        try:
+            doc = json.loads(path.read_text())
+        except ValueError:
+            raise DvaoError(f"{path}: not a front file (JSON); refusing to replace it") from None
+    for grid, methods in summary.items():
+        if grid.isdigit():
+            doc["grids"][grid] = {
+                m: {"ssim2d": s["ssim2d"], "mse": s["mse"], "seconds": s["seconds"]}
+                for m, s in methods.items()
+            }
+    doc["about"] = (
+        "Mean SSIM-2D (TF box) and median warm seconds per method on the pinned validation set "
+        "(BENCHMARKS.md, Quality against time); read by --method auto."
+    )
+    doc["machine"] = {k: machine.get(k) for k in ("cpu", "cores", "torch", "numba") if k in machine}
+    doc["command"] = command
+    atomic_write_text(path, json.dumps(doc, indent=1) + "\n")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -347,6 +376,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repeats", type=int, default=5, help="timed runs per method (default 5)")
     p.add_argument("--json", metavar="OUT", help="write every record and the summary")
     p.add_argument("--plot", metavar="OUT.png", help="write the Pareto plot")
+    p.add_argument(
+        "--front", metavar="FILE", help="merge per-grid means into FILE (what --method auto reads)"
+    )
     p.add_argument("--set", default=str(REPO_SET), help="the pinned validation set (JSON)")
     p.add_argument("--data", default="../shared/data", help="folder the set's paths are under")
     p.add_argument("--only", nargs="+", metavar="NAME", help="only these volumes of the set")

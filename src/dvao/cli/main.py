@@ -27,6 +27,7 @@ COMMANDS = (
     "dataset",
     "train",
     "evaluate",
+    "denoiser",
     "predict",
     "render",
     "compare",

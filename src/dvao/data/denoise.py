@@ -217,10 +217,11 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m dvao.data.denoise OUT [--shard I N] [--items A B C] -- VOLUME...``."""
     import argparse
     import os
+    import sys
 
-    p = argparse.ArgumentParser(prog="python -m dvao.data.denoise", description=main.__doc__)
-    p.add_argument("out")
-    p.add_argument("volumes", nargs="+")
+    p = argparse.ArgumentParser(prog="dvao denoiser items", description=main.__doc__)
+    p.add_argument("out", help="folder of items (created; existing items are kept)")
+    p.add_argument("volumes", nargs="+", help="volume files or DICOM/TIFF folders")
     p.add_argument("--shard", nargs=2, type=int, default=(0, 1), metavar=("I", "N"))
     p.add_argument("--items", nargs=3, type=int, default=None, metavar=("SMALL", "MID", "LARGE"))
     p.add_argument("--seed", type=int, default=0)
@@ -229,8 +230,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.items:
         plan = tuple(GridPlan(g.low, g.high, n) for g, n in zip(DEFAULT_PLAN, args.items))
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    from pathlib import Path
+
+    missing = [v for v in args.volumes if not Path(v).exists()]
+    if missing:
+        print(f"dvao denoiser items: no such file or folder: {missing[0]}", file=sys.stderr)
+        return 2
     n = build_items(args.volumes, args.out, plan, args.seed, tuple(args.shard))
     print(f"{n} items written to {args.out}")
+    if n == 0 and not list(Path(args.out).glob("*.safetensors")):
+        print("dvao denoiser items: no item could be built", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -278,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m dvao.train.denoiser TRAIN TUNE RUN [--steps N] [--resume] ...``."""
     import argparse
 
-    p = argparse.ArgumentParser(prog="python -m dvao.train.denoiser", description=main.__doc__)
+    p = argparse.ArgumentParser(prog="dvao denoiser train", description=main.__doc__)
     p.add_argument("train")
     p.add_argument("tune")
     p.add_argument("run")
@@ -316,7 +316,13 @@ def main(argv: list[str] | None = None) -> int:
         augment=a.augment,
         model=model.to_dict(),
     )
-    out = train_denoiser(a.train, a.tune, a.run, settings, a.resume, a.max_minutes)
+    try:
+        out = train_denoiser(a.train, a.tune, a.run, settings, a.resume, a.max_minutes)
+    except DvaoError as exc:
+        import sys
+
+        print(f"dvao denoiser train: {exc}", file=sys.stderr)
+        return 2
     print(json.dumps(out["best"]))
     return 0
 
