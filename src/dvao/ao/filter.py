@@ -18,8 +18,11 @@ import numpy as np
 
 from dvao.errors import DvaoError
 
-FITTED: dict[int, tuple[int, float]] = {4: (2, 1e-2), 8: (2, 1e-2), 16: (1, 1e-2)}
-"""Ray count → ``(radius, eps)``; see the module docstring. Other ray counts use the nearest."""
+FITTED: dict[int, tuple[int, float]] = {4: (3, 0.1), 8: (2, 0.1), 16: (1, 0.1)}
+"""Ray count → ``(radius, eps)``, the best mean SSIM-2D (TF box) over radius 1–3 and
+ε ∈ {0.01, 0.03, 0.1, 0.3} on 12 training items (``scripts/fit_guided_filter.py
+data-build/denoise/train 12``: unfiltered → filtered 0.632 → 0.842 at 4 rays, 0.748 → 0.909 at 8,
+0.847 → 0.945 at 16). Other ray counts use the nearest."""
 
 
 def fitted_parameters(rays: int) -> tuple[int, float]:
