@@ -132,3 +132,14 @@ def test_working_set_beyond_memory_is_refused(case, capsys, monkeypatch):
     monkeypatch.setattr(cli_ao, "available_memory", lambda: 1000)
     rc = main(["ao", str(tmp / "vol.nrrd"), "--tf", str(tmp / "tf.json"), "-o", str(tmp / "x.npy")])
     assert rc == 2 and "GiB are available" in capsys.readouterr().err
+
+
+def test_a_tiny_step_is_refused_with_its_cost_before_any_work(tmp_path, capsys):
+    from dvao.cli.main import main
+
+    np.save(tmp_path / "v.npy", np.random.default_rng(0).random((128, 128, 128), np.float32))
+    out = tmp_path / "ao.npy"
+    rc = main(["ao", str(tmp_path / "v.npy"), "--tf", "ramp", "--step", "1e-3", "-o", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "--allow-slow" in err[0] and "samples" in err[0]
+    assert not out.exists()

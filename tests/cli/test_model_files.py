@@ -130,3 +130,15 @@ def test_resume_without_any_usable_checkpoint_is_one_line(tmp_path, dvao):
         state.write_bytes(b"x")
     rc, _, err = dvao(*args, "--steps", "3", "--resume")
     assert_one_line_error(rc, err, "no usable checkpoint")
+
+
+@pytest.mark.parametrize("content", ["{not json", "[1, 2]", '{"train": 5}'])
+def test_resume_with_a_corrupt_run_config_is_one_line(tmp_path, dvao, content):
+    data = make_dataset(tmp_path / "data")
+    run = tmp_path / "run"
+    args = ["train", "--data", data, "--out", run, "--checkpoint-every", "1", *TRAIN]
+    rc, _, err = dvao(*args, "--steps", "2")
+    assert rc == 0, err
+    (run / "config.json").write_text(content)
+    rc, _, err = dvao(*args, "--steps", "3", "--resume")
+    assert_one_line_error(rc, err, "config")

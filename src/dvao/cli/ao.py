@@ -17,6 +17,11 @@ from dvao.cli._volume_args import VOLUME_HELP, add_volume_arguments
 from dvao.infer import METHOD_HELP, PRECISIONS
 from dvao.resources import available_memory
 
+GT_128_WORK = 128**3 * 512 * 45
+"""Samples of the 128³ ground truth (512 rays × 45 steps), about 15 s on two cores."""
+MAX_WORK = 1e13
+"""Refuse more samples than this (≈ 200× the 128³ ground truth) unless ``--allow-slow``."""
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -79,6 +84,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--allow-transparent",
         action="store_true",
         help="if the TF makes everything transparent, write AO = 1 instead of failing",
+    )
+    p.add_argument(
+        "--allow-slow",
+        action="store_true",
+        help=f"run even when the work exceeds {MAX_WORK:.0e} samples (about an hour on two cores)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object with timings")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -143,6 +153,21 @@ def run(args: argparse.Namespace) -> int:
     base = GROUND_TRUTH if method.family != "lao" else LAO_PRESETS["lao-32"]
     settings = base.replace(rays=rays, **({"step": args.step} if args.step else {}))
     geo = ray_geometry(volume.shape, volume.spacing, settings)
+    work = nominal_samples(volume.shape, settings.rays, geo.samples)
+    if work > MAX_WORK and not args.allow_slow:
+        raise DvaoError(
+            f"{work:.3g} samples ({list(volume.shape)} voxels × {settings.rays} rays × "
+            f"{geo.samples} steps) is {work / GT_128_WORK:.0f}× the 128³ ground truth (about 15 s "
+            "on two cores); use a larger --step or fewer --rays, or pass --allow-slow"
+        )
+    if work > 10 * GT_128_WORK:
+        import sys
+
+        print(
+            f"dvao: warning: {work:.3g} samples, {work / GT_128_WORK:.0f}× the work of the 128³ "
+            "ground truth (about 15 s on two cores)",
+            file=sys.stderr,
+        )
     need = estimate_bytes(volume.shape, settings.rays, geo.samples)
     have = available_memory()
     if have is not None and need > have:

@@ -18,7 +18,8 @@ def register(subparsers) -> None:
         "--model",
         required=True,
         metavar="RUN",
-        help="run folder, model folder or .safetensors file ('default' = the shipped model)",
+        help="run folder, model folder or .safetensors file of the paper's network ('default' "
+        "or 'paper' = the shipped one; the denoiser is scored by `dvao bench quality`)",
     )
     p.add_argument("--split", choices=("val", "all"), default="val")
     p.add_argument("--limit", type=int, default=None, metavar="N", help="first N items only")
@@ -46,11 +47,14 @@ def run(args: argparse.Namespace) -> int:
     check_dataset_files(args.data)
     if args.threads:
         torch.set_num_threads(args.threads)
-    model = args.model
-    if model == "default":
-        from dvao.models import default_model_dir
+    from dvao.models import model_kind, resolve_model
 
-        model = default_model_dir()
+    model = resolve_model("paper" if args.model == "default" else args.model)
+    if model_kind(model) == "denoiser":
+        raise DvaoError(
+            f"{model}: an AO denoiser; `dvao evaluate` scores the paper's networks on `dvao "
+            "dataset build` items — score a denoiser with `dvao bench quality`"
+        )
     result = evaluate(
         model,
         args.data,

@@ -27,12 +27,12 @@ def register_info(actions: argparse._SubParsersAction) -> None:
 
 def run_info(args: argparse.Namespace) -> int:
     from dvao.cli._common import print_json
+    from dvao.models import model_kind, resolve_model
     from dvao.train.checkpoint import model_info
 
-    if args.model is None:
-        from dvao.models import default_model_dir
-
-        args.model = default_model_dir()
+    args.model = resolve_model("default" if args.model is None else args.model)
+    if model_kind(args.model) == "denoiser":
+        return _denoiser_info(args)
     info = model_info(args.model)
     if args.json:
         print_json(info)
@@ -52,5 +52,37 @@ def run_info(args: argparse.Namespace) -> int:
     for name, m in (info.get("validation") or {}).items():
         print(
             f"  {name:<10} : SSIM-2D {m['ssim2d']:.4f}  SSIM-3D {m['ssim3d']:.4f}  MSE {m['mse']:.2e}"
+        )
+    return 0
+
+
+def _denoiser_info(args: argparse.Namespace) -> int:
+    """``dvao model info`` for an AO-denoiser folder (:mod:`dvao.nn.denoiser`)."""
+    from dvao.cli._common import print_json
+    from dvao.models import WEIGHTS_FILE, load_denoiser
+    from dvao.nn.denoiser import count_parameters
+
+    model, doc = load_denoiser(args.model)
+    info = {
+        "path": str(args.model),
+        "kind": "denoiser",
+        "config": doc["model"],
+        "parameters": count_parameters(model),
+        "file_mb": (args.model / WEIGHTS_FILE).stat().st_size / 1e6,
+        "training": doc.get("training"),
+        "tune": doc.get("tune"),
+    }
+    if args.json:
+        print_json(info)
+        return 0
+    c = info["config"]
+    print(info["path"])
+    print(f"  AO denoiser: MC-{c['hint_rays']} hint + {c['arch']} network {c['filters']}, any grid")
+    print(f"  parameters : {info['parameters']:,} (float32, {info['file_mb']:.1f} MB file)")
+    t = info["tune"] or {}
+    if t:
+        print(
+            f"  tune split : SSIM-2D {t['ssim2d']:.4f} (its hint {t['hint_ssim2d']:.4f}), "
+            f"MSE {t['mse']:.2e} at step {t['step']}"
         )
     return 0

@@ -13,9 +13,14 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "predict",
         help="predict an AO volume with a trained DVAO model",
-        description="Classify the volume with the TF, crop to the TF's non-transparent box, resize to "
-        "the model's grid, predict, resize back and place the result on the input's grid (AO = 1 "
-        "outside the box). The output is written like `dvao ao` output.",
+        description="Learned AO on the input's grid: exactly `dvao ao --method dvao --model MODEL`. "
+        "The default model (the AO denoiser) corrects 8-ray Monte Carlo on the volume's own grid; "
+        "the paper's network (--model paper) crops to the TF's non-transparent box, resizes to its "
+        "grid, predicts and resizes back (AO = 1 outside the box). The output is written like "
+        "`dvao ao` output. In bf16 (the default) the result depends on the number of CPU threads "
+        "in the last bits (oneDNN's reduction order; measured up to 0.047 for the paper's "
+        "network); at equal thread counts `ao --method dvao` and `predict` give bit-identical "
+        "volumes.",
     )
     p.add_argument("volume", metavar="VOLUME", help=VOLUME_HELP)
     p.add_argument(

@@ -119,7 +119,14 @@ def validate(model, dataset: AODataset, loss_fn, device, amp: str, dist: Dist) -
 
 
 def _check_resume_config(run: Path, doc: dict[str, Any]) -> None:
-    old = json.loads((run / CONFIG_FILE).read_text())
+    try:
+        old = json.loads((run / CONFIG_FILE).read_text())
+    except FileNotFoundError:
+        raise DvaoError(f"{run}: --resume, but the run has no {CONFIG_FILE}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DvaoError(f"{run / CONFIG_FILE}: not a readable run config ({exc})") from None
+    if not isinstance(old, dict) or not isinstance(old.get("train", {}), dict):
+        raise DvaoError(f"{run / CONFIG_FILE}: not a run config (expected a JSON object)")
     if old.get("model") != doc["model"]:
         raise DvaoError(
             f"{run}: --resume with another model config than the run's ({old.get('model')})"

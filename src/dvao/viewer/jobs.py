@@ -50,10 +50,11 @@ class Unavailable(DvaoError):
 
 
 def stages_for(method: str, refine: bool) -> list[str]:
-    """The stages of a job: ``none`` → nothing; ``dvao``/``lao`` → themselves, then ``mc`` if ``refine``."""
+    """The stages of a job: ``none`` → nothing; ``auto``/``dvao``/``lao`` → themselves, then ``mc``
+    if ``refine``."""
     if method == "none":
         return []
-    if method in ("dvao", "lao") and refine:
+    if method in ("auto", "dvao", "lao") and refine:
         return [method, "mc"]
     return [method]
 

@@ -137,14 +137,31 @@ class Session:
             "ao_reduced": self.reduced,
             "normalization": {k: norm.get(k) for k in ("rule", "low", "high")},
             "methods": available_methods(self.config.model),
+            "auto": dict(zip(("method", "why"), self.auto_method())),
         }
 
     # ------------------------------------------------------------------- AO
-    def front_door_method(self, mode: str):
-        """The :class:`dvao.infer.Method` behind a viewer AO mode (``lao``, ``mc``, ``dvao``)."""
-        from dvao.ao import LAO_PRESETS
-        from dvao.infer import Method
+    def auto_method(self) -> tuple[str, str]:
+        """``(method, why)`` of the ``auto`` mode: the committed benchmark's pick for the AO grid
+        (:func:`dvao.infer.choose_method`); Monte Carlo with 32 rays when there is no benchmark."""
+        from dvao.infer import choose_method
 
+        try:
+            return choose_method(self.ao_volume.shape)
+        except DvaoError as exc:
+            return "mc-32", f"auto: mc-32 ({exc})"
+
+    def front_door_method(self, mode: str):
+        """The :class:`dvao.infer.Method` behind a viewer AO mode (``auto``, ``lao``, ``mc``,
+        ``dvao``)."""
+        from dvao.ao import LAO_PRESETS
+        from dvao.infer import Method, parse_method
+
+        if mode == "auto":
+            m = parse_method(self.auto_method()[0])
+            if m.family == "dvao" and m.model in (None, "default"):
+                return Method("dvao", model=self.config.model)
+            return m
         if mode == "dvao":
             return Method("dvao", model=self.config.model)
         if mode == "lao":
@@ -184,7 +201,7 @@ def available_methods(model: str = "default") -> dict[str, str]:
         dvao_ok = "ok"
     except DvaoError as exc:
         dvao_ok = f"no model installed: {exc}"
-    return {"none": "ok", "lao": "ok", "mc": "ok", "dvao": dvao_ok}
+    return {"none": "ok", "auto": "ok", "lao": "ok", "mc": "ok", "dvao": dvao_ok}
 
 
 # ---------------------------------------------------------------------- TF files and generators

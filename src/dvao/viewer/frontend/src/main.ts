@@ -6,7 +6,7 @@ import { TFEditor } from "./tfeditor";
 import { COLOR_MAPS, lookupTable, type TFMessage, TFModel } from "./tfmodel";
 
 const $ = <T extends HTMLElement = HTMLElement>(id: string) => document.getElementById(id) as T;
-const METHOD_NAMES: Record<string, string> = { none: "none", lao: "LAO", dvao: "DVAO", mc: "ground truth" };
+const METHOD_NAMES: Record<string, string> = { none: "none", auto: "auto", lao: "LAO", dvao: "DVAO", mc: "ground truth" };
 
 interface Stats {
   aoUploads: number; // AO textures uploaded since the page opened
@@ -171,6 +171,10 @@ async function loadVolume(info: any): Promise<void> {
     : `AO grid ${info.ao_shape.join("×")} (the volume's own).`;
   const dvao = $<HTMLSelectElement>("ao-mode").querySelector<HTMLOptionElement>('option[value="dvao"]')!;
   dvao.textContent = info.methods.dvao === "ok" ? "DVAO" : `DVAO (${info.methods.dvao})`;
+  // auto: the quality benchmark's pick for this grid (the fastest method at SSIM-2D ≥ 0.90).
+  const auto = $<HTMLSelectElement>("ao-mode").querySelector<HTMLOptionElement>('option[value="auto"]')!;
+  auto.textContent = info.auto ? `auto: ${info.auto.method}` : "auto";
+  auto.title = info.auto?.why ?? "";
   setTF(await api.getJSON("/api/tf/initial"));
 }
 
