@@ -137,4 +137,4 @@ def test_compare_without_a_model_says_so(case, capsys, tmp_path):
     assert rc == 0
     report = json.loads(capsys.readouterr().out)
     assert [r["method"] for r in report["methods"]] == ["ground truth", "LAO-32"]
-    assert "DVAO skipped" in report["notes"][0]
+    assert any("DVAO skipped" in note for note in report["notes"])

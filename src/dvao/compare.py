@@ -108,9 +108,9 @@ def compute_methods(
                 continue
             notes.append(why)
         m = parse_method(name)
-        if m.family == "dvao" and model is not None and m.model in (None, "default"):
-            m = Method("dvao", model=model)
         key = label(m.name)
+        if m.family == "dvao" and model is not None and m.model in (None, "default"):
+            m = Method("dvao", model=model)  # the user's model takes the default's place
         if key in results:
             continue
         try:

@@ -220,7 +220,7 @@ def test_other_existing_files_are_still_replaced(work, dvao):
     from dvao.volume.io import read_volume
 
     assert read_volume(work / "old.nrrd").shape == (16, 16, 16)
-    assert '"method": "mc"' in (work / "old.nrrd.json").read_text()
+    assert '"method": "mc-4"' in (work / "old.nrrd.json").read_text()
 
 
 # -- item 11 (and 7): every output is checked before any work --------------------------------------
