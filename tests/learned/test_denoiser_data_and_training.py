@@ -174,3 +174,18 @@ def test_dvao_ao_and_predict_give_the_same_volume(model_dir, tmp_path):
         main(["predict", v, *common, "--model", str(model_dir), "-o", str(tmp_path / "b.npy")]) == 0
     )
     np.testing.assert_array_equal(np.load(tmp_path / "a.npy"), np.load(tmp_path / "b.npy"))
+
+
+def test_a_run_inside_the_item_folder_is_refused(items):
+    with pytest.raises(DvaoError, match="item folder"):
+        train_denoiser(items / "train", items / "tune", items / "train" / "run", _settings())
+
+
+def test_items_into_an_input_folder_are_refused(tmp_path, capsys):
+    from dvao.data.denoise import main as items_main
+
+    series = tmp_path / "series"
+    series.mkdir()
+    np.save(series / "a.npy", np.zeros((4, 4, 4), np.float32))
+    assert items_main([str(series / "sub"), "--", str(series)]) == 2
+    assert "join the input" in capsys.readouterr().err and not (series / "sub").exists()

@@ -91,3 +91,11 @@ def test_the_pinned_set_refuses_a_changed_file(shared_data, tmp_path):
     bad = tmp_path / "set.json"
     bad.write_text(json.dumps(doc))
     assert main(["bench", "quality", "--set", str(bad), "--data", str(shared_data)]) == 2
+
+
+@pytest.mark.parametrize("flag", ["--json", "--plot", "--front"])
+def test_an_output_pointed_at_the_input_volume_is_refused_and_the_volume_kept(scan, flag, capsys):
+    before = scan.read_bytes()
+    assert main(["bench", "quality", str(scan), "--tfs", "1", "--grid", "32", flag, str(scan)]) == 2
+    assert scan.read_bytes() == before
+    assert "overwrite the input" in capsys.readouterr().err

@@ -288,9 +288,14 @@ def run(args: argparse.Namespace) -> int:
         if g != "native" and not (g.isdigit() and 8 <= int(g) <= 1024):
             raise DvaoError(f"--grid takes a longest axis in 8…1024 or 'native', got {g!r}")
         grids.append(g)
-    for out in (args.json, args.plot, args.front):
-        if out is not None and Path(out).is_dir():
-            raise DvaoError(f"{out}: is a folder, not an output file")
+    from dvao.cli._common import check_output_folder, check_outputs
+
+    inputs = [*args.volumes, *(args.tf or [])]
+    if not args.volumes:
+        inputs += [args.set, args.data]
+    check_outputs([args.json, args.plot, args.front], inputs)  # no output may replace an input
+    if args.cache:
+        check_output_folder(args.cache, inputs)
     if args.volumes:
         items = items_from_args(args.volumes, args.tf or [], args.tfs)
         native = None

@@ -236,6 +236,13 @@ def main(argv: list[str] | None = None) -> int:
     if missing:
         print(f"dvao denoiser items: no such file or folder: {missing[0]}", file=sys.stderr)
         return 2
+    out = Path(args.out).resolve()
+    for v in args.volumes:
+        v = Path(v).resolve()
+        if out == v or v in out.parents:
+            print(f"dvao denoiser items: {args.out}: the item folder would replace or join the "
+                  f"input {v}", file=sys.stderr)  # fmt: skip
+            return 2
     n = build_items(args.volumes, args.out, plan, args.seed, tuple(args.shard))
     print(f"{n} items written to {args.out}")
     if n == 0 and not list(Path(args.out).glob("*.safetensors")):

@@ -215,6 +215,10 @@ def train_denoiser(
     settings = DenoiserTraining() if settings is None else settings
     keep_freed_memory()
     run = Path(run)
+    for d in (train_dir, tune_dir):
+        d = Path(d).resolve()
+        if run.resolve() == d or d in run.resolve().parents:
+            raise DvaoError(f"{run}: the run folder would join the item folder {d}; pick another")
     if (run / "last.json").exists() and not resume:
         raise DvaoError(f"{run}: a run is already there; pass resume=True (--resume) to continue")
     run.mkdir(parents=True, exist_ok=True)
