@@ -216,7 +216,7 @@ class Denoiser:
             lut,
             volume.spacing,
             GROUND_TRUTH.replace(rays=self.hint_rays),
-            device="cpu" if self.device == "cpu" else self.device,
+            device=self.device,
             progress=progress,
             cancel=cancel,
         )

@@ -19,6 +19,7 @@ from dvao.nn.denoiser import AODenoiser, DenoiserConfig
 LAYOUTS = {
     "unet-unshuffle2-16/32/64": DenoiserConfig(arch="unet", unshuffle=2, filters=(16, 32, 64)),
     "unet-unshuffle2-32/48/64": DenoiserConfig(arch="unet", unshuffle=2, filters=(32, 48, 64)),
+    "unet-fullres-8/16/32": DenoiserConfig(arch="unet", unshuffle=1, filters=(8, 16, 32)),
     "unet-fullres-8/16/32-groupnorm": DenoiserConfig(
         arch="unet", unshuffle=1, filters=(8, 16, 32), norm=True
     ),
@@ -36,6 +37,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--json", default=None)
+    p.add_argument(
+        "--profile",
+        metavar="LAYOUT",
+        default=None,
+        help="also profile one warm call of LAYOUT (torch.profiler): time per operator",
+    )
     a = p.parse_args(argv)
     torch.set_num_threads(a.threads)
     keep_freed_memory()
@@ -51,6 +58,8 @@ def main(argv: list[str] | None = None) -> int:
                 t0 = time.perf_counter()
                 m(x, x)
                 times[k].append(time.perf_counter() - t0)
+    if a.profile:
+        profile(models[a.profile], x)
     rows = {
         k: {
             "median": statistics.median(t),
@@ -70,6 +79,19 @@ def main(argv: list[str] | None = None) -> int:
         write_json(a.json, {"benchmark": "denoiser", "grid": a.grid, "machine": machine_info(),
                             "layouts": rows})  # fmt: skip
     return 0
+
+
+def profile(model: AODenoiser, x: torch.Tensor) -> None:
+    """Print the self-CPU time per operator of one warm call and the convolutions' share."""
+    with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16):
+        model(x, x)
+        with torch.profiler.profile() as prof:
+            model(x, x)
+    events = prof.key_averages()
+    total = sum(e.self_cpu_time_total for e in events)
+    conv = sum(e.self_cpu_time_total for e in events if "convolution" in e.key)
+    print(events.table(sort_by="self_cpu_time_total", row_limit=8))
+    print(f"convolutions: {100 * conv / total:.0f} % of the self CPU time ({total / 1e3:.0f} ms)")
 
 
 if __name__ == "__main__":

@@ -105,13 +105,15 @@ SSIM_WINDOW = 11
 
 
 def _widen(lo: int, hi: int, n: int) -> tuple[int, int]:
-    """A box side widened (centred, within ``[0, n)``) to at least :data:`SSIM_WINDOW` voxels."""
+    """A box side widened to at least :data:`SSIM_WINDOW` voxels (within ``[0, n)``): by the
+    shortfall on the far side and half of it on the near side, then shifted inside the grid."""
     need = min(n, SSIM_WINDOW) - (hi - lo)
     if need <= 0:
         return lo, hi
-    lo = max(0, lo - need // 2)
-    hi = min(n, lo + max(hi - lo + need, 0))
-    return max(0, hi - max(SSIM_WINDOW, 0) if hi - lo < SSIM_WINDOW else lo), hi
+    lo, hi = max(0, lo - need // 2), min(n, hi + need)
+    if hi - lo < SSIM_WINDOW:
+        lo = max(0, hi - SSIM_WINDOW)
+    return lo, hi
 
 
 def _metrics(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
