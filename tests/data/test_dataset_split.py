@@ -23,7 +23,10 @@ def test_split_is_by_volume_deterministic_and_about_80_20():
     assert {vol[n] for n in s.val} == set(s.val_volumes)
     assert {vol[n] for n in s.train} == set(s.train_volumes)
     assert len(s.train) + len(s.val) == 30
-    assert split_by_volume(m, seed=4).val_volumes != s.val_volumes or True  # other seeds may differ
+    # the seed decides: over a few seeds the validation volumes change, and each seed repeats
+    others = {tuple(sorted(split_by_volume(m, seed=k).val_volumes)) for k in range(1, 6)}
+    assert len(others | {tuple(sorted(s.val_volumes))}) > 1
+    assert split_by_volume(m, seed=4).val_volumes == split_by_volume(m, seed=4).val_volumes
     # two volumes: one each way
     s2 = split_by_volume(manifest(volumes=2), seed=0)
     assert len(s2.val_volumes) == 1 and len(s2.train_volumes) == 1

@@ -157,9 +157,6 @@ def test_missing_volume_from_a_subprocess(tmp_path):
 
 def test_ao_method_lao_renders_with_the_computed_ao(files):
     import dvao.ao
-
-    if not hasattr(dvao.ao, "ambient_occlusion"):
-        pytest.skip("dvao.ao.ambient_occlusion has not landed")
     from dvao.volume.io import load_volume
 
     tmp, _ = files

@@ -45,9 +45,6 @@ def test_evaluate_scores_the_recorded_validation_items(synthetic_data, trained):
 
 
 def test_lao_baselines_are_scored_on_the_same_items(synthetic_data, trained):
-    ao = pytest.importorskip("dvao.ao")
-    if not hasattr(ao, "local_ambient_occlusion"):
-        pytest.skip("LAO is not in this checkout")
     result = evaluate(trained, synthetic_data, lao=("lao-16", "lao-32"), amp="off")
     for row in result["per_item"]:
         for m in ("lao-16", "lao-32"):

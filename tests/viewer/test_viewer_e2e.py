@@ -55,9 +55,8 @@ def test_viewer_end_to_end_in_headless_chromium():
     # AO on a reduced 48³ grid with a 64-ray ground truth keeps the run near a minute on two cores.
     config = session.SessionConfig(max_ao=48, gt_rays=64)
     sess = session.Session.open(None, config)
-    if sess.info()["methods"]["mc"] != "ok":
-        pytest.skip("the AO engine is not installed")
-    fast = "lao" if sess.info()["methods"]["lao"] == "ok" else "mc"
+    assert sess.info()["methods"]["mc"] == "ok" and sess.info()["methods"]["lao"] == "ok"
+    fast = "lao"
     srv, _ = server.serve_in_thread(sess, server.ServerConfig(session=config))
     try:
         ARTIFACTS.mkdir(parents=True, exist_ok=True)

@@ -208,8 +208,7 @@ def test_initial_tf_is_a_valid_message(served):
 def test_presets_are_listed_and_served(served):
     _, c = served
     _, info = c.json("GET", "/api/info")
-    if not info["presets"]:
-        pytest.skip("dvao.tf.presets is not installed")
+    assert "ct-bone" in info["presets"]
     status, tf = c.json("GET", f"/api/presets/{info['presets'][0]}")
     assert status == 200 and tf["opacity"]
     assert c.request("GET", "/api/presets/no-such-preset")[0] == 404
@@ -260,16 +259,14 @@ def _library_ao(sess, method: str, tf):
         return engine.ambient_occlusion(
             sess.ao_volume, tf, method="lao", settings=engine.LAO_PRESETS["lao-32"]
         )
-    if hasattr(engine, "ambient_occlusion"):
-        return engine.ambient_occlusion(sess.ao_volume, tf, method="mc")
-    return engine.monte_carlo_ao(sess.ao_volume.data, tf.lookup_table(), sess.ao_volume.spacing)
+    return engine.ambient_occlusion(sess.ao_volume, tf, method="mc")
 
 
 def _fast_method(c: Client) -> str:
+    """LAO: the viewer's fast classical mode (it must be available, never swapped for MC)."""
     _, info = c.json("GET", "/api/info")
-    if info["methods"]["mc"] != "ok":
-        pytest.skip("the AO engine is not installed")
-    return "lao" if info["methods"]["lao"] == "ok" else "mc"
+    assert info["methods"]["mc"] == "ok" and info["methods"]["lao"] == "ok"
+    return "lao"
 
 
 def test_ao_job_result_equals_the_library_and_a_second_edit_cancels_the_first(served):
@@ -350,9 +347,7 @@ def test_dvao_answers_first_then_the_ground_truth_replaces_it(tmp_path):
     c = Client(srv)
     try:
         _, info = c.json("GET", "/api/info")
-        if info["methods"]["mc"] != "ok":
-            pytest.skip("the AO engine is not installed")
-        assert info["methods"]["dvao"] == "ok"
+        assert info["methods"]["mc"] == "ok" and info["methods"]["dvao"] == "ok"
         _, job = c.json("POST", "/api/ao", {"tf": TF, "method": "dvao"})
         events = [e for e in events_until(c, job["job"]) if e["job"] == job["job"]]
         assert [(e["method"], e["state"], e["final"]) for e in events] == [

@@ -31,13 +31,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _peaks(normalised, bins: int, max_peaks: int | None) -> list[dict[str, Any]] | None:
-    """Histogram peaks of the normalised intensities, or ``None`` when the peak finder is absent."""
-    try:
-        from dvao.tf.peaks import histogram_peaks
-    except ModuleNotFoundError as exc:
-        if exc.name in ("dvao.tf.peaks",):
-            return None
-        raise
+    """Histogram peaks of the normalised intensities (positions in data values too)."""
+    from dvao.tf.peaks import histogram_peaks
+
     norm = normalised.meta["normalization"]
     low, high = float(norm["low"]), float(norm["high"])
     peaks = []

@@ -92,14 +92,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def load_tf(name: str, volume):
     """A TF file (or preset name) expressed on the volume's normalised intensities."""
-    from dvao.errors import DvaoError
+    from dvao.cli._tf_args import tf_for_volume
 
-    try:
-        from dvao.cli._tf_args import tf_for_volume
-    except ModuleNotFoundError as exc:
-        if exc.name not in ("dvao.cli._tf_args", "dvao.tf.formats"):
-            raise
-        raise DvaoError("reading TF files needs dvao.tf.formats, missing here") from None
     return tf_for_volume(name, volume)
 
 

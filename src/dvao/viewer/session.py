@@ -219,10 +219,8 @@ def default_tf() -> TransferFunction:
 
 
 def preset_names() -> list[str]:
-    try:
-        from dvao.tf.presets import PRESETS
-    except ModuleNotFoundError:
-        return []
+    from dvao.tf.presets import PRESETS
+
     return sorted(PRESETS)
 
 
@@ -233,10 +231,8 @@ def preset_tf(name: str) -> TransferFunction:
 
 
 def random_tf(intensity: np.ndarray, seed: int, variant: str = "paper") -> TransferFunction:
-    try:
-        from dvao.tf.random import random_transfer_function
-    except ModuleNotFoundError:
-        raise DvaoError("the random TF generator (dvao.tf.random) is not installed") from None
+    from dvao.tf.random import random_transfer_function
+
     return random_transfer_function(intensity, seed, variant=variant)
 
 
