@@ -10,6 +10,6 @@ Layers (imports point downwards only):
 
 __version__ = "0.1.0"
 
-from dvao.errors import DvaoError  # noqa: E402
+from dvao.errors import DvaoError
 
 __all__ = ["DvaoError", "__version__"]

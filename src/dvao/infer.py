@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from dvao.errors import DvaoError
-from dvao.models import resolve_model  # noqa: E402,F401 (re-exported: the old home)
+from dvao.models import resolve_model
 from dvao.tf import TEXELS, TransferFunction
 from dvao.tf.crop import crop_to_tf
 from dvao.volume import Volume, normalization_of, resize_trilinear

@@ -49,7 +49,7 @@ from dvao.ao.settings import (
 )
 
 
-class Cancelled(Exception):  # noqa: N818 (the name the viewer codes against)
+class Cancelled(Exception):
     """Raised when a ``cancel`` callback asked an AO computation to stop."""
 
 
@@ -535,7 +535,7 @@ def monte_carlo_ao(
         float32 AO on the same grid, in ``[0, 1]``; 1 = unoccluded.
     """
     if device != "cpu":
-        from dvao.ao.devices import march_on_device  # noqa: PLC0415 (torch only when asked)
+        from dvao.ao.devices import march_on_device
 
         return march_on_device(
             intensity,

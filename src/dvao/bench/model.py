@@ -110,7 +110,7 @@ def bench_inference(
     model = prepare_model(model, device, dtype)
     inputs = prepare_inputs(synthetic_inputs(model, device=device), device, dtype)
     if channels_last is None:
-        channels_last = use_channels_last(device, dtype)
+        channels_last = use_channels_last(dtype)
     fmt = torch.channels_last_3d if channels_last else torch.contiguous_format
     model = model.to(memory_format=fmt)
     inputs = {k: (v.contiguous(memory_format=fmt) if v.ndim == 5 else v) for k, v in inputs.items()}

@@ -151,7 +151,7 @@ def read_item(path: str | Path) -> dict[str, Any]:
     try:
         with safe_open(str(path), framework="numpy") as f:
             meta = json.loads((f.metadata() or {})[META_KEY])
-            arrays = {k: f.get_tensor(k).astype(np.float32) for k in f.keys()}  # noqa: SIM118
+            arrays = {k: f.get_tensor(k).astype(np.float32) for k in f.keys()}
     except (SafetensorError, OSError, ValueError, KeyError) as exc:
         raise DvaoError(f"{path}: not a readable denoiser item ({exc})") from None
     return {"arrays": arrays, "meta": meta}

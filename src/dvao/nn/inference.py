@@ -33,8 +33,8 @@ def keep_freed_memory() -> bool:
     return False
 
 
-def use_channels_last(device: str | torch.device, dtype: str) -> bool:
-    """Whether the channels-last 3D layout is the faster one for this device and precision."""
+def use_channels_last(dtype: str) -> bool:
+    """Whether the channels-last 3D layout is the faster one for this precision (CPU and CUDA)."""
     return dtype in ("bf16", "fp16")
 
 
@@ -46,7 +46,7 @@ def prepare_model(model: DVAO, device: str | torch.device = "cpu", dtype: str = 
     if torch.device(device).type == "cpu":
         keep_freed_memory()
     model = model.eval().to(device)
-    if use_channels_last(device, dtype):
+    if use_channels_last(dtype):
         model = model.to(memory_format=torch.channels_last_3d)
     return model
 
@@ -58,7 +58,7 @@ def prepare_inputs(
     out = {}
     for name, t in inputs.items():
         t = t.to(device)
-        if t.ndim == 5 and use_channels_last(device, dtype):
+        if t.ndim == 5 and use_channels_last(dtype):
             t = t.contiguous(memory_format=torch.channels_last_3d)
         out[name] = t
     return out

@@ -155,7 +155,7 @@ def _as_volume_tensor(data, what: str) -> torch.Tensor:
     else:
         try:
             arr = np.asarray(data)
-        except Exception as exc:  # noqa: BLE001 - any unconvertible object is bad input
+        except Exception as exc:
             raise DvaoError(f"{what} is not an array: {exc}") from None
         if not (np.issubdtype(arr.dtype, np.number) and not np.iscomplexobj(arr)):
             raise DvaoError(f"{what} must hold real numbers, got {arr.dtype}")

@@ -105,7 +105,7 @@ def load_model(path: str | Path, device: str | torch.device = "cpu"):
     try:
         with safe_open(str(file), framework="pt") as f:
             header = f.metadata() or {}
-            shapes = {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}  # noqa: SIM118
+            shapes = {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}
     except (SafetensorError, OSError, ValueError) as exc:
         raise DvaoError(f"{file}: not a readable model file ({_one_line(exc)})") from None
     doc: dict[str, Any] = {}

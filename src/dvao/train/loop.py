@@ -284,7 +284,7 @@ def train(
     # A fresh run starts its log afresh: lines of a run killed before its first checkpoint are
     # not continued (a resumed run's log was cut back to its checkpoint above).
     log_mode = "a" if resumed else "w"
-    log_file = open(out / LOG_FILE, log_mode) if dist.main else None  # noqa: SIM115
+    log_file = open(out / LOG_FILE, log_mode) if dist.main else None
 
     def log(entry: dict[str, Any]) -> None:
         if log_file is not None:

@@ -213,7 +213,7 @@ class AOJobs:
             start = time.perf_counter()
             try:
                 ao = np.asarray(self._compute(method, tf, cancel), dtype=np.float32)
-            except Exception as exc:  # noqa: BLE001 - every failure becomes an event, never a crash
+            except Exception as exc:
                 seconds = time.perf_counter() - start
                 with self._cond:
                     if cancel():  # whatever it raised, it raised because a newer edit came

@@ -469,7 +469,7 @@ class _App:
             response = error_reply(400, str(exc), request)
         except _Disconnected:
             return
-        except Exception as exc:  # noqa: BLE001 - a bug answers 500 with one line, the server lives on
+        except Exception as exc:
             traceback.print_exc()
             response = error_reply(500, f"internal error {type(exc).__name__}: {exc}", request)
         if refused or not body.done:

@@ -31,8 +31,6 @@ from dvao.errors import DvaoError
 from dvao.volume._io_common import check_size, make_volume, one_line, warn
 from dvao.volume.volume import Volume
 
-DICOM_SUFFIXES = (".dcm", ".dicom", ".ima")
-
 
 def _read_header(path: Path):
     import pydicom
