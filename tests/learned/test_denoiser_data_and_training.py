@@ -189,3 +189,22 @@ def test_items_into_an_input_folder_are_refused(tmp_path, capsys):
     np.save(series / "a.npy", np.zeros((4, 4, 4), np.float32))
     assert items_main([str(series / "sub"), "--", str(series)]) == 2
     assert "join the input" in capsys.readouterr().err and not (series / "sub").exists()
+
+
+def test_a_run_can_start_from_an_exported_model(items, tmp_path):
+    torch.manual_seed(3)
+    start = AODenoiser(DenoiserConfig(filters=(4, 8)))
+    with torch.no_grad():
+        for p in start.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    folder = save_denoiser(tmp_path / "start", start, {})
+    frozen = _settings(steps=3, lr=0.0, lr_final=0.0)
+    train_denoiser(
+        items / "train", items / "tune", tmp_path / "run", frozen, init=folder, log=print
+    )
+    got = load_denoiser(tmp_path / "run" / "best")[0].state_dict()
+    for k, v in start.state_dict().items():
+        torch.testing.assert_close(got[k], v, rtol=0, atol=0)
+    other = _settings(model=DenoiserConfig(filters=(4, 8, 8)).to_dict())
+    with pytest.raises(DvaoError, match="architecture"):
+        train_denoiser(items / "train", items / "tune", tmp_path / "r2", other, init=folder)

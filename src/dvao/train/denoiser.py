@@ -207,8 +207,14 @@ def train_denoiser(
     resume: bool = False,
     max_minutes: float | None = None,
     log=print,
+    init: str | Path | None = None,
 ) -> dict[str, Any]:
-    """Train to ``settings.steps`` (or ``max_minutes``); returns the run's summary."""
+    """Train to ``settings.steps`` (or ``max_minutes``); returns the run's summary.
+
+    ``init``: a model folder (e.g. the committed ``src/dvao/models/denoiser``) whose weights a new
+    run starts from — how a later session continues training without an uncommitted checkpoint.
+    Its architecture must equal ``settings.model``.
+    """
     from dvao.models import save_denoiser
     from dvao.nn.inference import keep_freed_memory
 
@@ -230,6 +236,16 @@ def train_denoiser(
     items = load_items(train_dir, config.hint_rays)
     tune = load_items(tune_dir, config.hint_rays)
     step, rng, history, best = 0, np.random.default_rng(settings.seed), [], None
+    if init is not None and not (resume and (run / "last.json").exists()):
+        from dvao.models import load_denoiser
+
+        start, doc = load_denoiser(init)
+        if start.config != config:
+            raise DvaoError(
+                f"{init}: its architecture {doc['model']} differs from the run's {config.to_dict()}"
+            )
+        model.load_state_dict(start.state_dict())
+        log(f"starting from the weights of {init}")
     if resume and (run / "last.json").exists():
         step, rng, history, best = _load_last(run, model, opt)
         log(f"resumed at step {step}")
@@ -300,6 +316,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--activation", default="gelu", choices=("gelu", "mish", "relu"))
     p.add_argument("--augment", action="store_true", help="random flips and axis permutations")
     p.add_argument("--resume", action="store_true")
+    p.add_argument(
+        "--init", metavar="MODEL_DIR", default=None, help="start from a model folder's weights"
+    )
     p.add_argument("--max-minutes", type=float, default=None)
     a = p.parse_args(argv)
     model = DenoiserConfig(
@@ -321,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
         model=model.to_dict(),
     )
     try:
-        out = train_denoiser(a.train, a.tune, a.run, settings, a.resume, a.max_minutes)
+        out = train_denoiser(a.train, a.tune, a.run, settings, a.resume, a.max_minutes, init=a.init)
     except DvaoError as exc:
         import sys
 
