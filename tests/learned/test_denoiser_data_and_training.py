@@ -208,3 +208,13 @@ def test_a_run_can_start_from_an_exported_model(items, tmp_path):
     other = _settings(model=DenoiserConfig(filters=(4, 8, 8)).to_dict())
     with pytest.raises(DvaoError, match="architecture"):
         train_denoiser(items / "train", items / "tune", tmp_path / "r2", other, init=folder)
+
+
+def test_written_files_honour_the_umask(items, model_dir):
+    import os
+    import stat
+
+    mask = os.umask(0o022)
+    os.umask(mask)
+    for f in [*(items / "train").glob("*.safetensors"), model_dir / "model.safetensors"]:
+        assert stat.S_IMODE(f.stat().st_mode) == 0o666 & ~mask, f

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from dvao.atomic import atomic_path
+from dvao.atomic import atomic_write_bytes
 from dvao.errors import DvaoError
 from dvao.serialize import json_default
 
@@ -135,13 +135,12 @@ def build_item(volume, sha256: str, source: str, k: int, grid: int, seed: int) -
 
 def write_item(path: str | Path, item: dict[str, Any]) -> None:
     """Write an item (float16 volumes) atomically."""
-    from safetensors.numpy import save_file
+    from safetensors.numpy import save
 
     tensors = {k: np.ascontiguousarray(a, dtype=np.float16) for k, a in item["arrays"].items()}
-    with atomic_path(path) as tmp:
-        save_file(
-            tensors, str(tmp), metadata={META_KEY: json.dumps(item["meta"], default=json_default)}
-        )
+    meta = {META_KEY: json.dumps(item["meta"], default=json_default)}
+    # Bytes through dvao.atomic (not safetensors' own temporary file, which is mode 0600).
+    atomic_write_bytes(path, save(tensors, metadata=meta))
 
 
 def read_item(path: str | Path) -> dict[str, Any]:

@@ -77,16 +77,15 @@ def save_denoiser(folder: str | Path, model, doc: dict) -> Path:
     """
     import json
 
-    from safetensors.torch import save_file
+    from safetensors.torch import save
 
-    from dvao.atomic import atomic_path, atomic_write_text
+    from dvao.atomic import atomic_write_bytes, atomic_write_text
     from dvao.serialize import json_default
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     state = {k: v.detach().float().contiguous().cpu() for k, v in model.state_dict().items()}
-    with atomic_path(folder / WEIGHTS_FILE) as tmp:
-        save_file(state, str(tmp), metadata={"kind": "denoiser"})
+    atomic_write_bytes(folder / WEIGHTS_FILE, save(state, metadata={"kind": "denoiser"}))
     full = {**doc, "kind": "denoiser", "model": model.config.to_dict()}
     atomic_write_text(folder / CONFIG_FILE, json.dumps(full, indent=2, default=json_default) + "\n")
     return folder

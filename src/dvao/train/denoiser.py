@@ -153,9 +153,9 @@ def _lr(settings: DenoiserTraining, step: int) -> float:
 
 
 def _save_last(run: Path, model, opt, step: int, rng, history, best) -> None:
-    from safetensors.torch import save_file
+    from safetensors.torch import save
 
-    from dvao.atomic import atomic_path, atomic_write_text
+    from dvao.atomic import atomic_write_bytes, atomic_write_text
 
     tensors = {f"model.{k}": v.detach().contiguous() for k, v in model.state_dict().items()}
     for i, p in enumerate(model.parameters()):
@@ -163,8 +163,7 @@ def _save_last(run: Path, model, opt, step: int, rng, history, best) -> None:
         for key in ("exp_avg", "exp_avg_sq"):
             if key in st:
                 tensors[f"opt.{i}.{key}"] = st[key].contiguous()
-    with atomic_path(run / "last.safetensors") as tmp:
-        save_file(tensors, str(tmp))
+    atomic_write_bytes(run / "last.safetensors", save(tensors))
     state = {
         "step": step,
         "rng": rng.bit_generator.state,
