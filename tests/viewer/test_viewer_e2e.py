@@ -8,6 +8,7 @@ skipped otherwise. Screenshots and the compared images go to ``test-artifacts/vi
 from __future__ import annotations
 
 import json
+import re
 import os
 import shutil
 import subprocess
@@ -74,6 +75,14 @@ def test_viewer_end_to_end_in_headless_chromium():
         (ARTIFACTS / "e2e.json").write_text(json.dumps(out, indent=2))
         assert out["errors"] == [], out["errors"]
         steps = out["steps"]
+
+        # First use (issue "Viewer", items 4 and 8): no open-path row without --open-root (its
+        # `hidden` used to lose against `.row {display: flex}`), data values rounded, and the
+        # export menu in its own labelled row instead of the Import row.
+        first = steps["first_use"]
+        assert first["open_row_display"] == "none", first
+        assert not re.search(r"\d\.\d{6,}", first["volume_info"]), first["volume_info"]
+        assert not first["export_row_has_import"] and "Export as" in first["export_label"]
 
         # A click in the editor added a point and changed the picture.
         assert steps["tf_edit"]["points_after"] == steps["tf_edit"]["points_before"] + 1

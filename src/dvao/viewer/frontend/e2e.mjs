@@ -53,6 +53,13 @@ try {
   const p0 = await pixels();
   await shot("01-initial");
   log("loaded");
+  // First use: a hidden row stays hidden; numbers are for people; export has a row of its own.
+  out.steps.first_use = await page.evaluate(() => ({
+    open_row_display: getComputedStyle(document.getElementById("open-path-row")).display,
+    volume_info: document.getElementById("volume-info").textContent,
+    export_row_has_import: !!document.querySelector("#export-row #tf-import"),
+    export_label: document.querySelector("#export-row label")?.textContent ?? "",
+  }));
 
   // Edit the TF with the mouse: add a high-opacity point in the middle of the editor.
   const editor = await page.$("#tf-editor");

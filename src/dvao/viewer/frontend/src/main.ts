@@ -1,4 +1,5 @@
 // The viewer page: wires the renderer, the TF editor and the AO updates to the server.
+import { round } from "./format";
 import * as api from "./api";
 import { type CameraState, defaultCamera, orbit, panBy, type Vec3, zoomBy } from "./camera";
 import { defaultSettings, Renderer, type RenderSettings } from "./renderer";
@@ -165,7 +166,7 @@ async function loadVolume(info: any): Promise<void> {
   editor.histogram = hist.counts;
   const norm = info.normalization ?? {};
   $("volume-info").textContent = `${info.shape.join("×")} voxels (z, y, x), spacing ` +
-    `${info.spacing.map((s: number) => s.toPrecision(3)).join(" × ")} mm; TF x=0…1 ↔ data ${norm.low} … ${norm.high}`;
+    `${info.spacing.map((s: number) => s.toPrecision(3)).join(" × ")} mm; TF x=0…1 ↔ data ${round(norm.low)} … ${round(norm.high)}`;
   $("ao-grid").textContent = info.ao_reduced
     ? `AO is computed on a reduced ${info.ao_shape.join("×")} grid for speed (same box).`
     : `AO grid ${info.ao_shape.join("×")} (the volume's own).`;
