@@ -8,8 +8,8 @@ skipped otherwise. Screenshots and the compared images go to ``test-artifacts/vi
 from __future__ import annotations
 
 import json
-import re
 import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
