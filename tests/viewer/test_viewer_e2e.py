@@ -98,6 +98,8 @@ def test_viewer_end_to_end_in_headless_chromium():
         )
         assert steps["views"]["ao_only_change"] > 0.5 and steps["views"]["clip_change"] > 0.5
         assert "DVAO" in steps["dvao"]["status"]
+        # Item 10: with the server gone, the page says that, not "Failed to fetch".
+        assert "server has stopped" in steps["server_gone"]["error"], steps["server_gone"]
 
         # The browser's image against dvao.render with the same AO (the server's result).
         from dvao.render import Camera, RenderSettings, render

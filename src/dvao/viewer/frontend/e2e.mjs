@@ -132,6 +132,16 @@ try {
   await page.selectOption("#ao-mode", "dvao");
   await page.waitForFunction(() => /DVAO( AO:|:)/.test(document.querySelector("#ao-status").textContent), null, { timeout: AO_TIMEOUT });
   out.steps.dvao = { status: await status() };
+  // The server goes away (every API request fails at the network level): the page says so.
+  const errorsBefore = out.errors.length;
+  await page.route("**/api/**", (r) => r.abort("connectionrefused"));
+  await page.click("#random-tf");
+  await page.waitForFunction(() => !document.getElementById("error").hidden, null, { timeout: 10_000 });
+  out.steps.server_gone = { error: await page.textContent("#error") };
+  await page.unroute("**/api/**");
+  // The browser logs each refused request; those are this step's doing, anything else stays.
+  out.errors = [...out.errors.slice(0, errorsBefore),
+    ...out.errors.slice(errorsBefore).filter((m) => !m.includes("ERR_CONNECTION_REFUSED"))];
   log(`dvao ${out.steps.dvao.status}`);
 
   // The comparison image: a fixed TF, LAO, no jitter, 256 x 256, default camera and shading.

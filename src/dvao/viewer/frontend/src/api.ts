@@ -21,6 +21,19 @@ export interface AOEvent {
 
 const HEADERS = { "X-Dvao-Client": "1" };
 
+/** What the page says when the server does not answer at all (the browser's "Failed to fetch"). */
+export const SERVER_GONE =
+  "The dvao server has stopped or cannot be reached: start `dvao view` again and reload this page.";
+
+async function send(path: string, init?: RequestInit): Promise<Response> {
+  try {
+    return await fetch(path, init);
+  } catch (e) {
+    if (e instanceof TypeError) throw new Error(SERVER_GONE); // a network error, not an HTTP one
+    throw e;
+  }
+}
+
 async function check(r: Response): Promise<Response> {
   if (!r.ok) {
     let message = `${r.status} ${r.statusText}`;
@@ -35,11 +48,11 @@ async function check(r: Response): Promise<Response> {
 }
 
 export async function getJSON<T = any>(path: string): Promise<T> {
-  return (await check(await fetch(path))).json();
+  return (await check(await send(path))).json();
 }
 
 export async function postJSON<T = any>(path: string, body: unknown): Promise<T> {
-  const r = await fetch(path, {
+  const r = await send(path, {
     method: "POST",
     headers: { ...HEADERS, "Content-Type": "application/json" },
     body: JSON.stringify(body),
@@ -48,7 +61,7 @@ export async function postJSON<T = any>(path: string, body: unknown): Promise<T>
 }
 
 export async function postFile(path: string, file: Blob, filename: string): Promise<Response> {
-  const r = await fetch(path, {
+  const r = await send(path, {
     method: "POST",
     headers: { ...HEADERS, "Content-Type": "application/octet-stream", "X-Dvao-Filename": filename },
     body: file,
@@ -57,7 +70,7 @@ export async function postFile(path: string, file: Blob, filename: string): Prom
 }
 
 export async function getVolume(path: string): Promise<VolumeData> {
-  const r = await check(await fetch(path));
+  const r = await check(await send(path));
   const shape = (r.headers.get("X-Dvao-Shape") ?? "").split(",").map(Number);
   if (shape.length !== 3 || shape.some((n) => !(n >= 1)) || r.headers.get("X-Dvao-Dtype") !== "float16") {
     throw new Error(`bad volume headers from ${path}`);
