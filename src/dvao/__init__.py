@@ -1,5 +1,15 @@
 """dvao: Deep Volumetric Ambient Occlusion (Engel & Ropinski, IEEE TVCG 2020).
 
+In a notebook::
+
+    import dvao
+    volume = dvao.load_volume("scan.nii.gz")          # normalised to [0, 1]
+    tf = dvao.random_tf(volume, seed=0)               # or dvao.read_tf("tf.json", volume)
+    ao = dvao.ambient_occlusion(volume, tf, "dvao").ao
+    dvao.save_png(dvao.render_image(volume, tf, ao=ao), "image.png")
+
+The functions (:mod:`dvao.api`) are loaded on first use, so ``import dvao`` stays light.
+
 Layers (imports point downwards only):
 
 - compute: :mod:`dvao.volume`, :mod:`dvao.tf`, :mod:`dvao.ao`, :mod:`dvao.nn`,
@@ -12,4 +22,19 @@ __version__ = "0.1.0"
 
 from dvao.errors import DvaoError
 
-__all__ = ["DvaoError", "__version__"]
+API = ("load_volume", "read_tf", "random_tf", "ambient_occlusion", "render_image", "save_png")
+"""The notebook API (:mod:`dvao.api`); ``render_image``, since ``dvao.render`` is the package."""
+
+__all__ = ["DvaoError", "__version__", *API]
+
+
+def __getattr__(name: str):
+    if name in API:
+        from dvao import api
+
+        return getattr(api, name)
+    if name == "samples":
+        import dvao.samples
+
+        return dvao.samples
+    raise AttributeError(f"module 'dvao' has no attribute {name!r}")

@@ -1,0 +1,116 @@
+"""The notebook API, re-exported by ``import dvao``: read a volume, read or make a TF, compute AO by
+any method, render.
+
+>>> import dvao
+>>> volume = dvao.load_volume(dvao.samples.SAMPLE_VOLUME)          # normalised to [0, 1]
+>>> tf = dvao.random_tf(volume, seed=0)                             # the paper's generator
+>>> result = dvao.ambient_occlusion(volume, tf, "mc-8")             # or "dvao", "mc", "lao-32"
+>>> result.ao.shape, result.record["method"]
+((128, 128, 128), 'mc-8')
+>>> image = dvao.render_image(volume, tf, ao=result.ao, size=(64, 64))   # float RGB in [0, 1]
+>>> image.shape
+(64, 64, 3)
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+from dvao.infer import AOResult
+from dvao.infer import ambient_occlusion as _front_door
+from dvao.tf import TransferFunction
+from dvao.volume import Volume
+
+PathLike = str | os.PathLike
+
+
+def load_volume(path: PathLike, window: tuple[float, float] | None = None, **options) -> Volume:
+    """Read any volume dvao reads (DICOM folder, NIfTI, NRRD, MetaImage, TIFF, VTI, VTK, raw +
+    ``.dat``, NumPy) and normalise it to ``[0, 1]`` (min–max, or ``window`` in data units, e.g.
+    ``(-1024, 3071)`` for CT in HU).
+
+    >>> import dvao
+    >>> dvao.load_volume(dvao.samples.SAMPLE_VOLUME).shape
+    (128, 128, 128)
+    """
+    from dvao.volume.io import load_volume as _load
+
+    return _load(path, window=window, **options)
+
+
+def read_tf(path: PathLike | str, volume: Volume | None = None) -> TransferFunction:
+    """Read a TF file (dvao/ParaView JSON, VolView, Slicer ``.vp``/``.vp.json``/``presets.xml:NAME``,
+    Inviwo ``.itf``; ``FILE:NAME`` picks a preset of a list) or a preset name. With ``volume``, a
+    TF in data units is re-expressed on the volume's normalisation (as every command does).
+
+    >>> import dvao
+    >>> dvao.read_tf("ct-bone").data_range
+    (-1024.0, 3071.0)
+    """
+    from dvao.tf.formats import read_tf as _read
+    from dvao.tf.formats import tf_spec_exists
+    from dvao.tf.presets import PRESETS, preset
+
+    tf = preset(str(path)) if not tf_spec_exists(path) and str(path) in PRESETS else _read(path)
+    if volume is not None and tf.data_range is not None:
+        norm = volume.meta["normalization"]
+        tf = tf.to_normalized(norm["low"], norm["high"])
+    return tf
+
+
+def random_tf(volume: Volume, seed: int, variant: str = "paper") -> TransferFunction:
+    """A random TF for ``volume`` from the paper's generator (trapezoids on histogram peaks).
+
+    >>> import dvao
+    >>> v = dvao.load_volume(dvao.samples.SAMPLE_VOLUME)
+    >>> dvao.random_tf(v, 0).meta["seed"]
+    0
+    """
+    from dvao.tf.random import random_transfer_function
+
+    return random_transfer_function(volume.data, seed, variant)
+
+
+def ambient_occlusion(
+    volume: Volume, tf: TransferFunction, method: str = "dvao", **options
+) -> AOResult:
+    """AO by any method name (``mc``, ``mc-N``, ``mc-N+filter``, ``lao-N``, ``dvao[:MODEL]``,
+    ``auto``): :func:`dvao.infer.ambient_occlusion`, here with the learned default first."""
+    return _front_door(volume, tf, method, **options)
+
+
+def render_image(
+    volume: Volume,
+    tf: TransferFunction,
+    ao: np.ndarray | None = None,
+    *,
+    size: tuple[int, int] = (512, 512),
+    azimuth: float = 30.0,
+    elevation: float = 20.0,
+    zoom: float = 1.0,
+    **settings: Any,
+) -> np.ndarray:
+    """A direct volume rendering ``[H, W, 3]`` (linear RGB in ``[0, 1]``) with optional AO;
+    ``settings`` are fields of :class:`dvao.render.RenderSettings` (``shading``, ``step``, ...)."""
+    from dvao.render import Camera, RenderSettings
+    from dvao.render import render as _render
+
+    image = _render(
+        volume.data,
+        volume.spacing,
+        tf,
+        ao=ao,
+        camera=Camera(azimuth=azimuth, elevation=elevation, zoom=zoom),
+        settings=RenderSettings(width=size[0], height=size[1], **settings),
+    )
+    return np.asarray(image)
+
+
+def save_png(image: np.ndarray, path: PathLike) -> None:
+    """Write a rendering as an 8-bit PNG (atomically)."""
+    from dvao.render import save_png as _save
+
+    _save(image, path)
