@@ -1,6 +1,6 @@
 """``dvao train``: train a DVAO model on a dataset folder (paper Sect. 3.5).
 
-Data-parallel: ``torchrun --nproc-per-node P -m dvao.cli.main train ...`` (or ``-m dvao.train``).
+Data-parallel: ``torchrun --nproc-per-node P -m dvao.cli train ...``.
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ from ``seed``; the order of items in epoch ``e`` from ``DistributedSampler(seed,
 with one process); augmentation from ``(seed, epoch, index)``. A run resumed from a checkpoint
 therefore continues bit for bit as if it had never stopped (same threads, same machine).
 
-Data-parallel training: start with ``torchrun --nproc-per-node P -m dvao.cli.main train ...``
+Data-parallel training: start with ``torchrun --nproc-per-node P -m dvao.cli train ...``
 (gloo on CPU, NCCL on CUDA); each process takes every P-th item of an epoch, gradients are averaged
 by ``DistributedDataParallel``, validation items are shared out and the metrics summed; only rank 0
 writes files.
