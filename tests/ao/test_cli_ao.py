@@ -143,3 +143,19 @@ def test_a_tiny_step_is_refused_with_its_cost_before_any_work(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "--allow-slow" in err[0] and "samples" in err[0]
     assert not out.exists()
+
+
+def test_method_auto_takes_the_benchmarks_pick_and_says_which(tmp_path, capsys):
+    from dvao.cli.main import main
+    from dvao.infer import choose_method
+
+    np.save(tmp_path / "v.npy", np.random.default_rng(0).random((20, 24, 16), np.float32))
+    out = tmp_path / "ao.npy"
+    assert main(["ao", str(tmp_path / "v.npy"), "--tf", "ramp", "--method", "auto", "--json",
+                 "-o", str(out)]) == 0  # fmt: skip
+    record = json.loads(capsys.readouterr().out)
+    name, why = choose_method((20, 24, 16))
+    assert record["auto"] == why and record["method"] == name and out.exists()
+    rc = main(["ao", str(tmp_path / "v.npy"), "--tf", "ramp", "--method", "auto", "--rays", "8",
+               "-o", str(tmp_path / "b.npy")])  # fmt: skip
+    assert rc == 2 and "does not apply" in capsys.readouterr().err

@@ -103,6 +103,11 @@ def _method(args: argparse.Namespace):
     from dvao.infer import Method, parse_method
 
     name = args.method or ("lao" if args.preset else "mc")
+    if name == "auto":
+        for flag in ("preset", "rays", "model", "step"):
+            if getattr(args, flag) is not None:
+                raise DvaoError(f"--{flag} does not apply to --method auto (it picks the method)")
+        return "auto"  # chosen from the volume's grid once it is read
     if args.preset is not None:
         if not name.startswith("lao"):
             raise DvaoError(
@@ -143,10 +148,18 @@ def run(args: argparse.Namespace) -> int:
     method = _method(args)
     backend = backend_for(args.device)  # refuses an unknown device before any work
     inputs = [args.volume, args.tf]
-    if method.family == "dvao":
+    if method != "auto" and method.family == "dvao":
         inputs.append(str(resolve_model(method.model or "default")))
     check_outputs(volume_output(args.output), inputs)
     volume = volume_from_args(args, args.volume)
+    auto = None
+    if method == "auto":
+        from dvao.infer import choose_method, parse_method
+
+        name, auto = choose_method(volume.shape)
+        method = parse_method(name)
+        if not args.json:
+            print(auto)
     tf = tf_for_volume(args.tf, volume)
     lut = tf.lookup_table()
     rays = method.rays if method.family != "dvao" else 16
@@ -198,6 +211,8 @@ def run(args: argparse.Namespace) -> int:
             progress=not args.no_progress and not args.json,
         )
         ao, record = result.ao, dict(result.record)
+    if auto is not None:
+        record["auto"] = auto
     seconds = record["seconds"]
     if method.family != "dvao":
         samples = nominal_samples(volume.shape, settings.rays, geo.samples)
