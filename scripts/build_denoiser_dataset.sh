@@ -18,7 +18,7 @@ TRAIN=(
 TUNE=("$D/qim3d-examples/NT_128x128x128.tif" "$D/vtk-examples/vase.vti")
 PY=${PY:-.venv/bin/python}
 for i in $(seq 0 $((SHARDS - 1))); do
-  nice -n 5 "$PY" -m dvao.data.denoise "$OUT/train" --shard "$i" "$SHARDS" -- "${TRAIN[@]}" &
+  nice -n 5 "$PY" -m dvao.cli denoiser items "$OUT/train" --shard "$i" "$SHARDS" -- "${TRAIN[@]}" &
 done
 wait
-"$PY" -m dvao.data.denoise "$OUT/tune" --shard 0 1 --items 4 2 1 -- "${TUNE[@]}"
+"$PY" -m dvao.cli denoiser items "$OUT/tune" --shard 0 1 --items 4 2 1 -- "${TUNE[@]}"

@@ -182,12 +182,12 @@ def test_a_run_inside_the_item_folder_is_refused(items):
 
 
 def test_items_into_an_input_folder_are_refused(tmp_path, capsys):
-    from dvao.data.denoise import main as items_main
+    from dvao.cli.main import main
 
     series = tmp_path / "series"
     series.mkdir()
     np.save(series / "a.npy", np.zeros((4, 4, 4), np.float32))
-    assert items_main([str(series / "sub"), "--", str(series)]) == 2
+    assert main(["denoiser", "items", str(series / "sub"), str(series)]) == 2
     assert "join the input" in capsys.readouterr().err and not (series / "sub").exists()
 
 

@@ -3,13 +3,13 @@
 ``items OUT VOLUME...`` builds whole-volume items (opacity, MC-4/8/16 hints, 512-ray ground truth)
 on grids drawn from 48–144 voxels (:mod:`dvao.data.denoise`); ``train TRAIN TUNE RUN`` trains
 (:mod:`dvao.train.denoiser`); ``RUN/best`` is then a model folder for ``--method dvao:RUN/best``.
-Both resume: rerun the same command (``train`` with ``--resume``).
+Both resume: rerun the same command (``train`` with ``--resume``); ``train --init MODEL_DIR``
+starts a new run from a model folder's weights (e.g. the shipped ``denoiser``).
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -19,19 +19,97 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("action", choices=("items", "train"))
-    p.add_argument("rest", nargs=argparse.REMAINDER, help="arguments of the action (see --help)")
-    p.set_defaults(func=run)
+    sub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
+
+    items = sub.add_parser("items", help="build training items from volumes")
+    items.add_argument("out", help="folder of items (created; existing items are kept)")
+    items.add_argument("volumes", nargs="+", help="volume files or DICOM/TIFF folders")
+    items.add_argument("--shard", nargs=2, type=int, default=(0, 1), metavar=("I", "N"))
+    items.add_argument(
+        "--items",
+        nargs=3,
+        type=int,
+        default=None,
+        metavar=("SMALL", "MID", "LARGE"),
+        help="items per volume at 48–80, 80–112 and 112–144 voxels (default 10 3 1)",
+    )
+    items.add_argument("--seed", type=int, default=0)
+    items.set_defaults(func=run_items)
+
+    from dvao.train.denoiser import DenoiserTraining
+
+    train = sub.add_parser("train", help="train the denoiser on items")
+    train.add_argument("train", help="folder of training items")
+    train.add_argument("tune", help="folder of tune items (best-step choice only)")
+    train.add_argument("run", help="run folder (checkpoints, best/ model folder)")
+    d = DenoiserTraining()
+    for name in ("steps", "batch", "patch", "eval_every", "seed", "threads", "warmup"):
+        train.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(d, name))
+    for name in ("lr", "lr_final", "mse_weight"):
+        train.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(d, name))
+    train.add_argument("--hint-rays", type=int, default=8)
+    train.add_argument("--filters", type=int, nargs="+", default=[8, 16, 32, 64])
+    train.add_argument("--unshuffle", type=int, default=1)
+    train.add_argument("--norm", action="store_true", help="GroupNorm after each convolution")
+    train.add_argument("--light-top", action="store_true", help="one conv at level 0 (cheaper)")
+    train.add_argument("--arch", default="fast", choices=("fast", "unet"))
+    train.add_argument("--activation", default="gelu", choices=("gelu", "mish", "relu"))
+    train.add_argument("--augment", action="store_true", help="random flips and axis permutations")
+    train.add_argument("--resume", action="store_true")
+    train.add_argument(
+        "--init", metavar="MODEL_DIR", default=None, help="start from a model folder's weights"
+    )
+    train.add_argument("--max-minutes", type=float, default=None)
+    train.set_defaults(func=run_train)
 
 
-def run(args: argparse.Namespace) -> int:
-    if args.action == "items":
-        from dvao.data.denoise import main
+def run_items(args: argparse.Namespace) -> int:
+    import os
+    from pathlib import Path
 
-        prog = "dvao denoiser items"
-    else:
-        from dvao.train.denoiser import main
+    from dvao.cli._common import check_output_folder
+    from dvao.data.denoise import DEFAULT_PLAN, GridPlan, build_items
+    from dvao.errors import DvaoError
 
-        prog = "dvao denoiser train"
-    sys.argv[0] = prog
-    return main(args.rest)
+    missing = [v for v in args.volumes if not Path(v).exists()]
+    if missing:
+        raise DvaoError(f"{missing[0]}: no such file or folder")
+    check_output_folder(args.out, args.volumes)  # never on or inside an input
+    plan = DEFAULT_PLAN
+    if args.items:
+        plan = tuple(GridPlan(g.low, g.high, n) for g, n in zip(DEFAULT_PLAN, args.items))
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    n = build_items(args.volumes, args.out, plan, args.seed, tuple(args.shard))
+    print(f"{n} items written to {args.out}")
+    if n == 0 and not list(Path(args.out).glob("*.safetensors")):
+        raise DvaoError("no item could be built from these volumes")
+    return 0
+
+
+def run_train(args: argparse.Namespace) -> int:
+    import json
+
+    from dvao.cli._common import check_output_folder
+    from dvao.nn.denoiser import DenoiserConfig
+    from dvao.train.denoiser import DenoiserTraining, train_denoiser
+
+    check_output_folder(args.run, [args.train, args.tune])
+    model = DenoiserConfig(
+        hint_rays=args.hint_rays,
+        filters=tuple(args.filters),
+        unshuffle=args.unshuffle,
+        norm=args.norm,
+        light_top=args.light_top,
+        arch=args.arch,
+        activation=args.activation,
+    )
+    ints = ("steps", "batch", "patch", "eval_every", "seed", "threads", "warmup")
+    settings = DenoiserTraining(
+        **{k: getattr(args, k) for k in (*ints, "lr", "lr_final", "mse_weight", "augment")},
+        model=model.to_dict(),
+    )
+    out = train_denoiser(
+        args.train, args.tune, args.run, settings, args.resume, args.max_minutes, init=args.init
+    )
+    print(json.dumps(out["best"]))
+    return 0

@@ -226,7 +226,6 @@ def train_denoiser(
             raise DvaoError(f"{run}: the run folder would join the item folder {d}; pick another")
     if (run / "last.json").exists() and not resume:
         raise DvaoError(f"{run}: a run is already there; pass resume=True (--resume) to continue")
-    run.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(settings.threads)
     torch.manual_seed(settings.seed)
     config = DenoiserConfig.from_dict(settings.model)
@@ -234,6 +233,7 @@ def train_denoiser(
     opt = torch.optim.Adam(model.parameters(), lr=settings.lr)
     items = load_items(train_dir, config.hint_rays)
     tune = load_items(tune_dir, config.hint_rays)
+    run.mkdir(parents=True, exist_ok=True)  # only once the items are known to be there
     step, rng, history, best = 0, np.random.default_rng(settings.seed), [], None
     if init is not None and not (resume and (run / "last.json").exists()):
         from dvao.models import load_denoiser
@@ -291,63 +291,3 @@ def train_denoiser(
                 log(f"stopped at step {step}: the {max_minutes}-minute budget is spent")
                 break
     return {"step": step, "best": best, "history": history}
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m dvao.train.denoiser TRAIN TUNE RUN [--steps N] [--resume] ...``."""
-    import argparse
-
-    p = argparse.ArgumentParser(prog="dvao denoiser train", description=main.__doc__)
-    p.add_argument("train")
-    p.add_argument("tune")
-    p.add_argument("run")
-    d = DenoiserTraining()
-    for name in ("steps", "batch", "patch", "eval_every", "seed", "threads", "warmup"):
-        p.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(d, name))
-    for name in ("lr", "lr_final", "mse_weight"):
-        p.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(d, name))
-    p.add_argument("--hint-rays", type=int, default=8)
-    p.add_argument("--filters", type=int, nargs="+", default=[8, 16, 32, 64])
-    p.add_argument("--unshuffle", type=int, default=1)
-    p.add_argument("--norm", action="store_true", help="GroupNorm after each convolution")
-    p.add_argument("--light-top", action="store_true", help="one conv at level 0 (cheaper)")
-    p.add_argument("--arch", default="fast", choices=("fast", "unet"))
-    p.add_argument("--activation", default="gelu", choices=("gelu", "mish", "relu"))
-    p.add_argument("--augment", action="store_true", help="random flips and axis permutations")
-    p.add_argument("--resume", action="store_true")
-    p.add_argument(
-        "--init", metavar="MODEL_DIR", default=None, help="start from a model folder's weights"
-    )
-    p.add_argument("--max-minutes", type=float, default=None)
-    a = p.parse_args(argv)
-    model = DenoiserConfig(
-        hint_rays=a.hint_rays,
-        filters=tuple(a.filters),
-        unshuffle=a.unshuffle,
-        norm=a.norm,
-        light_top=a.light_top,
-        arch=a.arch,
-        activation=a.activation,
-    )
-    settings = DenoiserTraining(
-        **{
-            k: getattr(a, k)
-            for k in ("steps", "batch", "patch", "eval_every", "seed", "threads", "warmup")
-        },
-        **{k: getattr(a, k) for k in ("lr", "lr_final", "mse_weight")},
-        augment=a.augment,
-        model=model.to_dict(),
-    )
-    try:
-        out = train_denoiser(a.train, a.tune, a.run, settings, a.resume, a.max_minutes, init=a.init)
-    except DvaoError as exc:
-        import sys
-
-        print(f"dvao denoiser train: {exc}", file=sys.stderr)
-        return 2
-    print(json.dumps(out["best"]))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
