@@ -74,8 +74,8 @@ class Predictor:
         from dvao.nn.inference import prepare_model
         from dvao.train.checkpoint import load_model
 
-        if precision not in ("float32", "bf16", "fp16"):
-            raise DvaoError(f"unknown precision {precision!r}; use float32, bf16 or fp16")
+        if precision not in PRECISIONS:
+            raise DvaoError(f"unknown precision {precision!r}; use {', '.join(PRECISIONS)}")
         self.device = resolve_device(device)
         self.path = resolve_model(model)
         model_, self.config, self.meta = load_model(self.path, device=self.device)

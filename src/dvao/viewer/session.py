@@ -88,6 +88,7 @@ class Session:
         self.unit = min(volume.spacing)
         self.diagonal = float(math.sqrt(sum(e * e for e in volume.extent_mm)))
         self.histogram = protocol.histogram(volume.data)
+        self._auto: tuple[str, str] | None = None  # auto_method's choice, made once
         self.jobs = AOJobs(self.compute_ao, reduced=self.reduced)
 
     @classmethod
@@ -143,13 +144,16 @@ class Session:
     # ------------------------------------------------------------------- AO
     def auto_method(self) -> tuple[str, str]:
         """``(method, why)`` of the ``auto`` mode: the committed benchmark's pick for the AO grid
-        (:func:`dvao.infer.choose_method`); Monte Carlo with 32 rays when there is no benchmark."""
-        from dvao.infer import choose_method
+        (:func:`dvao.infer.choose_method`); Monte Carlo with 32 rays when there is no benchmark.
+        Chosen once per session (the AO grid does not change), not on every edit."""
+        if self._auto is None:
+            from dvao.infer import choose_method
 
-        try:
-            return choose_method(self.ao_volume.shape)
-        except DvaoError as exc:
-            return "mc-32", f"auto: mc-32 ({exc})"
+            try:
+                self._auto = choose_method(self.ao_volume.shape)
+            except DvaoError as exc:
+                self._auto = ("mc-32", f"auto: mc-32 ({exc})")
+        return self._auto
 
     def front_door_method(self, mode: str):
         """The :class:`dvao.infer.Method` behind a viewer AO mode (``auto``, ``lao``, ``mc``,
