@@ -12,6 +12,7 @@ const ARGS = ["--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--us
 const AO_TIMEOUT = 90_000;
 const FAST = process.env.DVAO_E2E_FAST || "lao"; // the quick AO method (LAO; the ground truth where LAO is missing)
 const out = { errors: [], steps: {} };
+let errorsBefore = Infinity; // index of the first error of the server-gone step
 const t0 = Date.now();
 const log = (m) => process.stderr.write(`[e2e ${((Date.now() - t0) / 1000).toFixed(1)} s] ${m}\n`);
 
@@ -133,15 +134,12 @@ try {
   await page.waitForFunction(() => /DVAO( AO:|:)/.test(document.querySelector("#ao-status").textContent), null, { timeout: AO_TIMEOUT });
   out.steps.dvao = { status: await status() };
   // The server goes away (every API request fails at the network level): the page says so.
-  const errorsBefore = out.errors.length;
+  errorsBefore = out.errors.length;
   await page.route("**/api/**", (r) => r.abort("connectionrefused"));
   await page.click("#random-tf");
   await page.waitForFunction(() => !document.getElementById("error").hidden, null, { timeout: 10_000 });
   out.steps.server_gone = { error: await page.textContent("#error") };
   await page.unroute("**/api/**");
-  // The browser logs each refused request; those are this step's doing, anything else stays.
-  out.errors = [...out.errors.slice(0, errorsBefore),
-    ...out.errors.slice(errorsBefore).filter((m) => !m.includes("ERR_CONNECTION_REFUSED"))];
   log(`dvao ${out.steps.dvao.status}`);
 
   // The comparison image: a fixed TF, LAO, no jitter, 256 x 256, default camera and shading.
@@ -184,4 +182,9 @@ try {
 } finally {
   await browser.close();
 }
+// The browser logs each request refused in the server-gone step, possibly late (a long poll in
+// flight): those are that step's doing and are dropped once the browser is closed; any other
+// error, and any before the step, stays.
+out.errors = [...out.errors.slice(0, errorsBefore),
+  ...out.errors.slice(errorsBefore).filter((m) => !m.includes("ERR_CONNECTION_REFUSED"))];
 process.stdout.write(JSON.stringify(out) + "\n");
