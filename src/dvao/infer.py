@@ -318,6 +318,17 @@ def parse_method(name: str, rays: int | None = None) -> Method:
     raise DvaoError(f"unknown AO method {name!r}; use {METHOD_HELP}")
 
 
+def settings_for(method: Method, step: float | None = None):
+    """The :class:`dvao.ao.AOSettings` of a Monte Carlo or LAO method: the ground truth's (or
+    LAO-32's) with the method's ray count and, if given, another ``step``."""
+    from dvao.ao import GROUND_TRUTH, LAO_PRESETS
+
+    if method.family not in ("mc", "lao"):
+        raise DvaoError(f"{method.name} is a learned method: its model fixes its settings")
+    base = GROUND_TRUTH if method.family == "mc" else LAO_PRESETS["lao-32"]
+    return base.replace(rays=method.rays, **({"step": step} if step is not None else {}))
+
+
 @dataclass
 class AOResult:
     """An AO volume on the input's grid with the record of how it was made."""
@@ -358,7 +369,7 @@ def ambient_occlusion(
     >>> r.ao.shape, r.record["method"], r.record["rays"]
     ((16, 16, 16), 'mc-8', 8)
     """
-    from dvao.ao import GROUND_TRUTH, LAO_PRESETS, local_ambient_occlusion, monte_carlo_ao
+    from dvao.ao import local_ambient_occlusion, monte_carlo_ao
 
     chosen = None
     if method == "auto":
@@ -397,11 +408,7 @@ def ambient_occlusion(
             record.update(model_config=pred.config.to_dict(), injection=pred.config.injection)
         record.update(model=str(path), kind=kind, precision=precision, seconds=seconds)
         return AOResult(ao, record)
-    base = GROUND_TRUTH if m.family == "mc" else LAO_PRESETS["lao-32"]
-    changes: dict[str, Any] = {"rays": m.rays}
-    if step is not None:
-        changes["step"] = step
-    settings = base.replace(**changes)
+    settings = settings_for(m, step)
     t0 = time.perf_counter()
     lut = tf.lookup_table(TEXELS)
     kw = dict(device=device, progress=progress, cancel=cancel, unit=unit, diagonal=diagonal)

@@ -136,14 +136,14 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from dvao.ao import GROUND_TRUTH, LAO_PRESETS, ray_geometry
+    from dvao.ao import ray_geometry
     from dvao.ao.devices import backend_for
     from dvao.ao.monte_carlo import estimate_bytes, nominal_samples, opaque_bits
     from dvao.cli._common import check_outputs, print_json, volume_output, write_ao_output
     from dvao.cli._tf_args import tf_for_volume
     from dvao.cli._volume_args import volume_from_args
     from dvao.errors import DvaoError
-    from dvao.infer import DEFAULT_PRECISION, ambient_occlusion, resolve_model
+    from dvao.infer import DEFAULT_PRECISION, Method, ambient_occlusion, resolve_model, settings_for
 
     method = _method(args)
     backend = backend_for(args.device)  # refuses an unknown device before any work
@@ -162,9 +162,10 @@ def run(args: argparse.Namespace) -> int:
             print(auto)
     tf = tf_for_volume(args.tf, volume)
     lut = tf.lookup_table()
-    rays = method.rays if method.family != "dvao" else 16
-    base = GROUND_TRUTH if method.family != "lao" else LAO_PRESETS["lao-32"]
-    settings = base.replace(rays=rays, **({"step": args.step} if args.step else {}))
+    # The work and memory checks see the ray marcher's settings (a learned method's hint is
+    # costed as 16-ray Monte Carlo, above every shipped hint).
+    marched = method if method.family != "dvao" else Method("mc", rays=16)
+    settings = settings_for(marched, args.step)
     geo = ray_geometry(volume.shape, volume.spacing, settings)
     work = nominal_samples(volume.shape, settings.rays, geo.samples)
     if work > MAX_WORK and not args.allow_slow:

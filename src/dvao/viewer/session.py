@@ -78,13 +78,12 @@ class Session:
         self.config = config
         display_shape = fit_shape(volume.shape, config.max_display)
         self.display = resize_trilinear(volume.data, display_shape)
-        ao_shape = fit_shape(volume.shape, config.max_ao)
-        self.ao_volume = Volume(
-            resize_trilinear(volume.data, ao_shape),
-            spacing=tuple(n * s / m for n, s, m in zip(volume.shape, volume.spacing, ao_shape)),
-            meta=dict(volume.meta),
-        )
-        self.reduced = ao_shape != volume.shape
+        # The AO grid: the volume itself, or resampled (same box) when its longest axis is longer.
+        from dvao.volume.grid import resample_to_grid
+
+        reduce = max(volume.shape) > config.max_ao
+        self.ao_volume = resample_to_grid(volume, config.max_ao) if reduce else volume
+        self.reduced = self.ao_volume.shape != volume.shape
         self.unit = min(volume.spacing)
         self.diagonal = float(math.sqrt(sum(e * e for e in volume.extent_mm)))
         self.histogram = protocol.histogram(volume.data)
