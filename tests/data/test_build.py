@@ -19,7 +19,7 @@ from dvao.data.build import (
     rebuild_manifest,
     source_sha256,
 )
-from dvao.data.item import read_item
+from dvao.data.item import item_files, read_item
 from dvao.errors import DvaoError
 from dvao.tf import classify, opacity_bounding_box
 from dvao.tf.random import random_transfer_function
@@ -153,13 +153,13 @@ def test_sigkill_mid_build_loses_nothing_finished_and_resumes(tmp_path, volume_f
     )
     try:
         deadline = time.time() + 120
-        while time.time() < deadline and len(list(out.glob("*.safetensors"))) < 2:
+        while time.time() < deadline and len(item_files(out)) < 2:
             assert proc.poll() is None, proc.stderr.read().decode()
             time.sleep(0.02)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-    done = sorted(out.glob("*.safetensors"))
+    done = item_files(out)  # a writer's hidden temporary keeps the suffix: not a finished item
     assert 2 <= len(done) < 10
     for p in done:
         read_item(p)  # every finished file is whole

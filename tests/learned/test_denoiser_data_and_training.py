@@ -218,3 +218,15 @@ def test_written_files_honour_the_umask(items, model_dir):
     os.umask(mask)
     for f in [*(items / "train").glob("*.safetensors"), model_dir / "model.safetensors"]:
         assert stat.S_IMODE(f.stat().st_mode) == 0o666 & ~mask, f
+
+
+def test_a_writers_hidden_temporary_is_not_read_as_an_item(items, tmp_path):
+    import shutil
+
+    from dvao.train.denoiser import load_items
+
+    folder = tmp_path / "train"
+    shutil.copytree(items / "train", folder)
+    # what a build killed mid-write leaves: atomic_path's temporary keeps the ".safetensors" suffix
+    (folder / ".blob0-x.safetensors.part-99999-abc.safetensors").write_bytes(b"\x00" * 8)
+    assert len(load_items(folder, 8)) == 6

@@ -69,6 +69,7 @@ def run_items(args: argparse.Namespace) -> int:
 
     from dvao.cli._common import check_output_folder
     from dvao.data.denoise import DEFAULT_PLAN, GridPlan, build_items
+    from dvao.data.item import item_files
     from dvao.errors import DvaoError
 
     missing = [v for v in args.volumes if not Path(v).exists()]
@@ -81,7 +82,7 @@ def run_items(args: argparse.Namespace) -> int:
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     n = build_items(args.volumes, args.out, plan, args.seed, tuple(args.shard))
     print(f"{n} items written to {args.out}")
-    if n == 0 and not list(Path(args.out).glob("*.safetensors")):
+    if n == 0 and not item_files(args.out):
         raise DvaoError("no item could be built from these volumes")
     return 0
 

@@ -36,7 +36,14 @@ import numpy as np
 
 from dvao import __version__
 from dvao.atomic import atomic_write_text
-from dvao.data.item import ITEM_SUFFIX, SKIP_SUFFIX, Item, read_item_meta, write_item
+from dvao.data.item import (
+    ITEM_SUFFIX,
+    SKIP_SUFFIX,
+    Item,
+    item_files,
+    read_item_meta,
+    write_item,
+)
 from dvao.errors import DvaoError
 
 MANIFEST = "manifest.json"
@@ -505,9 +512,7 @@ def rebuild_manifest(out: str | Path) -> dict[str, Any]:
     """Scan the item and skip files of ``out`` and write ``manifest.json`` from them alone."""
     out = Path(out)
     items, skipped = [], []
-    for p in sorted(out.glob(f"*{ITEM_SUFFIX}")):
-        if p.name.startswith("."):
-            continue
+    for p in item_files(out):
         meta = read_item_meta(p)
         items.append(
             {
@@ -522,7 +527,7 @@ def rebuild_manifest(out: str | Path) -> dict[str, Any]:
                 "gt_seconds": meta["gt"]["seconds"],
             }
         )
-    for p in sorted(out.glob(f"*{SKIP_SUFFIX}")):
+    for p in item_files(out, SKIP_SUFFIX):
         try:
             rec = json.loads(p.read_text())
             skipped.append({"name": rec.get("name"), "reason": rec.get("reason")})

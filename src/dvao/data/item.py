@@ -42,6 +42,15 @@ FORMAT_VERSION = 1
 VOLUME_KEYS = ("intensity", "opacity", "ao")
 
 
+def item_files(folder: str | Path, suffix: str = ITEM_SUFFIX) -> list[Path]:
+    """The finished item files of ``folder``, sorted by name.
+
+    Hidden names are left out: they are temporaries of a writer (``.NAME.part-PID-...``, which keep
+    the target's suffix) or of safetensors, never finished items.
+    """
+    return sorted(p for p in Path(folder).glob(f"*{suffix}") if not p.name.startswith("."))
+
+
 @dataclass
 class Item:
     """One training example in memory (float32 arrays; see the module docstring for shapes)."""

@@ -47,8 +47,9 @@ class DenoiserTraining:
 def load_items(folder: str | Path, hint_rays: int) -> list[dict[str, Any]]:
     """Items of a folder as float16 arrays ``opacity``, ``hint``, ``ao`` (+ ``meta``)."""
     from dvao.data.denoise import read_item
+    from dvao.data.item import item_files
 
-    files = sorted(Path(folder).glob("*.safetensors"))
+    files = item_files(folder)
     if not files:
         raise DvaoError(f"{folder}: no denoiser items (*.safetensors)")
     items = []
