@@ -199,6 +199,7 @@ class Denoiser:
             keep_freed_memory()
         self.precision = precision
         self.hint_rays = self.model.config.hint_rays
+        self.hint_step = self.model.config.hint_step
 
     def __call__(
         self, volume: Volume, tf: TransferFunction, progress: bool = False, cancel=None
@@ -215,7 +216,7 @@ class Denoiser:
             volume.data,
             lut,
             volume.spacing,
-            GROUND_TRUTH.replace(rays=self.hint_rays),
+            GROUND_TRUTH.replace(rays=self.hint_rays, step=self.hint_step),
             device=self.device,
             progress=progress,
             cancel=cancel,
@@ -249,7 +250,8 @@ DEFAULT_PRECISION = "bf16"
 """Arithmetic of learned methods everywhere (CLI, viewer, benchmarks): bf16 autocast, as trained."""
 
 METHOD_HELP = (
-    "mc (ground truth, 512 rays), mc-N (Monte Carlo with N rays), mc-N+filter (then a guided "
+    "mc (ground truth, 512 rays), mc-N (Monte Carlo with N rays; mc-N@S: at step S, default "
+    "0.5), mc-N+filter (then a guided "
     "filter), lao / lao-N (Hernell's LAO, spread light; default 32 rays), lao-boundary[-N] "
     "(= mc-N), dvao[:MODEL] (learned; MODEL = default, denoiser, paper or a path), auto "
     "(the fastest method whose benchmarked SSIM-2D ≥ 0.90 at the nearest grid)"
@@ -268,13 +270,16 @@ class Method:
     """Guided filter after Monte Carlo (``mc-N+filter``)."""
     model: str | None = None
     """Learned model name or path (dvao)."""
+    step: float | None = None
+    """Ray-marching step in AO units (mc, lao; ``mc-64@1``); None = the method's own (0.5)."""
 
     @property
     def name(self) -> str:
         """The canonical name (``mc-512`` for ``mc``, ``mc-32`` for ``lao-boundary``)."""
         if self.family == "dvao":
             return "dvao" if self.model in (None, "default") else f"dvao:{self.model}"
-        return f"{self.family}-{self.rays}" + ("+filter" if self.filter else "")
+        at = f"@{self.step:g}" if self.step is not None else ""
+        return f"{self.family}-{self.rays}{at}" + ("+filter" if self.filter else "")
 
 
 def _rays(text: str, name: str) -> int:
@@ -289,11 +294,31 @@ def _rays(text: str, name: str) -> int:
     return n
 
 
+def _step(text: str, name: str) -> float | None:
+    from dvao.ao.settings import AOSettings
+
+    if not text:
+        return None
+    try:
+        step = float(text)
+    except ValueError:
+        raise DvaoError(f"unknown AO method {name!r}: {text!r} is not a step") from None
+    if not np.isfinite(step) or step <= 0:
+        raise DvaoError(f"AO method {name!r}: the step must be a positive number, got {text}")
+    AOSettings(step=step)  # its own bounds
+    return None if step == AOSettings().step else step
+
+
 def parse_method(name: str, rays: int | None = None) -> Method:
     """Parse an AO method name (see :data:`METHOD_HELP`); ``rays`` overrides the ray count.
 
+    ``@S`` after the ray count sets the ray-marching step (AO units; default 0.5, the ground
+    truth's): ``mc-64@1`` is 64 rays at step 1, half the samples of ``mc-64``.
+
     >>> parse_method("lao-boundary").name, parse_method("mc").name, parse_method("mc-8+filter").name
     ('mc-32', 'mc-512', 'mc-8+filter')
+    >>> parse_method("mc-64@1").name, parse_method("mc-64@1").step, parse_method("mc-8@0.5").name
+    ('mc-64@1', 1.0, 'mc-8')
     """
     if rays is not None and (isinstance(rays, bool) or not isinstance(rays, int) or rays <= 0):
         raise DvaoError(f"--rays must be a positive number of rays, got {rays}")
@@ -305,6 +330,9 @@ def parse_method(name: str, rays: int | None = None) -> Method:
         return Method("dvao", model=model)
     filt = text.endswith("+filter")
     base = text[: -len("+filter")] if filt else text
+    base, at, step_text = base.partition("@")
+    if at and not step_text:
+        raise DvaoError(f"unknown AO method {name!r}: '@' needs a step (e.g. mc-64@1)")
     for prefix, family, default in (
         ("lao-boundary", "mc", 32),
         ("lao", "lao", 32),
@@ -314,7 +342,8 @@ def parse_method(name: str, rays: int | None = None) -> Method:
             n = _rays(base[len(prefix) + 1 :], text) if base != prefix else default
             if filt and family != "mc":
                 raise DvaoError(f"unknown AO method {name!r}: +filter applies to mc-N only")
-            return Method(family, rays if rays is not None else n, filt)
+            step = _step(step_text, text)
+            return Method(family, rays if rays is not None else n, filt, step=step)
     raise DvaoError(f"unknown AO method {name!r}; use {METHOD_HELP}")
 
 
@@ -325,6 +354,9 @@ def settings_for(method: Method, step: float | None = None):
 
     if method.family not in ("mc", "lao"):
         raise DvaoError(f"{method.name} is a learned method: its model fixes its settings")
+    if step is not None and method.step is not None and float(step) != method.step:
+        raise DvaoError(f"{method.name} sets step {method.step:g}; --step {step:g} contradicts it")
+    step = step if step is not None else method.step
     base = GROUND_TRUTH if method.family == "mc" else LAO_PRESETS["lao-32"]
     return base.replace(rays=method.rays, **({"step": step} if step is not None else {}))
 

@@ -125,14 +125,23 @@ def test_nan_weights_are_refused(model_dir, tmp_path):
         load_denoiser(bad)
 
 
-def test_learned_method_is_hint_plus_network(model_dir):
+@pytest.mark.parametrize("hint_step", [None, 1.0])
+def test_learned_method_is_hint_plus_network(model_dir, hint_step, tmp_path):
+    if hint_step is not None:  # the same weights, told to take a hint at another step
+        model, doc = load_denoiser(model_dir)
+        config = DenoiserConfig.from_dict({**doc["model"], "hint_step": hint_step})
+        moved = AODenoiser(config)
+        moved.load_state_dict(model.state_dict())
+        model_dir = save_denoiser(tmp_path / "m", moved, {"about": "test"})
     rng = np.random.default_rng(1)
     v = normalize(Volume(rng.random((14, 18, 16), np.float32)))
     tf = TransferFunction([(0.0, 0.0), (0.5, 0.0), (0.7, 0.8), (1.0, 0.8)], [])
     r = ambient_occlusion(v, tf, Method("dvao", model=str(model_dir)), precision="float32")
     model, _ = load_denoiser(model_dir)
     lut = tf.lookup_table()
-    hint = monte_carlo_ao(v.data, lut, v.spacing, GROUND_TRUTH.replace(rays=4))
+    hint = monte_carlo_ao(
+        v.data, lut, v.spacing, GROUND_TRUTH.replace(rays=4, step=hint_step or 0.5)
+    )
     from dvao.tf import lookup
 
     with torch.no_grad():
@@ -205,6 +214,20 @@ def test_a_run_can_start_from_an_exported_model(items, tmp_path):
     got = load_denoiser(tmp_path / "run" / "best")[0].state_dict()
     for k, v in start.state_dict().items():
         torch.testing.assert_close(got[k], v, rtol=0, atol=0)
+    # the same weights may start a run on another hint (16 rays at step 1)
+    moved = DenoiserConfig(filters=(4, 8), hint_rays=16, hint_step=1.0).to_dict()
+    train_denoiser(
+        items / "train",
+        items / "tune",
+        tmp_path / "run16",
+        _settings(steps=3, lr=0.0, lr_final=0.0, model=moved),
+        init=folder,
+        log=print,
+    )
+    model16 = load_denoiser(tmp_path / "run16" / "best")[0]
+    assert (model16.config.hint_rays, model16.config.hint_step) == (16, 1.0)
+    for k, v in start.state_dict().items():
+        torch.testing.assert_close(model16.state_dict()[k], v, rtol=0, atol=0)
     other = _settings(model=DenoiserConfig(filters=(4, 8, 8)).to_dict())
     with pytest.raises(DvaoError, match="architecture"):
         train_denoiser(items / "train", items / "tune", tmp_path / "r2", other, init=folder)
@@ -230,3 +253,28 @@ def test_a_writers_hidden_temporary_is_not_read_as_an_item(items, tmp_path):
     # what a build killed mid-write leaves: atomic_path's temporary keeps the ".safetensors" suffix
     (folder / ".blob0-x.safetensors.part-99999-abc.safetensors").write_bytes(b"\x00" * 8)
     assert len(load_items(folder, 8)) == 6
+
+
+def test_items_built_before_a_hint_was_added_get_it(volumes, items, tmp_path):
+    import shutil
+
+    from dvao.data.denoise import HINTS, write_item
+    from dvao.nn.denoiser import hint_key
+
+    folder = tmp_path / "old"
+    shutil.copytree(items / "train", folder)
+    f = sorted(folder.glob("blob1-*.safetensors"))[0]
+    it = read_item(f)
+    want = it["arrays"].pop("hint_16_step1")
+    old_ao = it["arrays"]["ao"].copy()
+    write_item(f, it)
+    assert build_items(volumes, folder, PLAN, log=lambda *a: None) == 1  # that file only
+    back = read_item(f)["arrays"]
+    np.testing.assert_array_equal(back["hint_16_step1"], want)
+    np.testing.assert_array_equal(back["ao"], old_ao)
+    assert {hint_key(*h) for h in HINTS} <= set(back)
+    meta = read_item(f)["meta"]
+    v = resample_to_grid(load_volume(volumes[1]), meta["grid"])
+    lut = tf_from_document(meta["tf"]).lookup_table()
+    fresh = monte_carlo_ao(v.data, lut, v.spacing, GROUND_TRUTH.replace(rays=16, step=1.0))
+    np.testing.assert_allclose(back["hint_16_step1"], fresh, atol=5e-4)  # float16 storage

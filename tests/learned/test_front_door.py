@@ -37,6 +37,10 @@ def scan():
         ("lao-boundary", "mc-32", "mc", 32),
         ("lao-boundary-16", "mc-16", "mc", 16),
         ("mc-4+filter", "mc-4+filter", "mc", 4),
+        ("mc-64@1", "mc-64@1", "mc", 64),
+        ("mc-8@0.5", "mc-8", "mc", 8),
+        ("mc-16@1+filter", "mc-16@1+filter", "mc", 16),
+        ("lao-32@2", "lao-32@2", "lao", 32),
         ("dvao", "dvao", "dvao", None),
         ("dvao:paper", "dvao:paper", "dvao", None),
     ],
@@ -47,7 +51,24 @@ def test_method_names(name, canonical, family, rays):
 
 
 @pytest.mark.parametrize(
-    "name", ["mc-0", "mc--3", "mc-x", "lao-4+filter", "foo", "mc-99999999", "", "lao-boundary-"]
+    "name",
+    [
+        "mc-0",
+        "mc--3",
+        "mc-x",
+        "lao-4+filter",
+        "foo",
+        "mc-99999999",
+        "",
+        "lao-boundary-",
+        "mc-8@",
+        "mc-8@0",
+        "mc-8@-1",
+        "mc-8@nan",
+        "mc-8@inf",
+        "mc-8@x",
+        "dvao@1",
+    ],
 )
 def test_bad_method_names_are_refused(name):
     with pytest.raises(DvaoError):
@@ -72,6 +93,18 @@ def test_monte_carlo_lao_and_alias_equal_the_kernels(scan):
     np.testing.assert_array_equal(ambient_occlusion(v, tf, "lao-boundary").ao, mc32)
     lao = local_ambient_occlusion(v.data, lut, v.spacing, LAO_PRESETS["lao-16"])
     np.testing.assert_array_equal(ambient_occlusion(v, tf, "lao-16").ao, lao)
+
+
+def test_a_step_in_the_name_is_the_kernel_at_that_step(scan):
+    v, tf = scan
+    lut = tf.lookup_table()
+    want = monte_carlo_ao(v.data, lut, v.spacing, GROUND_TRUTH.replace(rays=16, step=1.0))
+    r = ambient_occlusion(v, tf, "mc-16@1")
+    np.testing.assert_array_equal(r.ao, want)
+    assert r.record["method"] == "mc-16@1" and r.record["settings"]["step"] == 1.0
+    np.testing.assert_array_equal(ambient_occlusion(v, tf, "mc-16", step=1.0).ao, want)
+    with pytest.raises(DvaoError, match="contradicts"):
+        ambient_occlusion(v, tf, "mc-16@1", step=2.0)
 
 
 def test_filtered_method_is_the_guided_filter_of_the_estimate(scan):
@@ -130,3 +163,14 @@ def test_auto_takes_the_fastest_method_above_the_bar_at_the_nearest_grid(tmp_pat
 def test_auto_without_a_benchmark_is_one_clear_error(tmp_path):
     with pytest.raises(DvaoError, match="no usable committed benchmark"):
         choose_method((8, 8, 8), front=tmp_path / "missing.json")
+
+
+def test_the_front_doors_doctests():
+    import doctest
+
+    import dvao.infer
+    import dvao.nn.denoiser
+
+    for module in (dvao.infer, dvao.nn.denoiser):
+        failed, attempted = doctest.testmod(module)
+        assert attempted >= 1 and failed == 0, module.__name__

@@ -37,6 +37,10 @@ DEFAULT_METHODS = (
     "mc-32",
     "mc-64",
     "mc-128",
+    "mc-16@1",
+    "mc-32@1",
+    "mc-64@1",
+    "mc-128@1",
     "lao-16",
     "lao-32",
     "mc-4+filter",
@@ -53,7 +57,8 @@ def family(method: str) -> str:
     if method.startswith("dvao"):
         return method
     base = method.split("-")[0]
-    return base + ("+filter" if method.endswith("+filter") else "")
+    at = "@" + method.split("@")[1].split("+")[0] if "@" in method else ""
+    return base + at + ("+filter" if method.endswith("+filter") else "")
 
 
 def _grid_volume(volume, grid):

@@ -1,6 +1,6 @@
 """``dvao denoiser items|train``: build training items and train the AO denoiser on your volumes.
 
-``items OUT VOLUME...`` builds whole-volume items (opacity, MC-4/8/16 hints, 512-ray ground truth)
+``items OUT VOLUME...`` builds whole-volume items (opacity, few-ray hints, 512-ray ground truth)
 on grids drawn from 48–144 voxels (:mod:`dvao.data.denoise`); ``train TRAIN TUNE RUN`` trains
 (:mod:`dvao.train.denoiser`); ``RUN/best`` is then a model folder for ``--method dvao:RUN/best``.
 Both resume: rerun the same command (``train`` with ``--resume``); ``train --init MODEL_DIR``
@@ -48,6 +48,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     for name in ("lr", "lr_final", "mse_weight"):
         train.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(d, name))
     train.add_argument("--hint-rays", type=int, default=8)
+    train.add_argument(
+        "--hint-step", type=float, default=0.5, help="ray-marching step of the hint (default 0.5)"
+    )
     train.add_argument("--filters", type=int, nargs="+", default=[8, 16, 32, 64])
     train.add_argument("--unshuffle", type=int, default=1)
     train.add_argument("--norm", action="store_true", help="GroupNorm after each convolution")
@@ -97,6 +100,7 @@ def run_train(args: argparse.Namespace) -> int:
     check_output_folder(args.run, [args.train, args.tune])
     model = DenoiserConfig(
         hint_rays=args.hint_rays,
+        hint_step=args.hint_step,
         filters=tuple(args.filters),
         unshuffle=args.unshuffle,
         norm=args.norm,

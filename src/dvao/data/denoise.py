@@ -10,7 +10,8 @@ One item = one ``.safetensors`` file (atomic), tensors float16 ``[Z, Y, X]``:
 
 =============== ====================================================================
 ``opacity``     ``lut(intensity)``: the TF's opacity at each voxel (reference step)
-``hint_K``      Monte Carlo AO with K Fibonacci rays (K in ``hint_rays``), same settings otherwise
+``hint_K``      Monte Carlo AO with K Fibonacci rays (K in 4, 8, 16), same settings otherwise
+``hint_K_stepS`` the same with K rays at step S (16 and 32 rays at step 1; :func:`hint_key`)
 ``ao``          ground truth: 512 rays (``dvao.ao.GROUND_TRUTH``)
 =============== ====================================================================
 
@@ -38,7 +39,10 @@ from dvao.errors import DvaoError
 from dvao.serialize import json_default
 
 META_KEY = "dvao_denoise_item"
+HINTS = ((4, 0.5), (8, 0.5), (16, 0.5), (16, 1.0), (32, 1.0))
+"""``(rays, step)`` of the few-ray hints an item holds (:func:`dvao.nn.denoiser.hint_key`)."""
 HINT_RAYS = (4, 8, 16)
+"""Ray counts of the hints at the ground truth's step (the first items' set)."""
 
 
 @dataclass(frozen=True)
@@ -110,12 +114,7 @@ def build_item(volume, sha256: str, source: str, k: int, grid: int, seed: int) -
     ao = monte_carlo_ao(v.data, lut, v.spacing, GROUND_TRUTH)
     timings = {"ground_truth": time.perf_counter() - t0}
     arrays = {"opacity": opacity, "ao": ao}
-    for rays in HINT_RAYS:
-        t0 = time.perf_counter()
-        arrays[f"hint_{rays}"] = monte_carlo_ao(
-            v.data, lut, v.spacing, GROUND_TRUTH.replace(rays=rays)
-        )
-        timings[f"hint_{rays}"] = time.perf_counter() - t0
+    arrays.update(compute_hints(v, lut, HINTS, timings))
     meta = {
         "source": source,
         "sha256": sha256,
@@ -127,10 +126,52 @@ def build_item(volume, sha256: str, source: str, k: int, grid: int, seed: int) -
         "tf": tf_to_document(tf),
         "tf_origin": origin,
         "settings": GROUND_TRUTH.to_dict(),
-        "hint_rays": list(HINT_RAYS),
+        "hints": [list(h) for h in HINTS],
         "seconds": timings,
     }
     return {"arrays": arrays, "meta": meta}
+
+
+def compute_hints(v, lut, hints, timings: dict | None = None) -> dict[str, np.ndarray]:
+    """Monte Carlo hints ``{hint_key: AO}`` of a resampled volume ``v`` for ``(rays, step)``s."""
+    from dvao.ao import GROUND_TRUTH, monte_carlo_ao
+    from dvao.nn.denoiser import hint_key
+
+    out = {}
+    for rays, step in hints:
+        key = hint_key(rays, step)
+        t0 = time.perf_counter()
+        out[key] = monte_carlo_ao(
+            v.data, lut, v.spacing, GROUND_TRUTH.replace(rays=rays, step=step)
+        )
+        if timings is not None:
+            timings[key] = time.perf_counter() - t0
+    return out
+
+
+def add_missing_hints(path: str | Path, volume) -> bool:
+    """Give an item built before :data:`HINTS` grew the hints it lacks (rewritten atomically).
+
+    The item's grid, TF and source volume fix them; opacity and ground truth are kept as they are.
+    Returns whether the file was rewritten.
+    """
+    from dvao.nn.denoiser import hint_key
+    from dvao.tf.formats import tf_from_document
+    from dvao.volume.grid import resample_to_grid
+
+    item = read_item(path)
+    missing = [h for h in HINTS if hint_key(*h) not in item["arrays"]]
+    if not missing:
+        return False
+    meta = item["meta"]
+    v = resample_to_grid(volume, meta["grid"])
+    if list(v.shape) != meta["shape"]:
+        raise DvaoError(f"{path}: its volume now resamples to {list(v.shape)}, not {meta['shape']}")
+    lut = tf_from_document(meta["tf"]).lookup_table()
+    item["arrays"].update(compute_hints(v, lut, missing, meta.setdefault("seconds", {})))
+    meta["hints"] = [list(h) for h in HINTS]
+    write_item(path, item)
+    return True
 
 
 def write_item(path: str | Path, item: dict[str, Any]) -> None:
@@ -156,6 +197,19 @@ def read_item(path: str | Path) -> dict[str, Any]:
     return {"arrays": arrays, "meta": meta}
 
 
+def _lacks_hints(path: Path) -> bool:
+    from safetensors import SafetensorError, safe_open
+
+    from dvao.nn.denoiser import hint_key
+
+    try:
+        with safe_open(str(path), framework="numpy") as f:
+            keys = set(f.keys())
+    except (SafetensorError, OSError) as exc:
+        raise DvaoError(f"{path}: not a readable denoiser item ({exc})") from None
+    return any(hint_key(*h) not in keys for h in HINTS)
+
+
 def plan_items(plan=DEFAULT_PLAN, seed: int = 0, sha256: str = "") -> list[tuple[int, int]]:
     """``(k, grid)`` for every item of one volume: grids drawn per item from the plan's ranges."""
     out = []
@@ -179,9 +233,11 @@ def build_items(
     """Build every planned item of ``sources`` into ``out``; existing items are kept (resume).
 
     ``shard = (i, n)`` builds every n-th item starting at i, so n processes can share a build.
-    Returns the number of items written by this call.
+    Items written before :data:`HINTS` grew get the hints they lack. Returns the number of item
+    files written (or rewritten) by this call.
     """
     from dvao.data.build import source_sha256
+    from dvao.data.item import item_files
     from dvao.volume import load_volume
 
     out = Path(out)
@@ -207,6 +263,17 @@ def build_items(
                 write_item(out / name, item)
                 written += 1
                 log(f"{name}: grid {grid} {item['meta']['shape']} {time.perf_counter() - t0:.1f} s")
+            # Items of this volume built before HINTS grew (by any plan) get the hints they lack.
+            for path in item_files(out):
+                if not path.name.startswith(f"{src.name.split('.')[0]}-{sha[:10]}-"):
+                    continue
+                if shard[1] > 1 and int(path.stem.rsplit("-", 1)[-1]) % shard[1] != shard[0]:
+                    continue
+                if _lacks_hints(path):
+                    volume = volume if volume is not None else load_volume(src)
+                    if add_missing_hints(path, volume):
+                        written += 1
+                        log(f"{path.name}: hints added")
         except DvaoError as exc:
             log(f"skipped {src}: {exc}")
     return written

@@ -33,12 +33,27 @@ KIND = "denoiser"
 """The ``kind`` of a model folder holding an :class:`AODenoiser`."""
 
 
+def hint_key(rays: int, step: float = 0.5) -> str:
+    """The item array of a hint: ``hint_8`` (step 0.5, the ground truth's), ``hint_16_step1``.
+
+    >>> hint_key(8), hint_key(16, 1.0), hint_key(32, 0.75)
+    ('hint_8', 'hint_16_step1', 'hint_32_step0p75')
+    """
+    if float(step) == 0.5:
+        return f"hint_{int(rays)}"
+    return f"hint_{int(rays)}_step{float(step):g}".replace(".", "p")
+
+
 @dataclass(frozen=True)
 class DenoiserConfig:
     """Architecture of an :class:`AODenoiser` (stored in the model folder's ``config.json``)."""
 
     hint_rays: int = 8
     """Rays of the Monte Carlo estimate the network corrects (Fibonacci set, ground-truth rules)."""
+    hint_step: float = 0.5
+    """Ray-marching step of that estimate (AO units; the ground truth's is 0.5). A step of 1 with
+    twice the rays costs what 0.5 costs and is the better estimate: its error is a smooth bias,
+    which the network corrects, where fewer rays leave noise (``scripts/hint_step_study.py``)."""
     filters: tuple[int, ...] = (8, 16, 32, 64)
     """Channels per level; level 0 runs at ``1/unshuffle`` of the grid, each next level at half."""
     unshuffle: int = 1
@@ -61,6 +76,11 @@ class DenoiserConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.hint_rays, int) or not 1 <= self.hint_rays <= 4096:
             raise DvaoError(f"hint_rays must be a whole number in 1…4096, got {self.hint_rays!r}")
+        if isinstance(self.hint_step, bool) or not (
+            isinstance(self.hint_step, (int, float)) and 0.05 <= self.hint_step <= 8
+        ):
+            raise DvaoError(f"hint_step must be a number in 0.05…8, got {self.hint_step!r}")
+        object.__setattr__(self, "hint_step", float(self.hint_step))
         filters = tuple(self.filters)
         if not 1 <= len(filters) <= 6 or not all(
             isinstance(f, int) and 1 <= f <= 512 for f in filters

@@ -12,6 +12,7 @@ them bit for bit. ``RUN/best/`` is an exported model folder (:func:`dvao.models.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -23,7 +24,7 @@ import numpy as np
 import torch
 
 from dvao.errors import DvaoError
-from dvao.nn.denoiser import AODenoiser, DenoiserConfig
+from dvao.nn.denoiser import AODenoiser, DenoiserConfig, hint_key
 
 
 @dataclass
@@ -44,7 +45,7 @@ class DenoiserTraining:
     model: dict[str, Any] = field(default_factory=lambda: DenoiserConfig().to_dict())
 
 
-def load_items(folder: str | Path, hint_rays: int) -> list[dict[str, Any]]:
+def load_items(folder: str | Path, hint_rays: int, hint_step: float = 0.5) -> list[dict[str, Any]]:
     """Items of a folder as float16 arrays ``opacity``, ``hint``, ``ao`` (+ ``meta``)."""
     from dvao.data.denoise import read_item
     from dvao.data.item import item_files
@@ -56,7 +57,7 @@ def load_items(folder: str | Path, hint_rays: int) -> list[dict[str, Any]]:
     for f in files:
         it = read_item(f)
         a = it["arrays"]
-        key = f"hint_{hint_rays}"
+        key = hint_key(hint_rays, hint_step)
         if key not in a:
             raise DvaoError(f"{f}: no {key} (the item has {sorted(a)})")
         items.append(
@@ -232,15 +233,20 @@ def train_denoiser(
     config = DenoiserConfig.from_dict(settings.model)
     model = AODenoiser(config).to(memory_format=torch.channels_last_3d)
     opt = torch.optim.Adam(model.parameters(), lr=settings.lr)
-    items = load_items(train_dir, config.hint_rays)
-    tune = load_items(tune_dir, config.hint_rays)
+    items = load_items(train_dir, config.hint_rays, config.hint_step)
+    tune = load_items(tune_dir, config.hint_rays, config.hint_step)
     run.mkdir(parents=True, exist_ok=True)  # only once the items are known to be there
     step, rng, history, best = 0, np.random.default_rng(settings.seed), [], None
     if init is not None and not (resume and (run / "last.json").exists()):
         from dvao.models import load_denoiser
 
         start, doc = load_denoiser(init)
-        if start.config != config:
+        # The hint's rays and step are inputs' settings, not weights: a model may start a run
+        # on another hint (the layout must match).
+        same_hint = dataclasses.replace(
+            start.config, hint_rays=config.hint_rays, hint_step=config.hint_step
+        )
+        if same_hint != config:
             raise DvaoError(
                 f"{init}: its architecture {doc['model']} differs from the run's {config.to_dict()}"
             )
