@@ -1,9 +1,10 @@
 """Ambient occlusion: Monte Carlo ground truth, Local Ambient Occlusion, shared ray machinery."""
 
+from dvao.ao._slabs import Cancelled
 from dvao.ao.directions import fibonacci_directions, random_directions, ray_directions
 from dvao.ao.lao import LAO_PRESETS, local_ambient_occlusion
 from dvao.ao.methods import AO_METHODS, ambient_occlusion
-from dvao.ao.monte_carlo import Cancelled, monte_carlo_ao
+from dvao.ao.monte_carlo import monte_carlo_ao
 from dvao.ao.reference import plain_monte_carlo_ao
 from dvao.ao.settings import GROUND_TRUTH, AOSettings, RayGeometry, ray_geometry
 

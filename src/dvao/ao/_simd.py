@@ -3,7 +3,7 @@
 :func:`tile_step` advances the rays of a *tile* of voxels by one sample: ``ROWS`` neighbouring
 rows ``j … j+ROWS−1`` of one z-slice, 16 consecutive voxels ``i`` of each. Every voxel of the
 tile uses the same (direction, step), hence the same neighbour offsets and trilinear weights
-(:func:`dvao.ao.monte_carlo.ray_tables`), so the tile needs
+(:func:`dvao.ao.rays.ray_tables`), so the tile needs
 
 * ``2 · (ROWS + 1)`` pairs of contiguous 16-float loads: padded rows ``jy … jy+ROWS`` of planes
   ``kz`` and ``kz + 1``, each at ``x`` and ``x + 1``. Output row ``j`` interpolates padded rows

@@ -1,16 +1,19 @@
-"""Slab iteration shared by the device backends: progress bar and cancellation between slabs."""
+"""Slab iteration shared by the device backends: progress bar and cancellation between slabs,
+and :class:`Cancelled`, which every AO computation raises when its ``cancel`` callback says stop."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 
 
+class Cancelled(Exception):
+    """Raised when a ``cancel`` callback asked an AO computation to stop."""
+
+
 def slabs(
     total: int, size: int, *, desc: str, progress: bool, cancel: Callable[[], bool] | None
 ) -> Iterator[tuple[int, int]]:
     """Yield ``(k0, k1)`` ranges of at most ``size`` slices; raise ``Cancelled`` when asked to stop."""
-    from dvao.ao.monte_carlo import Cancelled
-
     bar = None
     if progress:
         from tqdm import tqdm

@@ -1,7 +1,7 @@
 """The ray marcher in PyTorch: the CUDA fallback where Triton is missing (or ``DVAO_AO_BACKEND=torch``)
 and, as ``device="torch-cpu"``, a cross-check on the CPU (:mod:`dvao.ao.devices`).
 
-It uses the same :class:`~dvao.ao.monte_carlo.RayTables` as the numba kernel. For one
+It uses the same :class:`~dvao.ao.rays.RayTables` as the numba kernel. For one
 (direction, step) every voxel's sample sits at the same index offset, so the eight trilinear
 neighbours of *all* voxels are eight shifted views of the padded volume: one step of every ray
 is a handful of whole-slab tensor operations, with no gather except the lookup-table read.
@@ -13,9 +13,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from dvao.ao._slabs import slabs
+from dvao.ao._slabs import Cancelled, slabs
 from dvao.ao.directions import ray_directions
-from dvao.ao.monte_carlo import Cancelled, ray_tables
+from dvao.ao.rays import ray_tables
 from dvao.ao.settings import AOSettings, check_inputs, corrected_lut, ray_geometry
 
 

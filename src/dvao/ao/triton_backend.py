@@ -2,7 +2,7 @@
 
 One program marches ``BLOCK`` consecutive voxels ``i`` of a row ``(k, j)`` through every direction
 and step, keeping each ray's occlusion in registers. It reads the same
-:class:`~dvao.ao.monte_carlo.RayTables` as the CPU kernel: per (direction, step) one neighbour
+:class:`~dvao.ao.rays.RayTables` as the CPU kernel: per (direction, step) one neighbour
 offset and one set of trilinear weights shared by all voxels, so the eight neighbour loads of a
 program are eight contiguous (coalesced) runs of the padded volume, and the lookup-table read is
 a gather from a 16 KB table that caches well. A lane stops at early termination or when its ray
@@ -24,7 +24,7 @@ import numpy as np
 
 from dvao.ao._slabs import slabs
 from dvao.ao.directions import ray_directions
-from dvao.ao.monte_carlo import ray_tables
+from dvao.ao.rays import ray_tables
 from dvao.ao.settings import AOSettings, check_inputs, corrected_lut, ray_geometry
 from dvao.errors import DvaoError
 
