@@ -27,6 +27,7 @@ COMMANDS = (
     "dataset",
     "train",
     "evaluate",
+    "reproduce",
     "denoiser",
     "predict",
     "render",
