@@ -572,6 +572,12 @@ class Handler:
         info["export_formats"] = sorted(session.EXPORT_FORMATS)
         info["open_path"] = self.server.config.open_root is not None
         info["max_upload"] = self.server.config.max_upload
+        first = self.server.initial_tf
+        info["first_tf"] = (
+            f"the TF given with --tf ({first.name})"
+            if first is not None
+            else self.server.session.first_tf().meta.get("why", "")
+        )
         return self.send_json(info)
 
     def histogram(self, _=None) -> Response:
@@ -583,7 +589,7 @@ class Handler:
 
     def initial_tf(self, _=None) -> Response:
         current = self.server.session
-        tf = self.server.initial_tf or session.default_tf()
+        tf = self.server.initial_tf or current.first_tf()
         return self.send_json(protocol.tf_to_message(current.normalized_tf(tf)))
 
     def preset(self, name: str) -> Response:

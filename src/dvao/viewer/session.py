@@ -88,6 +88,7 @@ class Session:
         self.diagonal = float(math.sqrt(sum(e * e for e in volume.extent_mm)))
         self.histogram = protocol.histogram(volume.data)
         self._auto: tuple[str, str] | None = None  # auto_method's choice, made once
+        self._first_tf: TransferFunction | None = None  # first_tf's choice, made once
         self.jobs = AOJobs(self.compute_ao, reduced=self.reduced)
 
     @classmethod
@@ -125,6 +126,16 @@ class Session:
             return tf
         norm = self.volume.meta["normalization"]
         return tf.to_normalized(norm["low"], norm["high"])
+
+    def first_tf(self) -> TransferFunction:
+        """The TF this volume opens with when the user gave none: chosen from its data range and
+        histogram (:func:`dvao.tf.first.first_tf`: ``ct-bone`` for CT in HU, else a ramp over the
+        brightest tenth of the voxels), so that every volume opens showing structure."""
+        if self._first_tf is None:
+            from dvao.tf.first import first_tf
+
+            self._first_tf = first_tf(self.volume)
+        return self._first_tf
 
     def info(self) -> dict[str, Any]:
         norm = self.volume.meta.get("normalization", {})
