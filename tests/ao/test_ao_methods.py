@@ -39,7 +39,7 @@ def test_every_method_can_be_cancelled_midway(rng, name):
         calls.append(1)
         return len(calls) > 2  # let a couple of slabs run first
 
-    import dvao.ao.monte_carlo as mc
+    import dvao.ao.numba_backend as mc
 
     old = mc.SLAB_SAMPLES
     mc.SLAB_SAMPLES = 16 * 16 * 8 * 3  # one z-slice per slab for this small case

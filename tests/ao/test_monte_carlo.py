@@ -246,7 +246,7 @@ def test_portable_path_matches_oracle_end_to_end(tmp_path):
 
 
 def test_opaque_cells_and_tile_windows_against_brute_force(rng):
-    from dvao.ao.monte_carlo import ROWS, opaque_bits, tile_cells
+    from dvao.ao.numba_backend import ROWS, opaque_bits, tile_cells
 
     vp = np.pad(rng.random((5, 7, 9)).astype(np.float32), 1)
     lut = np.zeros(TEXELS, np.float32)
@@ -274,7 +274,7 @@ def test_peak_memory_stays_within_the_estimate(rng):
     """Working memory (numpy allocations) of one run stays under the estimate, ~4 volumes at 64³."""
     import tracemalloc
 
-    from dvao.ao.monte_carlo import estimate_bytes
+    from dvao.ao.numba_backend import estimate_bytes
 
     lut = random_lut(rng)
     st = AOSettings(rays=16, ray_length_factor=0.3)

@@ -24,7 +24,7 @@ emit gathers on current x86 tunings, so the numba loops it replaced ran at a thi
 speed. Off AVX-512 the gathers become lane-by-lane loads (same results, bit for bit: a test
 compares both on this machine).
 
-Numba's on-disk cache keys the marcher on ``monte_carlo.py`` only: after editing this file, delete
+Numba's on-disk cache keys the marcher on ``numba_backend.py`` only: after editing this file, delete
 the cached builds (``find src -name '*.nbi' -o -name '*.nbc' | xargs rm``).
 """
 

@@ -1,6 +1,6 @@
 """Which ray-marching backend runs for a ``device`` name.
 
-``"cpu"``: the numba kernel (:mod:`dvao.ao.monte_carlo`); ``"cuda"`` / ``"cuda:N"``: the fused
+``"cpu"``: the numba kernel (:mod:`dvao.ao.numba_backend`); ``"cuda"`` / ``"cuda:N"``: the fused
 Triton kernel (:mod:`dvao.ao.triton_backend`) when Triton is installed, else the PyTorch
 whole-slab path; ``"torch-cpu"``: the PyTorch path on the CPU (a cross-check, slow).
 ``DVAO_AO_BACKEND=torch`` forces the PyTorch path on CUDA too.

@@ -10,7 +10,7 @@ same transfer function for absorption. The ambient light enters along the ray:
 * ``light="boundary"`` (``g_A = δ(s − R)``): its transmittance at the end, i.e. the ground truth
   with fewer rays.
 
-Both run on the ground-truth kernel (:func:`dvao.ao.monte_carlo.march`): spread light weights the
+Both run on the ground-truth kernel (:func:`dvao.ao.numba_backend.march`): spread light weights the
 opacity increment of sample m by ``(M − m)/M``, which equals averaging the transmittances.
 """
 
@@ -20,7 +20,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from dvao.ao.monte_carlo import march
+from dvao.ao.numba_backend import march
 from dvao.ao.settings import AOSettings
 from dvao.errors import DvaoError
 

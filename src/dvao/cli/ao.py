@@ -138,7 +138,8 @@ def run(args: argparse.Namespace) -> int:
 
     from dvao.ao import ray_geometry
     from dvao.ao.devices import backend_for
-    from dvao.ao.monte_carlo import estimate_bytes, nominal_samples, opaque_bits
+    from dvao.ao.monte_carlo import nominal_samples
+    from dvao.ao.numba_backend import estimate_bytes, opaque_bits
     from dvao.cli._common import check_outputs, print_json, volume_output, write_ao_output
     from dvao.cli._tf_args import tf_for_volume
     from dvao.cli._volume_args import volume_from_args

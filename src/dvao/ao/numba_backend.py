@@ -1,0 +1,427 @@
+"""The CPU ray marcher (numba): the kernel behind Monte Carlo AO (:func:`dvao.ao.monte_carlo_ao`)
+and LAO (:func:`dvao.ao.local_ambient_occlusion`) on ``device="cpu"``.
+
+Why it is fast
+--------------
+Every voxel casts the same directions with the same steps, so the offset of sample ``m`` of
+direction ``d`` from the voxel centre is the same for every voxel: in index space it is
+``u = t_m · d / s`` (``t_m = offset + m·step``), whose integer part picks the eight neighbours and
+whose fraction gives the eight trilinear weights. :func:`dvao.ao.rays.ray_tables` computes these
+once per direction and step. The kernel runs ``prange`` (dynamic scheduling) over groups of
+``ROWS = 4`` neighbouring rows ``(k, j … j+3)``; for each (direction, step) it advances tiles of
+4 rows × 16 voxels with one call of :mod:`dvao.ao._simd`'s vector step: contiguous loads of
+the zero-padded rows with constant weights (neighbouring output rows share them), one paired
+gather for the two texels of each sample, a masked update and a live mask back.
+
+The box is convex, so how many samples of a ray lie strictly inside it splits per axis: a ray
+from voxel ``(k, j, i)`` keeps ``min(lim_z[d, k], lim_y[d, j], lim_x[d, i])`` samples, where each
+``lim`` is computed with the very float64 expression the plain implementation uses. In the kernel
+the ``z`` limit and the largest ``y`` limit of a group bound its step loop, each row's ``y`` limit
+is a bit of the tile's row mask, and the ``x`` limit becomes a contiguous range of ``i`` per
+(direction, step). Early termination at ``occ ≥ early_stop`` is a per-voxel mask; a tile whose
+lanes have all stopped or left the box drops out, and a tile whose cells are all transparent
+(:func:`opaque_bits`, :func:`tile_cells`) is skipped: both are exact.
+
+Samples are accumulated as opacity increments ``δ_m = (1 − occ)·α_m`` with a per-step light
+weight ``w_m``: the ground truth (light at the ray's end, ``w ≡ 1``) gives ``1 − occ``; LAO's
+spread light (``w_m = (M − m)/M``) gives the mean transmittance over the M samples, with samples
+after the ray's end counted at the last transmittance (:mod:`dvao.ao.lao`).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+
+import numpy as np
+from numba import njit, prange, set_parallel_chunksize
+
+from dvao.ao._simd import LANES, ROWS, tile_step_occlusion, tile_step_spread
+from dvao.ao._slabs import Cancelled
+from dvao.ao.directions import ray_directions
+from dvao.ao.rays import ray_tables
+from dvao.ao.settings import AOSettings, check_inputs, corrected_lut, ray_geometry
+
+_CACHE = not os.environ.get("DVAO_NO_AVX512")
+"""Numba's cache does not see the build choice of :mod:`dvao.ao._simd`; the override compiles afresh."""
+
+SLAB_SAMPLES = 1e9
+"""Nominal samples per chunk of row groups (~0.1–0.4 s on two cores), so ``cancel`` is checked often."""
+GROUPS_PER_CHUNK = 256
+"""At most this many row groups per chunk: bounds the per-group work buffers (~48·X bytes each)."""
+
+
+@njit(parallel=True, cache=True)
+def _opaque_bits(vp, nonzero, out):
+    """``out[kz, jy, x] = 1`` where cell (kz, jy, x) of the padded grid can be non-transparent."""
+    nz, ny, nx = out.shape
+    top = nonzero.shape[0] - 2
+    ftop = np.float32(top)
+    for kz in prange(nz):
+        for jy in range(ny):
+            for x in range(nx):
+                lo = vp[kz, jy, x]
+                hi = lo
+                for dz in range(2):
+                    for dy in range(2):
+                        for dx in range(2):
+                            v = vp[kz + dz, jy + dy, x + dx]
+                            lo = min(lo, v)
+                            hi = max(hi, v)
+                lo = min(max(lo, np.float32(0.0)), np.float32(1.0))
+                hi = min(max(hi, np.float32(0.0)), np.float32(1.0))
+                t0 = min(max(np.int64(np.floor(lo * ftop)) - 1, 0), top)
+                t1 = min(max(np.int64(np.floor(hi * ftop)) + 2, 0), top)
+                out[kz, jy, x] = 1 if nonzero[t1 + 1] - nonzero[t0] > 0 else 0
+
+
+def opaque_bits(vp: np.ndarray, lut: np.ndarray) -> np.ndarray:
+    """uint8 ``[Z + 1, Y + 1, X + 1]``: 1 where a cell of the padded grid can be non-transparent.
+
+    Cell ``(kz, jy, x)`` is the 2×2×2 block of padded voxels starting there; any sample
+    interpolated inside it has an intensity within the block's min…max (to rounding), so if the
+    lookup table is zero on every texel that range can read (widened by a texel each side), the
+    sample's opacity is exactly 0 and skipping it changes nothing.
+    """
+    nonzero = np.concatenate([[0], np.cumsum(np.asarray(lut) > 0)]).astype(
+        np.int64
+    )  # texels < t that are > 0
+    out = np.empty(tuple(n - 1 for n in vp.shape), np.uint8)
+    _opaque_bits(np.ascontiguousarray(vp, dtype=np.float32), nonzero, out)
+    return out
+
+
+@njit(parallel=True, cache=True)
+def _tile_cells(bits, rows, out):
+    nz, ny, nx = bits.shape
+    ny_out = out.shape[1]
+    for kz in prange(nz):
+        for jp in range(ny_out):
+            acc = 0
+            out[kz, jp, 0] = 0
+            for x in range(nx):
+                for g in range(rows):
+                    r = jp - rows + g
+                    if 0 <= r < ny:
+                        acc += bits[kz, r, x]
+                out[kz, jp, x + 1] = acc
+
+
+def tile_cells(bits: np.ndarray) -> np.ndarray:
+    """Opaque-cell prefix counts summed over ``ROWS`` consecutive rows, flat, for the tile check.
+
+    ``W[kz, jy + ROWS, x] = Σ_{g < ROWS} (cells with index < x in row jy + g)`` of
+    :func:`opaque_bits` (rows outside the grid count 0, which is exact: their lanes are masked),
+    for ``−ROWS ≤ jy ≤ Y``, so one pair of reads tells whether any cell of a tile's ROWS rows in
+    ``[s, e)`` can be opaque. Returns the flat int32 array of shape ``[Z + 1, Y + 1 + 2·ROWS, X + 2]``.
+    """
+    nz, ny, nx = bits.shape
+    out = np.empty((nz, ny + 2 * ROWS, nx + 1), np.int32)
+    _tile_cells(bits, ROWS, out)
+    return out.reshape(-1)
+
+
+@njit(cache=_CACHE)
+def _march_group(
+    vp,
+    margin,
+    wcells,
+    lut,
+    Y,
+    X,
+    k,
+    j0,
+    ng,
+    oz,
+    oy,
+    ox,
+    wz,
+    wy,
+    wx,
+    wm_tab,
+    lim_z,
+    lim_y,
+    x_lo,
+    x_hi,
+    es,
+    spread,
+    occ,
+    dark,
+    light,
+    dead,
+):
+    """Sum over directions of the ray values of rows ``(k, j0 … j0+ng−1)`` into ``light[:ng]``.
+
+    ``occ``, ``dark``, ``light``: float32 ``[ROWS, W]`` work rows; ``dead``: uint8 ``[W / 16]``.
+    """
+    D, M = oz.shape
+    W = occ.shape[1]
+    X2 = X + 2
+    P = (Y + 2) * X2
+    one = np.float32(1.0)
+    occ_flat = occ.reshape(-1)
+    dark_flat = dark.reshape(-1)
+    light[:] = 0.0
+    for d in range(D):
+        occ[:] = 0.0
+        if spread:
+            dark[:] = 0.0
+        dead[:] = 0
+        reach = 0
+        for g in range(ng):
+            reach = max(reach, lim_y[d, j0 + g])
+        steps = min(reach, lim_z[d, k])
+        for m in range(steps):
+            lo = x_lo[d, m]
+            hi = x_hi[d, m]
+            if lo >= hi:
+                break
+            rows = 0
+            for g in range(ng):
+                if m < lim_y[d, j0 + g]:
+                    rows |= 1 << g
+            kz = k + oz[d, m] + 1
+            jy = j0 + oy[d, m] + 1
+            xo = ox[d, m] + 1
+            base = margin + (kz * (Y + 2) + jy) * X2 + xo
+            cbase = (kz * (Y + 1 + 2 * ROWS) + jy + ROWS) * X2 + xo
+            wm = wm_tab[m]
+            alive = False
+            for blk in range(lo // LANES, (hi + LANES - 1) // LANES):
+                if dead[blk]:
+                    continue
+                alive = True
+                b = blk * LANES
+                s = max(b, lo)
+                e = min(b + LANES, hi)
+                # Skip the tile when every cell its samples lie in is transparent (adds exactly 0).
+                if wcells[cbase + e] == wcells[cbase + s]:
+                    continue
+                if spread:
+                    live = tile_step_spread(
+                        vp,
+                        base,
+                        X2,
+                        P,
+                        wx[d, m],
+                        wy[d, m],
+                        wz[d, m],
+                        lut,
+                        occ_flat,
+                        dark_flat,
+                        W,
+                        b,
+                        lo,
+                        hi,
+                        rows,
+                        es,
+                        wm,
+                    )
+                else:
+                    live = tile_step_occlusion(
+                        vp,
+                        base,
+                        X2,
+                        P,
+                        wx[d, m],
+                        wy[d, m],
+                        wz[d, m],
+                        lut,
+                        occ_flat,
+                        dark_flat,
+                        W,
+                        b,
+                        lo,
+                        hi,
+                        rows,
+                        es,
+                        wm,
+                    )
+                if live == 0:
+                    dead[blk] = 1  # every lane stopped or left the box: nothing more to add
+            if not alive:
+                break
+        if spread:
+            for g in range(ng):
+                for i in range(X):
+                    light[g, i] += one - dark[g, i]
+        else:
+            for g in range(ng):
+                for i in range(X):
+                    light[g, i] += one - occ[g, i]
+
+
+@njit(parallel=True, cache=_CACHE)
+def _march_groups(
+    vp,
+    margin,
+    wcells,
+    lut,
+    Z,
+    Y,
+    X,
+    q0,
+    q1,
+    oz,
+    oy,
+    ox,
+    wz,
+    wy,
+    wx,
+    wm_tab,
+    lim_z,
+    lim_y,
+    x_lo,
+    x_hi,
+    early_stop,
+    spread,
+    scratch,
+    dead,
+    out,
+):
+    """AO of the row groups ``q0 ≤ q < q1`` (group ``q``: slice ``q // G``, rows ``ROWS·(q % G) …``).
+
+    ``vp``: the flat zero-padded volume after ``margin`` floats; ``scratch`` float32
+    ``[q1 − q0, 3, ROWS, W]`` and ``dead`` uint8 ``[q1 − q0, W / 16]`` are per-group buffers.
+    """
+    es = np.float32(early_stop)
+    inv = np.float32(1.0 / oz.shape[0])
+    gy = (Y + ROWS - 1) // ROWS
+    for r in prange(q1 - q0):
+        q = q0 + r
+        k = q // gy
+        j0 = (q - k * gy) * ROWS
+        ng = min(ROWS, Y - j0)
+        s = scratch[r]
+        _march_group(
+            vp,
+            margin,
+            wcells,
+            lut,
+            Y,
+            X,
+            k,
+            j0,
+            ng,
+            oz,
+            oy,
+            ox,
+            wz,
+            wy,
+            wx,
+            wm_tab,
+            lim_z,
+            lim_y,
+            x_lo,
+            x_hi,
+            es,
+            spread,
+            s[0],
+            s[1],
+            s[2],
+            dead[r],
+        )
+        for g in range(ng):
+            for i in range(X):
+                out[k, j0 + g, i] = s[2, g, i] * inv
+
+
+def estimate_bytes(shape: tuple[int, int, int], rays: int, samples: int) -> int:
+    """Working-set estimate of one AO computation: input, padded copy, skip tables, output, tables.
+
+    Per voxel: float32 input 4 B, padded copy 4, opaque bits 1 and tile windows 4 (int32), output 4;
+    plus the per-chunk work buffers and the ray tables with their float64 temporaries.
+    """
+    z, y, x = shape
+    vol = (z + 2) * (y + 2 + 2 * ROWS) * (x + 2) * (4 + 1 + 4) + 2 * z * y * x * 4
+    width = -(-x // LANES) * LANES
+    buffers = GROUPS_PER_CHUNK * (3 * ROWS * width * 4 + width // LANES)
+    tables = rays * samples * (6 * 4 + 2 * 4) + rays * (z + y + x) * 4 + rays * samples * x * 2
+    temporaries = min(2e7, rays * max(shape) * samples) * 10  # _axis_limits' chunks
+    return int(vol + buffers + tables + temporaries)
+
+
+def march(
+    intensity: np.ndarray,
+    lut: np.ndarray,
+    spacing: tuple[float, float, float],
+    settings: AOSettings,
+    *,
+    spread: bool,
+    unit: float | None,
+    diagonal: float | None,
+    progress: bool,
+    cancel: Callable[[], bool] | None,
+    desc: str,
+) -> np.ndarray:
+    """Shared driver of the CPU kernel: validate, build tables, march chunk by chunk of rows."""
+    intensity, lut = check_inputs(intensity, lut)
+    geo = ray_geometry(intensity.shape, spacing, settings, unit, diagonal)
+    tables = ray_tables(intensity.shape, geo, ray_directions(settings))
+    lut = corrected_lut(lut, settings)
+    Z, Y, X = intensity.shape
+    # Zero-padded volume, flat with a margin: masked lanes of edge tiles may read up to ROWS + 1
+    # rows outside the padded grid. ``grid`` is a view of it.
+    padded = (Z + 2) * (Y + 2) * (X + 2)
+    margin = (ROWS + 2) * (X + 2) + 2 * LANES
+    vp = np.zeros(padded + 2 * margin, np.float32)
+    grid = vp[margin : margin + padded].reshape(Z + 2, Y + 2, X + 2)
+    grid[1:-1, 1:-1, 1:-1] = intensity
+    wcells = tile_cells(opaque_bits(grid, lut))
+    groups = Z * (-(-Y // ROWS))
+    M = geo.samples
+    wm_tab = ((M - np.arange(M, dtype=np.float64)) / M).astype(np.float32)  # spread-light weights
+    per_group = float(ROWS * X) * settings.rays * geo.samples
+    chunk = max(2, min(groups, GROUPS_PER_CHUNK, int(SLAB_SAMPLES // max(per_group, 1.0))))
+    out = np.empty((Z, Y, X), np.float32)
+    width = -(-X // LANES) * LANES
+    scratch = np.zeros((chunk, 3, ROWS, width), np.float32)
+    dead = np.zeros((chunk, width // LANES), np.uint8)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=Z * Y, desc=desc, unit="row", leave=False)
+    previous_chunksize = set_parallel_chunksize(1)  # dynamic: groups differ widely in work
+    try:
+        for q0 in range(0, groups, chunk):
+            if cancel is not None and cancel():
+                raise Cancelled(f"{desc} cancelled")
+            q1 = min(groups, q0 + chunk)
+            _march_groups(
+                vp,
+                margin,
+                wcells,
+                lut,
+                Z,
+                Y,
+                X,
+                q0,
+                q1,
+                tables.oz,
+                tables.oy,
+                tables.ox,
+                tables.wz,
+                tables.wy,
+                tables.wx,
+                wm_tab,
+                tables.lim_z,
+                tables.lim_y,
+                tables.x_lo,
+                tables.x_hi,
+                float(settings.early_stop),
+                spread,
+                scratch,
+                dead,
+                out,
+            )
+            if bar is not None:
+                bar.update(sum(min(ROWS, Y - (q % -(-Y // ROWS)) * ROWS) for q in range(q0, q1)))
+    finally:
+        set_parallel_chunksize(previous_chunksize)
+        if bar is not None:
+            bar.close()
+    if cancel is not None and cancel():
+        raise Cancelled(f"{desc} cancelled")
+    np.clip(out, 0.0, 1.0, out=out)
+    return out
