@@ -37,7 +37,7 @@ def tiny_study(tmp, **changes) -> r.Study:
     root = tmp / "data"
     write_volumes(root, ["ct-a", "ct-b", "mr-a", "test-ct", "test-mr", "pinned-extra"])
     validation = tmp / "validation.json"
-    from dvao.data.build import source_sha256
+    from dvao.data.build_item import source_sha256
 
     validation.write_text(
         json.dumps(
@@ -186,6 +186,13 @@ def test_cli_rerun_of_table1_is_a_resume(done, capsys):
     assert rc == 0
     assert "Kendall" in capsys.readouterr().out
     assert snapshot(study.work_dir) == before
+    rc = main(
+        ["reproduce", "dataset", "--work", study.work, "--data-root", study.data_root]
+        + ["--size", "16", "--tfs-per-volume", "2", "--test-tfs", "2", "--threads", "1"]
+        + ["--validation-file", study.validation_file, *volumes]
+    )
+    assert rc == 0 and "test:None: 4 items" in capsys.readouterr().out
+    assert snapshot(study.work_dir) == before  # the dataset was complete: nothing rebuilt
 
 
 def test_table2_reuses_table1s_cells(done):

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-STUDIES = ("table1", "table2", "table3", "generalization", "all")
+STUDIES = ("dataset", "table1", "table2", "table3", "generalization", "all")
 
 
 def register(subparsers) -> None:
@@ -20,7 +20,11 @@ def register(subparsers) -> None:
         "tested on the pinned validation set (never trained or tuned on). Each writes "
         "WORK/STUDY.json and WORK/STUDY.md; a rerun skips finished cells.",
     )
-    p.add_argument("study", choices=STUDIES, help="which experiment ('all': the four in order)")
+    p.add_argument(
+        "study",
+        choices=STUDIES,
+        help="which experiment ('all': the four in order; 'dataset': only build the dataset)",
+    )
     p.add_argument(
         "--work", required=True, metavar="DIR", help="work folder (dataset, cells, tables)"
     )
@@ -155,6 +159,12 @@ def run(args: argparse.Namespace) -> int:
 
         if not torch.cuda.is_available():
             raise DvaoError("--device cuda: no CUDA device is available")
+    if args.study == "dataset":
+        r.set_threads(study.threads)
+        record = r.prepare_data(study, progress=args.progress)
+        for key, b in record["builds"].items():
+            print(f"{key}: {b['items']} items, {b['skipped']} skipped, {b['wall_seconds']:.1f} s")
+        return 0
     names = (
         ("table1", "table2", "table3", "generalization") if args.study == "all" else (args.study,)
     )
@@ -171,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
                 tuple(args.mc_rays),
                 progress=args.progress,
             )
-        else:
+        elif name == "generalization":
             r.generalization(study, args.strategy, progress=args.progress)
         print((study.work_dir / f"{name}.md").read_text())
     return 0
