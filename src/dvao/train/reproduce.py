@@ -237,7 +237,7 @@ class Study:
         return self.work_dir / "dataset" / "test"
 
     def build_config(self):
-        from dvao.data.build import BuildConfig
+        from dvao.data.build_item import BuildConfig
 
         # step_voxels 0.5: half a grid voxel (never below 0.5 units), as the default dataset.
         return BuildConfig(
@@ -294,7 +294,7 @@ def pinned_test_volumes(validation_file: str | Path) -> tuple[VolumeSpec, ...]:
 
 def forbidden_checksums(data_root: str | Path, validation_file: str | Path) -> dict[str, str]:
     """sha256 → file of every pinned volume and every ``excluded`` file that exists here."""
-    from dvao.data.build import source_sha256
+    from dvao.data.build_item import source_sha256
 
     doc = pinned_set(validation_file)
     out = {v["sha256"]: v["path"] for v in doc.get("volumes", []) if v.get("sha256")}
@@ -329,13 +329,13 @@ def _log(msg: str) -> None:
 
 def set_threads(threads: int | None) -> None:
     if threads:
-        from dvao.data.build import set_worker_threads
+        from dvao.data.workers import set_worker_threads
 
         set_worker_threads(threads)
 
 
 def _resolve(specs: Iterable[VolumeSpec], root: str | Path) -> list[tuple[VolumeSpec, Path, str]]:
-    from dvao.data.build import source_sha256
+    from dvao.data.build_item import source_sha256
 
     out = []
     for spec in specs:
@@ -348,7 +348,8 @@ def _resolve(specs: Iterable[VolumeSpec], root: str | Path) -> list[tuple[Volume
 
 def prepare_data(study: Study, progress: bool = False) -> dict[str, Any]:
     """Build (or finish) ``train`` and ``test`` once; returns and records ``dataset.json``."""
-    from dvao.data.build import build_dataset, read_manifest
+    from dvao.data.build import build_dataset
+    from dvao.data.manifest import read_manifest
 
     record_path = study.work_dir / "dataset.json"
     test_specs = study.test_volumes or pinned_test_volumes(study.validation_file)
@@ -412,7 +413,9 @@ def prepare_data(study: Study, progress: bool = False) -> dict[str, Any]:
 
 def _complete(folder: Path, group, window, config, tfs: int) -> bool:
     """Whether every item (or skip record) of these volumes exists, built with ``config``."""
-    from dvao.data.build import BUILD_FILE, MANIFEST, VolumeSource, plan
+    from dvao.data.build import plan
+    from dvao.data.build_item import VolumeSource
+    from dvao.data.manifest import BUILD_FILE, MANIFEST
 
     build = _read_json(folder / BUILD_FILE)
     if build is None or build.get("config") != config.to_dict():
@@ -426,7 +429,7 @@ def _complete(folder: Path, group, window, config, tfs: int) -> bool:
 
 def subset_folder(data_dir: Path, out: Path, keep: Callable[[dict[str, Any]], bool]) -> Path:
     """A dataset folder of some of ``data_dir``'s items (symbolic links, its own manifest)."""
-    from dvao.data.build import BUILD_FILE, read_manifest, rebuild_manifest
+    from dvao.data.manifest import BUILD_FILE, read_manifest, rebuild_manifest
 
     manifest = read_manifest(data_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -496,7 +499,7 @@ def cell_settings(study: Study, cell: Cell, data_hash: str, test_hash: str) -> d
 
 def run_cell(study: Study, cell: Cell, data_dir: Path, progress: bool = False) -> dict[str, Any]:
     """Train (or resume) and score one cell; a finished cell is read back, nothing is written."""
-    from dvao.data.build import read_manifest
+    from dvao.data.manifest import read_manifest
     from dvao.nn import ModelConfig
     from dvao.train.checkpoint import has_checkpoint
     from dvao.train.config import TrainConfig
@@ -574,8 +577,8 @@ def score_model(
     """
     import torch
 
-    from dvao.data.build import read_manifest
     from dvao.data.dataset import AODataset, collate
+    from dvao.data.manifest import read_manifest
     from dvao.metrics import ao_metrics
     from dvao.train.checkpoint import load_model
 
@@ -805,7 +808,8 @@ def table3(
     import torch
 
     from dvao.ao import AOSettings, local_ambient_occlusion, monte_carlo_ao
-    from dvao.data.build import BuildConfig, VolumeSource, build_item, read_manifest
+    from dvao.data.build_item import BuildConfig, VolumeSource, build_item
+    from dvao.data.manifest import read_manifest
     from dvao.metrics import ao_metrics
     from dvao.train.checkpoint import load_model
     from dvao.volume.io import load_volume
@@ -822,7 +826,7 @@ def table3(
     settings = (
         study.common()
         | {"strategy": strategy, "loss": BEST_LOSS, "lao_rays": list(lao_rays)}
-        | {"mc_rays": list(mc_rays), "lao_light": "spread"}
+        | {"mc_rays": list(mc_rays), "lao_light": "spread", "ao_device": study.device}
         | {"cells": [c["settings"] for c in cells], "test_manifest": record["test_manifest"]}
     )
     done = _read_json(study.work_dir / "table3.json")
@@ -848,7 +852,9 @@ def table3(
         kind, _, k = method.partition("-")
         settings = settings.replace(rays=int(k))
         args = (item.intensity, item.tf_texture, tuple(gt["spacing"]), settings)
-        kw = {"unit": gt["unit_mm"], "diagonal": gt["diagonal_mm"]}
+        # On CUDA, LAO and Monte Carlo run there too (the paper timed its CUDA LAO); the ground
+        # truth of the items is the CPU kernel's, so the exact-equality check holds on the CPU.
+        kw = {"unit": gt["unit_mm"], "diagonal": gt["diagonal_mm"], "device": study.device}
         if kind == "lao":
             ao = local_ambient_occlusion(*args, light="spread", **kw)
         else:
