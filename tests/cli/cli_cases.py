@@ -66,8 +66,8 @@ def assert_one_line_error(rc: int, err: str, *words: str) -> None:
 
 def make_dataset(folder: Path, volumes: int = 3, tfs: int = 2, n: int = 16) -> Path:
     """A tiny dataset folder in the real item format (as ``dvao dataset build`` writes it)."""
-    from dvao.data.build import rebuild_manifest
     from dvao.data.item import Item, write_item
+    from dvao.data.manifest import rebuild_manifest
 
     rng = np.random.default_rng(0)
     folder.mkdir(parents=True, exist_ok=True)

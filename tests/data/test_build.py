@@ -10,16 +10,10 @@ import pytest
 from data_volumes import blob_volume
 
 from dvao.ao import AOSettings, monte_carlo_ao
-from dvao.data.build import (
-    BuildConfig,
-    VolumeSource,
-    build_dataset,
-    build_item,
-    item_seed,
-    rebuild_manifest,
-    source_sha256,
-)
+from dvao.data.build import build_dataset
+from dvao.data.build_item import BuildConfig, VolumeSource, build_item, item_seed, source_sha256
 from dvao.data.item import item_files, read_item
+from dvao.data.manifest import rebuild_manifest
 from dvao.errors import DvaoError
 from dvao.tf import classify, opacity_bounding_box
 from dvao.tf.random import random_transfer_function

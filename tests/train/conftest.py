@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dvao.data.build import rebuild_manifest
 from dvao.data.item import Item, write_item
+from dvao.data.manifest import rebuild_manifest
 
 
 def make_synthetic_dataset(folder, volumes: int = 3, tfs: int = 2, n: int = 16, seed: int = 0):

@@ -24,7 +24,7 @@ def run(volumes: list[str], size: int, rays: int, tfs: int, seed: int) -> list[d
     import numpy as np
 
     from dvao.ao import AOSettings, monte_carlo_ao
-    from dvao.data.build import BuildConfig, VolumeSource, build_item, source_sha256
+    from dvao.data.build_item import BuildConfig, VolumeSource, build_item, source_sha256
     from dvao.metrics import ao_metrics
     from dvao.volume import crop, resize_trilinear
     from dvao.volume.io import load_volume

@@ -114,7 +114,9 @@ def run_build(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from dvao.cli._common import check_output_folder, print_json
-    from dvao.data.build import BUILD_FILE, MANIFEST, BuildConfig, build_dataset
+    from dvao.data.build import build_dataset
+    from dvao.data.build_item import BuildConfig
+    from dvao.data.manifest import BUILD_FILE, MANIFEST
     from dvao.errors import DvaoError
     from dvao.volume.io import split_npz_key
 
@@ -160,8 +162,8 @@ def run_info(args: argparse.Namespace) -> int:
     import pathlib
 
     from dvao.cli._common import print_json
-    from dvao.data.build import rebuild_manifest
     from dvao.data.dataset import split_by_volume
+    from dvao.data.manifest import rebuild_manifest
     from dvao.errors import DvaoError
 
     if not pathlib.Path(args.data).is_dir():

@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     from dvao.atomic import remove_stale_temporaries
     from dvao.cli._common import check_output_folder, print_json
     from dvao.cli.dataset import check_dataset_files
-    from dvao.data.build import read_manifest
+    from dvao.data.manifest import read_manifest
     from dvao.errors import DvaoError
     from dvao.nn import ModelConfig
     from dvao.train.config import TrainConfig

@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from dvao.data.build import read_manifest
 from dvao.data.item import VOLUME_KEYS, read_item
+from dvao.data.manifest import read_manifest
 from dvao.errors import DvaoError
 
 

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
-from dvao.data.build import Result, Task, run_task, set_worker_threads
+from dvao.data.build_item import Result, Task
+from dvao.data.workers import run_task, set_worker_threads
 from dvao.errors import DvaoError
 
 

@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from dvao.data.build import read_manifest
 from dvao.data.dataset import AODataset, collate, split_by_volume
+from dvao.data.manifest import read_manifest
 from dvao.errors import DvaoError
 
 LAO_METHODS = ("lao-16", "lao-32", "lao-16/boundary", "lao-32/boundary")
