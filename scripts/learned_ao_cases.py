@@ -17,15 +17,15 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from dvao.bench.quality import ground_truth  # noqa: E402
-from dvao.infer import ambient_occlusion  # noqa: E402
-from dvao.tf import lookup, opacity_bounding_box  # noqa: E402
-from dvao.tf.formats import tf_from_document  # noqa: E402
-from dvao.volume import load_volume  # noqa: E402
-from dvao.volume.grid import resample_to_grid  # noqa: E402
+from dvao.bench.quality import ground_truth
+from dvao.infer import ambient_occlusion
+from dvao.tf import lookup, opacity_bounding_box
+from dvao.tf.formats import tf_from_document
+from dvao.volume import load_volume
+from dvao.volume.grid import resample_to_grid
 
 bench, data, grid, out = (
     json.loads(Path(sys.argv[1]).read_text()),
