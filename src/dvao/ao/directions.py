@@ -11,7 +11,7 @@ def fibonacci_directions(n: int) -> np.ndarray:
     """``n`` spherical-Fibonacci directions, float64 ``(n, 3)`` as world ``(x, y, z)``.
 
     ``y = (2i + 1)/n − 1``, ``r = sqrt(1 − y²)``, ``φ = ((i + 1) mod n) · π(3 − √5)``,
-    ``d = (r cos φ, y, r sin φ)`` (``shared/spec/ground-truth-ao.md``).
+    ``d = (r cos φ, y, r sin φ)`` (``docs/ao.md``).
     """
     i = np.arange(n, dtype=np.float64)
     y = (2.0 * i + 1.0) / n - 1.0

@@ -1,4 +1,4 @@
-"""Local Ambient Occlusion (Hernell, Ljung and Ynnerman, TVCG 2010), as ``shared/spec/lao.md``.
+"""Local Ambient Occlusion (Hernell, Ljung and Ynnerman, TVCG 2010), as ``docs/ao.md`` states it.
 
 Per voxel, K rays (Fibonacci, N = K) over the full sphere, with the ground truth's world units,
 step, first-sample offset and reach (radius ≈ ray_length_factor · diagonal) by default, and the

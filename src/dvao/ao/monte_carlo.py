@@ -25,7 +25,7 @@ def monte_carlo_ao(
     progress: bool = False,
     cancel: Callable[[], bool] | None = None,
 ) -> np.ndarray:
-    """Ground-truth ambient occlusion by ray marching (``shared/spec/ground-truth-ao.md``).
+    """Ground-truth ambient occlusion by ray marching (``docs/ao.md``).
 
     Args:
         intensity: float32 ``[z, y, x]`` normalised to ``[0, 1]``.

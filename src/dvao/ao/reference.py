@@ -1,6 +1,6 @@
 """The plain ground truth: one ray at a time, straight from the definition (the oracle).
 
-Every step of ``shared/spec/ground-truth-ao.md`` is written out literally, in float64: the world
+Every step of the ground truth (``docs/ao.md``) is written out literally, in float64: the world
 point of each sample, the strict inside-the-box test, trilinear interpolation at ``p/s − 0.5``
 with zero outside the grid, the linear lookup-table read, early termination and the
 front-to-back accumulation. It shares nothing with the fast kernel except the inputs (the

@@ -1,7 +1,7 @@
 """Settings of the ambient occlusion ray marcher and the ray geometry they imply.
 
 All lengths in :class:`AOSettings` are in *world units*. By default the world unit is the
-grid's smallest voxel spacing (``shared/spec/ground-truth-ao.md``); a caller that computes AO on
+grid's smallest voxel spacing (``docs/ao.md``, "World frame"); a caller that computes AO on
 a resampled grid passes ``unit`` (mm per world unit) and ``diagonal`` (mm) of the original
 volume instead, so that the ray length and step keep their meaning (see :func:`ray_geometry`).
 """

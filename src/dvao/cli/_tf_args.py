@@ -1,6 +1,6 @@
 """Reading a TF file for a particular volume (shared by ``ao``, ``render``, ``predict``, ``compare``).
 
-The rule (issue 3): a TF stored in normalised space applies to the normalised volume as it is; a TF
+The rule: a TF stored in normalised space applies to the normalised volume as it is; a TF
 stored in data space (native JSON with ``"space": "data"``, Slicer files, Inviwo absolute positions)
 is re-expressed on the volume's normalisation, so that a data value keeps its opacity.
 """

@@ -10,7 +10,7 @@ depend on which other volumes or workers took part. Per (volume, TF):
 3. resize the cropped intensity to ``size³`` (trilinear, cell-centred) and classify it there: that
    opacity is the network's Preclassified input;
 4. ground truth on a ``gt_resolution³`` resampling of the same box, in the *original* world units
-   (``shared/spec/ground-truth-ao.md``, "Other resolutions"): ``unit = min(original spacing)``,
+   (``docs/ao.md``, "Other resolutions"): ``unit = min(original spacing)``,
    ``diagonal = original full diagonal``, the resampled voxel size as spacing, and optionally a
    longer step with opacity correction; then resized to ``size³``.
 

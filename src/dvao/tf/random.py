@@ -18,7 +18,7 @@ Geometry (both variants). A trapezoid around centre ``c`` has six corner points:
 ``h_bottom`` falls to 0 over a ramp ``r = 0.01`` (the authors' "0.01 ramps to zero"). The
 support ``[c − w_outer − r, c + w_outer + r]`` is what "overlap" and "range" refer to.
 
-Variants (``shared/spec/ground-truth-ao.md``, "The authors' code versus the paper"):
+Variants (the paper versus the authors' code):
 
 * ``"paper"`` (Sect. 3.1): 1–5 trapezoids; ``h_top ~ U(0.1, 0.9)``, ``h_bottom ~ U(0.1, h_top)``,
   ``w_outer ~ U(0.01, 0.1)``, ``w_inner ~ U(0.01, w_outer)``. Reading the paper's widths as half

@@ -5,7 +5,7 @@ piecewise-linear interpolation between control points. The paper's two raw repre
 (Sect. 3.1) are both here: the point set ``S`` (:attr:`TransferFunction.opacity_points`) and the
 discretised texture ``T`` (:meth:`TransferFunction.lookup_table`, 4096 texels by default).
 
-Lookup table convention (``shared/spec/ground-truth-ao.md``): texel ``t`` holds the opacity at
+Lookup table convention (``docs/ao.md``, "Ground truth"): texel ``t`` holds the opacity at
 intensity ``t / (R − 1)``, and reading it at intensity ``v`` interpolates linearly between the two
 nearest texels, clamped at both ends.
 """

@@ -1,4 +1,4 @@
-"""The paper's experiments, one resumable function per study (project issue 15).
+"""The paper's experiments, one resumable function per study.
 
 - :func:`table1`: the six injection strategies × losses, equal step budgets, several seeds per cell;
 - :func:`table2`: the number of filters F of the first ConvBlock, for one strategy;

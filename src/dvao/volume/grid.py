@@ -3,7 +3,7 @@
 The resampled volume covers the same world box as the source (voxel centres as cell centres, as
 :func:`dvao.volume.resize_trilinear`), so its spacing grows by the shrink factor along each axis.
 Everything downstream treats it exactly as if the user had loaded that file: the AO world unit is
-its smallest spacing and the AO reach 10 % of its diagonal (``shared/spec/ground-truth-ao.md``).
+its smallest spacing and the AO reach 10 % of its diagonal (``docs/ao.md``).
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ whose columns are the physical directions of the index axes ``i`` (x), ``j`` (y)
 Writers keep these so that an AO volume written by dvao overlays its source in 3D Slicer or
 ParaView.
 
-*World space of AO and rendering* (``shared/spec/ground-truth-ao.md``). The world unit is the
+*World space of AO and rendering* (``docs/ao.md``, "World frame"). The world unit is the
 smallest voxel spacing, so per-axis world spacing is ``s = spacing / min(spacing)``. Voxel
 ``[k, j, i]`` has its centre at world ``((i + 0.5)·sx, (j + 0.5)·sy, (k + 0.5)·sz)``; the volume
 fills the box ``(0, B)`` with ``B = (X·sx, Y·sy, Z·sz)``. World vectors are written ``(x, y, z)``.
