@@ -58,7 +58,11 @@ def test_viewer_end_to_end_in_headless_chromium():
     sess = session.Session.open(None, config)
     assert sess.info()["methods"]["mc"] == "ok" and sess.info()["methods"]["lao"] == "ok"
     fast = "lao"
-    srv, _ = server.serve_in_thread(sess, server.ServerConfig(session=config))
+    # Opened as with `--tf`: the fixed ramp this test's thresholds were set with (the first TF
+    # chosen from the volume, checked in test_viewer_first_tf.py, shows the sample sparser).
+    srv, _ = server.serve_in_thread(
+        sess, server.ServerConfig(session=config), initial_tf=session.default_tf()
+    )
     try:
         ARTIFACTS.mkdir(parents=True, exist_ok=True)
         run = subprocess.run(
@@ -150,3 +154,96 @@ def test_viewer_end_to_end_in_headless_chromium():
     finally:
         srv.shutdown()
         srv.server_close()
+
+
+@pytest.mark.e2e
+def test_viewer_first_use_in_headless_chromium():
+    """Issue 14 items 5, 6, 7 in the browser (``frontend/e2e_first_use.mjs``)."""
+    why = _missing()
+    if why:
+        pytest.skip(why)
+    # A 64³ AO grid and the 512-ray ground truth: seconds per run, so progress events arrive.
+    config = session.SessionConfig(max_ao=64, gt_rays=512)
+    sess = session.Session.open(None, config)
+    srv, _ = server.serve_in_thread(sess, server.ServerConfig(session=config))
+    try:
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        run = subprocess.run(
+            ["node", "e2e_first_use.mjs", srv.url, str(ARTIFACTS)],
+            cwd=FRONTEND,
+            capture_output=True,
+            text=True,
+            timeout=400,
+        )
+        (ARTIFACTS / "first-use-log.txt").write_text(run.stderr)
+        assert run.returncode == 0, run.stderr[-3000:]
+        out = json.loads(run.stdout.strip().splitlines()[-1])
+        (ARTIFACTS / "first-use.json").write_text(json.dumps(out, indent=2))
+    finally:
+        srv.shutdown()
+        srv.server_close()
+    assert out["errors"] == [], out["errors"]
+    steps = out["steps"]
+
+    # Item 6: each mode is explained; "replace by ground truth" is explained and only enabled
+    # where it means something; the image names the AO on screen and its age.
+    initial = steps["initial"]
+    assert "No ambient occlusion" in initial["help"] and initial["refine_disabled"]
+    assert initial["age"] == "AO: off"
+    assert "brightest 10%" in initial["first_tf"]  # item 9: the page says how the TF was chosen
+    mc = steps["mc_panel"]
+    assert "Monte Carlo" in mc["help"] and "512 rays" in mc["help"] and mc["refine_disabled"]
+    assert "nothing to replace" in mc["refine_help"]
+    lao = steps["lao_panel"]
+    assert "Hernell" in lao["help"] and not lao["refine_disabled"]
+    assert "replaces it" in lao["refine_help"] and "compare LAO and DVAO" in lao["refine_help"]
+    assert "benchmark" in steps["auto_panel"]["help"] and not steps["auto_panel"]["refine_disabled"]
+    assert "DVAO" in steps["dvao_panel"]["help"] and not steps["dvao_panel"]["refine_disabled"]
+    assert steps["none_panel"]["refine_disabled"]
+    for name, step in steps.items():  # every explanation fits its fixed-height box
+        if name.endswith("_panel") or name == "initial":
+            assert step["clipped"] == [], (name, step)
+    age = steps["mc"]
+    assert re.fullmatch(r"AO: ground truth · [\d.]+ s old", age["age_after_done"]), age
+    later = float(re.search(r"([\d.]+) s old", age["age_later"]).group(1))
+    assert later >= 1.0, age  # the age counts up on the image (updated once a second)
+    ages = steps["after_drag"]["seen"]["age"]
+    assert any(a.startswith("AO: LAO") and "ground truth follows" in a for a in ages), ages
+    assert any("for an earlier TF, updating…" in a for a in ages), ages
+    assert steps["after_drag"]["panel"]["age"].startswith("AO: ground truth")
+
+    # Item 7: AO progress (the second ground-truth run knows its part done and the last run's
+    # time), frame time on the image, and a note when a frame takes seconds.
+    events = age["events"]
+    progress = [e for e in events if e["state"] == "progress"]
+    assert any(e["fraction"] is not None and 0 < e["fraction"] < 1 for e in progress), events
+    statuses = steps["after_drag"]["seen"]["status"]
+    assert any(
+        re.search(r"computing ground truth AO… \d+ % [\d.]+ s \(last run", s) for s in statuses
+    )
+    assert re.search(r"256×256 · [\d.]+ (ms|s) per frame", steps["after_drag"]["panel"]["frame"])
+    big = steps["big"]
+    assert re.search(r"768×768 · [\d.]+ (ms|s) per frame", big["frame"]), big
+    if big["frame_ms"] >= 1000:
+        assert not big["note_hidden"] and "A frame takes" in big["note"], big
+        if "SwiftShader" in big["renderer"]:
+            assert "renders WebGL in software (SwiftShader)" in big["note"], big
+    else:
+        assert big["note_hidden"], big
+    assert steps["small"]["note_hidden"] == (steps["small"]["frame_ms"] < 1000)
+
+    # Item 5: the editor stays put while a point is dragged, status lines change and an error
+    # appears; the point follows the mouse, and a 1-px sideways move leaves its opacity.
+    drag = steps["drag"]
+    samples = drag["samples"]
+    assert any(s["error"] for s in samples), "the mid-drag error never showed"
+    assert len({s["status"] for s in samples}) > 1, "the status did not change during the drag"
+    shift = max(
+        max(abs(s["left"] - samples[0]["left"]), abs(s["top"] - samples[0]["top"])) for s in samples
+    )
+    assert shift == 0, samples
+    assert not any(s["clipped"] for s in samples), [s["status"] for s in samples if s["clipped"]]
+    px = 1.0 / drag["plot_height_px"]
+    for s in samples:
+        assert abs(s["point"][1] - s["a"]) <= 1.5 * px, s
+    assert abs(drag["sideways"][1] - drag["before"][1]) <= 1.5 * px, drag

@@ -175,3 +175,42 @@ def test_ids_keep_increasing_across_volumes():
         assert [e["job"] for e in events] == [job] and job > first and events[0]["seq"] > last
     finally:
         new.close()
+
+
+def test_progress_events_count_the_cancel_checks_of_the_last_finished_run():
+    """Issue 14 item 7: a stage reports progress while it runs; once a run of the method has
+    finished, ``fraction`` is the share of its ``cancel()`` checks done so far."""
+    from dvao.viewer import jobs as jobs_module
+    from dvao.viewer import protocol
+
+    def compute(method, tf, cancel):  # 11 checks, 0.12 s apart: 10 equal chunks of work
+        for _ in range(10):
+            if cancel():
+                raise Stopped()
+            time.sleep(0.12)
+        if cancel():
+            raise Stopped()
+        return np.zeros((2, 2, 2), np.float32)
+
+    jobs = AOJobs(compute)
+    try:
+        runs = []
+        for _ in range(2):
+            job = jobs.submit(tf_with(0.5), "mc", refine=False)
+            runs.append([e for e in wait_final(jobs, job) if e["job"] == job])
+    finally:
+        jobs.close()
+    for events in runs:
+        for e in events:
+            protocol.validate("AOEvent", e)
+    first, second = runs
+    p1 = [e for e in first if e["state"] == "progress"]
+    p2 = [e for e in second if e["state"] == "progress"]
+    # At most one event per PROGRESS_EVERY seconds: about 1.2 s / 0.25 s of them.
+    assert 3 <= len(p1) <= 1.2 / jobs_module.PROGRESS_EVERY + 1, p1
+    assert all(e["fraction"] is None and e["estimate"] is None for e in p1)
+    took = first[-1]["seconds"]
+    assert all(e["estimate"] == pytest.approx(took, abs=1e-3) for e in p2)
+    for e in p2:  # fraction = (checks - 1) / 10, about elapsed / 1.2 s
+        assert e["fraction"] == pytest.approx(e["seconds"] / took, abs=0.15), (e, took)
+    assert [e["state"] for e in second][0] == "running" and second[-1]["state"] == "done"

@@ -349,7 +349,11 @@ def test_dvao_answers_first_then_the_ground_truth_replaces_it(tmp_path):
         _, info = c.json("GET", "/api/info")
         assert info["methods"]["mc"] == "ok" and info["methods"]["dvao"] == "ok"
         _, job = c.json("POST", "/api/ao", {"tf": TF, "method": "dvao"})
-        events = [e for e in events_until(c, job["job"]) if e["job"] == job["job"]]
+        events = [
+            e
+            for e in events_until(c, job["job"])
+            if e["job"] == job["job"] and e["state"] != "progress"  # progress: timing-dependent
+        ]
         assert [(e["method"], e["state"], e["final"]) for e in events] == [
             ("dvao", "running", False),
             ("dvao", "done", False),
@@ -360,6 +364,45 @@ def test_dvao_answers_first_then_the_ground_truth_replaces_it(tmp_path):
             status, _, body = c.request("GET", f"/api/ao/volume/{e['seq']}")
             ao = np.frombuffer(body, dtype="<f2")
             assert status == 200 and ao.size == 20**3 and 0 <= ao.min() and ao.max() <= 1
+    finally:
+        srv.shutdown()
+        srv.server_close()
+
+
+def test_ground_truth_reports_progress_from_the_real_kernel():
+    """Issue 14 item 7: while the real Monte Carlo kernel runs, progress events arrive; after one
+    finished run they carry the part done (counted ``cancel()`` checks) and its duration."""
+    from dvao.viewer import protocol
+
+    volume = normalize(Volume(sphere(64)))
+    sess = session.Session(volume, "sphere64", session.SessionConfig(gt_rays=256))
+    srv, _ = server.serve_in_thread(sess)
+    c = Client(srv)
+    try:
+        faint = {"opacity": [[0.0, 0.02], [1.0, 0.02]], "color": []}  # full-length rays
+        runs = []
+        for _ in range(2):
+            _, job = c.json("POST", "/api/ao", {"tf": faint, "method": "mc"})
+            runs.append([e for e in events_until(c, job["job"]) if e["job"] == job["job"]])
+        for events in runs:
+            for e in events:
+                protocol.validate("AOEvent", e)
+            assert events[-1]["state"] == "done"
+        first, second = runs
+        took = first[-1]["seconds"]
+        assert took > 0.5, took  # long enough for progress events to be due
+        assert all(e["fraction"] is None for e in first if e["state"] == "progress")
+        progress = [e for e in second if e["state"] == "progress"]
+        assert progress, second
+        fractions = [e["fraction"] for e in progress]
+        assert all(0 <= f < 1 for f in fractions) and fractions == sorted(fractions)
+        assert any(f > 0 for f in fractions), fractions
+        assert all(e["estimate"] == pytest.approx(took, abs=1e-3) for e in progress)
+        assert second[0]["state"] == "running" and second[0]["estimate"] == pytest.approx(
+            took, abs=1e-3
+        )
+        seconds = [e["seconds"] for e in progress]
+        assert seconds == sorted(seconds) and seconds[-1] <= second[-1]["seconds"]
     finally:
         srv.shutdown()
         srv.server_close()

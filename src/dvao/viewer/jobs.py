@@ -8,6 +8,17 @@ at their next check) and replaces a job that has not started yet, so edits never
 Every stage reports :class:`AOEvent`-shaped dicts (``protocol.schema.json``: ``$defs/AOEvent``) with
 increasing ``seq``; clients long-poll :meth:`AOJobs.events`. Results are kept for the newest few
 events so that the client can fetch the AO volume belonging to a ``done`` event.
+
+*Progress.* While a stage runs, ``progress`` events (at most one per :data:`PROGRESS_EVERY`
+seconds) carry the seconds so far, ``estimate`` (the seconds the last finished run of that method
+took, None before one) and ``fraction`` (the part of the work done, None before a finished run).
+The AO kernels take only a bool for their progress bar (``dvao.infer.ambient_occlusion(...,
+progress=True)`` draws a tqdm bar on stderr), but they call ``cancel()`` once per chunk of work
+(the CPU marcher before each chunk of rows and once at the end, the device backends once per
+slab), and for one method on one grid the number of chunks does not depend on the TF. So a run's
+``cancel()`` checks are counted, and ``fraction`` is ``(checks so far − 1) / (checks of the last
+finished run − 1)``, below 1 until the stage is done. (A learned method's checks come from its
+Monte Carlo hint; its network pass, after the last check, shows as time only.)
 """
 
 from __future__ import annotations
@@ -27,6 +38,8 @@ Compute = Callable[[str, TransferFunction, Callable[[], bool]], np.ndarray]
 
 KEEP_EVENTS = 256
 KEEP_RESULTS = 4
+PROGRESS_EVERY = 0.25
+"""Least seconds between two ``progress`` events of a stage."""
 
 # Job ids and event numbers are unique in the process, not per volume: a browser that long-polls
 # with the last seq it saw keeps working after another volume was opened (a new AOJobs).
@@ -72,6 +85,8 @@ class AOJobs:
         self._results: dict[int, np.ndarray] = {}
         self._seq = _current("seq")  # the newest event's number
         self._closed = False
+        self._checks: dict[str, int] = {}  # method -> cancel() checks of its last finished run
+        self._took: dict[str, float] = {}  # method -> seconds of its last finished run
         self._thread = threading.Thread(target=self._work, name="dvao-ao-jobs", daemon=True)
         self._thread.start()
 
@@ -157,11 +172,13 @@ class AOJobs:
         message: str = "",
         final: bool = False,
         result: np.ndarray | None = None,
+        extra: dict[str, Any] | None = None,
     ) -> None:
         """Record one event (caller holds the lock)."""
         self._seq = _next("seq")
         self._events.append(
             {
+                **(extra or {}),
                 "seq": self._seq,
                 "job": job,
                 "method": method,
@@ -197,26 +214,59 @@ class AOJobs:
                     self._busy = False
                     self._cond.notify_all()
 
-    def _run_job(self, job: int, tf: TransferFunction, stages: list[str]) -> None:
+    def _progress(self, job: int, method: str, start: float) -> tuple[Callable[[], bool], list]:
+        """The ``cancel()`` callable of one stage, counting its checks and emitting ``progress``
+        events (module docstring); returns it and the one-item list holding the count."""
+        checks = [0]
+        last_emit = [start]
+        expected = self._checks.get(method)
+        estimate = self._took.get(method)
+
         def cancel() -> bool:
+            if self._job != job:
+                return True
+            checks[0] += 1
+            now = time.perf_counter()
+            if now - last_emit[0] >= PROGRESS_EVERY:
+                last_emit[0] = now
+                fraction = None
+                if expected is not None and expected > 1:
+                    fraction = round(min(0.99, (checks[0] - 1) / (expected - 1)), 3)
+                with self._cond:
+                    if self._job == job:
+                        self._emit(
+                            job,
+                            method,
+                            "progress",
+                            seconds=now - start,
+                            message=f"{method} AO: {now - start:.1f} s",
+                            extra={"fraction": fraction, "estimate": estimate},
+                        )
+            return False
+
+        return cancel, checks
+
+    def _run_job(self, job: int, tf: TransferFunction, stages: list[str]) -> None:
+        def stale() -> bool:
             return self._job != job
 
         for i, method in enumerate(stages):
             last = i == len(stages) - 1
             with self._cond:
-                if cancel():
+                if stale():
                     self._emit(
                         job, method, "cancelled", message="superseded by a newer edit", final=True
                     )
                     return
-                self._emit(job, method, "running")
+                self._emit(job, method, "running", extra={"estimate": self._took.get(method)})
             start = time.perf_counter()
+            cancel, checks = self._progress(job, method, start)
             try:
                 ao = np.asarray(self._compute(method, tf, cancel), dtype=np.float32)
             except Exception as exc:
                 seconds = time.perf_counter() - start
                 with self._cond:
-                    if cancel():  # whatever it raised, it raised because a newer edit came
+                    if stale():  # whatever it raised, it raised because a newer edit came
                         self._emit_superseded(job, method, seconds)
                         return
                     if isinstance(exc, Unavailable):
@@ -233,9 +283,11 @@ class AOJobs:
                     return
             seconds = time.perf_counter() - start
             with self._cond:
-                if cancel():
+                if stale():
                     self._emit_superseded(job, method, seconds)
                     return
+                self._checks[method] = checks[0]
+                self._took[method] = seconds
                 self._emit(
                     job,
                     method,

@@ -149,6 +149,8 @@ class Session:
             "normalization": {k: norm.get(k) for k in ("rule", "low", "high")},
             "methods": available_methods(self.config.model),
             "auto": dict(zip(("method", "why"), self.auto_method())),
+            "gt_rays": self.config.gt_rays,
+            "lao": self.config.lao_preset,
         }
 
     # ------------------------------------------------------------------- AO

@@ -11,12 +11,14 @@ export interface AOEvent {
   seq: number;
   job: number;
   method: string;
-  state: "running" | "done" | "cancelled" | "unavailable" | "error";
+  state: "running" | "progress" | "done" | "cancelled" | "unavailable" | "error";
   seconds: number | null;
   grid: number[] | null;
   reduced: boolean;
   message: string;
   final: boolean;
+  fraction?: number | null; // progress: the part of the stage done (null before a finished run)
+  estimate?: number | null; // running, progress: seconds the last finished run took
 }
 
 const HEADERS = { "X-Dvao-Client": "1" };

@@ -1,5 +1,5 @@
 // The viewer page: wires the renderer, the TF editor and the AO updates to the server.
-import { round } from "./format";
+import { progressLine, round, seconds, slowFrameNote } from "./format";
 import * as api from "./api";
 import { type CameraState, defaultCamera, orbit, panBy, type Vec3, zoomBy } from "./camera";
 import { defaultSettings, Renderer, type RenderSettings } from "./renderer";
@@ -8,6 +8,17 @@ import { COLOR_MAPS, lookupTable, type TFMessage, TFModel } from "./tfmodel";
 
 const $ = <T extends HTMLElement = HTMLElement>(id: string) => document.getElementById(id) as T;
 const METHOD_NAMES: Record<string, string> = { none: "none", auto: "auto", lao: "LAO", dvao: "DVAO", mc: "ground truth" };
+/** What each AO mode is, in the panel under the menu (issue 14 item 6); {rays}: the ground truth's. */
+const METHOD_HELP: Record<string, string> = {
+  none: "No ambient occlusion: the TF's colours with Phong shading only.",
+  auto: "The fastest method that the committed quality benchmark puts at SSIM-2D ≥ 0.90 on this AO grid; the menu names it.",
+  lao: "LAO, Local Ambient Occlusion (Hernell et al. 2010): a few short rays per voxel that also spread light. Fast, but only an approximation of the ground truth.",
+  dvao: "DVAO, Deep Volumetric AO: a small 3D network that corrects 8-ray Monte Carlo. Fast and close to the ground truth.",
+  mc: "Ground truth: Monte Carlo ray marching, {rays} rays per voxel (the paper's definition of AO). Exact, and the slowest.",
+};
+const REFINE_HELP = "After auto, LAO or DVAO, the ground truth is computed behind it and replaces it when done " +
+  "(the image says which AO it shows). Untick to compare LAO and DVAO.";
+const REFINE_OFF_HELP = "Only with auto, LAO or DVAO: in this mode there is nothing to replace.";
 
 interface Stats {
   aoUploads: number; // AO textures uploaded since the page opened
@@ -31,6 +42,9 @@ const state = {
   editAt: new Map<number, number>(), // job -> time of the edit that started it
   info: null as any,
   box: [1, 1, 1] as Vec3,
+  /** The AO on screen: which method, for which job, when it arrived (ms, performance.now()). */
+  shown: null as null | { method: string; job: number; at: number; seconds: number; final: boolean },
+  frameMs: null as number | null, // the last frame's time until the GPU finished it
 };
 const stats: Stats = { aoUploads: 0, lastAO: null, events: [], frames: 0 };
 let renderer: Renderer; // created in main(), so that a browser without WebGL2 sees the message
@@ -56,8 +70,32 @@ function requestRender(): void {
 function renderNow(): number {
   renderer.render(state.camera, state.settings);
   stats.frames++;
-  $("frame-time").textContent = `${canvas.width}×${canvas.height}`;
   return renderer.lastFrameMs;
+}
+
+/** Frame time (from the renderer's fence) and the slow-frame note on the image (item 7). */
+function onFrameTime(ms: number): void {
+  state.frameMs = ms;
+  $("frame-time").textContent = `${canvas.width}×${canvas.height} · ${ms < 1000 ? `${Math.round(ms)} ms` : seconds(ms / 1000)} per frame`;
+  const note = slowFrameNote(ms, renderer.rendererName);
+  $("slow-note").textContent = note;
+  $("slow-note").hidden = note === "";
+}
+
+/** The active AO and its age on the image (item 6): "AO: LAO · 4 s old", and whether a newer
+ * TF edit is still being computed. */
+function aoAgeText(now: number): string {
+  if (state.mode === "none" || !state.shown) return state.mode === "none" ? "AO: off" : "AO: none yet (computing…)";
+  const sh = state.shown;
+  const auto = sh.method === "auto" && state.info?.auto ? ` (${state.info.auto.method})` : "";
+  const parts = [`AO: ${METHOD_NAMES[sh.method] ?? sh.method}${auto}`, `${seconds((now - sh.at) / 1000)} old`];
+  if (sh.job < state.job) parts.push("for an earlier TF, updating…");
+  else if (!sh.final) parts.push("ground truth follows");
+  return parts.join(" · ");
+}
+
+function updateOverlay(): void {
+  $("ao-age").textContent = aoAgeText(performance.now());
 }
 
 // ------------------------------------------------------------------------------------- AO
@@ -79,7 +117,9 @@ async function submitAO(): Promise<void> {
     state.editAt.set(job, editAt);
     if (state.mode === "none") {
       renderer.setAO(null);
+      state.shown = null;
       $("ao-status").textContent = "AO off";
+      updateOverlay();
       requestRender();
     }
   } catch (e) {
@@ -103,7 +143,8 @@ async function handleEvent(e: api.AOEvent): Promise<void> {
     lines.set(e.method, text);
     $("ao-status").textContent = [...lines.values()].join("\n");
   };
-  if (e.state === "running") show(`computing ${name} AO…`);
+  if (e.state === "running") show(progressLine(name, null, null, e.estimate));
+  else if (e.state === "progress") show(progressLine(name, e.seconds, e.fraction, e.estimate));
   else if (e.state === "unavailable") show(`${name}: ${e.message}`);
   else if (e.state === "error") show(`${name} failed: ${e.message}`);
   else if (e.state === "done") {
@@ -119,6 +160,8 @@ async function handleEvent(e: api.AOEvent): Promise<void> {
       uploadMs: now - t0 };
     show(`${name} AO: ${(e.seconds ?? 0).toFixed(2)} s to compute, on screen ` +
       `${(latencyMs / 1000).toFixed(2)} s after the edit` + (e.final ? "" : " (ground truth follows)"));
+    state.shown = { method: e.method, job: e.job, at: now, seconds: e.seconds ?? 0, final: e.final };
+    updateOverlay();
     requestRender();
   }
 }
@@ -142,6 +185,21 @@ function onTFChange(final: boolean): void {
   renderer.setLUT(lookupTable(editor.model.toMessage()));
   requestRender();
   if (state.mode !== "none") scheduleAO(final);
+  updateOverlay();
+}
+
+/** The mode's explanation, and the refine box only where it means something (item 6). */
+function showModeHelp(): void {
+  const rays = String(state.info?.gt_rays ?? 512);
+  let help = (METHOD_HELP[state.mode] ?? "").replace("{rays}", rays);
+  if (state.mode === "dvao" && state.info && state.info.methods.dvao !== "ok") help = `DVAO: ${state.info.methods.dvao}`;
+  $("ao-mode-help").textContent = help;
+  for (const o of Array.from($<HTMLSelectElement>("ao-mode").options)) o.title = (METHOD_HELP[o.value] ?? "").replace("{rays}", rays);
+  const applies = ["auto", "lao", "dvao"].includes(state.mode);
+  const refine = $<HTMLInputElement>("ao-refine");
+  refine.disabled = !applies;
+  $("ao-refine-label").classList.toggle("disabled", !applies);
+  $("ao-refine-help").textContent = applies ? REFINE_HELP : REFINE_OFF_HELP;
 }
 
 function setTF(message: TFMessage): void {
@@ -170,12 +228,17 @@ async function loadVolume(info: any): Promise<void> {
   $("ao-grid").textContent = info.ao_reduced
     ? `AO is computed on a reduced ${info.ao_shape.join("×")} grid for speed (same box).`
     : `AO grid ${info.ao_shape.join("×")} (the volume's own).`;
+  $("ao-grid").title = $("ao-grid").textContent ?? "";
   const dvao = $<HTMLSelectElement>("ao-mode").querySelector<HTMLOptionElement>('option[value="dvao"]')!;
   dvao.textContent = info.methods.dvao === "ok" ? "DVAO" : `DVAO (${info.methods.dvao})`;
   // auto: the quality benchmark's pick for this grid (the fastest method at SSIM-2D ≥ 0.90).
   const auto = $<HTMLSelectElement>("ao-mode").querySelector<HTMLOptionElement>('option[value="auto"]')!;
   auto.textContent = info.auto ? `auto: ${info.auto.method}` : "auto";
   auto.title = info.auto?.why ?? "";
+  const first = info.first_tf ? `Opened with ${info.first_tf}.` : "";
+  $("tf-first").textContent = first;
+  $("tf-first").title = first;
+  showModeHelp();
   setTF(await api.getJSON("/api/tf/initial"));
 }
 
@@ -189,6 +252,8 @@ function bindControls(): void {
   const mode = $<HTMLSelectElement>("ao-mode");
   mode.onchange = () => {
     state.mode = mode.value;
+    showModeHelp();
+    updateOverlay();
     void submitAO();
   };
   const refine = $<HTMLInputElement>("ao-refine");
@@ -336,6 +401,7 @@ function bindControls(): void {
 
 async function main(): Promise<void> {
   renderer = new Renderer(canvas);
+  renderer.onFrameTime = onFrameTime;
   const info = await api.getJSON("/api/info");
   editor = new TFEditor($<HTMLCanvasElement>("tf-editor"), new TFModel({ opacity: [[0, 0]], color: [] }), onTFChange);
   bindControls();
@@ -345,6 +411,8 @@ async function main(): Promise<void> {
   for (const name of info.export_formats ?? []) fmt.add(new Option(name, name));
   $("open-path-row").hidden = !info.open_path;
   await loadVolume(info);
+  updateOverlay();
+  setInterval(updateOverlay, 1000);
   void pollAO();
 }
 

@@ -164,7 +164,37 @@ export class Renderer {
     gl.uniform3fv(this.u("uClipNormal"), s.clip.normal);
     gl.uniform1f(this.u("uClipOffset"), s.clip.offset);
     gl.drawArrays(gl.TRIANGLES, 0, 3);
-    this.lastFrameMs = performance.now() - t0;
+    this.lastFrameMs = performance.now() - t0; // submission only; the GPU time follows below
+    this.timeFrame(t0);
+  }
+
+  /** Called with each frame's time from submission until the GPU finished it (ms). */
+  onFrameTime: ((ms: number) => void) | null = null;
+
+  /** A fence after the frame, polled without blocking (WebGL2 sync objects): when it signals,
+   * the frame is done. Resolution: the polling interval (4 ms) plus task latency. */
+  private timeFrame(t0: number): void {
+    const gl = this.gl;
+    const sync = gl.fenceSync(gl.SYNC_GPU_COMMANDS_COMPLETE, 0);
+    if (!sync) return;
+    gl.flush();
+    const poll = () => {
+      if (gl.isContextLost()) return;
+      if (gl.getSyncParameter(sync, gl.SYNC_STATUS) === gl.SIGNALED) {
+        gl.deleteSync(sync);
+        this.onFrameTime?.(performance.now() - t0);
+      } else {
+        setTimeout(poll, 4);
+      }
+    };
+    setTimeout(poll, 0);
+  }
+
+  /** The GPU's name (unmasked when the browser tells it), e.g. to recognise software WebGL. */
+  get rendererName(): string {
+    const gl = this.gl;
+    const ext = gl.getExtension("WEBGL_debug_renderer_info");
+    return String(gl.getParameter(ext ? ext.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
   }
 
   /** Finish drawing and return its RGBA8 pixels, row 0 at the top (for tests and timings). */

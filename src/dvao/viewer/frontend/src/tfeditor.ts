@@ -43,8 +43,12 @@ export class TFEditor {
     return [PAD + x * this.plotW, PAD + (1 - a) * this.plotH];
   }
 
+  private dragRect: DOMRect | null = null; // the editor's place when the drag began
+
   private event(e: MouseEvent): [number, number] {
-    const r = this.canvas.getBoundingClientRect();
+    // During a drag the pointer is read against where the editor was when it began: a point
+    // follows the mouse even if something moved the page meanwhile (issue 14 item 5).
+    const r = this.dragRect ?? this.canvas.getBoundingClientRect();
     const sx = this.canvas.width / r.width;
     const sy = this.canvas.height / r.height;
     return this.toTF((e.clientX - r.left) * sx, (e.clientY - r.top) * sy);
@@ -60,6 +64,7 @@ export class TFEditor {
     let i = this.hit(x, a);
     if (i < 0) i = this.model.add(x, a);
     this.dragging = i;
+    this.dragRect = this.canvas.getBoundingClientRect();
     this.draw();
     this.onChange(false);
   }
@@ -75,6 +80,7 @@ export class TFEditor {
   private up(): void {
     if (this.dragging < 0) return;
     this.dragging = -1;
+    this.dragRect = null;
     this.onChange(true);
   }
 
