@@ -85,7 +85,7 @@ class DVAO(nn.Module):
 
     def forward(self, **inputs: torch.Tensor) -> torch.Tensor:
         """Ambient occlusion ``[B, 1, N, N, N]`` (float32, in (0, 1)) from the strategy's inputs."""
-        self._check(inputs, self.inputs)
+        check_inputs(self.config, inputs, self.inputs)
         source = self.injection.encoder_input
         return self._decode(
             self._encode(inputs[source]), {n: inputs[n] for n in self.decode_inputs}
@@ -94,13 +94,13 @@ class DVAO(nn.Module):
     def encode(self, **inputs: torch.Tensor) -> Encoding:
         """Run the encoder only (for *preclassified*: ``opacity=``, else ``intensity=``)."""
         source = self.injection.encoder_input
-        self._check(inputs, (source,))
+        check_inputs(self.config, inputs, (source,))
         return self._encode(inputs[source])
 
     def decode(self, encoding: Encoding, **tf: torch.Tensor) -> torch.Tensor:
         """Run injection and decoder on a cached encoding; ``tf`` holds :attr:`decode_inputs`."""
         batch = encoding.latent.shape[0]
-        self._check(tf, self.decode_inputs, batch=batch)
+        check_inputs(self.config, tf, self.decode_inputs, batch=batch)
         return self._decode(encoding, tf)
 
     # -- the computation -------------------------------------------------------------------------
@@ -123,63 +123,62 @@ class DVAO(nn.Module):
             x = self.decoder[level](torch.cat([x, skip.to(x.dtype)], dim=1), descriptor)
         return torch.sigmoid(self.head(x)).float()
 
-    # -- input checks (once, at the public entry) ------------------------------------------------
 
-    def _check(
-        self, inputs: dict[str, torch.Tensor], needed: tuple[str, ...], batch: int | None = None
-    ) -> None:
-        missing = [n for n in needed if inputs.get(n) is None]
-        if missing:
-            raise DvaoError(
-                f"the {self.config.injection} model needs input(s) {', '.join(missing)}"
-            )
-        unknown = sorted(set(inputs) - set(needed))
-        if unknown:
-            raise DvaoError(f"the {self.config.injection} model does not take {', '.join(unknown)}")
-        n = self.config.size
-        for name in needed:
-            t = inputs[name]
-            if not isinstance(t, torch.Tensor):
-                raise DvaoError(f"input {name} must be a torch tensor, got {type(t).__name__}")
-            if name in VOLUME_INPUTS:
-                if t.ndim != 5 or tuple(t.shape[1:]) != (1, n, n, n):
-                    raise DvaoError(
-                        f"input {name} must have shape [B, 1, {n}, {n}, {n}], got {list(t.shape)}"
-                    )
-            elif name == "tf_texture":
-                r = self.config.tf_texels
-                if t.ndim != 2 or t.shape[1] != r:
-                    raise DvaoError(
-                        f"input tf_texture must have shape [B, {r}], got {list(t.shape)}"
-                    )
-            elif name == "tf_points":
-                if t.ndim != 3 or t.shape[2] != 2:
-                    raise DvaoError(
-                        f"input tf_points must have shape [B, P, 2], got {list(t.shape)}"
-                    )
-            elif name == "tf_points_mask":
-                pts = inputs["tf_points"]
-                if t.shape != pts.shape[:2]:
-                    raise DvaoError(
-                        f"input tf_points_mask must have shape {list(pts.shape[:2])}, "
-                        f"got {list(t.shape)}"
-                    )
-                if not bool(t.bool().any(dim=1).all()):
-                    raise DvaoError(
-                        "every transfer function needs at least one valid point in tf_points_mask"
-                    )
-                continue
-            if t.numel() == 0:
-                raise DvaoError(f"input {name} is empty")
-            if not t.is_floating_point():
-                raise DvaoError(f"input {name} must be floating point, got {t.dtype}")
-            if not bool(torch.isfinite(t).all()):
-                raise DvaoError(f"input {name} contains NaN or infinite values")
-        sizes = {inputs[n].shape[0] for n in needed}
-        if batch is not None:
-            sizes.add(batch)
-        if len(sizes) > 1:
-            raise DvaoError(f"inputs disagree on the batch size: {sorted(sizes)}")
+def check_inputs(
+    config: ModelConfig,
+    inputs: dict[str, torch.Tensor],
+    needed: tuple[str, ...],
+    batch: int | None = None,
+) -> None:
+    """Check the keyword inputs of a :class:`DVAO` for ``config`` (once, at its public entry):
+    exactly the ``needed`` names, each a finite floating-point tensor of its shape, one batch size
+    (``batch``, when given, too)."""
+    missing = [n for n in needed if inputs.get(n) is None]
+    if missing:
+        raise DvaoError(f"the {config.injection} model needs input(s) {', '.join(missing)}")
+    unknown = sorted(set(inputs) - set(needed))
+    if unknown:
+        raise DvaoError(f"the {config.injection} model does not take {', '.join(unknown)}")
+    n = config.size
+    for name in needed:
+        t = inputs[name]
+        if not isinstance(t, torch.Tensor):
+            raise DvaoError(f"input {name} must be a torch tensor, got {type(t).__name__}")
+        if name in VOLUME_INPUTS:
+            if t.ndim != 5 or tuple(t.shape[1:]) != (1, n, n, n):
+                raise DvaoError(
+                    f"input {name} must have shape [B, 1, {n}, {n}, {n}], got {list(t.shape)}"
+                )
+        elif name == "tf_texture":
+            r = config.tf_texels
+            if t.ndim != 2 or t.shape[1] != r:
+                raise DvaoError(f"input tf_texture must have shape [B, {r}], got {list(t.shape)}")
+        elif name == "tf_points":
+            if t.ndim != 3 or t.shape[2] != 2:
+                raise DvaoError(f"input tf_points must have shape [B, P, 2], got {list(t.shape)}")
+        elif name == "tf_points_mask":
+            pts = inputs["tf_points"]
+            if t.shape != pts.shape[:2]:
+                raise DvaoError(
+                    f"input tf_points_mask must have shape {list(pts.shape[:2])}, "
+                    f"got {list(t.shape)}"
+                )
+            if not bool(t.bool().any(dim=1).all()):
+                raise DvaoError(
+                    "every transfer function needs at least one valid point in tf_points_mask"
+                )
+            continue
+        if t.numel() == 0:
+            raise DvaoError(f"input {name} is empty")
+        if not t.is_floating_point():
+            raise DvaoError(f"input {name} must be floating point, got {t.dtype}")
+        if not bool(torch.isfinite(t).all()):
+            raise DvaoError(f"input {name} contains NaN or infinite values")
+    sizes = {inputs[n].shape[0] for n in needed}
+    if batch is not None:
+        sizes.add(batch)
+    if len(sizes) > 1:
+        raise DvaoError(f"inputs disagree on the batch size: {sorted(sizes)}")
 
 
 def build_model(config: ModelConfig) -> DVAO:
