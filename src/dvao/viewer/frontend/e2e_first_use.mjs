@@ -1,4 +1,4 @@
-// First-use checks of the viewer in headless Chromium (issue 14 items 5, 6, 7): a steady panel while
+// First-use checks of the viewer in headless Chromium: a steady panel while
 // a TF point is dragged, the AO modes explained and the active AO with its age on the image, AO
 // progress, frame time and the slow-frame note.
 // Usage: node e2e_first_use.mjs URL [ARTIFACTS_DIR] -> one JSON object on stdout (checked by

@@ -8,7 +8,7 @@ import { COLOR_MAPS, lookupTable, type TFMessage, TFModel } from "./tfmodel";
 
 const $ = <T extends HTMLElement = HTMLElement>(id: string) => document.getElementById(id) as T;
 const METHOD_NAMES: Record<string, string> = { none: "none", auto: "auto", lao: "LAO", dvao: "DVAO", mc: "ground truth" };
-/** What each AO mode is, in the panel under the menu (issue 14 item 6); {rays}: the ground truth's. */
+/** What each AO mode is, in the panel under the menu; {rays}: the ground truth's. */
 const METHOD_HELP: Record<string, string> = {
   none: "No ambient occlusion: the TF's colours with Phong shading only.",
   auto: "The fastest method that the committed quality benchmark puts at SSIM-2D ≥ 0.90 on this AO grid; the menu names it.",
@@ -73,7 +73,7 @@ function renderNow(): number {
   return renderer.lastFrameMs;
 }
 
-/** Frame time (from the renderer's fence) and the slow-frame note on the image (item 7). */
+/** Frame time (from the renderer's fence) and the slow-frame note on the image. */
 function onFrameTime(ms: number): void {
   state.frameMs = ms;
   $("frame-time").textContent = `${canvas.width}×${canvas.height} · ${ms < 1000 ? `${Math.round(ms)} ms` : seconds(ms / 1000)} per frame`;
@@ -82,7 +82,7 @@ function onFrameTime(ms: number): void {
   $("slow-note").hidden = note === "";
 }
 
-/** The active AO and its age on the image (item 6): "AO: LAO · 4 s old", and whether a newer
+/** The active AO and its age on the image: "AO: LAO · 4 s old", and whether a newer
  * TF edit is still being computed. */
 function aoAgeText(now: number): string {
   if (state.mode === "none" || !state.shown) return state.mode === "none" ? "AO: off" : "AO: none yet (computing…)";
@@ -188,7 +188,7 @@ function onTFChange(final: boolean): void {
   updateOverlay();
 }
 
-/** The mode's explanation, and the refine box only where it means something (item 6). */
+/** The mode's explanation, and the refine box only where it means something. */
 function showModeHelp(): void {
   const rays = String(state.info?.gt_rays ?? 512);
   let help = (METHOD_HELP[state.mode] ?? "").replace("{rays}", rays);

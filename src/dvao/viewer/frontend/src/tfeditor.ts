@@ -47,7 +47,7 @@ export class TFEditor {
 
   private event(e: MouseEvent): [number, number] {
     // During a drag the pointer is read against where the editor was when it began: a point
-    // follows the mouse even if something moved the page meanwhile (issue 14 item 5).
+    // follows the mouse even if something moved the page meanwhile.
     const r = this.dragRect ?? this.canvas.getBoundingClientRect();
     const sx = this.canvas.width / r.width;
     const sy = this.canvas.height / r.height;
