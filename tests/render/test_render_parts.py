@@ -7,16 +7,10 @@ import pytest
 import torch
 from scipy import ndimage
 
-from dvao.render.raymarch import (
-    RenderSettings,
-    classify_samples,
-    composite,
-    correct_opacity,
-    prepare_textures,
-    ray_box,
-    sample_volume,
-    world_box,
-)
+from dvao.render.compositing import composite, correct_opacity
+from dvao.render.raymarch import ray_box
+from dvao.render.settings import RenderSettings
+from dvao.render.textures import classify_samples, prepare_textures, sample_volume, world_box
 from dvao.tf import TransferFunction, lookup
 
 TF = TransferFunction(

@@ -6,7 +6,8 @@ returns linear RGB ``(H, W, 3)``; ``save_png`` writes it.
 
 from dvao.render.camera import Camera, generate_rays
 from dvao.render.image import read_png, save_png, to_uint8
-from dvao.render.raymarch import RenderSettings, render, render_tensors
+from dvao.render.raymarch import render, render_tensors
+from dvao.render.settings import RenderSettings
 
 __all__ = [
     "Camera",
