@@ -14,13 +14,13 @@ from dvao.errors import DvaoError
 from dvao.tf import TransferFunction
 from dvao.tf.formats import (
     SEGMENT_SAMPLES,
-    _vtk_weight,
     dumps_tf,
     loads_tf,
     read_tf,
     tf_to_document,
     write_tf,
 )
+from dvao.tf.formats.common import _vtk_weight
 from dvao.tf.presets import PRESETS, preset
 
 # The example in Slicer's developer guide (Docs/developer_guide/modules/volumerendering.md).
