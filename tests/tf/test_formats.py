@@ -20,7 +20,7 @@ from dvao.tf.formats import (
     tf_to_document,
     write_tf,
 )
-from dvao.tf.formats.common import _vtk_weight
+from dvao.tf.formats.common import vtk_weight
 from dvao.tf.presets import PRESETS, preset
 
 # The example in Slicer's developer guide (Docs/developer_guide/modules/volumerendering.md).
@@ -208,11 +208,11 @@ def vtk_segment_reference(t: float, midpoint: float, sharpness: float) -> float:
 def test_vtk_weight_matches_scalar_reference(midpoint, sharpness):
     t = np.linspace(0, 1, 101)
     ref = [vtk_segment_reference(v, midpoint, sharpness) for v in t]
-    np.testing.assert_allclose(_vtk_weight(t, midpoint, sharpness), ref, atol=1e-12)
-    w = _vtk_weight(t, midpoint, sharpness)
+    np.testing.assert_allclose(vtk_weight(t, midpoint, sharpness), ref, atol=1e-12)
+    w = vtk_weight(t, midpoint, sharpness)
     assert np.all(np.diff(w) >= -1e-12) and w[0] == 0 and w[-1] == 1
     # Half way at the midpoint, whatever the sharpness.
-    assert _vtk_weight(np.array([midpoint]), midpoint, sharpness)[0] == pytest.approx(0.5)
+    assert vtk_weight(np.array([midpoint]), midpoint, sharpness)[0] == pytest.approx(0.5)
 
 
 def test_nonlinear_segments_are_imported():

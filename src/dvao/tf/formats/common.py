@@ -88,13 +88,13 @@ def apply_colors(tf: TransferFunction, colors: ColorMap) -> TransferFunction:
     return TransferFunction(tf.opacity_points, cp, tf.data_range, tf.name, meta)
 
 
-def _preset_names(items: list, names: list) -> str:
+def preset_names(items: list, names: list) -> str:
     shown = [n for n in names if n is not None][:8]
     more = f", … ({len(items)} in all)" if len(items) > len(shown) else ""
     return ", ".join(repr(n) for n in shown) + more
 
 
-def _pick(items: list, names: list, name: str | None, source: str) -> tuple[Any, list[str]]:
+def pick_preset(items: list, names: list, name: str | None, source: str) -> tuple[Any, list[str]]:
     """The item called ``name`` (the first of that name, with a warning if it repeats); without
     a name the first item, with a warning when there are several. Returns the item and the
     warnings to print once it has been read."""
@@ -112,7 +112,7 @@ def _pick(items: list, names: list, name: str | None, source: str) -> tuple[Any,
     hits = [i for i, n in enumerate(names) if n == name]
     if not hits:
         raise DvaoError(
-            f"{source}: no preset named {name!r}; it holds {_preset_names(items, names)}"
+            f"{source}: no preset named {name!r}; it holds {preset_names(items, names)}"
         )
     notes = []
     if len(hits) > 1:
@@ -120,7 +120,7 @@ def _pick(items: list, names: list, name: str | None, source: str) -> tuple[Any,
     return items[hits[0]], notes
 
 
-def _numbers(value: Any, what: str) -> np.ndarray:
+def numbers(value: Any, what: str) -> np.ndarray:
     if not isinstance(value, list):
         raise DvaoError(f"{what} must be a list of numbers, got {type(value).__name__}")
     if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
@@ -134,8 +134,8 @@ def _numbers(value: Any, what: str) -> np.ndarray:
     return arr
 
 
-def _range(value: Any, source: str) -> tuple[float, float]:
-    arr = _numbers(value, f"{source}: 'range'")
+def parse_range(value: Any, source: str) -> tuple[float, float]:
+    arr = numbers(value, f"{source}: 'range'")
     if len(arr) != 2 or not arr[1] > arr[0]:
         raise DvaoError(f"{source}: 'range' must be [low, high] with low < high")
     lo, hi = float(arr[0]), float(arr[1])
@@ -144,7 +144,7 @@ def _range(value: Any, source: str) -> tuple[float, float]:
     return lo, hi
 
 
-def _own_range(source: str, *xs: np.ndarray) -> tuple[float, float]:
+def own_range(source: str, *xs: np.ndarray) -> tuple[float, float]:
     """Min and max over ``xs`` (``(0, 1)`` when empty); a span that overflows is refused."""
     if not any(len(x) for x in xs):
         return 0.0, 1.0
@@ -158,7 +158,7 @@ def _own_range(source: str, *xs: np.ndarray) -> tuple[float, float]:
     return lo, hi
 
 
-def _vtk_weight(t: np.ndarray, midpoint: float, sharpness: float) -> np.ndarray:
+def vtk_weight(t: np.ndarray, midpoint: float, sharpness: float) -> np.ndarray:
     """Fraction of the way from y1 to y2 at relative position ``t`` in a VTK segment."""
     m = min(max(midpoint, 1e-5), 1 - 1e-5)
     s = np.where(t < m, 0.5 * t / m, 0.5 + 0.5 * (t - m) / (1.0 - m))
@@ -169,7 +169,7 @@ def _vtk_weight(t: np.ndarray, midpoint: float, sharpness: float) -> np.ndarray:
     return np.clip(h2 + (1.0 - sharpness) * (h3 + h4), 0.0, 1.0)
 
 
-def _piecewise(x, vals, mid, sharp, source: str, what: str) -> np.ndarray:
+def piecewise(x, vals, mid, sharp, source: str, what: str) -> np.ndarray:
     """Validated ``(n, 1 + c)`` points, non-linear VTK segments expanded into linear pieces.
 
     The expanded size is computed first and refused beyond :data:`MAX_POINTS`.
@@ -188,7 +188,7 @@ def _piecewise(x, vals, mid, sharp, source: str, what: str) -> np.ndarray:
     if mid is not None and (mid.min() < 0 or mid.max() > 1 or sharp.min() < 0 or sharp.max() > 1):
         raise DvaoError(f"{source}: {what} midpoint and sharpness must lie in [0, 1]")
     if n > 1:
-        _own_range(source, x)  # refuses a span that overflows (e.g. x = ±1e308)
+        own_range(source, x)  # refuses a span that overflows (e.g. x = ±1e308)
     base = np.column_stack([x, vals])
     if mid is None or n < 2:
         return base
@@ -221,7 +221,7 @@ def _piecewise(x, vals, mid, sharp, source: str, what: str) -> np.ndarray:
     ci = np.flatnonzero(curve)
     if len(ci):
         t = np.linspace(0.0, 1.0, SEGMENT_SAMPLES + 1)[1:-1]
-        w = np.stack([_vtk_weight(t, float(m[i]), float(s[i])) for i in ci])
+        w = np.stack([vtk_weight(t, float(m[i]), float(s[i])) for i in ci])
         xs = x[ci, None] + t[None, :] * (x[ci + 1] - x[ci])[:, None]
         ys = vals[ci, None, :] + w[:, :, None] * (vals[ci + 1] - vals[ci])[:, None, :]
         rows.append(np.column_stack([xs.ravel(), ys.reshape(-1, vals.shape[1])]))
@@ -231,7 +231,7 @@ def _piecewise(x, vals, mid, sharp, source: str, what: str) -> np.ndarray:
     return allrows[np.lexsort((np.concatenate(order), np.concatenate(seg)))]
 
 
-def _limits(points: np.ndarray, x: float) -> tuple[np.ndarray, np.ndarray]:
+def limits_at(points: np.ndarray, x: float) -> tuple[np.ndarray, np.ndarray]:
     """Values just left and just right of ``x`` (they differ at a step)."""
     px = points[:, 0]
     first = int(np.searchsorted(px, x, "left"))
@@ -262,14 +262,14 @@ def _clip_unit(points: np.ndarray) -> np.ndarray:
     rows = []
     if px[0] < 0:
         keep &= px > 0
-        rows.append(np.concatenate([[0.0], _limits(points, 0.0)[1]]))
+        rows.append(np.concatenate([[0.0], limits_at(points, 0.0)[1]]))
     rows += list(points[keep & (px <= 1)] if px[-1] <= 1 else points[keep & (px < 1)])
     if px[-1] > 1:
-        rows.append(np.concatenate([[1.0], _limits(points, 1.0)[0]]))
+        rows.append(np.concatenate([[1.0], limits_at(points, 1.0)[0]]))
     return np.array(rows)
 
 
-def _pad_ends(points: np.ndarray) -> np.ndarray:
+def pad_ends(points: np.ndarray) -> np.ndarray:
     """Add points at x = 0 and x = 1 with the end values (no change to the function)."""
     if len(points) == 0:
         return points
@@ -281,7 +281,7 @@ def _pad_ends(points: np.ndarray) -> np.ndarray:
     return np.concatenate(rows)
 
 
-def _check_unit_x(op: np.ndarray, cp: np.ndarray, source: str) -> None:
+def check_unit_x(op: np.ndarray, cp: np.ndarray, source: str) -> None:
     for pts, what in ((op, "opacity"), (cp, "colour")):
         if len(pts) and (pts[0, 0] < 0 or pts[-1, 0] > 1):
             raise DvaoError(
@@ -299,7 +299,7 @@ def _to_unit(points: np.ndarray, lo: float, hi: float) -> np.ndarray:
     return np.concatenate([[0.0], points[-1, 1:]])[None]
 
 
-def _make_tf(op, cp, orange, crange, data_range, name, meta, source) -> TransferFunction:
+def make_tf(op, cp, orange, crange, data_range, name, meta, source) -> TransferFunction:
     """Map opacity ``x`` from ``orange`` and colour ``x`` from ``crange`` onto ``[0, 1]``, cut
     there, build the TF (errors → one line)."""
     op, cp = _to_unit(op, *orange), _to_unit(cp, *crange)

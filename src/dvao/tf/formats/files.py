@@ -10,15 +10,15 @@ from pathlib import Path
 from dvao.atomic import atomic_write_text
 from dvao.errors import DvaoError
 from dvao.tf.formats.common import MAX_BYTES, READ_FORMATS, WRITE_FORMATS, ColorMap
-from dvao.tf.formats.inviwo import _read_itf, _write_itf
+from dvao.tf.formats.inviwo import read_itf, write_itf
 from dvao.tf.formats.paraview import (
-    _json_default,
-    _parse_json,
     colors_from_document,
+    json_default,
+    parse_json,
     tf_from_document,
     tf_to_document,
 )
-from dvao.tf.formats.slicer import _read_slicer_xml, _read_vp
+from dvao.tf.formats.slicer import read_slicer_xml, read_vp
 from dvao.tf.transfer_function import TransferFunction
 
 
@@ -97,7 +97,7 @@ def read_colors(
     data = _read_bytes(path, fmt)
     name = name or spec_name
     if fmt in ("dvao", "paraview", "slicer-vp-json"):
-        doc = _parse_json(_decode(data, path.name), path.name)
+        doc = parse_json(_decode(data, path.name), path.name)
         if not (isinstance(doc, dict) and "volumeProperties" in doc):
             return colors_from_document(doc, path.name, name)
     tf = loads_tf(data, fmt, source=path.name, name=name)
@@ -162,15 +162,15 @@ def loads_tf(
     text = _decode(data, source)
     try:
         if format in ("dvao", "paraview", "slicer-vp-json"):
-            return tf_from_document(_parse_json(text, source), source, name)
+            return tf_from_document(parse_json(text, source), source, name)
         if format == "slicer-xml":
-            return _read_slicer_xml(text, source, name)
+            return read_slicer_xml(text, source, name)
         if format in ("itf", "slicer-vp"):
             if name is not None:
                 raise DvaoError(
                     f"{source}: holds one transfer function; there is no preset {name!r} to pick"
                 )
-            return _read_itf(text, source) if format == "itf" else _read_vp(text, source)
+            return read_itf(text, source) if format == "itf" else read_vp(text, source)
     except RecursionError:
         raise DvaoError(f"{source}: nested too deeply") from None
     raise DvaoError(
@@ -183,11 +183,11 @@ def dumps_tf(tf: TransferFunction, format: str = "dvao") -> str:
     if format in ("dvao", "paraview"):  # one key per line, point lists on one line
         doc = tf_to_document(tf, format)
         items = (
-            f"  {json.dumps(k)}: {json.dumps(v, default=_json_default)}" for k, v in doc.items()
+            f"  {json.dumps(k)}: {json.dumps(v, default=json_default)}" for k, v in doc.items()
         )
         return "[\n {\n" + ",\n".join(items) + "\n }\n]\n"
     if format == "itf":
-        return _write_itf(tf)
+        return write_itf(tf)
     if format in ("slicer-vp", "slicer-vp-json", "slicer-xml"):
         raise DvaoError("3D Slicer volume properties can only be imported; write dvao JSON or .itf")
     raise DvaoError(

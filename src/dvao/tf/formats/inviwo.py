@@ -11,17 +11,17 @@ import numpy as np
 
 from dvao.errors import DvaoError
 from dvao.tf.formats.common import (
-    _check_unit_x,
-    _limits,
-    _make_tf,
-    _own_range,
-    _pad_ends,
-    _piecewise,
+    check_unit_x,
+    limits_at,
+    make_tf,
+    own_range,
+    pad_ends,
+    piecewise,
 )
 from dvao.tf.transfer_function import TransferFunction
 
 
-def _read_itf(text: str, source: str) -> TransferFunction:
+def read_itf(text: str, source: str) -> TransferFunction:
     # Format of Inviwo's TransferFunction::serialize (inviwo/inviwo,
     # src/core/datastructures/transferfunction.cpp and tfprimitive.cpp): <InviwoWorkspace>
     # with <maskMin content=…/>, <maskMax content=…/>, <type content="0|1"/> (relative,
@@ -69,18 +69,18 @@ def _read_itf(text: str, source: str) -> TransferFunction:
         raise DvaoError(f"{source}: malformed Inviwo transfer function ({exc})") from None
     arr = np.array(rows, dtype=np.float64)
     x = arr[:, 0]
-    op = _piecewise(x, arr[:, 4:5], None, None, source, "opacity")
-    cp = _piecewise(x, arr[:, 1:4], None, None, source, "colour")
+    op = piecewise(x, arr[:, 4:5], None, None, source, "opacity")
+    cp = piecewise(x, arr[:, 1:4], None, None, source, "colour")
     meta: dict[str, Any] = {}
     if kind == 1.0:  # absolute: data values, own range
-        lo, hi = _own_range(source, x)
+        lo, hi = own_range(source, x)
         data_range = (lo, hi) if hi > lo else None
     elif kind == 0.0:
         lo, hi, data_range = 0.0, 1.0, None
-        _check_unit_x(op, cp, source)
+        check_unit_x(op, cp, source)
     else:
         raise DvaoError(f"{source}: <type> must be 0 (relative) or 1 (absolute), got {kind:g}")
-    tf = _make_tf(op, cp, (lo, hi), (lo, hi), data_range, "", meta, source)
+    tf = make_tf(op, cp, (lo, hi), (lo, hi), data_range, "", meta, source)
     if hi > lo:
         mask = tuple(float(np.clip((m - lo) / (hi - lo), -1.0, 2.0)) for m in mask)
     if mask[0] > 0.0 or mask[1] < 1.0:  # Inviwo zeroes the opacity outside the mask
@@ -115,25 +115,25 @@ def _apply_mask(tf: TransferFunction, lo: float, hi: float, source: str) -> Tran
     inner = op[(op[:, 0] > lo) & (op[:, 0] < hi)]
     rows = []
     if lo > 0:
-        rows += [[lo, 0.0], [lo, float(_limits(op, lo)[1][0])]]
+        rows += [[lo, 0.0], [lo, float(limits_at(op, lo)[1][0])]]
     else:
-        rows += [[0.0, float(_limits(op, 0.0)[1][0])]]
+        rows += [[0.0, float(limits_at(op, 0.0)[1][0])]]
     rows += inner.tolist()
     if hi < 1:
-        rows += [[hi, float(_limits(op, hi)[0][0])], [hi, 0.0]]
+        rows += [[hi, float(limits_at(op, hi)[0][0])], [hi, 0.0]]
     else:
-        rows += [[1.0, float(_limits(op, 1.0)[0][0])]]
+        rows += [[1.0, float(limits_at(op, 1.0)[0][0])]]
     meta = {**tf.meta, "inviwo_mask": [lo, hi]}
     return TransferFunction(np.array(rows), tf.color_points, tf.data_range, tf.name, meta)
 
 
-def _write_itf(tf: TransferFunction) -> str:
+def write_itf(tf: TransferFunction) -> str:
     """Inviwo XML: relative positions (``type`` 0) for a TF without a data range; absolute data
     values (``type`` 1, mask = the data range) for one with a data range, so that a TF made in HU
     stays anchored to HU."""
-    op = _pad_ends(tf.opacity_points)
+    op = pad_ends(tf.opacity_points)
     cp = (
-        _pad_ends(tf.color_points)
+        pad_ends(tf.color_points)
         if len(tf.color_points)
         else np.array([[0.0, 1, 1, 1], [1.0, 1, 1, 1]])
     )
@@ -148,7 +148,7 @@ def _write_itf(tf: TransferFunction) -> str:
         "    <Points>",
     ]
     for x in np.unique(np.concatenate([op[:, 0], cp[:, 0]])):
-        (ol, orr), (cl, cr) = _limits(op, x), _limits(cp, x)
+        (ol, orr), (cl, cr) = limits_at(op, x), limits_at(cp, x)
         values = (
             [(cl, ol)]
             if np.array_equal(ol, orr) and np.array_equal(cl, cr)

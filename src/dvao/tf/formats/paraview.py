@@ -14,18 +14,18 @@ from dvao.errors import DvaoError
 from dvao.tf.formats.common import (
     MAX_POINTS,
     ColorMap,
-    _check_unit_x,
-    _make_tf,
-    _numbers,
-    _own_range,
-    _pad_ends,
-    _pick,
-    _piecewise,
-    _preset_names,
-    _range,
+    check_unit_x,
+    make_tf,
+    numbers,
+    own_range,
+    pad_ends,
+    parse_range,
+    pick_preset,
+    piecewise,
+    preset_names,
     warn,
 )
-from dvao.tf.formats.slicer import _read_slicer_json
+from dvao.tf.formats.slicer import read_slicer_json
 from dvao.tf.transfer_function import TransferFunction
 
 
@@ -33,7 +33,7 @@ def tf_to_document(tf: TransferFunction, flavor: str = "dvao") -> dict[str, Any]
     """One preset dict: native (``flavor="dvao"``) or plain ParaView (``"paraview"``)."""
     op, cp = tf.opacity_points, tf.color_points
     if flavor == "paraview":
-        op, cp = _pad_ends(op), _pad_ends(cp)
+        op, cp = pad_ends(op), pad_ends(cp)
     lo, hi = tf.data_range if tf.data_range is not None else (0.0, 1.0)
 
     def to_x(x: np.ndarray) -> list[float]:
@@ -66,7 +66,7 @@ def tf_from_document(
             raise DvaoError(
                 f"{source}: holds one Slicer volume property; there is no preset {name!r} to pick"
             )
-        return _read_slicer_json(doc, source)
+        return read_slicer_json(doc, source)
     preset, notes = _select_preset(doc, name, source)
     if "Points" not in preset and "OpacityPoints" not in preset:
         label = preset.get("Name") if isinstance(preset.get("Name"), str) else ""
@@ -78,7 +78,7 @@ def tf_from_document(
             )
         raise DvaoError(f"{source}: the preset has no opacity 'Points'")
     p = _preset_parts(preset, source)
-    tf = _make_tf(
+    tf = make_tf(
         p["op"], p["cp"], p["orange"], p["crange"], p["data_range"], p["name"], p["meta"], source
     )
     for note in notes + p["notes"]:
@@ -93,7 +93,7 @@ def colors_from_document(doc: Any, source: str = "colour map", name: str | None 
     if len(p["cp"]) == 0:
         raise DvaoError(f"{source}: {p['name'] or 'the preset'!r} holds no colours")
     op = np.array([[0.0, 1.0]])
-    tf = _make_tf(
+    tf = make_tf(
         op, p["cp"], (0.0, 1.0), p["crange"], p["data_range"], p["name"], p["meta"], source
     )
     for note in notes + p["notes"]:
@@ -105,10 +105,10 @@ def _select_preset(doc: Any, name: str | None, source: str) -> tuple[dict, list[
     notes: list[str] = []
     if isinstance(doc, list):
         names = [p.get("Name") if isinstance(p, dict) else None for p in doc]
-        doc, notes = _pick(doc, names, name, source)
+        doc, notes = pick_preset(doc, names, name, source)
     elif isinstance(doc, dict) and name is not None and doc.get("Name") != name:
         raise DvaoError(
-            f"{source}: no preset named {name!r}; it holds {_preset_names([doc], [doc.get('Name')])}"
+            f"{source}: no preset named {name!r}; it holds {preset_names([doc], [doc.get('Name')])}"
         )
     if not isinstance(doc, dict):
         raise DvaoError(f"{source}: expected a preset object, got {type(doc).__name__}")
@@ -116,7 +116,7 @@ def _select_preset(doc: Any, name: str | None, source: str) -> tuple[dict, list[
 
 
 def _groups(doc: dict, key: str, width: int, what: str, source: str) -> np.ndarray:
-    arr = _numbers(doc[key], f"{source}: '{key}'")
+    arr = numbers(doc[key], f"{source}: '{key}'")
     if len(arr) == 0 or len(arr) % width:
         raise DvaoError(f"{source}: '{key}' must hold groups of {width} numbers ({what})")
     return arr.reshape(-1, width)
@@ -162,30 +162,30 @@ def _preset_parts(doc: dict, source: str) -> dict[str, Any]:
     data_range = None
     if space is None:  # plain ParaView: Points and RGBPoints each map their own range onto [0, 1]
         if doc.get("AbsoluteRange") is True:  # vtk.js / VolView: absolute data values
-            orange = crange = _own_range(source, ox, rgb[:, 0])
+            orange = crange = own_range(source, ox, rgb[:, 0])
             data_range = orange if orange[1] > orange[0] else None
             meta["paraview_range"] = list(orange)
             if "EffectiveRange" in doc:
-                meta["effective_range"] = list(_range(doc["EffectiveRange"], source))
+                meta["effective_range"] = list(parse_range(doc["EffectiveRange"], source))
         else:
-            orange = _own_range(source, ox) if len(ox) else (0.0, 1.0)
-            crange = _own_range(source, rgb[:, 0]) if len(rgb) else (0.0, 1.0)
+            orange = own_range(source, ox) if len(ox) else (0.0, 1.0)
+            crange = own_range(source, rgb[:, 0]) if len(rgb) else (0.0, 1.0)
             if len(ox):
                 meta["paraview_range"] = list(orange)
             if len(rgb):
                 meta["paraview_color_range"] = list(crange)
     elif space == "normalized":
         if doc.get("range") is not None:
-            meta["range"] = list(_range(doc["range"], source))
+            meta["range"] = list(parse_range(doc["range"], source))
         orange = crange = (0.0, 1.0)
     elif space == "data":
         if doc.get("range") is None:
             raise DvaoError(f"{source}: 'space': 'data' needs 'range': [low, high]")
-        orange = crange = data_range = _range(doc["range"], source)
+        orange = crange = data_range = parse_range(doc["range"], source)
     else:
         raise DvaoError(f"{source}: 'space' must be 'normalized' or 'data', got {space!r}")
     op = (
-        _piecewise(ox, pts[:, 1:2], pts[:, 2], pts[:, 3], source, "opacity")
+        piecewise(ox, pts[:, 1:2], pts[:, 2], pts[:, 3], source, "opacity")
         if pts is not None
         else None
     )
@@ -199,7 +199,7 @@ def _preset_parts(doc: dict, source: str) -> dict[str, Any]:
             crange = data_range
         meta["indexed_colors"] = len(indexed)
     elif len(rgb):
-        cp = _piecewise(rgb[:, 0], rgb[:, 1:4], None, None, source, "colour")
+        cp = piecewise(rgb[:, 0], rgb[:, 1:4], None, None, source, "colour")
         if color_space == "Step":  # VTK: the colour of the next point holds up to it
             cp = _step_points(rgb[:, 0], rgb[:, 1:4])
         elif color_space != "RGB":
@@ -213,7 +213,7 @@ def _preset_parts(doc: dict, source: str) -> dict[str, Any]:
     else:
         cp = np.zeros((0, 4))
     if space == "normalized":
-        _check_unit_x(op if op is not None else np.zeros((0, 2)), cp, source)
+        check_unit_x(op if op is not None else np.zeros((0, 2)), cp, source)
     return {
         "op": op,
         "cp": cp,
@@ -260,7 +260,7 @@ def _drop_inner_repeats(rows: np.ndarray) -> np.ndarray:
     return rows[~inner] if inner.any() else rows
 
 
-def _json_default(o: Any) -> Any:
+def json_default(o: Any) -> Any:
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):
@@ -274,7 +274,7 @@ def _json_default(o: Any) -> Any:
 _TRAILING_COMMA = re.compile(r'("(?:[^"\\]|\\.)*")|,(\s*[\]}])')
 
 
-def _parse_json(text: str, source: str) -> Any:
+def parse_json(text: str, source: str) -> Any:
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:

@@ -10,11 +10,11 @@ from typing import Any
 import numpy as np
 
 from dvao.errors import DvaoError
-from dvao.tf.formats.common import _make_tf, _numbers, _own_range, _pick, _piecewise, warn
+from dvao.tf.formats.common import make_tf, numbers, own_range, pick_preset, piecewise, warn
 from dvao.tf.transfer_function import TransferFunction
 
 
-def _read_vp(text: str, source: str) -> TransferFunction:
+def read_vp(text: str, source: str) -> TransferFunction:
     # Layout written by Slicer's vtkMRMLVolumePropertyStorageNode (Slicer/Slicer,
     # Libs/MRML/Core/vtkMRMLVolumePropertyStorageNode.cxx): one value per line for
     # interpolation, shade, diffuse, ambient, specular, specular power; then the scalar opacity
@@ -45,7 +45,7 @@ def _warn_gradient(rows: np.ndarray, source: str, name: str) -> None:
         )
 
 
-def _read_slicer_xml(text: str, source: str, name: str | None) -> TransferFunction:
+def read_slicer_xml(text: str, source: str, name: str | None) -> TransferFunction:
     # Slicer's presets.xml (Slicer/Slicer, Modules/Loadable/VolumeRendering/Resources/
     # presets.xml): <MRML> with <VolumeProperty name=… scalarOpacity="2N x y …"
     # gradientOpacity="…" colorTransfer="4N x r g b …" effectiveRange="lo hi"/>, the
@@ -59,7 +59,7 @@ def _read_slicer_xml(text: str, source: str, name: str | None) -> TransferFuncti
     nodes = list(root.iter("VolumeProperty"))
     if not nodes:
         raise DvaoError(f"{source}: no <VolumeProperty> element (not a Slicer presets file)")
-    node, notes = _pick(nodes, [n.get("name") for n in nodes], name, source)
+    node, notes = pick_preset(nodes, [n.get("name") for n in nodes], name, source)
     label = node.get("name") or ""
     where = f"{source}:{label}" if label else source
     if node.get("scalarOpacity") is None:
@@ -108,7 +108,7 @@ def _vp_line(line: str, width: int, source: str, what: str) -> np.ndarray:
     return arr
 
 
-def _read_slicer_json(doc: dict, source: str) -> TransferFunction:
+def read_slicer_json(doc: dict, source: str) -> TransferFunction:
     # Slicer ≥ 5 volume-property JSON (Slicer/Slicer, Modules/Loadable/VolumeRendering/Resources/
     # Schema/volume-property-schema-v1.0.0.json): volumeProperties[0].components[0] holds
     # scalarOpacity.points [{x, y, midpoint, sharpness}] and rgbTransferFunction.points
@@ -168,17 +168,17 @@ def _slicer_points(obj: Any, key: str, source: str, what: str) -> np.ndarray:
                 f"{source}: '{what}' point '{key}' must be {'[r, g, b]' if width == 3 else 'a number'}"
             )
         row = [p["x"], *value, p.get("midpoint", 0.5), p.get("sharpness", 0.0)]
-        rows.append(_numbers(row, f"{source}: '{what}' point"))
+        rows.append(numbers(row, f"{source}: '{what}' point"))
     return np.array(rows) if rows else np.zeros((0, width + 3))
 
 
 def _absolute_tf(ox, ov, om, osh, color, cm, csh, source, meta) -> TransferFunction:
     """A TF from absolute data-value points: own range → ``[0, 1]``, kept as ``data_range``."""
-    op = _piecewise(ox, ov, om, osh, source, "opacity")
+    op = piecewise(ox, ov, om, osh, source, "opacity")
     cp = (
-        _piecewise(color[:, 0], color[:, 1:4], cm, csh, source, "colour")
+        piecewise(color[:, 0], color[:, 1:4], cm, csh, source, "colour")
         if len(color)
         else np.zeros((0, 4))
     )
-    lo, hi = _own_range(source, ox, color[:, 0])
-    return _make_tf(op, cp, (lo, hi), (lo, hi), (lo, hi) if hi > lo else None, "", meta, source)
+    lo, hi = own_range(source, ox, color[:, 0])
+    return make_tf(op, cp, (lo, hi), (lo, hi), (lo, hi) if hi > lo else None, "", meta, source)
