@@ -8,18 +8,36 @@ from typing import Any
 
 from dvao.errors import DvaoError
 
-INJECTIONS = (
-    "preclassified",
-    "global-concat",
-    "latent-concat-texture",
-    "latent-concat-points",
-    "adain-texture",
-    "adain-points",
-)
-"""The six injection strategies of the paper's Fig. 6, by name."""
-
 RESAMPLING = ("trilinear", "nearest")
 BLOCK_ORDERS = ("paper", "authors")
+
+
+@dataclass(frozen=True)
+class Strategy:
+    """How one injection strategy brings the TF into the network (:mod:`dvao.nn.injection` builds
+    it from this)."""
+
+    mechanism: str
+    """``preclassified``: the encoder reads the opacity volume; ``global-concat``: the opacity joins
+    every skip; ``latent-concat``: the TF descriptor joins the 1³ latent; ``adain``: the descriptor
+    modulates the decoder's normalisations."""
+    extractor: str | None = None
+    """What the TF descriptor is computed from: ``texture`` (the lookup table) or ``points`` (the
+    TF's points); None for a strategy without a descriptor."""
+
+
+STRATEGIES: dict[str, Strategy] = {
+    "preclassified": Strategy("preclassified"),
+    "global-concat": Strategy("global-concat"),
+    "latent-concat-texture": Strategy("latent-concat", "texture"),
+    "latent-concat-points": Strategy("latent-concat", "points"),
+    "adain-texture": Strategy("adain", "texture"),
+    "adain-points": Strategy("adain", "points"),
+}
+"""The six injection strategies of the paper's Fig. 6, by name."""
+
+INJECTIONS = tuple(STRATEGIES)
+"""Their names."""
 
 
 @dataclass
@@ -27,7 +45,7 @@ class ModelConfig:
     """Everything that fixes a DVAO network's architecture (and so its weights' shapes)."""
 
     injection: str = "preclassified"
-    """How the transfer function enters the network: one of :data:`INJECTIONS`."""
+    """How the transfer function enters the network: a name of :data:`STRATEGIES`."""
     filters: int = 16
     """F: filters of the first ConvBlock; doubled at each halving of resolution (paper 8/16/24)."""
     max_filters: int = 512

@@ -25,7 +25,7 @@ import torch
 from torch import nn
 
 from dvao.nn.blocks import downsample
-from dvao.nn.config import ModelConfig
+from dvao.nn.config import STRATEGIES, ModelConfig
 from dvao.nn.extractors import PointExtractor, TextureExtractor
 
 
@@ -160,13 +160,12 @@ class AdaIN(Injection):
 
 
 def build_injection(config: ModelConfig) -> Injection:
-    """The strategy named by ``config.injection``."""
-    name = config.injection
-    if name == "preclassified":
+    """The strategy named by ``config.injection`` (:data:`dvao.nn.config.STRATEGIES`)."""
+    strategy = STRATEGIES[config.injection]
+    if strategy.mechanism == "preclassified":
         return Preclassified()
-    if name == "global-concat":
+    if strategy.mechanism == "global-concat":
         return GlobalConcat(config.downsample)
-    family, kind = name.rsplit("-", 1)
-    if family == "latent-concat":
-        return LatentConcat(kind, config)
-    return AdaIN(kind, config)
+    if strategy.mechanism == "latent-concat":
+        return LatentConcat(strategy.extractor, config)
+    return AdaIN(strategy.extractor, config)
