@@ -88,6 +88,24 @@ def test_viewer_end_to_end_in_headless_chromium():
         assert not re.search(r"\d\.\d{6,}", first["volume_info"]), first["volume_info"]
         assert not first["export_row_has_import"] and "Export as" in first["export_label"]
 
+        # The TF editor's axes: x in the sample's data units (0 … 255; no unit known, so
+        # "data"), at 1-2-5 steps with rounded labels, y opacity 0 … 1; both drawn.
+        axes = steps["tf_axes"]
+        low, high = axes["normalization"]["low"], axes["normalization"]["high"]
+        assert (low, high) == (0.0, 255.0) and axes["data_unit"] is None, axes
+        assert axes["xTitle"] == "data" and axes["yTitle"] == "opacity"
+        values = [t["value"] for t in axes["x"]]
+        assert len(values) >= 4 and values[-1] > 1, values  # data values, not 0 … 1
+        step = values[1] - values[0]
+        assert step in (10, 20, 50, 100), values
+        assert values == [values[0] + k * step for k in range(len(values))], values
+        for t in axes["x"]:
+            assert re.fullmatch(r"-?\d+(\.\d{1,3})?", t["label"]), t
+            assert float(t["label"]) == t["value"] and low <= t["value"] <= high, t
+            assert t["at"] == pytest.approx((t["value"] - low) / (high - low)), t
+        assert [t["label"] for t in axes["y"]][0] == "0.0" and axes["y"][-1]["label"] == "1.0"
+        assert axes["x_label_ink"] > 50 and axes["y_label_ink"] > 50, axes
+
         # A click in the editor added a point and changed the picture.
         assert steps["tf_edit"]["points_after"] == steps["tf_edit"]["points_before"] + 1
         assert steps["tf_edit"]["canvas_change"] > 0.5

@@ -81,6 +81,7 @@ def test_real_ct_opens_showing_structure(name):
         tf, info = served_first_tf(sess)
         assert tf.name == "ct-bone", tf.name  # both are CT in HU
         assert "Hounsfield" in info["first_tf"]
+        assert info["data_unit"] == "HU"  # the TF editor's x axis is labelled in HU
         alpha = footprint_alpha(sess, tf)
         # The fixed ramp the viewer used to open with showed almost nothing here.
         before = footprint_alpha(sess, session.default_tf())
@@ -101,6 +102,9 @@ def test_hu_range_picks_ct_bone_and_a_volume_without_bone_falls_back():
     assert looks_like_hu(v)
     tf = first_tf(v)
     assert tf.name == "ct-bone" and tf.meta["first"] == "ct-bone"
+    sess = session.Session(v, "hu")
+    assert sess.info()["data_unit"] == "HU"  # the TF editor labels its x axis in HU
+    sess.close()
     # No bone at all: ct-bone would show nothing, so the histogram rule takes over.
     hu[8:14, 8:14, 8:14] = 40
     hu[0, 0, 0] = 1100  # one voxel keeps the range HU-like
@@ -130,3 +134,4 @@ def test_server_serves_the_first_tf_and_says_why():
     sess.close()
     assert tf.opacity_points[1][0] == pytest.approx(bright_threshold(sess.volume.data), abs=1e-6)
     assert "brightest 10%" in info["first_tf"]
+    assert info["data_unit"] is None  # 0 … 1 noise: no known unit

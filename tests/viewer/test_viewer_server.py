@@ -69,6 +69,7 @@ def test_info_and_intensity(served):
     srv, c = served
     status, info = c.json("GET", "/api/info")
     assert status == 200 and info["shape"] == [20, 20, 20] and info["ao_reduced"] is False
+    assert info["data_unit"] is None  # not a CT in HU: the TF editor's x axis has no unit
     status, headers, body = c.request("GET", "/api/volume/intensity")
     assert status == 200 and headers["X-Dvao-Shape"] == "20,20,20"
     assert headers["X-Dvao-Dtype"] == "float16"

@@ -138,6 +138,8 @@ class Session:
         return self._first_tf
 
     def info(self) -> dict[str, Any]:
+        from dvao.tf.first import looks_like_hu
+
         norm = self.volume.meta.get("normalization", {})
         return {
             "name": self.name,
@@ -147,6 +149,9 @@ class Session:
             "ao_shape": list(self.ao_volume.shape),
             "ao_reduced": self.reduced,
             "normalization": {k: norm.get(k) for k in ("rule", "low", "high")},
+            # The unit of the data values (the TF editor's x axis): "HU" when the data range
+            # looks like a CT in Hounsfield units (the first-TF rule), else unknown (None).
+            "data_unit": "HU" if looks_like_hu(self.volume) else None,
             "methods": available_methods(self.config.model),
             "auto": dict(zip(("method", "why"), self.auto_method())),
             "gt_rays": self.config.gt_rays,

@@ -62,6 +62,32 @@ try {
     export_label: document.querySelector("#export-row label")?.textContent ?? "",
   }));
 
+  // The TF editor's axes: x ticks in the volume's data units (TF x = 0 … 1 ↔ low … high), y
+  // opacity 0 … 1, and their labels drawn (text-coloured pixels under the colour bar and left
+  // of the plot).
+  out.steps.tf_axes = await page.evaluate(async () => {
+    const d = window.dvao;
+    const info = await (await fetch("/api/info")).json();
+    const cv = document.getElementById("tf-editor");
+    const img = cv.getContext("2d").getImageData(0, 0, cv.width, cv.height);
+    const [left, bottom] = d.editorPixel(0, 0);
+    const [, top] = d.editorPixel(0, 1);
+    const inked = (x0, x1, y0, y1) => { // pixels brighter than the background (#1b1d22)
+      let n = 0;
+      for (let y = Math.max(0, Math.floor(y0)); y < Math.min(cv.height, y1); y++) {
+        for (let x = Math.max(0, Math.floor(x0)); x < Math.min(cv.width, x1); x++) {
+          const i = 4 * (y * cv.width + x);
+          if (img.data[i] + img.data[i + 1] + img.data[i + 2] > 3 * 80) n++;
+        }
+      }
+      return n;
+    };
+    return { ...d.editorAxes(), normalization: info.normalization, data_unit: info.data_unit,
+      x_label_ink: inked(0, cv.width, bottom + 4 + 14 + 3, cv.height),
+      y_label_ink: inked(0, left - 4, top - 6, bottom + 6) };
+  });
+  log(`tf axes ${out.steps.tf_axes.x.map((t) => t.label).join(" ")} ${out.steps.tf_axes.xTitle}`);
+
   // Edit the TF with the mouse: add a high-opacity point in the middle of the editor.
   const editor = await page.$("#tf-editor");
   // The panel's layout shifts as status lines change: measure the editor before every gesture.

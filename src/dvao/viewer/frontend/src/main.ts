@@ -223,8 +223,10 @@ async function loadVolume(info: any): Promise<void> {
   renderer.setAO(null);
   editor.histogram = hist.counts;
   const norm = info.normalization ?? {};
+  // The editor's x axis in data units: TF x = 0 … 1 stands for low … high (HU for CT).
+  editor.dataAxis = { low: norm.low, high: norm.high, unit: info.data_unit ?? null };
   $("volume-info").textContent = `${info.shape.join("×")} voxels (z, y, x), spacing ` +
-    `${info.spacing.map((s: number) => s.toPrecision(3)).join(" × ")} mm; TF x=0…1 ↔ data ${round(norm.low)} … ${round(norm.high)}`;
+    `${info.spacing.map((s: number) => s.toPrecision(3)).join(" × ")} mm; TF x=0…1 ↔ data ${round(norm.low)} … ${round(norm.high)}${info.data_unit ? ` ${info.data_unit}` : ""}`;
   $("ao-grid").textContent = info.ao_reduced
     ? `AO is computed on a reduced ${info.ao_shape.join("×")} grid for speed (same box).`
     : `AO grid ${info.ao_shape.join("×")} (the volume's own).`;
@@ -446,4 +448,6 @@ const ready = main().catch((e) => {
   setTF: (m: TFMessage) => setTF(m),
   tf: () => editor.model.toMessage(),
   editorPixel: (x: number, a: number) => editor.toPixel(x, a),
+  /** The ticks and titles of the TF editor's axes, as last drawn. */
+  editorAxes: () => editor.axes,
 };

@@ -1,14 +1,41 @@
-// The TF editor: opacity points over the log-scaled histogram, with the colour bar beneath.
+// The TF editor: opacity points over the log-scaled histogram, with the colour bar beneath and
+// axes: the x axis in the volume's data units (HU for CT), the y axis opacity 0 … 1.
 // Left click adds a point (or grabs the nearest), drag moves it, right click or double click deletes.
 import { lookupTable, type TFModel } from "./tfmodel";
+import { fitTicks, type Tick, unitTitle } from "./ticks";
 
-const PAD = 8;
+const LEFT = 34; // the y axis: its title and tick labels
+const PAD = 8; // top and right
+const GAP = 4; // plot to colour bar
 const BAR = 14;
+const TICK = 3; // tick marks' length
+const LABELS = 12; // the x tick labels' row
+const BOTTOM = 2;
 const HIT = 8; // pixels
+const FONT = "10px sans-serif";
+const TEXT = "#9aa0ab";
+
+/** The x axis: the data range that TF x = 0 … 1 stands for, and its unit. */
+export interface DataAxis {
+  low: number;
+  high: number;
+  unit: string | null;
+}
+
+/** What the last draw put on the axes (read by the end-to-end tests). */
+export interface Axes {
+  x: Tick[];
+  y: Tick[];
+  xTitle: string;
+  yTitle: string;
+}
 
 export class TFEditor {
   private dragging = -1;
   histogram: number[] = [];
+  /** The data range and unit of the x axis; without one the axis shows the normalised 0 … 1. */
+  dataAxis: DataAxis | null = null;
+  axes: Axes = { x: [], y: [], xTitle: "", yTitle: "" };
 
   constructor(
     readonly canvas: HTMLCanvasElement,
@@ -26,21 +53,21 @@ export class TFEditor {
   }
 
   private get plotH(): number {
-    return this.canvas.height - 2 * PAD - BAR - 4;
+    return this.canvas.height - PAD - GAP - BAR - TICK - LABELS - BOTTOM;
   }
 
   private get plotW(): number {
-    return this.canvas.width - 2 * PAD;
+    return this.canvas.width - LEFT - PAD;
   }
 
   /** Canvas pixel -> (intensity, opacity). */
   toTF(px: number, py: number): [number, number] {
-    return [(px - PAD) / this.plotW, 1 - (py - PAD) / this.plotH];
+    return [(px - LEFT) / this.plotW, 1 - (py - PAD) / this.plotH];
   }
 
   /** (intensity, opacity) -> canvas pixel. */
   toPixel(x: number, a: number): [number, number] {
-    return [PAD + x * this.plotW, PAD + (1 - a) * this.plotH];
+    return [LEFT + x * this.plotW, PAD + (1 - a) * this.plotH];
   }
 
   private dragRect: DOMRect | null = null; // the editor's place when the drag began
@@ -106,17 +133,20 @@ export class TFEditor {
       c.fillStyle = "#4a505c";
       logs.forEach((l, i) => {
         const h = (l / top) * this.plotH;
-        c.fillRect(PAD + i * bw, PAD + this.plotH - h, Math.max(1, bw), h);
+        c.fillRect(LEFT + i * bw, PAD + this.plotH - h, Math.max(1, bw), h);
       });
     }
+    const axes = this.computeAxes(c);
+    this.drawGrid(c, axes);
     // Colour bar (TF colour, with opacity as brightness over black).
     const lut = lookupTable(this.model.toMessage(), 256);
-    const barY = PAD + this.plotH + 4;
+    const barY = PAD + this.plotH + GAP;
     for (let i = 0; i < 256; i++) {
       const [r, g, b] = [0, 1, 2].map((k) => Math.round(255 * lut[4 * i + k]));
       c.fillStyle = `rgb(${r},${g},${b})`;
-      c.fillRect(PAD + (i / 256) * this.plotW, barY, this.plotW / 256 + 1, BAR);
+      c.fillRect(LEFT + (i / 256) * this.plotW, barY, this.plotW / 256 + 1, BAR);
     }
+    this.drawAxes(c, axes, barY);
     // Opacity curve and points.
     c.strokeStyle = "#f0c040";
     c.lineWidth = 1.5;
@@ -132,5 +162,75 @@ export class TFEditor {
       const [px, py] = this.toPixel(x, a);
       c.fillRect(px - 3, py - 3, 6, 6);
     }
+  }
+
+  /** The ticks of both axes: as many as their labels leave room for. */
+  private computeAxes(c: CanvasRenderingContext2D): Axes {
+    c.font = FONT;
+    const d = this.dataAxis;
+    const ok = d !== null && Number.isFinite(d.low) && Number.isFinite(d.high);
+    const [low, high] = ok ? [d!.low, d!.high] : [0, 1];
+    const x = fitTicks(low, high, this.plotW, (s) => c.measureText(s).width);
+    const y = fitTicks(0, 1, this.plotH, () => 10, 8, 24); // labels 10 px high
+    this.axes = { x, y, xTitle: ok ? unitTitle(d!.unit) : "x", yTitle: "opacity" };
+    return this.axes;
+  }
+
+  /** Faint grid lines at the ticks, over the histogram and under the curve. */
+  private drawGrid(c: CanvasRenderingContext2D, axes: Axes): void {
+    c.strokeStyle = "rgba(255, 255, 255, 0.08)";
+    c.lineWidth = 1;
+    c.beginPath();
+    for (const t of axes.x) {
+      const px = Math.round(LEFT + t.at * this.plotW) + 0.5;
+      c.moveTo(px, PAD);
+      c.lineTo(px, PAD + this.plotH);
+    }
+    for (const t of axes.y) {
+      const py = Math.round(PAD + (1 - t.at) * this.plotH) + 0.5;
+      c.moveTo(LEFT, py);
+      c.lineTo(LEFT + this.plotW, py);
+    }
+    c.stroke();
+  }
+
+  /** Tick marks, labels and titles: x under the colour bar (its unit left of the bar), y left
+   * of the plot (its title turned upright). */
+  private drawAxes(c: CanvasRenderingContext2D, axes: Axes, barY: number): void {
+    const { width } = this.canvas;
+    c.font = FONT;
+    c.strokeStyle = TEXT;
+    c.fillStyle = TEXT;
+    c.lineWidth = 1;
+    c.beginPath();
+    const markY = barY + BAR;
+    for (const t of axes.x) {
+      const px = Math.round(LEFT + t.at * this.plotW) + 0.5;
+      c.moveTo(px, markY);
+      c.lineTo(px, markY + TICK);
+    }
+    for (const t of axes.y) {
+      const py = Math.round(PAD + (1 - t.at) * this.plotH) + 0.5;
+      c.moveTo(LEFT - TICK, py);
+      c.lineTo(LEFT, py);
+    }
+    c.stroke();
+    c.textBaseline = "top";
+    c.textAlign = "left";
+    for (const t of axes.x) {
+      const w = c.measureText(t.label).width;
+      const px = LEFT + t.at * this.plotW - w / 2;
+      c.fillText(t.label, Math.min(width - 1 - w, Math.max(1, px)), markY + TICK);
+    }
+    c.textBaseline = "middle";
+    c.textAlign = "right";
+    for (const t of axes.y) c.fillText(t.label, LEFT - TICK - 2, PAD + (1 - t.at) * this.plotH);
+    c.fillText(axes.xTitle, LEFT - TICK - 2, barY + BAR / 2);
+    c.save();
+    c.translate(7, PAD + this.plotH / 2);
+    c.rotate(-Math.PI / 2);
+    c.textAlign = "center";
+    c.fillText(axes.yTitle, 0, 0);
+    c.restore();
   }
 }
