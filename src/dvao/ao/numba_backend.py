@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange, set_parallel_chunksize
@@ -121,39 +122,48 @@ def tile_cells(bits: np.ndarray) -> np.ndarray:
     return out.reshape(-1)
 
 
+class Grid(NamedTuple):
+    """The volume as the kernel reads it (one argument of :func:`_march_groups`)."""
+
+    vp: np.ndarray
+    """float32: the flat zero-padded volume ``[Z + 2, Y + 2, X + 2]`` after ``margin`` floats."""
+    margin: int
+    wcells: np.ndarray
+    """int32: the flat opaque-cell windows of :func:`tile_cells`."""
+    lut: np.ndarray
+    """float32: the opacity table, corrected for the step."""
+    Z: int
+    Y: int
+    X: int
+
+
+class Rays(NamedTuple):
+    """Per (direction, step) tables of :func:`dvao.ao.rays.ray_tables` and the light weights."""
+
+    oz: np.ndarray
+    oy: np.ndarray
+    ox: np.ndarray
+    wz: np.ndarray
+    wy: np.ndarray
+    wx: np.ndarray
+    wm: np.ndarray
+    """float32 ``[M]``: the spread-light weight of sample ``m``, ``(M − m)/M``."""
+    lim_z: np.ndarray
+    lim_y: np.ndarray
+    x_lo: np.ndarray
+    x_hi: np.ndarray
+
+
 @njit(cache=_CACHE)
-def _march_group(
-    vp,
-    margin,
-    wcells,
-    lut,
-    Y,
-    X,
-    k,
-    j0,
-    ng,
-    oz,
-    oy,
-    ox,
-    wz,
-    wy,
-    wx,
-    wm_tab,
-    lim_z,
-    lim_y,
-    x_lo,
-    x_hi,
-    es,
-    spread,
-    occ,
-    dark,
-    light,
-    dead,
-):
+def _march_group(grid, rays, k, j0, ng, es, spread, occ, dark, light, dead):
     """Sum over directions of the ray values of rows ``(k, j0 … j0+ng−1)`` into ``light[:ng]``.
 
+    ``grid``: a :class:`Grid`; ``rays``: :class:`Rays`; ``es``: the early stop (float32).
     ``occ``, ``dark``, ``light``: float32 ``[ROWS, W]`` work rows; ``dead``: uint8 ``[W / 16]``.
     """
+    vp, margin, wcells, lut, Y, X = grid.vp, grid.margin, grid.wcells, grid.lut, grid.Y, grid.X
+    oz, oy, ox, wz, wy, wx = rays.oz, rays.oy, rays.ox, rays.wz, rays.wy, rays.wx
+    wm_tab, lim_z, lim_y, x_lo, x_hi = rays.wm, rays.lim_z, rays.lim_y, rays.x_lo, rays.x_hi
     D, M = oz.shape
     W = occ.shape[1]
     X2 = X + 2
@@ -252,40 +262,15 @@ def _march_group(
 
 
 @njit(parallel=True, cache=_CACHE)
-def _march_groups(
-    vp,
-    margin,
-    wcells,
-    lut,
-    Z,
-    Y,
-    X,
-    q0,
-    q1,
-    oz,
-    oy,
-    ox,
-    wz,
-    wy,
-    wx,
-    wm_tab,
-    lim_z,
-    lim_y,
-    x_lo,
-    x_hi,
-    early_stop,
-    spread,
-    scratch,
-    dead,
-    out,
-):
+def _march_groups(grid, rays, q0, q1, early_stop, spread, scratch, dead, out):
     """AO of the row groups ``q0 ≤ q < q1`` (group ``q``: slice ``q // G``, rows ``ROWS·(q % G) …``).
 
-    ``vp``: the flat zero-padded volume after ``margin`` floats; ``scratch`` float32
+    ``grid``: a :class:`Grid`; ``rays``: :class:`Rays`; ``scratch`` float32
     ``[q1 − q0, 3, ROWS, W]`` and ``dead`` uint8 ``[q1 − q0, W / 16]`` are per-group buffers.
     """
+    Y, X = grid.Y, grid.X
     es = np.float32(early_stop)
-    inv = np.float32(1.0 / oz.shape[0])
+    inv = np.float32(1.0 / rays.oz.shape[0])
     gy = (Y + ROWS - 1) // ROWS
     for r in prange(q1 - q0):
         q = q0 + r
@@ -293,34 +278,7 @@ def _march_groups(
         j0 = (q - k * gy) * ROWS
         ng = min(ROWS, Y - j0)
         s = scratch[r]
-        _march_group(
-            vp,
-            margin,
-            wcells,
-            lut,
-            Y,
-            X,
-            k,
-            j0,
-            ng,
-            oz,
-            oy,
-            ox,
-            wz,
-            wy,
-            wx,
-            wm_tab,
-            lim_z,
-            lim_y,
-            x_lo,
-            x_hi,
-            es,
-            spread,
-            s[0],
-            s[1],
-            s[2],
-            dead[r],
-        )
+        _march_group(grid, rays, k, j0, ng, es, spread, s[0], s[1], s[2], dead[r])
         for g in range(ng):
             for i in range(X):
                 out[k, j0 + g, i] = s[2, g, i] * inv
@@ -377,6 +335,20 @@ def march(
     width = -(-X // LANES) * LANES
     scratch = np.zeros((chunk, 3, ROWS, width), np.float32)
     dead = np.zeros((chunk, width // LANES), np.uint8)
+    grid_args = Grid(vp, margin, wcells, lut, Z, Y, X)
+    rays = Rays(
+        tables.oz,
+        tables.oy,
+        tables.ox,
+        tables.wz,
+        tables.wy,
+        tables.wx,
+        wm_tab,
+        tables.lim_z,
+        tables.lim_y,
+        tables.x_lo,
+        tables.x_hi,
+    )
     bar = None
     if progress:
         from tqdm import tqdm
@@ -389,26 +361,10 @@ def march(
                 raise Cancelled(f"{desc} cancelled")
             q1 = min(groups, q0 + chunk)
             _march_groups(
-                vp,
-                margin,
-                wcells,
-                lut,
-                Z,
-                Y,
-                X,
+                grid_args,
+                rays,
                 q0,
                 q1,
-                tables.oz,
-                tables.oy,
-                tables.ox,
-                tables.wz,
-                tables.wy,
-                tables.wx,
-                wm_tab,
-                tables.lim_z,
-                tables.lim_y,
-                tables.x_lo,
-                tables.x_hi,
                 float(settings.early_stop),
                 spread,
                 scratch,
