@@ -10,26 +10,23 @@ from pathlib import Path
 SRC = Path(__file__).resolve().parents[1] / "src"
 
 LAYERS = {
-    "base": ("errors", "atomic", "serialize", "resources", "samples"),
+    "base": ("errors", "atomic", "serialize", "resources", "samples", "_version"),
     "compute": ("volume", "tf", "ao", "nn", "metrics", "render"),
     "orchestration": ("models", "data", "train", "infer", "compare"),
     "edges": ("cli", "viewer", "bench", "api"),
 }
 """Lowest first. ``api`` (the notebook functions that ``import dvao`` hands on) is a way in, as the
-command line is."""
+command line is; so is the package face ``dvao/__init__.py`` itself (:data:`ROOT_RANK`)."""
 
 RANK = {part: rank for rank, parts in enumerate(LAYERS.values()) for part in parts}
 
-KNOWN_UPWARD = {
-    ("dvao", "dvao.api"): "the package face: dvao/__init__.py holds only base things "
-    "(__version__, DvaoError), which every layer reads, and hands on the notebook API "
-    "(dvao.api, an edge) lazily, in its module __getattr__, on first use",
-}
-"""Imports to a higher layer that are allowed, each with its reason."""
+KNOWN_UPWARD: dict[tuple[str, str], str] = {}
+"""Imports to a higher layer that are allowed, ``(module, target): reason``: none."""
 
 ROOT = "dvao"
-ROOT_RANK = RANK["errors"]
-"""The root package sits in base for everything but :data:`KNOWN_UPWARD`."""
+ROOT_RANK = RANK["api"]
+"""The package face hands on the notebook API (:mod:`dvao.api`): it sits with the edges, so no
+module below may import it (``__version__`` is :mod:`dvao._version`)."""
 
 
 def modules() -> dict[str, tuple[Path, bool]]:

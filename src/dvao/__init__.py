@@ -18,8 +18,7 @@ Layers (imports point downwards only):
 - edges: :mod:`dvao.cli`, :mod:`dvao.viewer`, :mod:`dvao.bench`
 """
 
-__version__ = "0.1.0"
-
+from dvao._version import __version__
 from dvao.errors import DvaoError
 
 API = ("load_volume", "read_tf", "random_tf", "ambient_occlusion", "render_image", "save_png")

@@ -15,7 +15,7 @@ import importlib
 import os
 import sys
 
-from dvao import __version__
+from dvao._version import __version__
 from dvao.errors import DvaoError
 
 # Order = order in ``dvao --help``.

@@ -29,7 +29,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from dvao import __version__
+from dvao._version import __version__
 from dvao.atomic import atomic_write_text
 from dvao.data.build_item import BuildConfig, Result, Task, VolumeSource, source_sha256
 from dvao.data.item import ITEM_SUFFIX, SKIP_SUFFIX, write_item

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from dvao import __version__
+from dvao._version import __version__
 from dvao.data.item import Item
 from dvao.errors import DvaoError
 

@@ -24,7 +24,7 @@ from typing import Any
 
 import torch
 
-from dvao import __version__
+from dvao._version import __version__
 from dvao.atomic import atomic_write_text
 from dvao.data.dataset import AODataset, collate, open_split
 from dvao.errors import DvaoError

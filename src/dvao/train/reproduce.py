@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from dvao import __version__
+from dvao._version import __version__
 from dvao.atomic import atomic_write_text
 from dvao.errors import DvaoError
 from dvao.nn.config import INJECTIONS
