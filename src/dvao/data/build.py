@@ -1,23 +1,15 @@
-"""Building a training set: (volume, random TF, ground-truth AO) items (paper Sect. 3.1).
+"""Building a training set: a dataset folder of (volume, random TF, ground-truth AO) items (paper
+Sect. 3.1).
 
-Per volume, ``tfs_per_volume`` random TFs (the paper's generator); the seed of TF ``k`` is derived
-from the dataset seed, the volume file's sha256 and ``k`` (:func:`item_seed`), so an item does not
-depend on which other volumes or workers took part. Per (volume, TF):
+Per volume, ``tfs_per_volume`` random TFs (the paper's generator); each (volume, TF) item is built
+by :func:`dvao.data.build_item.build_item` (its seed, crop, resizing and ground truth are described
+there), in this process or a pool of processes (:mod:`dvao.data.workers`) or on a Dask cluster
+(:mod:`dvao.data.distributed`); only this process writes files.
 
-1. normalise the volume (min–max, or a ``window``) and classify it at full resolution;
-2. crop to the TF's non-transparent bounding box (:func:`dvao.tf.opacity_bounding_box` on the
-   full-resolution opacity); a box thinner than 2 voxels along an axis is skipped with a reason;
-3. resize the cropped intensity to ``size³`` (trilinear, cell-centred) and classify it there: that
-   opacity is the network's Preclassified input;
-4. ground truth on a ``gt_resolution³`` resampling of the same box, in the *original* world units
-   (``docs/ao.md``, "Other resolutions"): ``unit = min(original spacing)``,
-   ``diagonal = original full diagonal``, the resampled voxel size as spacing, and optionally a
-   longer step with opacity correction; then resized to ``size³``.
-
-Each item (:mod:`dvao.data.build_item`) is one file written atomically (:mod:`dvao.data.item`); a TF that cannot be used leaves a
+Each item is one file written atomically (:mod:`dvao.data.item`); a TF that cannot be used leaves a
 small ``*.skip.json`` with the reason, so that re-running skips it too. ``manifest.json`` is always
-rebuilt from the files, so it cannot disagree with them. Killing a build (even with SIGKILL) loses
-only the items in flight; re-running resumes.
+rebuilt from the files (:mod:`dvao.data.manifest`), so it cannot disagree with them. Killing a
+build (even with SIGKILL) loses only the items in flight; re-running resumes.
 """
 
 from __future__ import annotations

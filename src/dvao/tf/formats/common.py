@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import sys
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -86,6 +87,16 @@ def apply_colors(tf: TransferFunction, colors: ColorMap) -> TransferFunction:
             )
     meta = {**tf.meta, "colors": colors.name} if colors.name else dict(tf.meta)
     return TransferFunction(tf.opacity_points, cp, tf.data_range, tf.name, meta)
+
+
+def parse_xml(text: str, source: str) -> ET.Element:
+    """The root element of an XML document; one with a DOCTYPE or entities is refused."""
+    if "<!DOCTYPE" in text or "<!ENTITY" in text:
+        raise DvaoError(f"{source}: XML with a DOCTYPE or entities is refused")
+    try:
+        return ET.fromstring(text)
+    except (ET.ParseError, ValueError) as exc:
+        raise DvaoError(f"{source}: malformed XML ({exc})") from None
 
 
 def preset_names(items: list, names: list) -> str:

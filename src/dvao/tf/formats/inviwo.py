@@ -16,6 +16,7 @@ from dvao.tf.formats.common import (
     make_tf,
     own_range,
     pad_ends,
+    parse_xml,
     piecewise,
 )
 from dvao.tf.transfer_function import TransferFunction
@@ -27,12 +28,7 @@ def read_itf(text: str, source: str) -> TransferFunction:
     # with <maskMin content=…/>, <maskMax content=…/>, <type content="0|1"/> (relative,
     # absolute) and <Points><Point><pos content=…/><rgba x= y= z= w=/></Point>…</Points>
     # (newer versions name them TFPrimitives/TFPrimitive).
-    if "<!DOCTYPE" in text or "<!ENTITY" in text:
-        raise DvaoError(f"{source}: XML with a DOCTYPE or entities is refused")
-    try:
-        root = ET.fromstring(text)
-    except (ET.ParseError, ValueError) as exc:
-        raise DvaoError(f"{source}: malformed XML ({exc})") from None
+    root = parse_xml(text, source)
     try:
         # Older Inviwo (<InviwoTreeData>) used <dataPoints><point><pos x=… y=…/>.
         container = next(

@@ -4,13 +4,20 @@
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from typing import Any
 
 import numpy as np
 
 from dvao.errors import DvaoError
-from dvao.tf.formats.common import make_tf, numbers, own_range, pick_preset, piecewise, warn
+from dvao.tf.formats.common import (
+    make_tf,
+    numbers,
+    own_range,
+    parse_xml,
+    pick_preset,
+    piecewise,
+    warn,
+)
 from dvao.tf.transfer_function import TransferFunction
 
 
@@ -50,12 +57,7 @@ def read_slicer_xml(text: str, source: str, name: str | None) -> TransferFunctio
     # presets.xml): <MRML> with <VolumeProperty name=… scalarOpacity="2N x y …"
     # gradientOpacity="…" colorTransfer="4N x r g b …" effectiveRange="lo hi"/>, the
     # attributes in the .vp line encoding.
-    if "<!DOCTYPE" in text or "<!ENTITY" in text:
-        raise DvaoError(f"{source}: XML with a DOCTYPE or entities is refused")
-    try:
-        root = ET.fromstring(text)
-    except (ET.ParseError, ValueError) as exc:
-        raise DvaoError(f"{source}: malformed XML ({exc})") from None
+    root = parse_xml(text, source)
     nodes = list(root.iter("VolumeProperty"))
     if not nodes:
         raise DvaoError(f"{source}: no <VolumeProperty> element (not a Slicer presets file)")
