@@ -25,6 +25,10 @@ out.mkdir(parents=True, exist_ok=True)
 for name in ("model.safetensors", "config.json"):
     shutil.copy2(run / "best" / name, out / name)
 history = json.loads((run / "last.json").read_text())["history"]
+model = json.loads((run / "best" / "config.json").read_text())["model"]
+hint = f"MC-{model['hint_rays']}" + (
+    f"@{model['hint_step']:g}" if model.get("hint_step", 0.5) != 0.5 else ""
+)
 keys = ["step", "minutes", "loss", "lr", "ssim2d", "ssim3d", "mse", "hint_ssim2d", "hint_mse"]
 with open(out / "curves.csv", "w", newline="") as f:
     w = csv.writer(f)
@@ -37,7 +41,7 @@ a.plot(steps, [h["loss"] for h in history])
 a.set_xlabel("step")
 a.set_ylabel("training loss (DSSIM-2D + 10·MSE)")
 b.plot(steps, [h["ssim2d"] for h in history], label="model")
-b.plot(steps, [h["hint_ssim2d"] for h in history], "--", label="its MC-8 hint")
+b.plot(steps, [h["hint_ssim2d"] for h in history], "--", label=f"its {hint} hint")
 b.set_xlabel("step")
 b.set_ylabel("tune-split SSIM-2D")
 b.legend()

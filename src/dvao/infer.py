@@ -69,7 +69,6 @@ class Predictor:
     """A loaded DVAO model that predicts AO volumes (state: the model and the encoder cache)."""
 
     def __init__(self, model: str | Path = "paper", device: str = "cpu", precision: str = "bf16"):
-        import torch
 
         from dvao.nn.inference import prepare_model
         from dvao.train.checkpoint import load_model
@@ -82,7 +81,6 @@ class Predictor:
         # Mixed precision as in training (normalisation stays float32); the memory layout follows.
         self.model = prepare_model(model_, self.device, precision)
         self.precision = precision
-        self._dtype = {"bf16": torch.bfloat16, "fp16": torch.float16}.get(precision)
         self._cache_key: tuple | None = None
         self._encoding = None
 
@@ -92,11 +90,9 @@ class Predictor:
         return int(self.config.size)
 
     def _autocast(self):
-        import torch
+        from dvao.nn.measure import autocast
 
-        if self._dtype is None:
-            return torch.autocast(torch.device(self.device).type, enabled=False)
-        return torch.autocast(torch.device(self.device).type, dtype=self._dtype)
+        return autocast(self.device, self.precision)
 
     def predict(self, volume: Volume, tf: TransferFunction) -> Prediction:
         """AO for a normalised ``volume`` and a normalised-space ``tf``, on the volume's grid."""

@@ -15,6 +15,7 @@ import time
 import torch
 
 from dvao.nn.denoiser import AODenoiser, DenoiserConfig
+from dvao.nn.measure import autocast
 
 LAYOUTS = {
     "unet-unshuffle2-16/32/64": DenoiserConfig(arch="unet", unshuffle=2, filters=(16, 32, 64)),
@@ -50,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     x = torch.rand(1, 1, a.grid, a.grid, a.grid).to(memory_format=cl)
     models = {k: AODenoiser(c).eval().to(memory_format=cl) for k, c in LAYOUTS.items()}
     times: dict[str, list[float]] = {k: [] for k in models}
-    with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16):
+    with torch.inference_mode(), autocast("cpu", "bf16"):
         for m in models.values():
             m(x, x)
         for _ in range(a.repeats):
@@ -83,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def profile(model: AODenoiser, x: torch.Tensor) -> None:
     """Print the self-CPU time per operator of one warm call and the convolutions' share."""
-    with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16):
+    with torch.inference_mode(), autocast("cpu", "bf16"):
         model(x, x)
         with torch.profiler.profile() as prof:
             model(x, x)

@@ -52,6 +52,7 @@ def time_steps(
 
     from dvao.metrics import loss_by_name
     from dvao.nn import ModelConfig, build_model, count_parameters
+    from dvao.nn.measure import autocast
     from dvao.train.optim import ranger
 
     torch.set_num_threads(threads)
@@ -66,7 +67,7 @@ def time_steps(
     for i in range(3 + repeats):
         t0 = time.perf_counter()
         opt.zero_grad(set_to_none=True)
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=amp == "bf16"):
+        with autocast("cpu", "bf16" if amp == "bf16" else "float32"):
             pred = model(opacity=opacity)
         loss_fn(pred.float(), target).backward()
         opt.step()

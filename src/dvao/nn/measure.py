@@ -49,13 +49,17 @@ def synthetic_inputs(
 
 
 def autocast(device: str | torch.device, dtype: str) -> contextlib.AbstractContextManager:
-    """Mixed-precision context for ``dtype`` ("float32" = none, "bf16", "fp16")."""
+    """The one mixed-precision context of dvao: ``dtype`` "bf16" or "fp16" autocast, "float32"
+    (or its alias "off", the training configs' word) plain float32 — an enclosing autocast
+    included, so a float32 region stays float32 wherever it is entered."""
+    dtype = "float32" if dtype == "off" else dtype
     if dtype not in DTYPES:
         raise ValueError(f"unknown dtype {dtype!r}")
     low = DTYPES[dtype]
+    kind = torch.device(device).type
     if low is None:
-        return contextlib.nullcontext()
-    return torch.autocast(torch.device(device).type, dtype=low)
+        return torch.autocast(kind, enabled=False)
+    return torch.autocast(kind, dtype=low)
 
 
 def _sync(device: torch.device) -> None:

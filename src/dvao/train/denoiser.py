@@ -25,6 +25,7 @@ import torch
 
 from dvao.errors import DvaoError
 from dvao.nn.denoiser import AODenoiser, DenoiserConfig, hint_key
+from dvao.nn.measure import autocast
 
 
 @dataclass
@@ -136,7 +137,7 @@ def evaluate(model: AODenoiser, items, threads: int | None = None) -> dict[str, 
     for it in items:
         op = torch.from_numpy(it["opacity"].astype(np.float32))[None, None]
         hint = torch.from_numpy(it["hint"].astype(np.float32))[None, None]
-        with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16):
+        with torch.inference_mode(), autocast("cpu", "bf16"):
             pred = model(op, hint).float()[0, 0].numpy()
         gt = it["ao"].astype(np.float32)
         for prefix, a in (("", pred), ("hint_", hint[0, 0].numpy())):
@@ -263,7 +264,7 @@ def train_denoiser(
         for g in opt.param_groups:
             g["lr"] = _lr(settings, step)
         op, hint, gt = batch(items, settings.patch, settings.batch, rng, settings.augment)
-        with torch.autocast("cpu", dtype=torch.bfloat16):
+        with autocast("cpu", "bf16"):
             pred = model(
                 op.to(memory_format=torch.channels_last_3d),
                 hint.to(memory_format=torch.channels_last_3d),

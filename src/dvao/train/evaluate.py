@@ -104,10 +104,12 @@ def evaluate(
     per_item: list[dict[str, Any]] = []
     from tqdm import tqdm
 
-    autocast = torch.autocast("cpu", dtype=torch.bfloat16, enabled=amp == "bf16")
+    from dvao.nn.measure import autocast
+
+    precision = "bf16" if amp == "bf16" else "float32"
     with torch.no_grad():
         warm = collate([data[0]])
-        with autocast:
+        with autocast("cpu", precision):
             model(**{k: warm[k] for k in model.inputs})
         for i in tqdm(range(len(data)), disable=not progress, desc="evaluate", unit="item"):
             batch = collate([data[i]])
@@ -115,7 +117,7 @@ def evaluate(
             target = batch["ao"][0, 0].numpy()
             row: dict[str, Any] = {"name": names[i]}
             t0 = time.perf_counter()
-            with autocast:
+            with autocast("cpu", precision):
                 pred = model(**{k: batch[k] for k in model.inputs})
             row["model"] = {
                 **ao_metrics(pred.float()[0, 0].numpy(), target),
