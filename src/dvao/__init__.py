@@ -10,12 +10,16 @@ In a notebook::
 
 The functions (:mod:`dvao.api`) are loaded on first use, so ``import dvao`` stays light.
 
-Layers (imports point downwards only):
+Layers (imports point downwards only; ``tests/test_layers.py`` checks it):
 
+- base: :mod:`dvao.errors`, :mod:`dvao.atomic`, :mod:`dvao.serialize`, :mod:`dvao.resources`,
+  :mod:`dvao.samples`, ``dvao._version``
 - compute: :mod:`dvao.volume`, :mod:`dvao.tf`, :mod:`dvao.ao`, :mod:`dvao.nn`,
   :mod:`dvao.metrics`, :mod:`dvao.render`
-- orchestration: :mod:`dvao.data`, :mod:`dvao.train`, :mod:`dvao.infer`
-- edges: :mod:`dvao.cli`, :mod:`dvao.viewer`, :mod:`dvao.bench`
+- orchestration: :mod:`dvao.models`, :mod:`dvao.data`, :mod:`dvao.train`, :mod:`dvao.infer`,
+  :mod:`dvao.compare`
+- edges: :mod:`dvao.cli`, :mod:`dvao.viewer`, :mod:`dvao.bench`, :mod:`dvao.api` and this
+  package face
 """
 
 from dvao._version import __version__
