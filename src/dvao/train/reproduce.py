@@ -997,13 +997,24 @@ def generalization(
             "train_items": results[0]["train"]["train_items"],
             "cells": [str(Path(r["run"]).parent) for r in results],
         }
+    from dvao.data.build import read_manifest
+
+    with_items = {it["source_sha256"] for it in read_manifest(ct_dir)["items"]}
     ct_volumes = sorted(
-        v["name"] for v in record["volumes"] if v["role"] == "train" and v["modality"] == "CT"
+        v["name"]
+        for v in record["volumes"]
+        if v["role"] == "train" and v["modality"] == "CT" and v["sha256"] in with_items
+    )
+    ct_without = sorted(
+        v["name"]
+        for v in record["volumes"]
+        if v["role"] == "train" and v["modality"] == "CT" and v["sha256"] not in with_items
     )
     result = {
         "format": "dvao-reproduce-generalization",
         "settings": study.common() | {"strategy": strategy, "loss": BEST_LOSS},
         "ct_training_volumes": ct_volumes,
+        "ct_volumes_without_items": ct_without,
         "dataset": _dataset_brief(record),
         "models": out,
         "paper": PAPER_GENERALIZATION,
@@ -1126,7 +1137,12 @@ def format_generalization(r: dict[str, Any]) -> str:
     lines = [
         f"Sect. 4.4 ({r['settings']['strategy']}, {r['settings']['loss']}, "
         f"{r['settings']['size']}³, F = {r['settings']['filters']}, {r['settings']['steps']} steps, "
-        f"seeds {r['settings']['seeds']}); CT training volumes: {', '.join(r['ct_training_volumes'])}",
+        f"seeds {r['settings']['seeds']}); CT volumes with items: {', '.join(r['ct_training_volumes'])}"
+        + (
+            f" (no usable random TF: {', '.join(r['ct_volumes_without_items'])})"
+            if r.get("ct_volumes_without_items")
+            else ""
+        ),
         "",
         "| test volume | modality | CT-only SSIM-2D | CT-only MSE | all-data SSIM-2D | all-data MSE |",
         "|---|---|---|---|---|---|",
