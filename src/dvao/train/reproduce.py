@@ -997,7 +997,7 @@ def generalization(
             "train_items": results[0]["train"]["train_items"],
             "cells": [str(Path(r["run"]).parent) for r in results],
         }
-    from dvao.data.build import read_manifest
+    from dvao.data.manifest import read_manifest
 
     with_items = {it["source_sha256"] for it in read_manifest(ct_dir)["items"]}
     ct_volumes = sorted(
