@@ -3,6 +3,8 @@
 Each shipped model is a folder beside this file (weights, ``config.json``, ``MODEL_CARD.md``):
 
 - ``denoiser/``: the default learned AO (:mod:`dvao.nn.denoiser`; what ``--method dvao`` runs);
+- ``denoiser-mc8/``: the previous default, the same network on an 8-ray hint at the ground
+  truth's step (``--method dvao:denoiser-mc8``; kept for the ablation on the validation set);
 - ``paper/``: the paper's DVAO network (Preclassified U-Net, 64³ crops; ``--method dvao:paper``).
 
 A model is named by one of these names, ``default``, or a path (model folder, training run or
@@ -18,7 +20,7 @@ from dvao.errors import DvaoError
 DEFAULT_MODEL = "denoiser"
 """The shipped model that ``default`` names."""
 
-SHIPPED = ("denoiser", "paper")
+SHIPPED = ("denoiser", "denoiser-mc8", "paper")
 
 
 def shipped_model_dir(name: str) -> Path:
