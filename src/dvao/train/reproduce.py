@@ -572,8 +572,9 @@ def score_model(
 ) -> dict[str, Any]:
     """SSIM-2D, SSIM-3D, MSE and forward time of a model over every item of ``test_dir``.
 
-    Time: each item's forward pass after one warm-up pass (synchronised on CUDA); for the explicit
-    strategies also the decoder alone on a cached encoding (``decode_ms``: what a TF edit costs).
+    Time: each item's forward pass after one warm-up pass (synchronised on CUDA); for the
+    strategies whose encoder reads the intensity alone (all but Preclassified) also the decoder on
+    a cached encoding (``decode_ms``: what a TF edit costs).
     """
     import torch
 
@@ -591,7 +592,7 @@ def score_model(
         raise DvaoError(f"{test_dir}: no test items")
     data = AODataset(test_dir, names, cache=False)
     dtype = torch.float16 if amp == "fp16" else torch.bfloat16
-    explicit = model.injection.encoder_input == "intensity"
+    explicit = model.injection.encoder_input == "intensity"  # the encoding survives a TF edit
 
     def sync() -> None:
         if dev.type == "cuda":
