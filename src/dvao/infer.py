@@ -198,7 +198,7 @@ class Denoiser:
         self.hint_step = self.model.config.hint_step
 
     def __call__(
-        self, volume: Volume, tf: TransferFunction, progress: bool = False, cancel=None
+        self, volume: Volume, tf: TransferFunction, progress=False, cancel=None
     ) -> np.ndarray:
         """AO on ``volume``'s grid (normalised volume, normalised-space TF)."""
         import torch
@@ -249,7 +249,7 @@ METHOD_HELP = (
     "mc (ground truth, 512 rays), mc-N (Monte Carlo with N rays; mc-N@S: at step S, default "
     "0.5), mc-N+filter (then a guided "
     "filter), lao / lao-N (Hernell's LAO, spread light; default 32 rays), lao-boundary[-N] "
-    "(= mc-N), dvao[:MODEL] (learned; MODEL = default, denoiser, paper or a path), auto "
+    "(= mc-N), dvao[:MODEL] (learned; MODEL = default, denoiser, denoiser-mc8, paper or a path), auto "
     "(the fastest method whose benchmarked SSIM-2D ≥ 0.90 at the nearest grid)"
 )
 
@@ -378,7 +378,7 @@ def ambient_occlusion(
     step: float | None = None,
     device: str = "cpu",
     precision: str = DEFAULT_PRECISION,
-    progress: bool = False,
+    progress=False,
     cancel=None,
     unit: float | None = None,
     diagonal: float | None = None,

@@ -28,7 +28,7 @@ def workload(seconds: float):
     """Returns an array of the TF's opacity after ``seconds``, checking ``cancel`` every 5 ms."""
     calls = []
 
-    def compute(method, tf, cancel):
+    def compute(method, tf, cancel, progress):
         calls.append(method)
         if method == "dvao":
             raise Unavailable("no model installed")
@@ -177,19 +177,20 @@ def test_ids_keep_increasing_across_volumes():
         new.close()
 
 
-def test_progress_events_count_the_cancel_checks_of_the_last_finished_run():
-    """Issue 14 item 7: a stage reports progress while it runs; once a run of the method has
-    finished, ``fraction`` is the share of its ``cancel()`` checks done so far."""
+def test_progress_events_carry_the_part_of_the_work_the_compute_reports():
+    """A stage reports progress while it runs: ``fraction`` is ``done / total`` as the compute
+    function reports it (the kernels do, after each chunk), from the first run on; ``estimate``
+    is the last finished run's seconds."""
     from dvao.viewer import jobs as jobs_module
     from dvao.viewer import protocol
 
-    def compute(method, tf, cancel):  # 11 checks, 0.12 s apart: 10 equal chunks of work
-        for _ in range(10):
+    def compute(method, tf, cancel, progress):  # 10 equal chunks of 0.12 s
+        progress(0, 10)
+        for i in range(10):
             if cancel():
                 raise Stopped()
             time.sleep(0.12)
-        if cancel():
-            raise Stopped()
+            progress(i + 1, 10)
         return np.zeros((2, 2, 2), np.float32)
 
     jobs = AOJobs(compute)
@@ -208,9 +209,10 @@ def test_progress_events_count_the_cancel_checks_of_the_last_finished_run():
     p2 = [e for e in second if e["state"] == "progress"]
     # At most one event per PROGRESS_EVERY seconds: about 1.2 s / 0.25 s of them.
     assert 3 <= len(p1) <= 1.2 / jobs_module.PROGRESS_EVERY + 1, p1
-    assert all(e["fraction"] is None and e["estimate"] is None for e in p1)
+    assert all(e["estimate"] is None for e in p1)
     took = first[-1]["seconds"]
     assert all(e["estimate"] == pytest.approx(took, abs=1e-3) for e in p2)
-    for e in p2:  # fraction = (checks - 1) / 10, about elapsed / 1.2 s
+    for e in p1 + p2:  # fraction = chunks done / 10, about elapsed / 1.2 s, below 1
+        assert 0 <= e["fraction"] < 1
         assert e["fraction"] == pytest.approx(e["seconds"] / took, abs=0.15), (e, took)
     assert [e["state"] for e in second][0] == "running" and second[-1]["state"] == "done"

@@ -371,8 +371,8 @@ def test_dvao_answers_first_then_the_ground_truth_replaces_it(tmp_path):
 
 
 def test_ground_truth_reports_progress_from_the_real_kernel():
-    """Issue 14 item 7: while the real Monte Carlo kernel runs, progress events arrive; after one
-    finished run they carry the part done (counted ``cancel()`` checks) and its duration."""
+    """While the real Monte Carlo kernel runs, progress events arrive carrying the part done (the
+    kernel's own row count) from the first run on, and after one finished run its duration."""
     from dvao.viewer import protocol
 
     volume = normalize(Volume(sphere(64)))
@@ -392,7 +392,8 @@ def test_ground_truth_reports_progress_from_the_real_kernel():
         first, second = runs
         took = first[-1]["seconds"]
         assert took > 0.5, took  # long enough for progress events to be due
-        assert all(e["fraction"] is None for e in first if e["state"] == "progress")
+        early = [e["fraction"] for e in first if e["state"] == "progress"]
+        assert early and all(0 <= f < 1 for f in early) and early == sorted(early), first
         progress = [e for e in second if e["state"] == "progress"]
         assert progress, second
         fractions = [e["fraction"] for e in progress]

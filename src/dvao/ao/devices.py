@@ -13,6 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from dvao.ao._slabs import Progress
 from dvao.ao.settings import AOSettings
 from dvao.errors import DvaoError
 
@@ -42,7 +43,7 @@ def march_on_device(
     unit: float | None,
     diagonal: float | None,
     device: str,
-    progress: bool,
+    progress: Progress,
     cancel: Callable[[], bool] | None,
 ) -> np.ndarray:
     """Run the PyTorch or Triton marcher for a non-``"cpu"`` device (see the module docstring)."""

@@ -20,6 +20,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from dvao.ao._slabs import Progress
 from dvao.ao.numba_backend import march
 from dvao.ao.settings import AOSettings
 from dvao.errors import DvaoError
@@ -44,7 +45,7 @@ def local_ambient_occlusion(
     unit: float | None = None,
     diagonal: float | None = None,
     device: str = "cpu",
-    progress: bool = False,
+    progress: Progress = False,
     cancel: Callable[[], bool] | None = None,
 ) -> np.ndarray:
     """LAO volume, float32 ``[z, y, x]`` in ``[0, 1]`` (1 = unoccluded).

@@ -7,6 +7,7 @@ from functools import partial
 
 import numpy as np
 
+from dvao.ao._slabs import Progress
 from dvao.ao.lao import LAO_PRESETS, local_ambient_occlusion
 from dvao.ao.monte_carlo import monte_carlo_ao
 from dvao.ao.settings import GROUND_TRUTH, AOSettings
@@ -35,7 +36,7 @@ def ambient_occlusion(
     settings: AOSettings | None = None,
     *,
     device: str = "cpu",
-    progress: bool = False,
+    progress: Progress = False,
     unit: float | None = None,
     diagonal: float | None = None,
     cancel: Callable[[], bool] | None = None,

@@ -9,6 +9,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from dvao.ao._slabs import Progress
 from dvao.ao.numba_backend import march
 from dvao.ao.settings import GROUND_TRUTH, AOSettings
 
@@ -22,7 +23,7 @@ def monte_carlo_ao(
     unit: float | None = None,
     diagonal: float | None = None,
     device: str = "cpu",
-    progress: bool = False,
+    progress: Progress = False,
     cancel: Callable[[], bool] | None = None,
 ) -> np.ndarray:
     """Ground-truth ambient occlusion by ray marching (``docs/ao.md``).
@@ -39,7 +40,8 @@ def monte_carlo_ao(
             (and may pass a larger ``settings.step``; opacities are then corrected).
         device: ``"cpu"`` (numba kernel), ``"cuda"`` (Triton kernel, or PyTorch without Triton)
             or ``"torch-cpu"`` (:mod:`dvao.ao.devices`).
-        progress: show a progress bar on stderr.
+        progress: ``True`` for a progress bar on stderr, or a callable ``progress(done, total)``
+            (:mod:`dvao.ao._slabs`).
         cancel: called between chunks of rows (~0.2 s); when it returns True, :class:`Cancelled` is raised.
 
     Returns:

@@ -38,7 +38,7 @@ import numpy as np
 from numba import njit, prange, set_parallel_chunksize
 
 from dvao.ao._simd import LANES, ROWS, tile_step_occlusion, tile_step_spread
-from dvao.ao._slabs import Cancelled
+from dvao.ao._slabs import Cancelled, Progress, ProgressMeter
 from dvao.ao.directions import ray_directions
 from dvao.ao.rays import ray_tables
 from dvao.ao.settings import AOSettings, check_inputs, corrected_lut, ray_geometry
@@ -308,7 +308,7 @@ def march(
     spread: bool,
     unit: float | None,
     diagonal: float | None,
-    progress: bool,
+    progress: Progress,
     cancel: Callable[[], bool] | None,
     desc: str,
 ) -> np.ndarray:
@@ -349,11 +349,7 @@ def march(
         tables.x_lo,
         tables.x_hi,
     )
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=Z * Y, desc=desc, unit="row", leave=False)
+    meter = ProgressMeter(progress, Z * Y, desc=desc, unit="row")
     previous_chunksize = set_parallel_chunksize(1)  # dynamic: groups differ widely in work
     try:
         for q0 in range(0, groups, chunk):
@@ -371,12 +367,10 @@ def march(
                 dead,
                 out,
             )
-            if bar is not None:
-                bar.update(sum(min(ROWS, Y - (q % -(-Y // ROWS)) * ROWS) for q in range(q0, q1)))
+            meter.update(sum(min(ROWS, Y - (q % -(-Y // ROWS)) * ROWS) for q in range(q0, q1)))
     finally:
         set_parallel_chunksize(previous_chunksize)
-        if bar is not None:
-            bar.close()
+        meter.close()
     if cancel is not None and cancel():
         raise Cancelled(f"{desc} cancelled")
     np.clip(out, 0.0, 1.0, out=out)

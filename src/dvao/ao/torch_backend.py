@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from dvao.ao._slabs import Cancelled, slabs
+from dvao.ao._slabs import Cancelled, Progress, slabs
 from dvao.ao.directions import ray_directions
 from dvao.ao.rays import ray_tables
 from dvao.ao.settings import AOSettings, check_inputs, corrected_lut, ray_geometry
@@ -36,7 +36,7 @@ def torch_march(
     unit: float | None = None,
     diagonal: float | None = None,
     device: str = "cuda",
-    progress: bool = False,
+    progress: Progress = False,
     cancel: Callable[[], bool] | None = None,
     slab_voxels: int = 1 << 22,
 ) -> np.ndarray:

@@ -22,7 +22,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from dvao.ao._slabs import slabs
+from dvao.ao._slabs import Progress, slabs
 from dvao.ao.directions import ray_directions
 from dvao.ao.rays import ray_tables
 from dvao.ao.settings import AOSettings, check_inputs, corrected_lut, ray_geometry
@@ -157,7 +157,7 @@ def triton_march(
     unit: float | None = None,
     diagonal: float | None = None,
     device: str = "cuda",
-    progress: bool = False,
+    progress: Progress = False,
     cancel: Callable[[], bool] | None = None,
     slab_samples: float = 4e9,
 ) -> np.ndarray:

@@ -11,14 +11,12 @@ events so that the client can fetch the AO volume belonging to a ``done`` event.
 
 *Progress.* While a stage runs, ``progress`` events (at most one per :data:`PROGRESS_EVERY`
 seconds) carry the seconds so far, ``estimate`` (the seconds the last finished run of that method
-took, None before one) and ``fraction`` (the part of the work done, None before a finished run).
-The AO kernels take only a bool for their progress bar (``dvao.infer.ambient_occlusion(...,
-progress=True)`` draws a tqdm bar on stderr), but they call ``cancel()`` once per chunk of work
-(the CPU marcher before each chunk of rows and once at the end, the device backends once per
-slab), and for one method on one grid the number of chunks does not depend on the TF. So a run's
-``cancel()`` checks are counted, and ``fraction`` is ``(checks so far − 1) / (checks of the last
-finished run − 1)``, below 1 until the stage is done. (A learned method's checks come from its
-Monte Carlo hint; its network pass, after the last check, shows as time only.)
+took, None before one) and ``fraction`` (the part of the work done, None while unknown). The
+compute function gets a ``progress(done, total)`` callable, which it hands to the front door
+(``dvao.infer.ambient_occlusion(..., progress=...)``): the AO kernels call it after each chunk
+of work (``dvao.ao._slabs``), so ``fraction = done / total`` from the first run on, kept below 1
+until the stage is done. (A learned method reports its Monte Carlo hint's progress; its network
+pass, after the hint, shows as time only.)
 """
 
 from __future__ import annotations
@@ -33,8 +31,11 @@ import numpy as np
 from dvao.errors import DvaoError
 from dvao.tf.transfer_function import TransferFunction
 
-Compute = Callable[[str, TransferFunction, Callable[[], bool]], np.ndarray]
-"""``compute(method, tf, cancel) -> AO array [z, y, x]``; raises when ``cancel()`` turns True."""
+Compute = Callable[
+    [str, TransferFunction, Callable[[], bool], Callable[[int, int], None]], np.ndarray
+]
+"""``compute(method, tf, cancel, progress) -> AO array [z, y, x]``; raises when ``cancel()``
+turns True; calls ``progress(done, total)`` as its work advances (it may never call it)."""
 
 KEEP_EVENTS = 256
 KEEP_RESULTS = 4
@@ -85,7 +86,6 @@ class AOJobs:
         self._results: dict[int, np.ndarray] = {}
         self._seq = _current("seq")  # the newest event's number
         self._closed = False
-        self._checks: dict[str, int] = {}  # method -> cancel() checks of its last finished run
         self._took: dict[str, float] = {}  # method -> seconds of its last finished run
         self._thread = threading.Thread(target=self._work, name="dvao-ao-jobs", daemon=True)
         self._thread.start()
@@ -214,37 +214,43 @@ class AOJobs:
                     self._busy = False
                     self._cond.notify_all()
 
-    def _progress(self, job: int, method: str, start: float) -> tuple[Callable[[], bool], list]:
-        """The ``cancel()`` callable of one stage, counting its checks and emitting ``progress``
-        events (module docstring); returns it and the one-item list holding the count."""
-        checks = [0]
+    def _progress(
+        self, job: int, method: str, start: float
+    ) -> tuple[Callable[[], bool], Callable[[int, int], None]]:
+        """The ``cancel()`` and ``progress(done, total)`` callables of one stage; both emit
+        ``progress`` events, at most one per :data:`PROGRESS_EVERY` (module docstring)."""
         last_emit = [start]
-        expected = self._checks.get(method)
+        fraction: list[float | None] = [None]
         estimate = self._took.get(method)
+
+        def tick() -> None:
+            now = time.perf_counter()
+            if now - last_emit[0] < PROGRESS_EVERY:
+                return
+            last_emit[0] = now
+            with self._cond:
+                if self._job == job:
+                    self._emit(
+                        job,
+                        method,
+                        "progress",
+                        seconds=now - start,
+                        message=f"{method} AO: {now - start:.1f} s",
+                        extra={"fraction": fraction[0], "estimate": estimate},
+                    )
 
         def cancel() -> bool:
             if self._job != job:
                 return True
-            checks[0] += 1
-            now = time.perf_counter()
-            if now - last_emit[0] >= PROGRESS_EVERY:
-                last_emit[0] = now
-                fraction = None
-                if expected is not None and expected > 1:
-                    fraction = round(min(0.99, (checks[0] - 1) / (expected - 1)), 3)
-                with self._cond:
-                    if self._job == job:
-                        self._emit(
-                            job,
-                            method,
-                            "progress",
-                            seconds=now - start,
-                            message=f"{method} AO: {now - start:.1f} s",
-                            extra={"fraction": fraction, "estimate": estimate},
-                        )
+            tick()
             return False
 
-        return cancel, checks
+        def progress(done: int, total: int) -> None:
+            if total > 0:
+                fraction[0] = round(min(0.99, max(0.0, done / total)), 3)
+            tick()
+
+        return cancel, progress
 
     def _run_job(self, job: int, tf: TransferFunction, stages: list[str]) -> None:
         def stale() -> bool:
@@ -260,9 +266,9 @@ class AOJobs:
                     return
                 self._emit(job, method, "running", extra={"estimate": self._took.get(method)})
             start = time.perf_counter()
-            cancel, checks = self._progress(job, method, start)
+            cancel, progress = self._progress(job, method, start)
             try:
-                ao = np.asarray(self._compute(method, tf, cancel), dtype=np.float32)
+                ao = np.asarray(self._compute(method, tf, cancel, progress), dtype=np.float32)
             except Exception as exc:
                 seconds = time.perf_counter() - start
                 with self._cond:
@@ -286,7 +292,6 @@ class AOJobs:
                 if stale():
                     self._emit_superseded(job, method, seconds)
                     return
-                self._checks[method] = checks[0]
                 self._took[method] = seconds
                 self._emit(
                     job,

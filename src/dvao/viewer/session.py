@@ -191,12 +191,13 @@ class Session:
             return Method("mc", rays=self.config.gt_rays)
         raise DvaoError(f"unknown AO method {mode!r}")
 
-    def compute_ao(self, method: str, tf: TransferFunction, cancel) -> np.ndarray:
-        """AO of the AO grid for ``tf`` in viewer mode ``method``, through the one front door."""
+    def compute_ao(self, method: str, tf: TransferFunction, cancel, progress=False) -> np.ndarray:
+        """AO of the AO grid for ``tf`` in viewer mode ``method``, through the one front door;
+        ``progress(done, total)`` hears the kernel's progress (:mod:`dvao.viewer.jobs`)."""
         from dvao.infer import ambient_occlusion
 
         m = self.front_door_method(method)
-        kw: dict[str, Any] = {"cancel": cancel, "device": self.config.device}
+        kw: dict[str, Any] = {"cancel": cancel, "progress": progress, "device": self.config.device}
         if m.family == "dvao":
             try:
                 return ambient_occlusion(

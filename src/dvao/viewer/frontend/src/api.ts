@@ -17,7 +17,7 @@ export interface AOEvent {
   reduced: boolean;
   message: string;
   final: boolean;
-  fraction?: number | null; // progress: the part of the stage done (null before a finished run)
+  fraction?: number | null; // progress: the part of the stage done (null while unknown)
   estimate?: number | null; // running, progress: seconds the last finished run took
 }
 
