@@ -47,6 +47,7 @@ DEFAULT_METHODS = (
     "mc-8+filter",
     "mc-16+filter",
     "dvao",
+    "dvao:denoiser-mc8",
     "dvao:paper",
 )
 REPO_SET = Path(__file__).resolve().parents[3] / "docs" / "benchmarks" / "validation.json"

@@ -11,7 +11,7 @@ One item = one ``.safetensors`` file (atomic), tensors float16 ``[Z, Y, X]``:
 =============== ====================================================================
 ``opacity``     ``lut(intensity)``: the TF's opacity at each voxel (reference step)
 ``hint_K``      Monte Carlo AO with K Fibonacci rays (K in 4, 8, 16), same settings otherwise
-``hint_K_stepS`` the same with K rays at step S (16 and 32 rays at step 1; :func:`hint_key`)
+``hint_K_stepS`` the same with K rays at step S (16 and 32 at step 1, 24 at 1.5; :func:`hint_key`)
 ``ao``          ground truth: 512 rays (``dvao.ao.GROUND_TRUTH``)
 =============== ====================================================================
 
@@ -39,7 +39,7 @@ from dvao.errors import DvaoError
 from dvao.serialize import json_default
 
 META_KEY = "dvao_denoise_item"
-HINTS = ((4, 0.5), (8, 0.5), (16, 0.5), (16, 1.0), (32, 1.0))
+HINTS = ((4, 0.5), (8, 0.5), (16, 0.5), (16, 1.0), (32, 1.0), (24, 1.5))
 """``(rays, step)`` of the few-ray hints an item holds (:func:`dvao.nn.denoiser.hint_key`)."""
 HINT_RAYS = (4, 8, 16)
 """Ray counts of the hints at the ground truth's step (the first items' set)."""
