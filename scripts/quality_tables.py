@@ -32,7 +32,37 @@ for grid, m in s.items():
         f"{m64['seconds'] / 2:.3f}: {'yes' if d['seconds'] <= m64['seconds'] / 2 else 'no'} |"
     )
 print()
-methods = [learned, "mc-8", "mc-16", "mc-32", "mc-64", "mc-8+filter", "dvao:paper"]
+# Against the whole Monte Carlo front, both steps (mc-N and mc-N@S, no filter): the best Monte
+# Carlo SSIM-2D within the learned method's time, and the fastest Monte Carlo at least as good.
+print("| grid | learned SSIM-2D / s | best MC within its time | fastest MC at least as good |")
+print("|---|---|---|---|")
+for grid, m in s.items():
+    if learned not in m:
+        continue
+    d = m[learned]
+    mc = {k: v for k, v in m.items() if k.startswith("mc-") and "+" not in k}
+    within = [(v["ssim2d"], k) for k, v in mc.items() if v["seconds"] <= d["seconds"]]
+    better = [(v["seconds"], k) for k, v in mc.items() if v["ssim2d"] >= d["ssim2d"]]
+    w = max(within, default=None)
+    b = min(better, default=None)
+    print(
+        f"| {grid} | {d['ssim2d']:.4f} / {d['seconds']:.3f} | "
+        + (f"{w[1]}: {w[0]:.4f}" if w else "none")
+        + " | "
+        + (f"{b[1]}: {mc[b[1]]['ssim2d']:.4f} in {b[0]:.3f} s" if b else "none")
+        + " |"
+    )
+print()
+methods = [
+    learned,
+    "mc-16@1",
+    "mc-16",
+    "mc-32",
+    "mc-64",
+    "mc-64@1",
+    "dvao:denoiser-mc8",
+    "dvao:paper",
+]
 print("| grid | volume | " + " | ".join(methods) + " |")
 print("|---|---|" + "---|" * len(methods))
 recs = doc["records"]
