@@ -19,3 +19,12 @@ def json_default(o: Any) -> Any:
     if isinstance(o, tuple | set):
         return list(o)
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def json_default_or_str(o: Any) -> Any:
+    """:func:`json_default`, with ``str(o)`` for anything else (TF files: ``meta`` may hold any
+    value, written as its text rather than refused)."""
+    try:
+        return json_default(o)
+    except TypeError:
+        return str(o)

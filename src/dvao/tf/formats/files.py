@@ -9,11 +9,11 @@ from pathlib import Path
 
 from dvao.atomic import atomic_write_text
 from dvao.errors import DvaoError
+from dvao.serialize import json_default_or_str
 from dvao.tf.formats.common import MAX_BYTES, READ_FORMATS, WRITE_FORMATS, ColorMap
 from dvao.tf.formats.inviwo import read_itf, write_itf
 from dvao.tf.formats.paraview import (
     colors_from_document,
-    json_default,
     parse_json,
     tf_from_document,
     tf_to_document,
@@ -183,7 +183,8 @@ def dumps_tf(tf: TransferFunction, format: str = "dvao") -> str:
     if format in ("dvao", "paraview"):  # one key per line, point lists on one line
         doc = tf_to_document(tf, format)
         items = (
-            f"  {json.dumps(k)}: {json.dumps(v, default=json_default)}" for k, v in doc.items()
+            f"  {json.dumps(k)}: {json.dumps(v, default=json_default_or_str)}"
+            for k, v in doc.items()
         )
         return "[\n {\n" + ",\n".join(items) + "\n }\n]\n"
     if format == "itf":

@@ -260,16 +260,6 @@ def _drop_inner_repeats(rows: np.ndarray) -> np.ndarray:
     return rows[~inner] if inner.any() else rows
 
 
-def json_default(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, tuple | set):
-        return list(o)
-    return str(o)
-
-
 # A string literal (kept) or a comma before a closing bracket (dropped).
 _TRAILING_COMMA = re.compile(r'("(?:[^"\\]|\\.)*")|,(\s*[\]}])')
 
