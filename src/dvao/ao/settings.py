@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dvao.errors import DvaoError
+from dvao.volume.world import world_frame
 
 MAX_RAYS = 1 << 16
 """Upper bound on rays per voxel (beyond it the estimate is converged and the tables get huge)."""
@@ -116,14 +117,7 @@ def ray_geometry(
         diagonal: mm; the diagonal that ``ray_length_factor`` multiplies; default this grid's box
             diagonal. A dataset builder passes the original full volume's diagonal.
     """
-    spacing = tuple(float(s) for s in spacing)
-    if len(spacing) != 3 or not all(math.isfinite(s) and s > 0 for s in spacing):
-        raise DvaoError(f"spacing must be three positive numbers (dz, dy, dx) in mm, got {spacing}")
-    unit = min(spacing) if unit is None else float(unit)
-    if not (math.isfinite(unit) and unit > 0):
-        raise DvaoError(f"unit must be a positive length in mm, got {unit}")
-    s = tuple(sp / unit for sp in spacing)
-    box = tuple(n * sa for n, sa in zip(shape, s))
+    s, box = world_frame(shape, spacing, unit)
     if diagonal is None:
         diag = math.sqrt(sum(b * b for b in box))
     else:

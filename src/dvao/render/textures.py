@@ -15,6 +15,7 @@ import torch.nn.functional as F
 from dvao.errors import DvaoError
 from dvao.render.settings import RenderSettings
 from dvao.tf.transfer_function import TransferFunction
+from dvao.volume.world import world_frame
 
 
 @dataclass
@@ -67,12 +68,8 @@ def as_volume_tensor(data, what: str) -> torch.Tensor:
 
 def world_box(shape: tuple[int, int, int], spacing) -> tuple[float, float, float]:
     """``B = (X·sx, Y·sy, Z·sz)`` for a ``[Z, Y, X]`` grid with spacing ``(dz, dy, dx)`` in mm."""
-    spacing = tuple(float(s) for s in spacing)
-    if len(spacing) != 3 or not all(math.isfinite(s) and s > 0 for s in spacing):
-        raise DvaoError(f"spacing must be three positive numbers (dz, dy, dx), got {spacing}")
-    m = min(spacing)
-    sz, sy, sx = (s / m for s in spacing)
-    return (shape[2] * sx, shape[1] * sy, shape[0] * sz)
+    bz, by, bx = world_frame(shape, spacing)[1]
+    return (bx, by, bz)
 
 
 def prepare_textures(
@@ -84,13 +81,14 @@ def prepare_textures(
 ) -> VolumeTextures:
     """Build the textures (gradient by central differences, occlusion = 1 − AO) and TF tables."""
     device, dtype = intensity.device, intensity.dtype
-    box = world_box(tuple(intensity.shape), spacing)
-    m = min(float(s) for s in spacing)
-    world_spacing = [float(s) / m for s in spacing]
+    world_spacing, (bz, by, bx) = world_frame(tuple(intensity.shape), spacing)
+    box = (bx, by, bz)
     attributes = []
     if settings.shading:
         # Central differences inside, one-sided at the faces, per world unit.
-        gz, gy, gx = torch.gradient(intensity, spacing=world_spacing, dim=(0, 1, 2), edge_order=1)
+        gz, gy, gx = torch.gradient(
+            intensity, spacing=list(world_spacing), dim=(0, 1, 2), edge_order=1
+        )
         attributes += [gx, gy, gz]
     occlusion = None
     if ao is not None:

@@ -5,6 +5,7 @@ import { type CameraState, defaultCamera, orbit, panBy, type Vec3, zoomBy } from
 import { defaultSettings, Renderer, type RenderSettings } from "./renderer";
 import { TFEditor } from "./tfeditor";
 import { COLOR_MAPS, lookupTable, type TFMessage, TFModel } from "./tfmodel";
+import { worldBox } from "./volume";
 
 const $ = <T extends HTMLElement = HTMLElement>(id: string) => document.getElementById(id) as T;
 const METHOD_NAMES: Record<string, string> = { none: "none", auto: "auto", lao: "LAO", dvao: "DVAO", mc: "ground truth" };
@@ -209,11 +210,6 @@ function setTF(message: TFMessage): void {
 }
 
 // --------------------------------------------------------------------------------- volume
-function worldBox(shape: number[], spacing: number[]): Vec3 {
-  const m = Math.min(...spacing);
-  return [shape[2] * spacing[2] / m, shape[1] * spacing[1] / m, shape[0] * spacing[0] / m];
-}
-
 async function loadVolume(info: any): Promise<void> {
   state.info = info;
   state.box = worldBox(info.shape, info.spacing);

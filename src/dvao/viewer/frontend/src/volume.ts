@@ -1,4 +1,13 @@
-// Volume helpers: float16 decoding and the central-difference gradient of dvao.render.
+// Volume helpers: the world box, float16 decoding and the central-difference gradient of dvao.render.
+
+/**
+ * World box (Bx, By, Bz) of a [Z, Y, X] grid with spacing (dz, dy, dx) in mm, in world units of the
+ * smallest spacing (dvao.volume.world; the cases in test/world_box_cases.json are shared with it).
+ */
+export function worldBox(shape: number[], spacing: number[]): [number, number, number] {
+  const m = Math.min(...spacing);
+  return [shape[2] * spacing[2] / m, shape[1] * spacing[1] / m, shape[0] * spacing[0] / m];
+}
 /** IEEE half-precision bits -> number. */
 export function halfToFloat(h: number): number {
   const s = h & 0x8000 ? -1 : 1;

@@ -1,6 +1,21 @@
 import assert from "node:assert/strict";
+import { readFileSync } from "node:fs";
 import { test } from "node:test";
-import { decodeHalf, gradient, halfToFloat } from "../src/volume";
+import { decodeHalf, gradient, halfToFloat, worldBox } from "../src/volume";
+
+// The same cases are checked against dvao.volume.world (tests/volume/test_world_box.py).
+const boxCases = JSON.parse(readFileSync(new URL("../test/world_box_cases.json", import.meta.url), "utf8")).cases;
+
+test("world box agrees with the shared cases", () => {
+  assert.ok(boxCases.length >= 5);
+  for (const c of boxCases) {
+    const box = worldBox(c.shape, c.spacing);
+    for (let i = 0; i < 3; i++) {
+      assert.ok(Math.abs(box[i] - c.box[i]) <= 1e-12 * Math.abs(c.box[i]),
+        `${JSON.stringify(c)}: got ${JSON.stringify(box)}`);
+    }
+  }
+});
 
 test("float16 decoding", () => {
   assert.equal(halfToFloat(0x3c00), 1);
