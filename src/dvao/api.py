@@ -55,9 +55,10 @@ def read_tf(path: PathLike | str, volume: Volume | None = None) -> TransferFunct
     from dvao.tf.presets import PRESETS, preset
 
     tf = preset(str(path)) if not tf_spec_exists(path) and str(path) in PRESETS else _read(path)
-    if volume is not None and tf.data_range is not None:
-        norm = volume.meta["normalization"]
-        tf = tf.to_normalized(norm["low"], norm["high"])
+    if volume is not None:
+        from dvao.tf.space import tf_on_volume
+
+        tf = tf_on_volume(tf, volume, str(path))
     return tf
 
 

@@ -1,18 +1,11 @@
 """Reading a TF file for a particular volume (shared by ``ao``, ``render``, ``predict``, ``compare``).
 
-The rule: a TF stored in normalised space applies to the normalised volume as it is; a TF
-stored in data space (native JSON with ``"space": "data"``, Slicer files, Inviwo absolute positions)
-is re-expressed on the volume's normalisation, so that a data value keeps its opacity.
+The rule, and what the TF becomes: :mod:`dvao.tf.space`.
 """
 
 from __future__ import annotations
 
 from dvao.errors import DvaoError
-
-
-def is_data_space(tf) -> bool:
-    """True when ``tf``'s positions stand for data values of some range (see module docstring)."""
-    return tf.data_range is not None
 
 
 def tf_for_volume(path: str, volume):
@@ -22,7 +15,7 @@ def tf_for_volume(path: str, volume):
     """
 
     from dvao.tf.formats import read_tf, tf_spec_exists
-    from dvao.volume import normalization_of
+    from dvao.tf.space import tf_on_volume
 
     if not tf_spec_exists(path):
         from dvao.tf import presets
@@ -35,13 +28,4 @@ def tf_for_volume(path: str, volume):
             )
     else:
         tf = read_tf(path)
-    if is_data_space(tf):
-        norm = normalization_of(volume)
-        if not norm["high"] > norm["low"]:  # a constant volume: min-max has no range to map
-            source = volume.meta.get("source") or "the volume"
-            raise DvaoError(
-                f"{source}: every voxel holds {norm['low']:g}, so the data-unit TF {path} has no "
-                "intensity range to be placed on; give --window LOW HIGH in data units"
-            )
-        tf = tf.to_normalized(norm["low"], norm["high"])
-    return tf
+    return tf_on_volume(tf, volume, path, hint="give --window LOW HIGH in data units")

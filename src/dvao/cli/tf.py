@@ -175,8 +175,10 @@ def run_show(args: argparse.Namespace) -> int:
         volume = volume_from_args(args, args.volume)
         intensity = volume.data
         norm = volume.meta["normalization"]
-        if tf.data_range is not None and norm["high"] > norm["low"]:
-            tf = tf.to_normalized(norm["low"], norm["high"])
+        if norm["high"] > norm["low"]:  # a constant volume: the TF is plotted as it is
+            from dvao.tf.space import tf_on_volume
+
+            tf = tf_on_volume(tf, volume)
     plot_tf(tf, intensity, path=args.output)
     return 0
 

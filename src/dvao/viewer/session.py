@@ -122,10 +122,9 @@ class Session:
     # ------------------------------------------------------------------ TFs
     def normalized_tf(self, tf: TransferFunction) -> TransferFunction:
         """A TF in data space (``data_range`` set) re-expressed on this volume's normalisation."""
-        if tf.data_range is None:
-            return tf
-        norm = self.volume.meta["normalization"]
-        return tf.to_normalized(norm["low"], norm["high"])
+        from dvao.tf.space import tf_on_volume
+
+        return tf_on_volume(tf, self.volume)
 
     def first_tf(self) -> TransferFunction:
         """The TF this volume opens with when the user gave none: chosen from its data range and
