@@ -27,13 +27,14 @@ from typing import Any
 import numpy as np
 
 from dvao.bench._method import machine_info, measure, write_json
+from dvao.samples import SAMPLE_VOLUME
 
 SHARED = Path(
     os.environ.get(
         "DVAO_SHARED_DATA", Path(__file__).resolve().parents[3].parent / "shared" / "data"
     )
 )
-SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "bone_128x128x128.tif"
+SAMPLE = SAMPLE_VOLUME
 REAL = {  # name: (path under shared/data, window or None)
     "lidc2-chest-ct": ("lidc2-chest-ct/LIDC2.mha", None),
     "imageio-stent-ct": ("imageio-stent-ct/stent.npz", None),

@@ -26,9 +26,10 @@ import platform
 import resource
 import statistics
 import time
-from pathlib import Path
 
-SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "bone_128x128x128.tif"
+from dvao.samples import SAMPLE_VOLUME
+
+SAMPLE = SAMPLE_VOLUME
 
 
 def machine() -> dict:

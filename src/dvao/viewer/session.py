@@ -22,13 +22,14 @@ from typing import Any
 import numpy as np
 
 from dvao.errors import DvaoError
+from dvao.samples import SAMPLE_VOLUME
 from dvao.tf.transfer_function import TransferFunction
 from dvao.viewer import protocol
 from dvao.viewer.jobs import AOJobs, Unavailable
 from dvao.volume.resample import resize_trilinear
 from dvao.volume.volume import Volume, normalize
 
-SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "bone_128x128x128.tif"
+SAMPLE = SAMPLE_VOLUME
 
 
 @dataclass(frozen=True)
