@@ -259,36 +259,23 @@ def random_tf(intensity: np.ndarray, seed: int, variant: str = "paper") -> Trans
 
 
 def read_tf_bytes(body: bytes, filename: str) -> TransferFunction:
-    """Parse an uploaded TF file with :func:`dvao.tf.formats.read_tf` (suffix chooses the format)."""
-    from dvao.tf.formats import read_tf
+    """Parse an uploaded TF file with :func:`dvao.tf.formats.loads_tf` (suffix chooses the format)."""
+    from dvao.tf.formats import format_for_path, loads_tf
 
     name = Path(filename).name
     suffix = "".join(Path(name).suffixes)[-16:]
     if not suffix or not all(c.isalnum() or c == "." for c in suffix):
         raise DvaoError(f"cannot tell the format of {filename!r}: name it with its extension")
-    folder = Path(tempfile.mkdtemp(prefix="dvao-tf-"))
-    try:
-        path = folder / f"tf{suffix}"
-        path.write_bytes(body)
-        tf = read_tf(path)
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
-    return tf
+    source = f"tf{suffix}"
+    return loads_tf(body, format_for_path(source), source=source)
 
 
 def write_tf_bytes(tf: TransferFunction, fmt: str) -> tuple[bytes, str]:
-    """The TF written by :func:`dvao.tf.formats.write_tf` in ``fmt`` → (file bytes, file name)."""
-    from dvao.tf.formats import write_tf
+    """The TF serialised by :func:`dvao.tf.formats.dumps_tf` in ``fmt`` → (file bytes, file name)."""
+    from dvao.tf.formats import dumps_tf, format_for_path
 
     suffix = EXPORT_FORMATS[fmt]
     stem = "".join(c if c.isalnum() or c in "-_" else "_" for c in (tf.name or "tf"))[:60] or "tf"
-    folder = Path(tempfile.mkdtemp(prefix="dvao-tf-"))
-    try:
-        path = folder / f"{stem}{suffix}"
-        if fmt == "paraview":
-            write_tf(tf, path, format="paraview")
-        else:
-            write_tf(tf, path)
-        return path.read_bytes(), path.name
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
+    filename = f"{stem}{suffix}"
+    written = "paraview" if fmt == "paraview" else format_for_path(filename, writing=True)
+    return dumps_tf(tf, written).encode("utf-8"), filename
