@@ -146,15 +146,11 @@ def model_summary(
 
 
 def run_summary(args: argparse.Namespace) -> int:
-    import torch
-
     from dvao.cli._common import print_json
+    from dvao.infer import resolve_device
     from dvao.nn import ModelConfig
 
-    if args.device.startswith("cuda") and not torch.cuda.is_available():
-        raise DvaoError("--device cuda was asked for but no CUDA device is available")
-    if args.device != "cpu" and not args.device.startswith("cuda"):
-        raise DvaoError(f"--device must be cpu or cuda[:N], got {args.device!r}")
+    resolve_device(args.device)
     if args.batch < 1 or args.batch > 64:
         raise DvaoError(f"--batch must be between 1 and 64, got {args.batch}")
     if args.repeats < 1 or args.repeats > 1000:

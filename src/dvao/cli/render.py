@@ -132,12 +132,11 @@ def run(args: argparse.Namespace) -> int:
     from dvao.cli._common import check_outputs, png_output
     from dvao.cli._volume_args import volume_from_args
     from dvao.errors import DvaoError
+    from dvao.infer import parse_method, resolve_device
     from dvao.render import Camera, RenderSettings, render, save_png
     from dvao.volume.io import read_volume
 
-    if args.device == "cuda" and not torch.cuda.is_available():
-        raise DvaoError("--device cuda: no CUDA GPU is available; use --device cpu")
-    from dvao.infer import parse_method
+    resolve_device(args.device)
 
     model = None
     if args.ao_method not in ("none", "auto"):
