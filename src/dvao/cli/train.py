@@ -7,8 +7,16 @@ from __future__ import annotations
 
 import argparse
 
+# The network's options default to None here and take dvao.nn.ModelConfig's defaults in run()
+# (importing dvao.nn loads torch, which the CLI's start does not); the training options read theirs
+# from dvao.train.TrainConfig (light).
+_MODEL_OPTIONS = ("injection", "filters", "max_filters", "downsample", "block_order")
+
 
 def register(subparsers) -> None:
+    from dvao.train.config import AMP_MODES, TrainConfig
+
+    d = TrainConfig()
     p = subparsers.add_parser(
         "train",
         help="train a model on a dataset folder",
@@ -19,58 +27,54 @@ def register(subparsers) -> None:
         "--data", required=True, metavar="DIR", help="dataset folder (dvao dataset build)"
     )
     p.add_argument("--out", required=True, metavar="RUN", help="run folder")
+    p.add_argument("--injection", default=None, help="injection strategy (default preclassified)")
+    p.add_argument("--loss", default=d.loss, help="mse, dssim2d, dssim3d, dssim2d+mse, dssim3d+mse")
     p.add_argument(
-        "--injection", default="preclassified", help="injection strategy (default preclassified)"
+        "--filters", type=int, default=None, metavar="F", help="filters of the first block"
     )
     p.add_argument(
-        "--loss", default="dssim2d+mse", help="mse, dssim2d, dssim3d, dssim2d+mse, dssim3d+mse"
+        "--max-filters", type=int, default=None, metavar="C", help="cap on filters per block"
     )
-    p.add_argument(
-        "--filters", type=int, default=16, metavar="F", help="filters of the first block"
-    )
-    p.add_argument(
-        "--max-filters", type=int, default=512, metavar="C", help="cap on filters per block"
-    )
-    p.add_argument("--downsample", choices=("trilinear", "nearest"), default="trilinear")
-    p.add_argument("--block-order", choices=("paper", "authors"), default="paper")
-    p.add_argument("--steps", type=int, default=None, metavar="N", help="stop after N steps")
-    p.add_argument("--epochs", type=int, default=100, metavar="E", help="stop after E epochs")
+    p.add_argument("--downsample", choices=("trilinear", "nearest"), default=None)
+    p.add_argument("--block-order", choices=("paper", "authors"), default=None)
+    p.add_argument("--steps", type=int, default=d.steps, metavar="N", help="stop after N steps")
+    p.add_argument("--epochs", type=int, default=d.epochs, metavar="E", help="stop after E epochs")
     p.add_argument(
         "--val-every",
         type=int,
-        default=None,
+        default=d.val_every,
         metavar="K",
         help="validate every K steps (default: every epoch)",
     )
     p.add_argument(
         "--val-items",
         type=int,
-        default=None,
+        default=d.val_items,
         metavar="V",
         help="validate on the first V validation items only",
     )
-    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--lr", type=float, default=d.lr)
     p.add_argument(
         "--amp",
-        choices=("bf16", "fp16", "off"),
-        default="bf16",
+        choices=AMP_MODES,
+        default=d.amp,
         help="mixed precision (fp16 needs CUDA)",
     )
-    p.add_argument("--threads", type=int, default=None, metavar="T", help="torch threads")
-    p.add_argument("--seed", type=int, default=0, metavar="S")
-    p.add_argument("--split-seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=d.threads, metavar="T", help="torch threads")
+    p.add_argument("--seed", type=int, default=d.seed, metavar="S")
+    p.add_argument("--split-seed", type=int, default=d.split_seed)
     p.add_argument("--no-augment", action="store_true", help="no random permutations/flips")
-    p.add_argument("--checkpoint-every", type=int, default=200, metavar="K")
+    p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every, metavar="K")
     p.add_argument(
         "--max-minutes",
         type=float,
-        default=None,
+        default=d.max_minutes,
         help="stop cleanly after this much training time (validates and checkpoints)",
     )
     p.add_argument(
         "--resume", action="store_true", help="continue the run in --out from its last checkpoint"
     )
-    p.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
+    p.add_argument("--device", choices=("cpu", "cuda"), default=d.device)
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
@@ -117,14 +121,8 @@ def run(args: argparse.Namespace) -> int:
     size = sizes.pop() if len(sizes) == 1 else 64
     if not isinstance(size, int) or isinstance(size, bool):
         raise DvaoError(f"{args.data}: corrupt manifest (item size {size!r}); delete it to rebuild")
-    model_config = ModelConfig(
-        injection=args.injection,
-        filters=args.filters,
-        max_filters=args.max_filters,
-        size=size,
-        downsample=args.downsample,
-        block_order=args.block_order,
-    )
+    given = {k: getattr(args, k) for k in _MODEL_OPTIONS if getattr(args, k) is not None}
+    model_config = ModelConfig(size=size, **given)
     check_model_fits(model_config)
     for folder in (Path(args.out), Path(args.out) / "best"):
         remove_stale_temporaries(folder)  # of writes a killed run left (their PID is gone)
