@@ -171,12 +171,12 @@ def train(
     from torch.optim.lr_scheduler import ReduceLROnPlateau
     from torch.utils.data import DistributedSampler
 
+    from dvao.infer import resolve_device
     from dvao.metrics import loss_by_name
     from dvao.nn import build_model, count_parameters
 
     out = Path(out)
-    if config.device == "cuda" and not torch.cuda.is_available():
-        raise DvaoError("--device cuda: no CUDA device is available")
+    resolve_device(config.device)
     if config.amp == "fp16" and config.device != "cuda":
         raise DvaoError("amp fp16 needs CUDA; use bf16 (or off) on the CPU")
     dist = init_distributed(config.device)
