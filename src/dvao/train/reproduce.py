@@ -1219,24 +1219,27 @@ def _write_json(path: Path, doc: dict[str, Any]) -> None:
     atomic_write_text(path, _dumps(doc))
 
 
-def _write_json_if_changed(path: Path, doc: dict[str, Any]) -> None:
-    _write_text_if_changed(path, _dumps(doc))
+def _write_json_if_changed(path: Path, doc: dict[str, Any]) -> bool:
+    return _write_text_if_changed(path, _dumps(doc))
 
 
-def _write_text_if_changed(path: Path, text: str) -> None:
-    """Write atomically, unless the file already holds exactly ``text`` (a rerun writes nothing)."""
+def _write_text_if_changed(path: Path, text: str) -> bool:
+    """Write atomically, unless the file already holds exactly ``text`` (a rerun writes nothing);
+    whether it wrote."""
     try:
         if path.read_text() == text:
-            return
+            return False
     except OSError:
         pass
     atomic_write_text(path, text)
+    return True
 
 
 def _finish(study: Study, name: str, result: dict[str, Any], table: str) -> None:
-    _write_json_if_changed(study.work_dir / f"{name}.json", result)
-    _write_text_if_changed(study.work_dir / f"{name}.md", table)
-    _log(f"wrote {study.work_dir / name}.json and .md")
+    wrote = _write_json_if_changed(study.work_dir / f"{name}.json", result)
+    wrote = _write_text_if_changed(study.work_dir / f"{name}.md", table) or wrote
+    state = "wrote" if wrote else "up to date:"
+    _log(f"{state} {study.work_dir / name}.json and .md")
 
 
 __all__ = [
