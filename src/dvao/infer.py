@@ -250,7 +250,7 @@ METHOD_HELP = (
     "0.5), mc-N+filter (then a guided "
     "filter), lao / lao-N (Hernell's LAO, spread light; default 32 rays), lao-boundary[-N] "
     "(= mc-N), dvao[:MODEL] (learned; MODEL = default, denoiser, denoiser-mc8, paper or a path), auto "
-    "(the fastest method whose benchmarked SSIM-2D ≥ 0.90 at the nearest grid)"
+    "(the fastest method whose benchmarked SSIM-2D ≥ 0.95 at the nearest grid)"
 )
 
 
@@ -461,14 +461,22 @@ FRONT_FILE = Path(__file__).with_name("models") / "front.json"
 """Per grid, each method's mean SSIM-2D and median seconds on the pinned validation set: written
 by ``dvao bench quality --front`` (see BENCHMARKS.md, "Quality against time")."""
 
-AUTO_MIN_SSIM = 0.90
+AUTO_MIN_SSIM = 0.95
+"""The bar of ``auto``: MC-64's class of quality. At 0.90 it picked ``mc-32@1`` (SSIM-2D 0.92,
+visibly noisy) at grid 128, where the learned method gives 0.97 in 18 % more time."""
+
+
+AUTO_TIME_TIE = 1.10
+"""Benchmarked times within this factor of the fastest qualifying method count as a tie (the
+spread of warm medians between runs); among tied methods ``auto`` takes the best SSIM-2D."""
 
 
 def choose_method(
     shape: tuple[int, ...], min_ssim: float = AUTO_MIN_SSIM, front: Path = FRONT_FILE
 ) -> tuple[str, str]:
     """``(method, why)``: the fastest benchmarked method with mean SSIM-2D ≥ ``min_ssim`` at the
-    benchmarked grid nearest to ``max(shape)`` (ground truth when none qualifies)."""
+    benchmarked grid nearest to ``max(shape)`` (ground truth when none qualifies); methods within
+    :data:`AUTO_TIME_TIE` of the fastest are tied, and the best SSIM-2D among them wins."""
     import json
 
     try:
@@ -485,8 +493,11 @@ def choose_method(
     ]
     if not ok:
         return "mc", f"auto: mc (no benchmarked method reaches SSIM-2D {min_ssim} at grid {grid})"
-    seconds, method = min(ok)
+    fastest = min(t for t, _ in ok)
+    tied = [m for t, m in ok if t <= fastest * AUTO_TIME_TIE]
+    method = max(tied, key=lambda m: (grids[grid][m]["ssim2d"], -grids[grid][m]["seconds"]))
     s = grids[grid][method]
+    seconds = s["seconds"]
     return method, (
         f"auto: {method} (fastest with mean SSIM-2D ≥ {min_ssim:.2f} at grid {grid} in the "
         f"committed benchmark: {s['ssim2d']:.3f}, {seconds:.2f} s)"

@@ -153,11 +153,26 @@ def test_auto_takes_the_fastest_method_above_the_bar_at_the_nearest_grid(tmp_pat
             },
         },
     )
-    assert choose_method((50, 70, 60), front=front)[0] == "mc-16"
-    assert choose_method((100, 120, 110), front=front)[0] == "mc-32"
-    method, why = choose_method((100, 120, 110), front=front)
+    assert choose_method((50, 70, 60), min_ssim=0.90, front=front)[0] == "mc-16"
+    assert choose_method((100, 120, 110), min_ssim=0.90, front=front)[0] == "mc-32"
+    method, why = choose_method((100, 120, 110), min_ssim=0.90, front=front)
     assert "grid 128" in why and "0.93" in why
+    assert choose_method((50, 70, 60), front=front)[0] == "mc-64"  # the default bar, 0.95
     assert choose_method((10, 10, 10), min_ssim=0.99, front=front)[0] == "mc"
+
+
+def test_auto_breaks_a_near_tie_in_time_by_quality(tmp_path):
+    front = _front(
+        tmp_path,
+        {
+            "64": {
+                "mc-64": {"ssim2d": 0.96, "seconds": 0.100},
+                "mc-128": {"ssim2d": 0.98, "seconds": 0.105},  # within 10 %: tied, better
+                "mc-256": {"ssim2d": 0.99, "seconds": 0.200},  # not tied
+            }
+        },
+    )
+    assert choose_method((64, 64, 64), front=front)[0] == "mc-128"
 
 
 def test_auto_without_a_benchmark_is_one_clear_error(tmp_path):

@@ -2,7 +2,7 @@
 
 The AO comes from a file (``--ao FILE``: any resolution covering the volume's box) or is computed
 (``--ao-method NAME``: any method of ``dvao ao --method``, or ``auto``: the fastest method the
-committed quality benchmark puts at mean SSIM-2D ≥ 0.90 at the nearest grid). An AO file covers the box when it has the volume's shape (its
+committed quality benchmark puts at mean SSIM-2D ≥ 0.95 at the nearest grid). An AO file covers the box when it has the volume's shape (its
 geometry is then not consulted: ``.npy`` files carry none) or when its physical extent
 (shape × spacing, per axis) matches the volume's within 1 %; anything else is refused.
 """
