@@ -4,7 +4,7 @@
         docs/learned-ao-cases.png
 
 Picks, among the benchmark's `dvao` records at the grid, the items with the lowest and highest
-SSIM-2D; for each, shows the middle z-slice (of the TF box) of the 512-ray ground truth, MC-8
+SSIM-2D; for each, shows the middle z-slice (of the TF box) of the 512-ray ground truth, MC-16@1
 (the network's hint), the network's output, MC-64, and |output − ground truth| × 5.
 """
 
@@ -40,14 +40,14 @@ recs = sorted(
     key=lambda r: r["ssim2d"],
 )
 picks = [("worst", recs[0]), ("second worst", recs[1]), ("best", recs[-1])]
-cols = ["ground truth (512 rays)", "MC-8 (the hint)", "learned (dvao)", "MC-64", "|dvao − GT| × 5"]
+cols = ["ground truth (512 rays)", "MC-16@1 (the hint)", "learned (dvao)", "MC-64", "|dvao − GT| × 5"]
 fig, axes = plt.subplots(len(picks), len(cols), figsize=(3 * len(cols), 3.1 * len(picks)))
 for row, (what, r) in zip(axes, picks):
     path, doc = tfs[(r["volume"], r["tf"])]
     v = resample_to_grid(load_volume(data / path), int(grid))
     tf = tf_from_document(doc)
     gt, _ = ground_truth(v, tf, Path("data-build/gt-cache"))
-    mc8 = ambient_occlusion(v, tf, "mc-8").ao
+    mc8 = ambient_occlusion(v, tf, "mc-16@1").ao
     dv = ambient_occlusion(v, tf, "dvao").ao
     mc64 = ambient_occlusion(v, tf, "mc-64").ao
     box = opacity_bounding_box(lookup(tf.lookup_table(), v.data))
