@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     result = compare(
         volume,
         tf,
-        methods=["auto", "dvao", "dvao:paper", "lao-32"],
+        methods=["auto", "dvao", "mc-16@1", "mc-64", "dvao:paper", "lao-32"],
         model=args.model,
         device=args.device,
         camera=Camera(azimuth=30.0, elevation=20.0, zoom=0.8),
