@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dvao.viewer import server, session
+from dvao.viewer import protocol, server, session
 from dvao.volume.volume import Volume, normalize
 
 TF = {"opacity": [[0.0, 0.0], [0.4, 0.0], [0.6, 0.8], [1.0, 0.8]], "color": []}
@@ -70,6 +70,7 @@ def test_info_and_intensity(served):
     status, info = c.json("GET", "/api/info")
     assert status == 200 and info["shape"] == [20, 20, 20] and info["ao_reduced"] is False
     assert info["data_unit"] is None  # not a CT in HU: the TF editor's x axis has no unit
+    protocol.validate("Info", info)  # the schema's Info, which the front end checks it against
     status, headers, body = c.request("GET", "/api/volume/intensity")
     assert status == 200 and headers["X-Dvao-Shape"] == "20,20,20"
     assert headers["X-Dvao-Dtype"] == "float16"
@@ -163,6 +164,7 @@ def test_upload_opens_the_volume(served, tmp_path):
         "POST", "/api/volume/upload", path.read_bytes(), headers={"X-Dvao-Filename": "small.npy"}
     )
     assert status == 200 and info["shape"] == [4, 5, 6] and info["name"] == "small.npy"
+    protocol.validate("Info", info)
     status, reply = c.json(
         "POST", "/api/volume/upload", b"garbage", headers={"X-Dvao-Filename": "bad.npy"}
     )
@@ -187,6 +189,7 @@ def test_open_path_is_off_by_default_and_confined_to_its_root(served, tmp_path):
         assert c2.json("POST", "/api/volume/open", {"path": "missing.npy"})[0] == 404
         status, info = c2.json("POST", "/api/volume/open", {"path": "v.npy"})
         assert status == 200 and info["shape"] == [3, 4, 5]
+        protocol.validate("Info", info)  # a constant volume, with open_path on
     finally:
         srv2.shutdown()
         srv2.server_close()

@@ -1,4 +1,6 @@
-// HTTP client of the dvao view server (routes in server.py, messages in protocol.schema.json).
+// HTTP client of the dvao view server (routes in server.py, messages in protocol.schema.json):
+// every request of the page goes through here. Requests are checked by the server (the client
+// checks TFs and AO requests first); answers named in the schema are checked on arrival.
 import { validate } from "./schema";
 import type { TFMessage } from "./tfmodel";
 
@@ -20,6 +22,36 @@ export interface AOEvent {
   fraction?: number | null; // progress: the part of the stage done (null while unknown)
   estimate?: number | null; // running, progress: seconds the last finished run took
 }
+
+/** GET /api/info (also the answer to opening or uploading a volume): $defs/Info of the schema,
+ * checked on arrival; INFO_KEYS below and test/api.test.ts keep the two in step. */
+export interface Info {
+  name: string;
+  shape: [number, number, number]; // [Z, Y, X]
+  spacing: [number, number, number];
+  display_shape: [number, number, number];
+  ao_shape: [number, number, number];
+  ao_reduced: boolean;
+  normalization: { rule: string | null; low: number | null; high: number | null };
+  data_unit: "HU" | null;
+  methods: { none: string; auto: string; lao: string; mc: string; dvao: string }; // "ok" or why not
+  auto: { method: string; why: string };
+  gt_rays: number;
+  lao: string;
+  presets: string[];
+  export_formats: string[];
+  open_path: boolean;
+  max_upload: number;
+  first_tf: string;
+}
+
+/** Every key of Info (the compiler refuses a missing or extra one); the unit test compares them
+ * with the schema's. */
+export const INFO_KEYS = {
+  name: true, shape: true, spacing: true, display_shape: true, ao_shape: true, ao_reduced: true,
+  normalization: true, data_unit: true, methods: true, auto: true, gt_rays: true, lao: true,
+  presets: true, export_formats: true, open_path: true, max_upload: true, first_tf: true,
+} satisfies Record<keyof Info, true>;
 
 const HEADERS = { "X-Dvao-Client": "1" };
 
@@ -94,4 +126,49 @@ export async function submitAO(tf: TFMessage, method: string, refine: boolean): 
 export async function aoEvents(after: number, timeout: number): Promise<{ events: AOEvent[]; last: number }> {
   const m = await getJSON(`/api/ao/events?after=${after}&timeout=${timeout}`);
   return validate("AOEvents", m);
+}
+
+export async function getInfo(): Promise<Info> {
+  return validate<Info>("Info", await getJSON("/api/info"));
+}
+
+/** Open a volume below the server's --open-root; answers its Info. */
+export async function openPath(path: string): Promise<Info> {
+  return validate<Info>("Info", await postJSON("/api/volume/open", { path }));
+}
+
+/** Upload a volume file; answers its Info. */
+export async function uploadVolume(file: Blob, filename: string): Promise<Info> {
+  return validate<Info>("Info", await (await postFile("/api/volume/upload", file, filename)).json());
+}
+
+export async function getHistogram(): Promise<{ bins: number; counts: number[] }> {
+  return getJSON("/api/histogram");
+}
+
+export async function initialTF(): Promise<TFMessage> {
+  return getJSON("/api/tf/initial");
+}
+
+export async function presetTF(name: string): Promise<TFMessage> {
+  return getJSON(`/api/presets/${encodeURIComponent(name)}`);
+}
+
+export async function randomTF(seed: number): Promise<TFMessage> {
+  return postJSON("/api/tf/random", { seed });
+}
+
+export async function importTF(file: Blob, filename: string): Promise<TFMessage> {
+  return (await postFile("/api/tf/import", file, filename)).json();
+}
+
+/** POST /api/tf/export: the TF written by the server in `format`, with the file name it gives. */
+export async function exportTF(tf: TFMessage, format: string): Promise<{ name: string; blob: Blob }> {
+  const r = await check(await send("/api/tf/export", {
+    method: "POST",
+    headers: { ...HEADERS, "Content-Type": "application/json" },
+    body: JSON.stringify({ tf, format }),
+  }));
+  const name = /filename="([^"]+)"/.exec(r.headers.get("Content-Disposition") ?? "")?.[1] ?? "tf.json";
+  return { name, blob: await r.blob() };
 }
