@@ -10,6 +10,10 @@ Data-parallel training: start with ``torchrun --nproc-per-node P -m dvao.cli tra
 (gloo on CPU, NCCL on CUDA); each process takes every P-th item of an epoch, gradients are averaged
 by ``DistributedDataParallel``, validation items are shared out and the metrics summed; only rank 0
 writes files.
+
+Structure: a :class:`Run` holds the handles (model, optimiser, scheduler, data, log) and the step;
+its :class:`LoopState` holds the counters a checkpoint saves. :func:`train_step` is one optimisation
+step, :func:`validate_and_checkpoint` what follows it; :func:`train` sets up and loops over them.
 """
 
 from __future__ import annotations
@@ -18,9 +22,9 @@ import json
 import os
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import torch
 
@@ -159,23 +163,80 @@ def _truncate_log(path: Path, step: int) -> None:
     atomic_write_text(path, "".join(line + "\n" for line in keep))
 
 
-def train(
-    model_config,
-    config: TrainConfig,
-    out: str | Path,
-    *,
-    resume: bool = False,
-    progress: bool = True,
-) -> dict[str, Any]:
-    """Train a model on ``config.data``, writing the run folder ``out``; returns a summary."""
-    from torch.optim.lr_scheduler import ReduceLROnPlateau
-    from torch.utils.data import DistributedSampler
+@dataclass
+class LoopState:
+    """The loop's counters: saved as JSON with every checkpoint (``state.json``'s ``"loop"``)."""
 
+    epoch: int = 0
+    pos: int = 0
+    """Steps done in ``epoch``."""
+    best: dict[str, Any] | None = None
+    """Validation metrics (with step and epoch) of the best weights so far."""
+    bad: int = 0
+    """Validations in a row without improvement (early stopping)."""
+    stopped: str | None = None
+    seconds: float = 0.0
+    """Training time so far, over all sessions of the run."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def restore(self, saved: dict[str, Any]) -> None:
+        """Take the counters a checkpoint holds (those it lacks keep their defaults)."""
+        for f in fields(self):
+            if f.name in saved:
+                setattr(self, f.name, saved[f.name])
+
+
+@dataclass
+class Run:
+    """One training run in progress: what a step needs, and the state the steps advance."""
+
+    out: Path
+    config: TrainConfig
+    model_config: Any
+    doc: dict[str, Any]
+    """The run config (``config.json``), also kept with the best weights."""
+    dist: Dist
+    device: torch.device
+    model: torch.nn.Module
+    optimizer: Any
+    scheduler: Any
+    scaler: Any
+    loss_fn: Any
+    train_set: AODataset
+    val_set: AODataset
+    sampler: Any
+    steps_per_epoch: int
+    val_every: int
+    total: int
+    step: int = 0
+    state: LoopState = field(default_factory=LoopState)
+    net: torch.nn.Module | None = None
+    """``model``, or its ``DistributedDataParallel`` wrapper."""
+    log_file: IO[str] | None = None
+    t_start: float = 0.0
+
+    def log(self, entry: dict[str, Any]) -> None:
+        if self.log_file is not None:
+            self.log_file.write(json.dumps(entry) + "\n")
+            self.log_file.flush()
+
+    def checkpoint(self) -> None:
+        if self.dist.main:
+            state = {
+                **self.state.to_dict(),
+                "scheduler": self.scheduler.state_dict(),
+                "scaler": self.scaler.state_dict() if self.scaler is not None else None,
+            }
+            save_checkpoint(
+                self.out, self.step, self.model, self.model_config, self.optimizer, state
+            )
+
+
+def _open_device(config: TrainConfig) -> tuple[Dist, torch.device]:
     from dvao.infer import resolve_device
-    from dvao.metrics import loss_by_name
-    from dvao.nn import build_model, count_parameters
 
-    out = Path(out)
     resolve_device(config.device)
     if config.amp == "fp16" and config.device != "cuda":
         raise DvaoError("amp fp16 needs CUDA; use bf16 (or off) on the CPU")
@@ -185,8 +246,11 @@ def train(
         torch.cuda.set_device(device)
     if config.threads:
         torch.set_num_threads(config.threads)
-    loss_fn = loss_by_name(config.loss)
+    return dist, device
 
+
+def _open_data(config: TrainConfig, model_config, dist: Dist):
+    """The dataset's manifest and split, refused when they cannot train this model."""
     manifest, split = open_split(config.data, config.split_seed, config.val_fraction)
     sizes = {it["size"] for it in manifest["items"]}
     if sizes != {model_config.size}:
@@ -202,18 +266,10 @@ def train(
             f"{len(split.train)} training items are too few for batch {config.batch_size} "
             f"× {dist.world} process(es)"
         )
+    return manifest, split
 
-    doc = {
-        "format": "dvao-run",
-        "model": model_config.to_dict(),
-        "train": config.to_dict(),
-        "manifest_hash": manifest["hash"],
-        "build": manifest.get("build"),
-        "split": split.to_dict(),
-        "world_size": dist.world,
-        "dvao_version": __version__,
-        "torch_version": torch.__version__,
-    }
+
+def _write_run_config(out: Path, doc: dict[str, Any], resume: bool, dist: Dist) -> None:
     if resume and has_checkpoint(out):
         _check_resume_config(out, doc)
     elif out.exists() and has_checkpoint(out):
@@ -224,6 +280,14 @@ def train(
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / CONFIG_FILE, json.dumps(doc, indent=2) + "\n")
 
+
+def _build_run(out: Path, model_config, config: TrainConfig, doc, split, dist, device, loss_fn):
+    """Model (seeded), optimiser, scheduler, datasets and sampler of a run at step 0."""
+    from torch.optim.lr_scheduler import ReduceLROnPlateau
+    from torch.utils.data import DistributedSampler
+
+    from dvao.nn import build_model
+
     torch.manual_seed(config.seed)
     model = build_model(model_config).to(device)
     optimizer = ranger(
@@ -232,13 +296,10 @@ def train(
     scheduler = ReduceLROnPlateau(
         optimizer.inner, mode="min", factor=config.plateau_factor, patience=config.plateau_patience
     )
-    scaler = torch.amp.GradScaler("cuda") if config.amp == "fp16" else None
-
     train_set = AODataset(
         config.data, split.train, augment_seed=config.seed if config.augment else None
     )
     val_names = split.val[: config.val_items] if config.val_items else split.val
-    val_set = AODataset(config.data, val_names)
     sampler = DistributedSampler(
         train_set,
         num_replicas=dist.world,
@@ -248,175 +309,247 @@ def train(
         drop_last=True,
     )
     steps_per_epoch = len(sampler) // config.batch_size
-    val_every = config.val_every or steps_per_epoch
-    total = config.steps or steps_per_epoch * config.epochs
+    return Run(
+        out=out,
+        config=config,
+        model_config=model_config,
+        doc=doc,
+        dist=dist,
+        device=device,
+        model=model,
+        optimizer=optimizer,
+        scheduler=scheduler,
+        scaler=torch.amp.GradScaler("cuda") if config.amp == "fp16" else None,
+        loss_fn=loss_fn,
+        train_set=train_set,
+        val_set=AODataset(config.data, val_names),
+        sampler=sampler,
+        steps_per_epoch=steps_per_epoch,
+        val_every=config.val_every or steps_per_epoch,
+        total=config.steps or steps_per_epoch * config.epochs,
+    )
 
-    loop: dict[str, Any] = {
-        "epoch": 0,
-        "pos": 0,
-        "best": None,
-        "bad": 0,
-        "stopped": None,
-        "seconds": 0.0,
-    }
-    step = 0
-    resumed = False
-    if resume and has_checkpoint(out):
-        resumed = True
-        restored = load_checkpoint(out, model, optimizer)
-        step = restored.pop("step")
-        scheduler.load_state_dict(restored.pop("scheduler"))
-        if scaler is not None and restored.get("scaler"):
-            scaler.load_state_dict(restored.pop("scaler"))
-        loop.update({k: v for k, v in restored.items() if k in loop})
-        if dist.main:
-            _truncate_log(out / LOG_FILE, step)
-        if loop["stopped"] == "early-stop":
-            return {"steps": step, "stopped": "early-stop", "best": loop["best"], "out": str(out)}
 
-    net = model
-    if dist.world > 1:
+def _restore(run: Run) -> None:
+    """Continue from the run's last checkpoint: weights, optimiser, RNG, scheduler, counters."""
+    restored = load_checkpoint(run.out, run.model, run.optimizer)
+    run.step = restored.pop("step")
+    run.scheduler.load_state_dict(restored.pop("scheduler"))
+    if run.scaler is not None and restored.get("scaler"):
+        run.scaler.load_state_dict(restored.pop("scaler"))
+    run.state.restore(restored)
+    if run.dist.main:
+        _truncate_log(run.out / LOG_FILE, run.step)
+
+
+def _start(run: Run, resumed: bool) -> None:
+    """Wrap the model for data-parallel training and open the log."""
+    run.net = run.model
+    if run.dist.world > 1:
         from torch.nn.parallel import DistributedDataParallel
 
-        net = DistributedDataParallel(
-            model, device_ids=[device.index] if device.type == "cuda" else None
+        run.net = DistributedDataParallel(
+            run.model, device_ids=[run.device.index] if run.device.type == "cuda" else None
         )
     # A fresh run starts its log afresh: lines of a run killed before its first checkpoint are
-    # not continued (a resumed run's log was cut back to its checkpoint above).
-    log_mode = "a" if resumed else "w"
-    log_file = open(out / LOG_FILE, log_mode) if dist.main else None
+    # not continued (a resumed run's log was cut back to its checkpoint in _restore).
+    if run.dist.main:
+        run.log_file = open(run.out / LOG_FILE, "a" if resumed else "w")
 
-    def log(entry: dict[str, Any]) -> None:
-        if log_file is not None:
-            log_file.write(json.dumps(entry) + "\n")
-            log_file.flush()
 
-    def checkpoint() -> None:
-        if dist.main:
-            state = {
-                **loop,
-                "scheduler": scheduler.state_dict(),
-                "scaler": scaler.state_dict() if scaler is not None else None,
-            }
-            save_checkpoint(out, step, model, model_config, optimizer, state)
+def _batches(run: Run):
+    """This process's batches, epoch after epoch, from the state's epoch and position on."""
+    config, state = run.config, run.state
+    while True:
+        if state.pos >= run.steps_per_epoch:
+            state.epoch += 1
+            state.pos = 0
+        run.sampler.set_epoch(state.epoch)
+        run.train_set.set_epoch(state.epoch)
+        order = list(run.sampler)
+        while state.pos < run.steps_per_epoch:
+            b = state.pos * config.batch_size
+            yield collate([run.train_set[i] for i in order[b : b + config.batch_size]])
 
-    def run_validation() -> bool:
-        """Validate, step the scheduler, keep the best weights; True when early stopping triggers."""
-        metrics = validate(model, val_set, loss_fn, device, config.amp, dist)
-        scheduler.step(metrics["loss"])
-        improved = loop["best"] is None or metrics["loss"] < loop["best"]["loss"]
-        if improved:
-            loop["best"] = {**metrics, "step": step, "epoch": loop["epoch"]}
-            loop["bad"] = 0
-            if dist.main:
-                save_model_dir(
-                    out / "best",
-                    model,
-                    model_config,
-                    meta={"step": step, "validation": metrics, "run": doc},
-                )
-        else:
-            loop["bad"] += 1
-        log(
-            {
-                "step": step,
-                "epoch": loop["epoch"],
-                "val": metrics,
-                "lr": optimizer.param_groups[0]["lr"],
-                "seconds": loop["seconds"],
-            }
+
+def train_step(run: Run, batch: dict[str, Any]) -> float:
+    """One optimisation step on ``batch`` (logged); returns the training loss, averaged over
+    processes."""
+    device, amp = run.device, run.config.amp
+    run.optimizer.zero_grad(set_to_none=True)
+    with _autocast(device, amp):
+        pred = run.net(**model_inputs(run.model, batch, device))
+    loss = run.loss_fn(pred.float(), batch["ao"].to(device))
+    if not torch.isfinite(loss):
+        raise DvaoError(
+            f"training loss became {float(loss)} at step {run.step}; lower --lr or use --amp off"
         )
-        return loop["bad"] >= config.early_stop_patience
+    if run.scaler is not None:
+        run.scaler.scale(loss).backward()
+        run.scaler.step(run.optimizer.inner)
+        run.scaler.update()
+        run.optimizer.after_inner_step()
+    else:
+        loss.backward()
+        run.optimizer.step()
+    run.step += 1
+    run.state.pos += 1
+    run.state.seconds = time.perf_counter() - run.t_start
+    train_loss = _all_sum([float(loss.detach())], run.dist, device)[0] / run.dist.world
+    run.log(
+        {
+            "step": run.step,
+            "epoch": run.state.epoch,
+            "loss": train_loss,
+            "seconds": run.state.seconds,
+        }
+    )
+    return train_loss
 
+
+def _validate_step(run: Run) -> bool:
+    """Validate, step the scheduler, keep the best weights; True when early stopping triggers."""
+    state = run.state
+    metrics = validate(run.model, run.val_set, run.loss_fn, run.device, run.config.amp, run.dist)
+    run.scheduler.step(metrics["loss"])
+    if state.best is None or metrics["loss"] < state.best["loss"]:
+        state.best = {**metrics, "step": run.step, "epoch": state.epoch}
+        state.bad = 0
+        if run.dist.main:
+            save_model_dir(
+                run.out / "best",
+                run.model,
+                run.model_config,
+                meta={"step": run.step, "validation": metrics, "run": run.doc},
+            )
+    else:
+        state.bad += 1
+    run.log(
+        {
+            "step": run.step,
+            "epoch": state.epoch,
+            "val": metrics,
+            "lr": run.optimizer.param_groups[0]["lr"],
+            "seconds": state.seconds,
+        }
+    )
+    return state.bad >= run.config.early_stop_patience
+
+
+def validate_and_checkpoint(run: Run) -> str | None:
+    """After a step: validate and checkpoint as due (every ``val_every`` steps, and when the time
+    budget is spent), checkpoint every ``checkpoint_every`` steps and at the last; returns why the
+    run stops now ("early-stop", "time-budget"), or None."""
+    config = run.config
+    over_time = config.max_minutes is not None and run.state.seconds > 60 * config.max_minutes
+    over_time = bool(_all_sum([float(over_time)], run.dist, run.device)[0])
+    stop = None
+    if run.step % run.val_every == 0:
+        if _validate_step(run):
+            stop = run.state.stopped = "early-stop"
+        run.checkpoint()
+    elif over_time:
+        _validate_step(run)
+        run.checkpoint()
+    elif run.step % config.checkpoint_every == 0 or run.step == run.total:
+        run.checkpoint()
+    # set after the checkpoint: a run stopped for time continues when resumed
+    if over_time and stop is None:
+        stop = run.state.stopped = "time-budget"
+    return stop
+
+
+def _run_doc(model_config, config: TrainConfig, manifest, split, dist: Dist) -> dict[str, Any]:
+    """The run config, ``config.json``: what a resume must match."""
+    return {
+        "format": "dvao-run",
+        "model": model_config.to_dict(),
+        "train": config.to_dict(),
+        "manifest_hash": manifest["hash"],
+        "build": manifest.get("build"),
+        "split": split.to_dict(),
+        "world_size": dist.world,
+        "dvao_version": __version__,
+        "torch_version": torch.__version__,
+    }
+
+
+def _summary(run: Run, stop_reason: str | None, split) -> dict[str, Any]:
+    from dvao.nn import count_parameters
+
+    return {
+        "out": str(run.out),
+        "steps": run.step,
+        "epochs": run.state.epoch + run.state.pos / max(run.steps_per_epoch, 1),
+        "stopped": stop_reason,
+        "best": run.state.best,
+        "seconds": run.state.seconds,
+        "parameters": count_parameters(run.model),
+        "train_items": len(split.train),
+        "val_items": len(run.val_set),
+        "world_size": run.dist.world,
+    }
+
+
+def train(
+    model_config,
+    config: TrainConfig,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train a model on ``config.data``, writing the run folder ``out``; returns a summary."""
     from tqdm import tqdm
 
+    from dvao.metrics import loss_by_name
+
+    out = Path(out)
+    dist, device = _open_device(config)
+    loss_fn = loss_by_name(config.loss)
+    manifest, split = _open_data(config, model_config, dist)
+    doc = _run_doc(model_config, config, manifest, split, dist)
+    _write_run_config(out, doc, resume, dist)
+    run = _build_run(out, model_config, config, doc, split, dist, device, loss_fn)
+    resumed = resume and has_checkpoint(out)
+    if resumed:
+        _restore(run)
+        if run.state.stopped == "early-stop":
+            return {
+                "steps": run.step,
+                "stopped": "early-stop",
+                "best": run.state.best,
+                "out": str(out),
+            }
+    _start(run, resumed)
+
     bar = tqdm(
-        total=total,
-        initial=step,
+        total=run.total,
+        initial=run.step,
         disable=not (progress and dist.main),
         desc="train",
         unit="step",
         file=sys.stderr,
         dynamic_ncols=True,
     )
-    t_start = time.perf_counter() - loop["seconds"]
+    run.t_start = time.perf_counter() - run.state.seconds
     stop_reason = None
-    model.train()
-    while step < total and stop_reason is None:
-        if loop["pos"] >= steps_per_epoch:
-            loop["epoch"] += 1
-            loop["pos"] = 0
-        sampler.set_epoch(loop["epoch"])
-        train_set.set_epoch(loop["epoch"])
-        order = list(sampler)
-        while loop["pos"] < steps_per_epoch and step < total:
-            b = loop["pos"] * config.batch_size
-            batch = collate([train_set[i] for i in order[b : b + config.batch_size]])
-            optimizer.zero_grad(set_to_none=True)
-            with _autocast(device, config.amp):
-                pred = net(**model_inputs(model, batch, device))
-            loss = loss_fn(pred.float(), batch["ao"].to(device))
-            if not torch.isfinite(loss):
-                raise DvaoError(
-                    f"training loss became {float(loss)} at step {step}; lower --lr or use --amp off"
-                )
-            if scaler is not None:
-                scaler.scale(loss).backward()
-                scaler.step(optimizer.inner)
-                scaler.update()
-                optimizer.after_inner_step()
-            else:
-                loss.backward()
-                optimizer.step()
-            step += 1
-            loop["pos"] += 1
-            loop["seconds"] = time.perf_counter() - t_start
-            train_loss = _all_sum([float(loss.detach())], dist, device)[0] / dist.world
-            log(
-                {
-                    "step": step,
-                    "epoch": loop["epoch"],
-                    "loss": train_loss,
-                    "seconds": loop["seconds"],
-                }
-            )
-            bar.update(1)
-            bar.set_postfix(loss=f"{train_loss:.4f}", lr=f"{optimizer.param_groups[0]['lr']:.1e}")
-            over_time = config.max_minutes is not None and loop["seconds"] > 60 * config.max_minutes
-            over_time = bool(_all_sum([float(over_time)], dist, device)[0])
-            if step % val_every == 0:
-                if run_validation():
-                    stop_reason = loop["stopped"] = "early-stop"
-                checkpoint()
-            elif over_time:
-                run_validation()
-                checkpoint()
-            elif step % config.checkpoint_every == 0 or step == total:
-                checkpoint()
-            if over_time and stop_reason is None:
-                stop_reason = loop["stopped"] = "time-budget"
-            if stop_reason:
-                break
+    run.model.train()
+    batches = _batches(run)
+    while run.step < run.total and stop_reason is None:
+        train_loss = train_step(run, next(batches))
+        bar.update(1)
+        bar.set_postfix(loss=f"{train_loss:.4f}", lr=f"{run.optimizer.param_groups[0]['lr']:.1e}")
+        stop_reason = validate_and_checkpoint(run)
     bar.close()
-    if step >= total and stop_reason is None:
+    if run.step >= run.total and stop_reason is None:
         stop_reason = "steps" if config.steps else "epochs"
-    if loop["best"] is None:  # never validated: do it once so the run has a best model
-        run_validation()
-        checkpoint()
-    if log_file is not None:
-        log_file.close()
-    summary = {
-        "out": str(out),
-        "steps": step,
-        "epochs": loop["epoch"] + loop["pos"] / max(steps_per_epoch, 1),
-        "stopped": stop_reason,
-        "best": loop["best"],
-        "seconds": loop["seconds"],
-        "parameters": count_parameters(model),
-        "train_items": len(split.train),
-        "val_items": len(val_set),
-        "world_size": dist.world,
-    }
+    if run.state.best is None:  # never validated: do it once so the run has a best model
+        _validate_step(run)
+        run.checkpoint()
+    if run.log_file is not None:
+        run.log_file.close()
+    summary = _summary(run, stop_reason, split)
     if dist.world > 1:
         import torch.distributed as td
 
