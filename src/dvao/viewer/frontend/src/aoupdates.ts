@@ -1,0 +1,87 @@
+// AO updates: requests after TF edits (at most every 150 ms while dragging), and the server's
+// events, long-polled, into the status lines and the AO texture.
+import * as api from "./api";
+import { METHOD_NAMES } from "./aotext";
+import { $, showError } from "./dom";
+import { progressLine } from "./format";
+import { requestRender, updateOverlay } from "./frame";
+import type { Viewer } from "./state";
+
+export function scheduleAO(v: Viewer, final: boolean): void {
+  const s = v.state;
+  const wait = final ? 0 : Math.max(0, 150 - (performance.now() - s.lastSubmit));
+  clearTimeout(s.submitTimer);
+  s.submitTimer = window.setTimeout(() => void submitAO(v), wait);
+}
+
+export async function submitAO(v: Viewer): Promise<void> {
+  const s = v.state;
+  s.lastSubmit = performance.now();
+  const editAt = performance.now();
+  try {
+    const job = await api.submitAO(v.editor.model.toMessage(), s.mode, s.refine);
+    s.job = Math.max(s.job, job);
+    s.editAt.set(job, editAt);
+    if (s.mode === "none") {
+      v.renderer.setAO(null);
+      s.shown = null;
+      $("ao-status").textContent = "AO off";
+      updateOverlay(v);
+      requestRender(v);
+    }
+  } catch (e) {
+    showError(e);
+  }
+}
+
+async function handleEvent(v: Viewer, e: api.AOEvent): Promise<void> {
+  const { state, stats } = v;
+  stats.events.push(e);
+  if (stats.events.length > 200) stats.events.shift();
+  if (e.job < state.job || e.method === "none") return;
+  const name = METHOD_NAMES[e.method] ?? e.method;
+  if (e.job > state.statusJob) {
+    state.statusLines.clear();
+    state.statusJob = e.job;
+  }
+  const show = (text: string) => {
+    state.statusLines.set(e.method, text);
+    $("ao-status").textContent = [...state.statusLines.values()].join("\n");
+  };
+  if (e.state === "running") show(progressLine(name, null, null, e.estimate));
+  else if (e.state === "progress") show(progressLine(name, e.seconds, e.fraction, e.estimate));
+  else if (e.state === "unavailable") show(`${name}: ${e.message}`);
+  else if (e.state === "error") show(`${name} failed: ${e.message}`);
+  else if (e.state === "done") {
+    const t0 = performance.now();
+    const vol = await api.getVolume(`/api/ao/volume/${e.seq}`);
+    if (e.job < state.job) return; // a newer edit came while downloading
+    v.renderer.setAO(vol);
+    v.renderer.gl.finish();
+    const now = performance.now();
+    const latencyMs = now - (state.editAt.get(e.job) ?? now);
+    stats.aoUploads++;
+    stats.lastAO = { seq: e.seq, job: e.job, method: e.method, seconds: e.seconds ?? 0, latencyMs,
+      uploadMs: now - t0 };
+    show(`${name} AO: ${(e.seconds ?? 0).toFixed(2)} s to compute, on screen ` +
+      `${(latencyMs / 1000).toFixed(2)} s after the edit` + (e.final ? "" : " (ground truth follows)"));
+    state.shown = { method: e.method, job: e.job, at: now, seconds: e.seconds ?? 0, final: e.final };
+    updateOverlay(v);
+    requestRender(v);
+  }
+}
+
+/** Long-polls the AO events for as long as the page is open. */
+export async function pollAO(v: Viewer): Promise<void> {
+  let after = 0;
+  for (;;) {
+    try {
+      const { events, last } = await api.aoEvents(after, 25);
+      after = last;
+      for (const e of events) await handleEvent(v, e);
+    } catch (e) {
+      showError(e);
+      await new Promise((r) => setTimeout(r, 1000));
+    }
+  }
+}
