@@ -50,11 +50,9 @@ def read_tf(path: PathLike | str, volume: Volume | None = None) -> TransferFunct
     >>> dvao.read_tf("ct-bone").data_range
     (-1024.0, 3071.0)
     """
-    from dvao.tf.formats import read_tf as _read
-    from dvao.tf.formats import tf_spec_exists
-    from dvao.tf.presets import PRESETS, preset
+    from dvao.tf.formats import read_tf_or_preset
 
-    tf = preset(str(path)) if not tf_spec_exists(path) and str(path) in PRESETS else _read(path)
+    tf = read_tf_or_preset(path)
     if volume is not None:
         from dvao.tf.space import tf_on_volume
 

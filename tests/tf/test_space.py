@@ -35,3 +35,19 @@ def test_data_tf_on_a_constant_volume_is_refused_with_the_callers_hint():
         DvaoError, match=r"so a data-unit TF has no intensity range to be placed on$"
     ):
         tf_on_volume(preset("ct-bone"), vol)
+
+
+def test_a_tf_spec_is_a_file_else_a_preset_else_one_error(tmp_path, monkeypatch):
+    from dvao.tf.formats import read_tf_or_preset, write_tf
+
+    np.testing.assert_array_equal(
+        read_tf_or_preset("ct-bone").lookup_table(), preset("ct-bone").lookup_table()
+    )
+    mine = preset("ramp")
+    write_tf(mine, tmp_path / "ct-bone.json")
+    monkeypatch.chdir(tmp_path)
+    np.testing.assert_array_equal(
+        read_tf_or_preset("ct-bone.json").lookup_table(), mine.lookup_table()
+    )
+    with pytest.raises(DvaoError, match="no such TF file \\(nor a preset name"):
+        read_tf_or_preset(tmp_path / "missing.json")

@@ -94,17 +94,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def load_tf(name: str):
     """A TF from a file, or a preset when no such file exists and the name is a preset."""
-    from pathlib import Path
+    from dvao.tf.formats import read_tf_or_preset
 
-    from dvao.errors import DvaoError
-    from dvao.tf.formats import read_tf, tf_spec_exists
-    from dvao.tf.presets import PRESETS, preset
-
-    if Path(name).exists() or tf_spec_exists(name):
-        return read_tf(name)
-    if name in PRESETS:
-        return preset(name)
-    raise DvaoError(f"no such TF file or preset: {name} (presets: {', '.join(PRESETS)})")
+    return read_tf_or_preset(name)
 
 
 def run_random(args: argparse.Namespace) -> int:

@@ -194,3 +194,15 @@ def dumps_tf(tf: TransferFunction, format: str = "dvao") -> str:
     raise DvaoError(
         f"unknown transfer-function format {format!r}; one of {', '.join(WRITE_FORMATS)}"
     )
+
+
+def read_tf_or_preset(spec: str | os.PathLike) -> TransferFunction:
+    """A TF file (:func:`read_tf`), or the preset of that name when no such file exists: the one
+    rule of the CLI's ``--tf``, ``dvao tf`` and ``dvao.read_tf``."""
+    from dvao.tf import presets
+
+    if tf_spec_exists(spec):
+        return read_tf(spec)
+    if str(spec) in presets.PRESETS:
+        return presets.preset(str(spec))
+    raise DvaoError(f"{spec}: no such TF file (nor a preset name: {', '.join(presets.PRESETS)})")
