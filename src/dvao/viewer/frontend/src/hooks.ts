@@ -6,13 +6,15 @@ import type { Stats, Viewer, ViewerState } from "./state";
 import type { TFMessage } from "./tfmodel";
 import { setTF } from "./tfedits";
 
-/** `viewer()` is the page once started (undefined before `ready` resolves). */
-export function exposeHooks(ready: Promise<void>, state: ViewerState, stats: Stats, viewer: () => Viewer | undefined): void {
-  const v = () => viewer()!;
-  (window as any).dvao = {
-    ready, state, stats,
+/** Sets window.dvao; `attach` hands it the viewer once made, `ready` is the page's start. */
+export function exposeHooks(state: ViewerState, stats: Stats): { attach: (v: Viewer) => void; ready?: Promise<void> } {
+  let viewer: Viewer | undefined; // until attached, only state and stats are there
+  const v = () => viewer!;
+  const hooks = {
+    ready: undefined as Promise<void> | undefined, state, stats,
+    attach: (page: Viewer) => void (viewer = page),
     get renderer() {
-      return viewer()?.renderer;
+      return viewer?.renderer;
     },
     /** Render one frame and wait for it (a 1-pixel read-back); returns milliseconds. */
     renderNow: () => {
@@ -37,4 +39,6 @@ export function exposeHooks(ready: Promise<void>, state: ViewerState, stats: Sta
     /** The ticks and titles of the TF editor's axes, as last drawn. */
     editorAxes: () => v().editor.axes,
   };
+  (window as any).dvao = hooks;
+  return hooks;
 }

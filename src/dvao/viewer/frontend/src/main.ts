@@ -46,9 +46,8 @@ async function start(state: ViewerState, stats: Stats, started: (v: Viewer) => v
 
 const state = initialState();
 const stats = initialStats();
-let viewer: Viewer | undefined;
-const ready = start(state, stats, (v) => (viewer = v)).catch((e) => {
+const hooks = exposeHooks(state, stats); // window.dvao, for tests and the benchmark
+hooks.ready = start(state, stats, hooks.attach).catch((e) => {
   showError(e);
   throw e;
 });
-exposeHooks(ready, state, stats, () => viewer);
