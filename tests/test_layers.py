@@ -10,7 +10,7 @@ from pathlib import Path
 SRC = Path(__file__).resolve().parents[1] / "src"
 
 LAYERS = {
-    "base": ("errors", "atomic", "serialize", "resources", "samples", "_version"),
+    "base": ("errors", "atomic", "serialize", "resources", "samples", "_version", "timing"),
     "compute": ("volume", "tf", "ao", "nn", "metrics", "render"),
     "orchestration": ("models", "data", "train", "infer", "compare"),
     "edges": ("cli", "viewer", "bench", "api"),

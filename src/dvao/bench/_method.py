@@ -17,26 +17,14 @@ from __future__ import annotations
 import json
 import os
 import platform
-import statistics
-import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from dvao.timing import Timing
+from dvao.timing import measure as timing_measure
 
-@dataclass(frozen=True)
-class Timing:
-    """Wall-clock seconds of repeated runs."""
-
-    median: float
-    min: float
-    max: float
-    repeats: int
-    times: tuple[float, ...]
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+__all__ = ["Timing", "machine_info", "measure", "write_json"]
 
 
 def measure(
@@ -46,21 +34,9 @@ def measure(
     warmup: int = 1,
     sync: Callable[[], Any] | None = None,
 ) -> Timing:
-    """Run ``fn`` ``warmup`` times untimed, then ``repeats`` times timed (``sync`` inside)."""
-    if repeats < 1:
-        raise ValueError("repeats must be at least 1")
-    for _ in range(warmup):
-        fn()
-        if sync is not None:
-            sync()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        if sync is not None:
-            sync()
-        times.append(time.perf_counter() - start)
-    return Timing(statistics.median(times), min(times), max(times), repeats, tuple(times))
+    """Run ``fn`` ``warmup`` times untimed, then ``repeats`` times timed (``sync`` inside): the
+    one harness of :func:`dvao.timing.measure`."""
+    return timing_measure(fn, repeats=repeats, warmup=warmup, sync=sync)[0]
 
 
 def _cpu_model() -> str:

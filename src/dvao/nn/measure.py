@@ -20,8 +20,6 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import gc
-import statistics
-import time
 from collections.abc import Callable
 
 import torch
@@ -75,30 +73,26 @@ def time_call(
     *,
     peak: bool = False,
 ) -> dict[str, float | int]:
-    """Wall time of ``fn()`` in ms: ``{"median_ms", "min_ms", "max_ms", "repeats", "warmup"}``.
+    """Wall time of ``fn()`` in ms: ``{"median_ms", "min_ms", "max_ms", "repeats", "warmup"}``,
+    through the one harness (:func:`dvao.timing.measure`).
 
     With ``peak``, the first timed call also measures peak memory (:func:`peak_memory_mib`), added
     as ``"peak_mib"``.
     """
+    from dvao.timing import measure
+
     device = torch.device(device)
-    for _ in range(warmup):
-        fn()
-    _sync(device)
-    times = []
-
-    def timed():
-        t0 = time.perf_counter()
-        fn()
-        _sync(device)
-        times.append((time.perf_counter() - t0) * 1e3)
-
-    first = peak_memory_mib(timed, device) if peak else timed()
-    for _ in range(repeats - 1):
-        timed()
+    timing, first = measure(
+        fn,
+        repeats=repeats,
+        warmup=warmup,
+        sync=lambda: _sync(device),
+        around_first=(lambda call: peak_memory_mib(call, device)) if peak else None,
+    )
     result = {
-        "median_ms": statistics.median(times),
-        "min_ms": min(times),
-        "max_ms": max(times),
+        "median_ms": timing.median * 1e3,
+        "min_ms": timing.min * 1e3,
+        "max_ms": timing.max * 1e3,
         "repeats": repeats,
         "warmup": warmup,
     }
