@@ -36,7 +36,7 @@ export function showModeHelp(state: ViewerState): void {
 export function labelModes(info: Info): void {
   const dvao = $<HTMLSelectElement>("ao-mode").querySelector<HTMLOptionElement>('option[value="dvao"]')!;
   dvao.textContent = info.methods.dvao === "ok" ? "DVAO" : `DVAO (${info.methods.dvao})`;
-  // auto: the quality benchmark's pick for this grid (the fastest method at SSIM-2D ≥ 0.90).
+  // auto: the quality benchmark's pick for this grid (the fastest method at SSIM-2D ≥ 0.95).
   const auto = $<HTMLSelectElement>("ao-mode").querySelector<HTMLOptionElement>('option[value="auto"]')!;
   auto.textContent = info.auto ? `auto: ${info.auto.method}` : "auto";
   auto.title = info.auto?.why ?? "";
