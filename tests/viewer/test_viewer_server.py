@@ -378,8 +378,10 @@ def test_ground_truth_reports_progress_from_the_real_kernel():
     kernel's own row count) from the first run on, and after one finished run its duration."""
     from dvao.viewer import protocol
 
-    volume = normalize(Volume(sphere(64)))
-    sess = session.Session(volume, "sphere64", session.SessionConfig(gt_rays=256))
+    # 512 rays on 80³: about 2 s on the development cores, so that even a machine 3× faster
+    # runs long enough for several progress events (at most one per PROGRESS_EVERY = 0.25 s).
+    volume = normalize(Volume(sphere(80)))
+    sess = session.Session(volume, "sphere80", session.SessionConfig(gt_rays=512))
     srv, _ = server.serve_in_thread(sess)
     c = Client(srv)
     try:
