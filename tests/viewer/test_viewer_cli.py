@@ -112,3 +112,25 @@ def test_data_space_tf_is_re_expressed_on_the_volume_normalisation():
 
 def test_sample_exists():
     assert Path(session.SAMPLE).is_file()
+
+
+def test_ctrl_c_stops_the_viewer_even_when_started_with_sigint_ignored(tmp_path):
+    """A parent that ignores SIGINT (process pools, some job runners) passes that on to its
+    children; Python then installs no KeyboardInterrupt handler, so ``dvao view`` must."""
+    np.save(tmp_path / "v.npy", np.random.default_rng(0).random((6, 7, 8), dtype=np.float32))
+    proc = dvao(
+        "view",
+        str(tmp_path / "v.npy"),
+        "--no-browser",
+        "--port",
+        "0",
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )
+    try:
+        assert "http://127.0.0.1:" in proc.stdout.readline()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+        assert "stopped" in proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()

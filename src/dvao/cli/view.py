@@ -123,13 +123,16 @@ def run(args: argparse.Namespace) -> int:
     def interrupt(signum, frame):  # SIGTERM stops as cleanly as Ctrl-C
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, interrupt)
+    # Both handlers explicitly: a process started with SIGINT ignored (a parent that ignores it,
+    # e.g. some job runners and process pools) would otherwise never stop on Ctrl-C.
+    previous = {s: signal.signal(s, interrupt) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
         httpd.serve_forever()
     except KeyboardInterrupt:
         print("dvao view: stopped", file=sys.stderr)
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
         httpd.shutdown()
         httpd.server_close()
     return 0
