@@ -64,7 +64,17 @@ def test_bad_input_is_one_line_and_status_2(args, words):
 
 
 def test_non_loopback_host_warns(tmp_path):
-    proc = dvao("view", "--no-browser", "--host", "0.0.0.0", "--port", "0")
+    # SIGINT right after the address line, with SIGINT ignored by the parent: the handler must
+    # already be in place when the address is printed.
+    proc = dvao(
+        "view",
+        "--no-browser",
+        "--host",
+        "0.0.0.0",
+        "--port",
+        "0",
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )
     try:
         line = proc.stdout.readline()
         assert "http://0.0.0.0:" in line

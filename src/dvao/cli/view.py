@@ -116,17 +116,18 @@ def run(args: argparse.Namespace) -> int:
             "browser must name this machine by an IP address or a name given with --allow-host",
             file=sys.stderr,
         )
-    print(f"dvao view: {current.name} at {httpd.url}  (Ctrl-C stops)", flush=True)
-    if not args.no_browser:
-        webbrowser.open(httpd.url)
 
     def interrupt(signum, frame):  # SIGTERM stops as cleanly as Ctrl-C
         raise KeyboardInterrupt
 
-    # Both handlers explicitly: a process started with SIGINT ignored (a parent that ignores it,
-    # e.g. some job runners and process pools) would otherwise never stop on Ctrl-C.
+    # Both handlers explicitly, and before the address is printed (whoever reads it may signal at
+    # once): a process started with SIGINT ignored (a parent that ignores it, e.g. some job
+    # runners and process pools) would otherwise never stop on Ctrl-C.
     previous = {s: signal.signal(s, interrupt) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
+        print(f"dvao view: {current.name} at {httpd.url}  (Ctrl-C stops)", flush=True)
+        if not args.no_browser:
+            webbrowser.open(httpd.url)
         httpd.serve_forever()
     except KeyboardInterrupt:
         print("dvao view: stopped", file=sys.stderr)
