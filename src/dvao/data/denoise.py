@@ -244,6 +244,7 @@ def build_items(
     out.mkdir(parents=True, exist_ok=True)
     written = 0
     index = 0
+    before = item_files(out)  # items of earlier builds (new ones get every hint when written)
     for src in sources:
         src = Path(src)
         try:
@@ -264,7 +265,7 @@ def build_items(
                 written += 1
                 log(f"{name}: grid {grid} {item['meta']['shape']} {time.perf_counter() - t0:.1f} s")
             # Items of this volume built before HINTS grew (by any plan) get the hints they lack.
-            for path in item_files(out):
+            for path in before:
                 if not path.name.startswith(f"{src.name.split('.')[0]}-{sha[:10]}-"):
                     continue
                 if shard[1] > 1 and int(path.stem.rsplit("-", 1)[-1]) % shard[1] != shard[0]:
