@@ -74,6 +74,13 @@ def register(subparsers) -> None:
     p.add_argument(
         "--resume", action="store_true", help="continue the run in --out from its last checkpoint"
     )
+    p.add_argument(
+        "--init",
+        metavar="MODEL",
+        default=d.init,
+        help="start from the weights of an exported model (shipped name such as 'paper', model "
+        "folder or run); the architecture must match",
+    )
     p.add_argument("--device", choices=("cpu", "cuda"), default=d.device)
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("--no-progress", action="store_true")
@@ -142,6 +149,7 @@ def run(args: argparse.Namespace) -> int:
         threads=args.threads,
         device=args.device,
         max_minutes=args.max_minutes,
+        init=args.init,
     )
     summary = train(
         model_config, config, args.out, resume=args.resume, progress=not args.no_progress

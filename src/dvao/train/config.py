@@ -59,6 +59,10 @@ class TrainConfig:
     """"cpu" or "cuda" (chosen once, at the entry point)."""
     max_minutes: float | None = None
     """Wall-clock budget: stop cleanly (validate, checkpoint) after this many minutes."""
+    init: str | None = None
+    """A model (shipped name, model folder or run) whose weights a new run starts from: how a
+    later session continues training from a committed exported model, never from an uncommitted
+    checkpoint. Its architecture must equal the run's; a resumed run ignores it."""
 
     def __post_init__(self) -> None:
         if self.amp not in AMP_MODES:

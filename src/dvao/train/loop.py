@@ -281,7 +281,9 @@ def _write_run_config(out: Path, doc: dict[str, Any], resume: bool, dist: Dist) 
         atomic_write_text(out / CONFIG_FILE, json.dumps(doc, indent=2) + "\n")
 
 
-def _build_run(out: Path, model_config, config: TrainConfig, doc, split, dist, device, loss_fn):
+def _build_run(
+    out: Path, model_config, config: TrainConfig, doc, split, dist, device, loss_fn, init_weights
+):
     """Model (seeded), optimiser, scheduler, datasets and sampler of a run at step 0."""
     from torch.optim.lr_scheduler import ReduceLROnPlateau
     from torch.utils.data import DistributedSampler
@@ -290,6 +292,8 @@ def _build_run(out: Path, model_config, config: TrainConfig, doc, split, dist, d
 
     torch.manual_seed(config.seed)
     model = build_model(model_config).to(device)
+    if init_weights is not None:
+        model.load_state_dict(init_weights)
     optimizer = ranger(
         model.parameters(), lr=config.lr, k=config.lookahead_k, alpha=config.lookahead_alpha
     )
@@ -328,6 +332,25 @@ def _build_run(out: Path, model_config, config: TrainConfig, doc, split, dist, d
         val_every=config.val_every or steps_per_epoch,
         total=config.steps or steps_per_epoch * config.epochs,
     )
+
+
+def _init_weights(model_config, init: str) -> dict[str, torch.Tensor]:
+    """The weights of the exported model ``init``, refused unless its architecture is the run's."""
+    from dvao.models import model_kind, resolve_model
+    from dvao.train.checkpoint import load_model
+
+    path = resolve_model(init)
+    if model_kind(path) != "dvao":
+        raise DvaoError(
+            f"{init}: an AO-denoiser model cannot start a DVAO run (dvao denoiser train)"
+        )
+    start, start_config, _ = load_model(path)
+    if start_config != model_config:
+        raise DvaoError(
+            f"{init}: its architecture {start_config.to_dict()} differs from the run's "
+            f"{model_config.to_dict()}"
+        )
+    return start.state_dict()
 
 
 def _restore(run: Run) -> None:
@@ -509,8 +532,12 @@ def train(
     loss_fn = loss_by_name(config.loss)
     manifest, split = _open_data(config, model_config, dist)
     doc = _run_doc(model_config, config, manifest, split, dist)
+    # Checked before anything is written; a resumed run continues its own weights instead.
+    init_weights = None
+    if config.init is not None and not (resume and has_checkpoint(out)):
+        init_weights = _init_weights(model_config, config.init)
     _write_run_config(out, doc, resume, dist)
-    run = _build_run(out, model_config, config, doc, split, dist, device, loss_fn)
+    run = _build_run(out, model_config, config, doc, split, dist, device, loss_fn, init_weights)
     resumed = resume and has_checkpoint(out)
     if resumed:
         _restore(run)
