@@ -6,10 +6,10 @@ import torch
 
 from dvao.errors import DvaoError
 from dvao.infer import Predictor
+from dvao.models.folder import save_model_dir
 from dvao.nn import ModelConfig, build_model
 from dvao.tf import TransferFunction
 from dvao.tf.crop import crop_to_tf
-from dvao.train.checkpoint import save_model_dir
 from dvao.volume import Volume, normalize, resize_trilinear
 
 

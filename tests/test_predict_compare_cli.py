@@ -8,10 +8,10 @@ import torch
 
 from dvao.cli.main import main
 from dvao.infer import Predictor
+from dvao.models.folder import save_model_dir
 from dvao.nn import ModelConfig, build_model
 from dvao.tf import TransferFunction
 from dvao.tf.formats import write_tf
-from dvao.train.checkpoint import save_model_dir
 from dvao.volume import Volume
 from dvao.volume.io import load_volume, read_volume, write_volume
 

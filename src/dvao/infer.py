@@ -70,8 +70,8 @@ class Predictor:
 
     def __init__(self, model: str | Path = "paper", device: str = "cpu", precision: str = "bf16"):
 
+        from dvao.models.folder import load_model
         from dvao.nn.inference import prepare_model
-        from dvao.train.checkpoint import load_model
 
         if precision not in PRECISIONS:
             raise DvaoError(f"unknown precision {precision!r}; use {', '.join(PRECISIONS)}")

@@ -16,8 +16,8 @@ from dvao.cli.main import main
 def model_dir(tmp_path_factory) -> Path:
     import torch
 
+    from dvao.models.folder import save_model_dir
     from dvao.nn import ModelConfig, build_model
-    from dvao.train.checkpoint import save_model_dir
 
     d = tmp_path_factory.mktemp("model") / "model"
     torch.manual_seed(0)

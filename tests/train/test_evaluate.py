@@ -5,8 +5,8 @@ import torch
 from dvao.data.dataset import AODataset, collate
 from dvao.errors import DvaoError
 from dvao.metrics import ao_metrics
+from dvao.models.folder import load_model
 from dvao.nn import ModelConfig
-from dvao.train.checkpoint import load_model
 from dvao.train.config import TrainConfig
 from dvao.train.evaluate import LAO_METHODS, evaluate, format_table
 from dvao.train.loop import train

@@ -3,8 +3,8 @@ import json
 import torch
 from safetensors import safe_open
 
+from dvao.models.folder import load_model, model_info
 from dvao.nn import ModelConfig
-from dvao.train.checkpoint import load_model, model_info
 from dvao.train.config import TrainConfig
 from dvao.train.export import add_evaluation, export_model
 from dvao.train.loop import train

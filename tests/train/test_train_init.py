@@ -3,8 +3,8 @@
 import pytest
 
 from dvao.errors import DvaoError
+from dvao.models.folder import load_model
 from dvao.nn import ModelConfig
-from dvao.train.checkpoint import load_model
 from dvao.train.config import TrainConfig
 from dvao.train.loop import train
 

@@ -10,8 +10,8 @@ import torch
 from safetensors.torch import load_file
 
 from dvao.errors import DvaoError
+from dvao.models.folder import load_model, save_model_dir
 from dvao.nn import ModelConfig
-from dvao.train.checkpoint import load_model, save_model_dir
 from dvao.train.config import TrainConfig
 from dvao.train.loop import train
 

@@ -337,9 +337,9 @@ def test_dvao_answers_first_then_the_ground_truth_replaces_it(tmp_path):
     """With a (small, untrained) model: the DVAO stage is done, then the ground truth follows."""
     import torch
 
+    from dvao.models.folder import save_model_dir
     from dvao.nn.config import ModelConfig
     from dvao.nn.unet import build_model
-    from dvao.train.checkpoint import save_model_dir
 
     torch.manual_seed(0)
     config = ModelConfig(size=16, filters=4, max_filters=16)

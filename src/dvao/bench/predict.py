@@ -25,8 +25,8 @@ def _cases(model: str):
     import torch
 
     from dvao.infer import resolve_model
+    from dvao.models.folder import load_model, save_model_dir
     from dvao.nn import ModelConfig, build_model
-    from dvao.train.checkpoint import load_model, save_model_dir
 
     path = resolve_model(model)
     yield "shipped", path

@@ -95,9 +95,9 @@ def untrained_model(folder: Path, size: int = 128, seed: int = 0) -> str:
     """A DVAO network with seeded random weights (default architecture): for timing only."""
     import torch
 
+    from dvao.models.folder import save_model_dir
     from dvao.nn.config import ModelConfig
     from dvao.nn.unet import build_model
-    from dvao.train.checkpoint import save_model_dir
 
     torch.manual_seed(seed)
     config = ModelConfig(size=size)

@@ -28,7 +28,7 @@ def register_info(actions: argparse._SubParsersAction) -> None:
 def run_info(args: argparse.Namespace) -> int:
     from dvao.cli._common import print_json
     from dvao.models import model_kind, resolve_model
-    from dvao.train.checkpoint import model_info
+    from dvao.models.folder import model_info
 
     args.model = resolve_model("default" if args.model is None else args.model)
     if model_kind(args.model) == "denoiser":

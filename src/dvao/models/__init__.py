@@ -8,7 +8,9 @@ Each shipped model is a folder beside this file (weights, ``config.json``, ``MOD
 - ``paper/``: the paper's DVAO network (Preclassified U-Net, 64³ crops; ``--method dvao:paper``).
 
 A model is named by one of these names, ``default``, or a path (model folder, training run or
-``.safetensors`` file): :func:`resolve_model`.
+``.safetensors`` file): :func:`resolve_model`. AO-denoiser folders are written and read here
+(:func:`save_denoiser`, :func:`load_denoiser`); folders of the paper's network by
+:mod:`dvao.models.folder` (``save_model_dir``, ``load_model``, ``model_info``).
 """
 
 from __future__ import annotations
@@ -16,6 +18,11 @@ from __future__ import annotations
 from pathlib import Path
 
 from dvao.errors import DvaoError
+
+WEIGHTS_FILE = "model.safetensors"
+"""A model folder's weights (safetensors)."""
+CONFIG_FILE = "config.json"
+"""A model folder's config (JSON); a training run folder's config has the same name."""
 
 DEFAULT_MODEL = "denoiser"
 """The shipped model that ``default`` names."""
@@ -29,7 +36,7 @@ def shipped_model_dir(name: str) -> Path:
     if name not in SHIPPED:
         raise DvaoError(f"unknown shipped model {name!r}; one of default, {', '.join(SHIPPED)}")
     path = Path(__file__).resolve().parent / name
-    if not (path / "model.safetensors").is_file():
+    if not (path / WEIGHTS_FILE).is_file():
         raise DvaoError(f"the shipped model {name!r} is missing from this installation ({path})")
     return path
 
@@ -51,8 +58,6 @@ def resolve_model(model: str | Path) -> Path:
     return path
 
 
-CONFIG_FILE = "config.json"
-WEIGHTS_FILE = "model.safetensors"
 MAX_WEIGHTS_BYTES = 256 << 20
 """Refuse model files larger than this (the shipped ones are a few MB)."""
 

@@ -1,9 +1,5 @@
-"""Model files and resumable training checkpoints, without pickle.
-
-*Model folder* (what ``load_model`` reads, and what ships in ``dvao/models/paper``):
-``model.safetensors`` (weights; the model config is also in its metadata, key
-``"dvao_model_config"``, so the file alone is enough) and ``config.json``
-(``{"format": "dvao-model", "model": ModelConfig, "meta": {...}}``).
+"""Resumable training checkpoints, without pickle. (Model folders, which ``best/`` and every
+checkpoint hold, are :mod:`dvao.models.folder`'s.)
 
 *Run folder* (``dvao train --out RUN``)::
 
@@ -31,164 +27,29 @@ import torch
 
 from dvao.atomic import atomic_write_bytes, atomic_write_text
 from dvao.errors import DvaoError
+from dvao.models import CONFIG_FILE, WEIGHTS_FILE
+from dvao.models.folder import (
+    LAST_FILE,
+    check_finite,
+    last_checkpoint,
+    load_model,
+    one_line,
+    read_json_object,
+    save_model_dir,
+)
 
-MODEL_FILE = "model.safetensors"
-CONFIG_FILE = "config.json"
-LAST_FILE = "last.json"
-CONFIG_META_KEY = "dvao_model_config"
-
-
-# --- model folders -------------------------------------------------------------------------------
-
-
-def save_model_dir(
-    directory: str | Path,
-    model: torch.nn.Module,
-    model_config,
-    meta: dict[str, Any] | None = None,
-    dtype: torch.dtype = torch.float32,
-) -> Path:
-    """Write ``model.safetensors`` (weights cast to ``dtype``) and ``config.json`` into ``directory``."""
-    from safetensors.torch import save
-
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    weights = {k: v.detach().to("cpu", dtype).contiguous() for k, v in model.state_dict().items()}
-    cfg = model_config.to_dict()
-    # bytes, then dvao's atomic write: safetensors' save_file would leave its own ``.tmpXXXXXX``
-    # behind when killed, and make the file 0600 whatever the umask
-    atomic_write_bytes(
-        directory / MODEL_FILE,
-        save(weights, metadata={CONFIG_META_KEY: json.dumps(cfg), "format": "dvao-model"}),
-    )
-    doc = {
-        "format": "dvao-model",
-        "model": cfg,
-        "weights_dtype": str(dtype).removeprefix("torch."),
-        "meta": meta or {},
-    }
-    atomic_write_text(directory / CONFIG_FILE, json.dumps(doc, indent=2) + "\n")
-    return directory
-
-
-def _resolve_model_file(path: Path) -> Path:
-    if path.is_file():
-        return path
-    if not path.is_dir():
-        raise DvaoError(f"{path}: no such model file or folder")
-    if (path / MODEL_FILE).is_file():
-        return path / MODEL_FILE
-    if (path / "best" / MODEL_FILE).is_file():
-        return path / "best" / MODEL_FILE
-    if (path / LAST_FILE).is_file():
-        return _last_checkpoint(path) / MODEL_FILE
-    raise DvaoError(f"{path}: neither a model folder nor a training run (no {MODEL_FILE})")
-
-
-def load_model(path: str | Path, device: str | torch.device = "cpu"):
-    """Load a model from a model folder, a run folder (its best weights) or a ``.safetensors`` file.
-
-    Returns ``(model, ModelConfig, meta)``: the model in eval mode, float32, on ``device``;
-    ``meta`` is the ``config.json`` beside the weights (or ``{}``), with ``"path"`` added.
-
-    Refused, in one line: an unreadable file or config, a config that is not a valid
-    :class:`~dvao.nn.ModelConfig`, weights whose names or shapes do not fit it (checked on the
-    file's header against a network built without memory, so an absurd config allocates nothing),
-    and weights that are NaN or infinite.
-    """
-    from safetensors import SafetensorError, safe_open
-    from safetensors.torch import load_file
-
-    from dvao.nn import ModelConfig, build_model
-
-    file = _resolve_model_file(Path(path))
-    try:
-        with safe_open(str(file), framework="pt") as f:
-            header = f.metadata() or {}
-            shapes = {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}
-    except (SafetensorError, OSError, ValueError) as exc:
-        raise DvaoError(f"{file}: not a readable model file ({_one_line(exc)})") from None
-    doc: dict[str, Any] = {}
-    if (file.parent / CONFIG_FILE).is_file():
-        doc = _read_json_object(file.parent / CONFIG_FILE)
-    if CONFIG_META_KEY in header:
-        try:
-            cfg_dict = json.loads(header[CONFIG_META_KEY])
-        except json.JSONDecodeError as exc:
-            raise DvaoError(f"{file}: corrupt model config in the file ({exc})") from None
-    elif isinstance(doc.get("model"), dict):
-        cfg_dict = doc["model"]
-    else:
-        raise DvaoError(f"{file}: no model config (neither in the file nor in {CONFIG_FILE})")
-    try:
-        config = ModelConfig.from_dict(cfg_dict)
-    except DvaoError as exc:
-        raise DvaoError(f"{file}: {exc}") from None
-    except (TypeError, ValueError) as exc:
-        raise DvaoError(f"{file}: invalid model config ({_one_line(exc)})") from None
-    _check_weight_shapes(file, config, shapes)
-    try:
-        weights = load_file(str(file))
-    except (SafetensorError, OSError, ValueError) as exc:
-        raise DvaoError(f"{file}: not a readable model file ({_one_line(exc)})") from None
-    _check_finite(file, weights)
-    model = build_model(config)
-    try:
-        model.load_state_dict({k: v.float() for k, v in weights.items()}, strict=True)
-    except RuntimeError as exc:
-        raise DvaoError(f"{file}: weights do not fit the model config ({_one_line(exc)})") from None
-    model.to(device).eval()
-    inner = doc.get("meta") if isinstance(doc.get("meta"), dict) else {}
-    meta = {**inner, "path": str(file)} if doc else {"path": str(file)}
-    if doc:
-        meta["config"] = doc
-    return model, config, meta
-
-
-def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
-
-
-def _read_json_object(path: Path) -> dict[str, Any]:
-    """A JSON file that must hold one object; anything else is a one-line :class:`DvaoError`."""
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise DvaoError(f"{path}: corrupt ({_one_line(exc)})") from None
-    if not isinstance(doc, dict):
-        raise DvaoError(f"{path}: corrupt (holds a {type(doc).__name__}, not a JSON object)")
-    return doc
-
-
-def _check_weight_shapes(file: Path, config, shapes: dict[str, tuple[int, ...]]) -> None:
-    """Refuse weights whose names or shapes differ from ``config``'s network (built on the meta
-    device: no memory, whatever the config claims)."""
-    from dvao.nn import build_model
-
-    with torch.device("meta"):
-        want = {k: tuple(v.shape) for k, v in build_model(config).state_dict().items()}
-    missing = sorted(set(want) - set(shapes))
-    extra = sorted(set(shapes) - set(want))
-    wrong = sorted(k for k in set(want) & set(shapes) if want[k] != shapes[k])
-    if missing or extra or wrong:
-        if wrong:
-            k = wrong[0]
-            what = f"{k} is {list(shapes[k])}, the config needs {list(want[k])}"
-        elif missing:
-            what = f"{len(missing)} missing, e.g. {missing[0]}"
-        else:
-            what = f"{len(extra)} unexpected, e.g. {extra[0]}"
-        raise DvaoError(f"{file}: weights do not fit the model config ({what})")
-
-
-def _check_finite(file: Path, tensors: dict[str, torch.Tensor]) -> None:
-    for name, t in tensors.items():
-        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
-            raise DvaoError(f"{file}: tensor {name} holds NaN or infinite values; refused")
-
-
-# --- training checkpoints ------------------------------------------------------------------------
+__all__ = [
+    "CONFIG_FILE",
+    "has_checkpoint",
+    "load_checkpoint",
+    "load_model",
+    "rng_state",
+    "save_checkpoint",
+    "save_model_dir",
+    "set_rng_state",
+]
+"""``CONFIG_FILE`` (the run folder's ``config.json`` has the model folder's name), ``load_model``
+and ``save_model_dir`` are :mod:`dvao.models.folder`'s, handed on for the training loop."""
 
 
 def _flatten_optimizer(state: dict[str, Any]) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
@@ -280,18 +141,6 @@ def save_checkpoint(
     return ckpt
 
 
-def _last_checkpoint(run: Path) -> Path:
-    """The checkpoint ``last.json`` names (refused in one line if it is unreadable or incomplete)."""
-    last = _read_json_object(run / LAST_FILE)
-    name = last.get("checkpoint")
-    if not isinstance(name, str) or not name:
-        raise DvaoError(f"{run / LAST_FILE}: corrupt (no 'checkpoint' folder name)")
-    ckpt = run / name
-    if not (ckpt / "state.json").is_file():
-        raise DvaoError(f"{ckpt}: checkpoint named by {LAST_FILE} is incomplete")
-    return ckpt
-
-
 def has_checkpoint(run: str | Path) -> bool:
     return (Path(run) / LAST_FILE).is_file()
 
@@ -301,7 +150,7 @@ def _checkpoint_candidates(run: Path) -> tuple[list[Path], list[str]]:
     problems: list[str] = []
     order: list[Path] = []
     try:
-        order.append(_last_checkpoint(run))
+        order.append(last_checkpoint(run))
     except DvaoError as exc:
         problems.append(str(exc))
     for d in sorted((run / "checkpoints").glob("step-*"), reverse=True):
@@ -316,11 +165,11 @@ def _read_checkpoint(ckpt: Path, model: torch.nn.Module):
     from safetensors.torch import load_file
 
     try:
-        weights = load_file(str(ckpt / MODEL_FILE))
+        weights = load_file(str(ckpt / WEIGHTS_FILE))
         tensors = load_file(str(ckpt / "state.safetensors"))
     except (SafetensorError, OSError, ValueError) as exc:
-        raise DvaoError(f"{ckpt}: unreadable ({_one_line(exc)})") from None
-    doc = _read_json_object(ckpt / "state.json")
+        raise DvaoError(f"{ckpt}: unreadable ({one_line(exc)})") from None
+    doc = read_json_object(ckpt / "state.json")
     if not (
         isinstance(doc.get("step"), int)
         and isinstance(doc.get("optimizer"), dict)
@@ -331,7 +180,7 @@ def _read_checkpoint(ckpt: Path, model: torch.nn.Module):
     want = {k: tuple(v.shape) for k, v in model.state_dict().items()}
     if {k: tuple(v.shape) for k, v in weights.items()} != want:
         raise DvaoError(f"{ckpt}: weights do not fit the run's model config")
-    _check_finite(ckpt / MODEL_FILE, weights)
+    check_finite(ckpt / WEIGHTS_FILE, weights)
     return weights, tensors, doc
 
 
@@ -361,7 +210,7 @@ def load_checkpoint(run: str | Path, model: torch.nn.Module, optimizer) -> dict[
             problems.append(str(exc))
             continue
         except (KeyError, TypeError, ValueError, RuntimeError, IndexError) as exc:
-            problems.append(f"{ckpt}: corrupt optimiser state ({_one_line(exc)})")
+            problems.append(f"{ckpt}: corrupt optimiser state ({one_line(exc)})")
             continue
         if i > 0 or problems:
             print(
@@ -372,24 +221,3 @@ def load_checkpoint(run: str | Path, model: torch.nn.Module, optimizer) -> dict[
     raise DvaoError(
         f"{run}: no usable checkpoint to resume from ({problems[0] if problems else 'none'})"
     )
-
-
-def model_info(path: str | Path) -> dict[str, Any]:
-    """A JSON-ready description of a trained model (for ``dvao model info``)."""
-    from dvao.nn import count_parameters
-
-    model, config, meta = load_model(path)
-    file = Path(meta["path"])
-    doc = meta.get("config") or {}
-    inner = doc.get("meta") or {}
-    return {
-        "path": str(file),
-        "config": config.to_dict(),
-        "parameters": count_parameters(model),
-        "weights_dtype": doc.get("weights_dtype", "float32"),
-        "file_mb": file.stat().st_size / 1e6,
-        "training": inner.get("training"),
-        "validation": inner.get("evaluation")
-        or ({"model": inner["validation"]} if isinstance(inner.get("validation"), dict) else None),
-        "dataset": inner.get("dataset"),
-    }

@@ -87,7 +87,7 @@ def evaluate(
 ) -> dict[str, Any]:
     """Scores of the model and of each LAO variant over the chosen items (means and per item)."""
     from dvao.metrics import ao_metrics
-    from dvao.train.checkpoint import load_model
+    from dvao.models.folder import load_model
 
     model, config, meta = load_model(model_path)
     manifest = read_manifest(data_dir)

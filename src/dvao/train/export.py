@@ -12,7 +12,8 @@ import torch
 
 from dvao.atomic import atomic_path, atomic_write_text
 from dvao.errors import DvaoError
-from dvao.train.checkpoint import CONFIG_FILE, load_model, save_model_dir
+from dvao.models import CONFIG_FILE, WEIGHTS_FILE
+from dvao.models.folder import load_model, save_model_dir
 from dvao.train.loop import LOG_FILE
 
 
@@ -139,7 +140,7 @@ def export_model(
         **(extra_meta or {}),
     }
     out = save_model_dir(out_dir, model, config, meta=doc_meta, dtype=torch.float16)
-    size_mb = (out / "model.safetensors").stat().st_size / 1e6
+    size_mb = (out / WEIGHTS_FILE).stat().st_size / 1e6
     if size_mb > max_mb:
         raise DvaoError(f"exported weights are {size_mb:.1f} MB, above the {max_mb} MB limit")
     write_curves(run, out)

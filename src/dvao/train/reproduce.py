@@ -581,7 +581,7 @@ def score_model(
     from dvao.data.dataset import AODataset, collate
     from dvao.data.manifest import read_manifest
     from dvao.metrics import ao_metrics
-    from dvao.train.checkpoint import load_model
+    from dvao.models.folder import load_model
 
     dev = torch.device(device)
     model, config, _ = load_model(model_dir, device=dev)
@@ -812,7 +812,7 @@ def table3(
     from dvao.data.build_item import BuildConfig, VolumeSource, build_item
     from dvao.data.manifest import read_manifest
     from dvao.metrics import ao_metrics
-    from dvao.train.checkpoint import load_model
+    from dvao.models.folder import load_model
     from dvao.volume.io import load_volume
 
     record = _begin(study, progress)
