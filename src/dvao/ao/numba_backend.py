@@ -154,6 +154,15 @@ class Rays(NamedTuple):
     x_hi: np.ndarray
 
 
+@njit(inline="always")
+def _tile_step(spread, args):
+    """Advance one tile by one sample: the one call site of each :mod:`dvao.ao._simd` kernel
+    (``args`` in the order of :func:`dvao.ao._simd.tile_step`)."""
+    if spread:
+        return tile_step_spread(*args)
+    return tile_step_occlusion(*args)
+
+
 @njit(cache=_CACHE)
 def _march_group(grid, rays, k, j0, ng, es, spread, occ, dark, light, dead):
     """Sum over directions of the ray values of rows ``(k, j0 … j0+ng−1)`` into ``light[:ng]``.
@@ -207,46 +216,10 @@ def _march_group(grid, rays, k, j0, ng, es, spread, occ, dark, light, dead):
                 # Skip the tile when every cell its samples lie in is transparent (adds exactly 0).
                 if wcells[cbase + e] == wcells[cbase + s]:
                     continue
-                if spread:
-                    live = tile_step_spread(
-                        vp,
-                        base,
-                        X2,
-                        P,
-                        wx[d, m],
-                        wy[d, m],
-                        wz[d, m],
-                        lut,
-                        occ_flat,
-                        dark_flat,
-                        W,
-                        b,
-                        lo,
-                        hi,
-                        rows,
-                        es,
-                        wm,
-                    )
-                else:
-                    live = tile_step_occlusion(
-                        vp,
-                        base,
-                        X2,
-                        P,
-                        wx[d, m],
-                        wy[d, m],
-                        wz[d, m],
-                        lut,
-                        occ_flat,
-                        dark_flat,
-                        W,
-                        b,
-                        lo,
-                        hi,
-                        rows,
-                        es,
-                        wm,
-                    )
+                tile = (occ_flat, dark_flat, W, b, lo, hi, rows, es, wm)
+                live = _tile_step(
+                    spread, (vp, base, X2, P, wx[d, m], wy[d, m], wz[d, m], lut) + tile
+                )
                 if live == 0:
                     dead[blk] = 1  # every lane stopped or left the box: nothing more to add
             if not alive:
