@@ -137,23 +137,6 @@ class Grid(NamedTuple):
     X: int
 
 
-class Rays(NamedTuple):
-    """Per (direction, step) tables of :func:`dvao.ao.rays.ray_tables` and the light weights."""
-
-    oz: np.ndarray
-    oy: np.ndarray
-    ox: np.ndarray
-    wz: np.ndarray
-    wy: np.ndarray
-    wx: np.ndarray
-    wm: np.ndarray
-    """float32 ``[M]``: the spread-light weight of sample ``m``, ``(M − m)/M``."""
-    lim_z: np.ndarray
-    lim_y: np.ndarray
-    x_lo: np.ndarray
-    x_hi: np.ndarray
-
-
 @njit(inline="always")
 def _tile_step(spread, args):
     """Advance one tile by one sample: the one call site of each :mod:`dvao.ao._simd` kernel
@@ -167,8 +150,9 @@ def _tile_step(spread, args):
 def _march_group(grid, rays, k, j0, ng, es, spread, occ, dark, light, dead):
     """Sum over directions of the ray values of rows ``(k, j0 … j0+ng−1)`` into ``light[:ng]``.
 
-    ``grid``: a :class:`Grid`; ``rays``: :class:`Rays`; ``es``: the early stop (float32).
-    ``occ``, ``dark``, ``light``: float32 ``[ROWS, W]`` work rows; ``dead``: uint8 ``[W / 16]``.
+    ``grid``: a :class:`Grid`; ``rays``: :class:`~dvao.ao.rays.RayTables`; ``es``: the early stop
+    (float32). ``occ``, ``dark``, ``light``: float32 ``[ROWS, W]`` work rows; ``dead``: uint8
+    ``[W / 16]``.
     """
     vp, margin, wcells, lut, Y, X = grid.vp, grid.margin, grid.wcells, grid.lut, grid.Y, grid.X
     oz, oy, ox, wz, wy, wx = rays.oz, rays.oy, rays.ox, rays.wz, rays.wy, rays.wx
@@ -238,7 +222,7 @@ def _march_group(grid, rays, k, j0, ng, es, spread, occ, dark, light, dead):
 def _march_groups(grid, rays, q0, q1, early_stop, spread, scratch, dead, out):
     """AO of the row groups ``q0 ≤ q < q1`` (group ``q``: slice ``q // G``, rows ``ROWS·(q % G) …``).
 
-    ``grid``: a :class:`Grid`; ``rays``: :class:`Rays`; ``scratch`` float32
+    ``grid``: a :class:`Grid`; ``rays``: :class:`~dvao.ao.rays.RayTables`; ``scratch`` float32
     ``[q1 − q0, 3, ROWS, W]`` and ``dead`` uint8 ``[q1 − q0, W / 16]`` are per-group buffers.
     """
     Y, X = grid.Y, grid.X
@@ -288,7 +272,7 @@ def march(
     """Shared driver of the CPU kernel: validate, build tables, march chunk by chunk of rows."""
     intensity, lut = check_inputs(intensity, lut)
     geo = ray_geometry(intensity.shape, spacing, settings, unit, diagonal)
-    tables = ray_tables(intensity.shape, geo, ray_directions(settings))
+    rays = ray_tables(intensity.shape, geo, ray_directions(settings))
     lut = corrected_lut(lut, settings)
     Z, Y, X = intensity.shape
     # Zero-padded volume, flat with a margin: masked lanes of edge tiles may read up to ROWS + 1
@@ -300,8 +284,6 @@ def march(
     grid[1:-1, 1:-1, 1:-1] = intensity
     wcells = tile_cells(opaque_bits(grid, lut))
     groups = Z * (-(-Y // ROWS))
-    M = geo.samples
-    wm_tab = ((M - np.arange(M, dtype=np.float64)) / M).astype(np.float32)  # spread-light weights
     per_group = float(ROWS * X) * settings.rays * geo.samples
     chunk = max(2, min(groups, GROUPS_PER_CHUNK, int(SLAB_SAMPLES // max(per_group, 1.0))))
     out = np.empty((Z, Y, X), np.float32)
@@ -309,19 +291,6 @@ def march(
     scratch = np.zeros((chunk, 3, ROWS, width), np.float32)
     dead = np.zeros((chunk, width // LANES), np.uint8)
     grid_args = Grid(vp, margin, wcells, lut, Z, Y, X)
-    rays = Rays(
-        tables.oz,
-        tables.oy,
-        tables.ox,
-        tables.wz,
-        tables.wy,
-        tables.wx,
-        wm_tab,
-        tables.lim_z,
-        tables.lim_y,
-        tables.x_lo,
-        tables.x_hi,
-    )
     meter = ProgressMeter(progress, Z * Y, desc=desc, unit="row")
     previous_chunksize = set_parallel_chunksize(1)  # dynamic: groups differ widely in work
     try:

@@ -11,21 +11,23 @@ the plain implementation uses.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from dvao.ao.settings import RayGeometry
 
 
-@dataclass(frozen=True)
-class RayTables:
+class RayTables(NamedTuple):
     """Per (direction, step) neighbour offsets and weights, and per-axis box limits.
 
     ``o*`` int32 ``[D, M]``: floor of the sample's index offset per axis; ``w*`` float32 ``[D, M]``:
     its fraction (weight of the upper neighbour). ``lim_*`` int32 ``[D, N_axis]``: samples inside
     the box along that axis. ``x_lo``/``x_hi`` int32 ``[D, M]``: the voxels ``i`` whose ray still
-    has sample ``m`` inside along ``x`` form ``range(x_lo, x_hi)``.
+    has sample ``m`` inside along ``x`` form ``range(x_lo, x_hi)``. ``wm`` float32 ``[M]``: the
+    spread-light weight ``(M − m)/M`` of sample ``m`` (:mod:`dvao.ao.lao`).
+
+    A flat named tuple, so that the numba kernel takes it as one argument.
     """
 
     oz: np.ndarray
@@ -39,6 +41,7 @@ class RayTables:
     lim_x: np.ndarray
     x_lo: np.ndarray
     x_hi: np.ndarray
+    wm: np.ndarray
 
     @property
     def rays(self) -> int:
@@ -79,4 +82,6 @@ def ray_tables(shape: tuple[int, int, int], geo: RayGeometry, dirs: np.ndarray) 
     count = has.sum(-1)
     x_lo = np.where(count > 0, np.argmax(has, axis=-1), 0).astype(np.int32)
     x_hi = (x_lo + count).astype(np.int32)
-    return RayTables(*fl, *fr, *lims, x_lo, x_hi)
+    M = geo.samples
+    wm = ((M - np.arange(M, dtype=np.float64)) / M).astype(np.float32)
+    return RayTables(*fl, *fr, *lims, x_lo, x_hi, wm)
