@@ -1,0 +1,662 @@
+"""Renovation check: same outputs and same speed for two source trees, through the CLI only.
+
+Issue 13 ("Done when") asks that the AO and prediction outputs of a fixed set of inputs are
+bit-identical before and after the renovation, and that the benchmark ratios stay within ±10 % in
+one interleaved run. This script checks both for any two checkouts of this repository (``--old``
+and ``--new``), running each as ``python -m dvao.cli.main COMMAND ...`` with that tree's ``src/``
+first on ``PYTHONPATH`` (``dvao.cli.main`` runs as a module in every commit; ``dvao.cli``
+itself only since the renovation). Only the command-line interface is used, so the script does
+not depend on where a module lives in either tree. Both trees run with the interpreter given by
+``--python`` (default: the one running this script) and the same thread counts.
+
+Identity part (always). The script writes a fixed set of inputs once into ``WORK/inputs``:
+
+* ``random48.npy``: a seeded random 48³ float32 volume (smoothed noise, so that it has
+  structure), and ``tf-random.json``: a ParaView JSON TF for it, written once by the old tree's
+  ``dvao tf random --seed 7 --format paraview``;
+* ``bone.tif`` and ``bone_tf.json``: the packaged sample (``src/dvao/samples``) copied from the
+  old tree (the script notes whether the new tree ships the same bytes);
+* ``paper-model/``: a copy of the paper's network folder from the old tree (``models/paper``,
+  or ``models/default`` in commits that shipped it under that name), given to ``dvao predict`` of
+  both trees as an explicit path, so that both load identical weights.
+
+For each input it computes, with each tree, the 512-ray Monte Carlo ground truth
+(``ao --method mc``), Monte Carlo with 16 and 64 rays (``--rays``), LAO-16 and LAO-32 with spread
+and with boundary light (``--method lao|lao-boundary --preset lao-16|lao-32``), ``dvao predict``
+with the paper model in bf16 (the default) and float32, and a DVR image without AO and with the
+old tree's ground-truth AO (``dvao render --ao FILE``). Outputs are compared as arrays
+(``np.array_equal`` and the sha256 of dtype, shape and bytes); a table is printed and
+``WORK/identity.json`` written. Exit status 1 if any output differs or a command fails.
+
+Timing part (``--timing``). A few representative commands (MC-64, LAO-32, predict with the paper
+model, one render) run old and new interleaved, A B A B ..., one warm-up run of each, then
+``--pairs`` pairs (default 7). Each run is timed as the wall time of ``subprocess.run`` with
+``time.perf_counter`` (interpreter start, imports and numba cache loads included). Per command
+the report gives the median of the per-pair ratios new/old and their min and max, and passes if
+the median lies within ±10 % (``--tolerance``). ``WORK/timing.json`` records the machine (CPU
+model, cores, load averages before and after), both commit hashes and the command lines. Run it on
+a quiet machine; its exit status is 1 if any command fails the tolerance.
+
+Usage (from the repository root; the old tree as a git worktree outside the repository)::
+
+    git worktree add --detach /tmp/dvao-old bdb266c
+    git worktree add --detach /tmp/dvao-new HEAD
+    nice -n 5 .venv/bin/python scripts/renovation_check.py \\
+        --old /tmp/dvao-old --new /tmp/dvao-new --work /tmp/dvao-renovation
+    .venv/bin/python scripts/renovation_check.py --old /tmp/dvao-old --new /tmp/dvao-new \\
+        --work /tmp/dvao-renovation --timing --skip-identity --pairs 7
+
+``--new .`` works too, but then the new side is the working tree with whatever is not yet
+committed in ``src/`` (the JSON counts those files, and the script warns); a worktree of a commit
+is what the check is about.
+
+``--timing-input`` picks the timing volume (``bone``, the 128³ sample, by default; ``random48``
+for a quick check that the timing part works). ``--skip-identity`` runs the timing part alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+CLI_MODULE = "dvao.cli.main"
+"""The module both trees run: ``python -m dvao.cli.main`` (``dvao.cli`` has no ``__main__`` in
+commits before the renovation)."""
+
+SEED = 20261215
+"""Seed of the random input volume."""
+
+TF_SEED = 7
+"""Seed of ``dvao tf random`` for the random volume's TF."""
+
+RENDER_SIZE = ("256", "256")
+
+AO_METHODS: dict[str, list[str]] = {
+    "ao-gt-mc512": ["--method", "mc"],
+    "ao-mc16": ["--method", "mc", "--rays", "16"],
+    "ao-mc64": ["--method", "mc", "--rays", "64"],
+    "ao-lao16-spread": ["--method", "lao", "--preset", "lao-16"],
+    "ao-lao32-spread": ["--method", "lao", "--preset", "lao-32"],
+    "ao-lao16-boundary": ["--method", "lao-boundary", "--preset", "lao-16"],
+    "ao-lao32-boundary": ["--method", "lao-boundary", "--preset", "lao-32"],
+}
+"""``dvao ao`` flags that both trees accept (old: ``--method {mc,lao,lao-boundary}``,
+``--preset``, ``--rays``; new: the same flags, parsed into ``mc-N``/``lao-N``/``lao-boundary-N``)."""
+
+PREDICT_PRECISIONS = ("bf16", "float32")
+
+MODEL_FOLDERS = ("paper", "default")
+"""Where a tree keeps the paper's network: ``models/paper`` (since the AO front door) or
+``models/default`` (before, when it was the shipped default)."""
+
+
+# ----------------------------------------------------------------------------------------------
+# Helpers without subprocesses (tested in tests/test_renovation_check.py)
+
+
+def array_digest(a: np.ndarray) -> str:
+    """sha256 of an array's dtype, shape and C-order bytes (equal digests: identical arrays)."""
+    a = np.ascontiguousarray(a)
+    h = hashlib.sha256()
+    h.update(f"{a.dtype.str}{a.shape}".encode())
+    h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def compare_arrays(old: np.ndarray, new: np.ndarray) -> dict:
+    """Exact comparison: identical (same dtype, shape and values, NaNs equal), digests, and for
+    different arrays of one shape the largest absolute difference and the count of differing
+    elements."""
+    same_layout = old.dtype == new.dtype and old.shape == new.shape
+    identical = bool(same_layout and np.array_equal(old, new, equal_nan=old.dtype.kind == "f"))
+    out = {
+        "old_sha256": array_digest(old),
+        "new_sha256": array_digest(new),
+        "identical": identical,
+        "dtype": [old.dtype.str, new.dtype.str],
+        "shape": [list(old.shape), list(new.shape)],
+        "max_abs_diff": 0.0,
+        "differing": 0,
+    }
+    if not identical:
+        if old.shape == new.shape:
+            d = np.abs(old.astype(np.float64) - new.astype(np.float64))
+            out["max_abs_diff"] = float(np.nanmax(d)) if d.size else 0.0
+            out["differing"] = int(np.count_nonzero(old != new))
+        else:
+            out["max_abs_diff"] = None
+            out["differing"] = None
+    return out
+
+
+def pair_ratios(old_times: list[float], new_times: list[float]) -> list[float]:
+    """new/old of each interleaved pair."""
+    if len(old_times) != len(new_times):
+        raise ValueError("one old and one new time per pair")
+    return [n / o for o, n in zip(old_times, new_times, strict=True)]
+
+
+def summarize_ratios(ratios: list[float], tolerance: float = 0.10) -> dict:
+    """Median, min and max of the per-pair ratios and whether the median is within ±tolerance."""
+    if not ratios:
+        raise ValueError("no pairs")
+    median = statistics.median(ratios)
+    return {
+        "median_ratio": median,
+        "min_ratio": min(ratios),
+        "max_ratio": max(ratios),
+        "pairs": len(ratios),
+        "tolerance": tolerance,
+        "pass": abs(median - 1.0) <= tolerance,
+    }
+
+
+def random_volume(size: int = 48, seed: int = SEED) -> np.ndarray:
+    """A seeded random float32 volume in [0, 1]: uniform noise, box-blurred three times along each
+    axis (wrap-around) so that the TF sees blobs instead of white noise."""
+    rng = np.random.default_rng(seed)
+    v = rng.random((size, size, size))
+    for _ in range(3):
+        for axis in range(3):
+            v = sum(np.roll(v, s, axis=axis) for s in range(-2, 3)) / 5.0
+    v = (v - v.min()) / (v.max() - v.min())
+    return v.astype(np.float32)
+
+
+def format_table(rows: list[dict]) -> str:
+    """Markdown table: output, old sha, new sha, identical, max abs diff."""
+    lines = [
+        "| output | old sha256 | new sha256 | identical | max abs diff |",
+        "|---|---|---|---|---|",
+    ]
+    for r in rows:
+        if r.get("error"):
+            lines.append(f"| {r['name']} | – | – | error | {r['error']} |")
+            continue
+        diff = "" if r["identical"] else f"{r['max_abs_diff']:.3g} ({r['differing']} elements)"
+        lines.append(
+            f"| {r['name']} | {r['old_sha256'][:12]} | {r['new_sha256'][:12]} | "
+            f"{'yes' if r['identical'] else 'no'} | {diff} |"
+        )
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------------------------
+# Trees and runs
+
+
+@dataclass
+class Tree:
+    label: str
+    root: Path
+    python: str
+    threads: int
+    env: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.root = self.root.resolve()
+        src = self.root / "src"
+        if not (src / "dvao" / "cli" / "main.py").is_file():
+            raise SystemExit(f"{self.root}: no src/dvao/cli/main.py (not a dvao checkout?)")
+        env = dict(os.environ)
+        env["PYTHONPATH"] = str(src) + (
+            os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else ""
+        )
+        for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+            env[var] = str(self.threads)
+        env.pop("PYTHONSTARTUP", None)
+        self.env = env
+
+    def command(self, args: list[str]) -> list[str]:
+        return [self.python, "-m", CLI_MODULE, *args]
+
+    def run(self, args: list[str], cwd: Path, timeout: float) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            self.command(args),
+            cwd=cwd,
+            env=self.env,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            check=False,
+        )
+
+    def check_import(self, cwd: Path) -> str:
+        """The file ``import dvao`` resolves to under this tree's environment (must be its own)."""
+        out = subprocess.run(
+            [self.python, "-c", "import dvao; print(dvao.__file__)"],
+            cwd=cwd,
+            env=self.env,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        if not Path(out).resolve().is_relative_to(self.root / "src"):
+            raise SystemExit(f"{self.label} tree: import dvao gives {out}, not {self.root}/src")
+        return out
+
+    def git(self) -> dict:
+        def git(*a):
+            r = subprocess.run(
+                ["git", "-C", str(self.root), *a], capture_output=True, text=True, check=False
+            )
+            return r.stdout.strip() if r.returncode == 0 else None
+
+        dirty = git("status", "--porcelain", "--", "src")
+        return {
+            "root": str(self.root),
+            "commit": git("rev-parse", "HEAD"),
+            "subject": git("log", "-1", "--format=%s"),
+            "src_uncommitted_changes": None if dirty is None else len(dirty.splitlines()),
+        }
+
+
+def _tail(text: str, n: int = 400) -> str:
+    text = (text or "").strip().replace("\n", " | ")
+    return text[-n:]
+
+
+def load_output(path: Path) -> np.ndarray:
+    if path.suffix == ".npy":
+        return np.load(path, allow_pickle=False)
+    if path.suffix == ".png":
+        from PIL import Image
+
+        with Image.open(path) as im:
+            return np.asarray(im)
+    raise ValueError(f"no reader for {path}")
+
+
+def file_sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def find_model(tree: Tree) -> Path:
+    for name in MODEL_FOLDERS:
+        p = tree.root / "src" / "dvao" / "models" / name
+        if (p / "model.safetensors").is_file() and (p / "config.json").is_file():
+            return p
+    raise SystemExit(f"{tree.label} tree: no paper model under src/dvao/models/{MODEL_FOLDERS}")
+
+
+def prepare_inputs(old: Tree, new: Tree, work: Path, timeout: float) -> dict:
+    """Write the fixed inputs once (random volume, its TF by the old tree, sample, model copy)."""
+    inputs = work / "inputs"
+    inputs.mkdir(parents=True, exist_ok=True)
+    notes = {}
+    vol = inputs / "random48.npy"
+    if not vol.exists():
+        np.save(vol, random_volume(48))
+    tf = inputs / "tf-random.json"
+    if not tf.exists():
+        r = old.run(
+            [
+                "tf",
+                "random",
+                str(vol),
+                "--seed",
+                str(TF_SEED),
+                "-o",
+                str(tf),
+                "--format",
+                "paraview",
+            ],
+            work,
+            timeout,
+        )
+        if r.returncode != 0:
+            raise SystemExit(f"old tree could not write the TF: {_tail(r.stderr)}")
+    samples_old = old.root / "src" / "dvao" / "samples"
+    samples_new = new.root / "src" / "dvao" / "samples"
+    for src_name, dst_name in (
+        ("bone_128x128x128.tif", "bone.tif"),
+        ("bone_tf.json", "bone_tf.json"),
+    ):
+        dst = inputs / dst_name
+        if not dst.exists():
+            shutil.copyfile(samples_old / src_name, dst)
+        other = samples_new / src_name
+        notes[f"sample {src_name} same bytes in both trees"] = other.is_file() and file_sha256(
+            other
+        ) == file_sha256(dst)
+    model = inputs / "paper-model"
+    old_model = find_model(old)
+    if not model.exists():
+        shutil.copytree(old_model, model)
+    new_model = find_model(new)
+    notes["paper model copied from"] = str(old_model)
+    notes["paper model weights same bytes in both trees"] = file_sha256(
+        new_model / "model.safetensors"
+    ) == file_sha256(model / "model.safetensors")
+    files = {
+        p.relative_to(inputs).as_posix(): file_sha256(p)
+        for p in sorted(inputs.rglob("*"))
+        if p.is_file()
+    }
+    return {"folder": str(inputs), "sha256": files, "notes": notes}
+
+
+@dataclass
+class Case:
+    name: str
+    args_for: object  # callable(out_path) -> list[str]
+    suffix: str = ".npy"
+
+
+def identity_cases(inputs: Path, work: Path) -> list[Case]:
+    model = inputs / "paper-model"
+    vols = {
+        "random48": (inputs / "random48.npy", inputs / "tf-random.json"),
+        "bone": (inputs / "bone.tif", inputs / "bone_tf.json"),
+    }
+    cases = []
+    for vname, (vol, tf) in vols.items():
+        for mname, flags in AO_METHODS.items():
+            cases.append(
+                Case(
+                    f"{vname}/{mname}",
+                    lambda out, vol=vol, tf=tf, flags=flags: [
+                        "ao",
+                        str(vol),
+                        "--tf",
+                        str(tf),
+                        *flags,
+                        "--no-progress",
+                        "-o",
+                        str(out),
+                    ],
+                )
+            )
+        for prec in PREDICT_PRECISIONS:
+            cases.append(
+                Case(
+                    f"{vname}/predict-paper-{prec}",
+                    lambda out, vol=vol, tf=tf, prec=prec: [
+                        "predict",
+                        str(vol),
+                        "--tf",
+                        str(tf),
+                        "--model",
+                        str(model),
+                        "--precision",
+                        prec,
+                        "-o",
+                        str(out),
+                    ],
+                )
+            )
+        render = ["render", str(vol), "--tf", str(tf), "--size", *RENDER_SIZE]
+        cases.append(
+            Case(
+                f"{vname}/render-no-ao",
+                lambda out, render=render: [*render, "-o", str(out)],
+                ".png",
+            )
+        )
+        # The same AO volume for both trees: the old tree's ground truth (checks the renderer
+        # alone, whatever the AO comparison says).
+        gt = work / "old" / vname / ("ao-gt-mc512.npy")
+        cases.append(
+            Case(
+                f"{vname}/render-gt-ao",
+                lambda out, render=render, gt=gt: [*render, "--ao", str(gt), "-o", str(out)],
+                ".png",
+            )
+        )
+    return cases
+
+
+def run_identity(old: Tree, new: Tree, work: Path, timeout: float, only: list[str] | None) -> dict:
+    meta = prepare_inputs(old, new, work, timeout)
+    inputs = Path(meta["folder"])
+    rows = []
+    for case in identity_cases(inputs, work):
+        if only and not any(s in case.name for s in only):
+            continue
+        row = {"name": case.name}
+        outs = {}
+        for tree in (old, new):
+            out = work / tree.label / (case.name + case.suffix)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.unlink(missing_ok=True)
+            args = case.args_for(out)
+            t0 = time.perf_counter()
+            r = tree.run(args, work, timeout)
+            row[f"{tree.label}_seconds"] = time.perf_counter() - t0
+            row[f"{tree.label}_command"] = tree.command(args)
+            if r.returncode != 0 or not out.is_file():
+                row["error"] = f"{tree.label} exit {r.returncode}: {_tail(r.stderr, 200)}"
+                break
+            outs[tree.label] = out
+        if "error" not in row:
+            row.update(compare_arrays(load_output(outs["old"]), load_output(outs["new"])))
+            row["old_file_sha256"] = file_sha256(outs["old"])
+            row["new_file_sha256"] = file_sha256(outs["new"])
+        rows.append(row)
+        status = "error" if row.get("error") else ("same" if row["identical"] else "DIFFERENT")
+        print(f"  {case.name}: {status}", file=sys.stderr, flush=True)
+    return {"inputs": meta, "rows": rows}
+
+
+# ----------------------------------------------------------------------------------------------
+# Timing
+
+
+def timing_commands(inputs: Path, work: Path, volume: str) -> dict[str, object]:
+    vols = {
+        "bone": (inputs / "bone.tif", inputs / "bone_tf.json"),
+        "random48": (inputs / "random48.npy", inputs / "tf-random.json"),
+    }
+    vol, tf = vols[volume]
+    model = inputs / "paper-model"
+    base = [str(vol), "--tf", str(tf)]
+    return {
+        "ao-mc64": lambda out: [
+            "ao",
+            *base,
+            "--method",
+            "mc",
+            "--rays",
+            "64",
+            "--no-progress",
+            "-o",
+            str(out),
+        ],  # fmt: skip
+        "ao-lao32-spread": lambda out: [
+            "ao",
+            *base,
+            "--method",
+            "lao",
+            "--preset",
+            "lao-32",
+            "--no-progress",
+            "-o",
+            str(out),
+        ],  # fmt: skip
+        "predict-paper-bf16": lambda out: [
+            "predict",
+            *base,
+            "--model",
+            str(model),
+            "-o",
+            str(out),
+        ],  # fmt: skip
+        "render-no-ao-512": lambda out: ["render", *base, "-o", str(out.with_suffix(".png"))],
+    }
+
+
+def machine() -> dict:
+    cpu = platform.processor() or None
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:
+        usable = None
+    return {
+        "cpu_model": cpu,
+        "cores": os.cpu_count(),
+        "usable_cores": usable,
+        "platform": platform.platform(),
+        "python": sys.version.split()[0],
+        "loadavg": list(os.getloadavg()),
+    }
+
+
+def timed(tree: Tree, args: list[str], work: Path, timeout: float) -> float:
+    t0 = time.perf_counter()
+    r = tree.run(args, work, timeout)
+    seconds = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise SystemExit(f"{tree.label}: {' '.join(args)} failed: {_tail(r.stderr)}")
+    return seconds
+
+
+def run_timing(
+    old: Tree, new: Tree, work: Path, pairs: int, tolerance: float, volume: str, timeout: float
+) -> dict:
+    meta = prepare_inputs(old, new, work, timeout)
+    out_dir = work / "timing"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results = {}
+    before = list(os.getloadavg())
+    for name, args_for in timing_commands(Path(meta["folder"]), work, volume).items():
+        args = {t.label: args_for(out_dir / f"{name}-{t.label}.npy") for t in (old, new)}
+        warm = {t.label: timed(t, args[t.label], work, timeout) for t in (old, new)}
+        times = {"old": [], "new": []}
+        for _ in range(pairs):  # A B A B ...
+            for t in (old, new):
+                times[t.label].append(timed(t, args[t.label], work, timeout))
+        ratios = pair_ratios(times["old"], times["new"])
+        results[name] = {
+            **summarize_ratios(ratios, tolerance),
+            "ratios": ratios,
+            "old_seconds": times["old"],
+            "new_seconds": times["new"],
+            "warmup_seconds": warm,
+            "old_median_seconds": statistics.median(times["old"]),
+            "new_median_seconds": statistics.median(times["new"]),
+            "old_command": old.command(args["old"]),
+            "new_command": new.command(args["new"]),
+        }
+        r = results[name]
+        print(
+            f"  {name}: median new/old {r['median_ratio']:.3f} "
+            f"(min {r['min_ratio']:.3f}, max {r['max_ratio']:.3f}) "
+            f"{'pass' if r['pass'] else 'FAIL'}",
+            file=sys.stderr,
+            flush=True,
+        )
+    m = machine()
+    m["loadavg_before"] = before
+    m["loadavg_after"] = m.pop("loadavg")
+    return {"machine": m, "volume": volume, "pairs": pairs, "commands": results}
+
+
+def timing_table(results: dict) -> str:
+    lines = [
+        "| command | old median s | new median s | median new/old | min–max | ±10 % |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        lines.append(
+            f"| {name} | {r['old_median_seconds']:.3f} | {r['new_median_seconds']:.3f} | "
+            f"{r['median_ratio']:.3f} | {r['min_ratio']:.3f}–{r['max_ratio']:.3f} | "
+            f"{'pass' if r['pass'] else 'fail'} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--old", required=True, type=Path, help="checkout before the renovation")
+    p.add_argument("--new", required=True, type=Path, help="checkout after the renovation")
+    p.add_argument("--work", required=True, type=Path, help="folder for inputs, outputs, JSON")
+    p.add_argument("--python", default=sys.executable, help="interpreter for both trees")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=len(os.sched_getaffinity(0))
+        if hasattr(os, "sched_getaffinity")
+        else os.cpu_count(),
+        help="OMP/MKL/NUMBA thread count for both trees (bf16 predictions depend on it)",
+    )
+    p.add_argument("--timing", action="store_true", help="also run the interleaved timing part")
+    p.add_argument("--skip-identity", action="store_true", help="timing part only")
+    p.add_argument("--pairs", type=int, default=7, help="timed A/B pairs per command (default 7)")
+    p.add_argument("--tolerance", type=float, default=0.10, help="allowed |median - 1| (0.10)")
+    p.add_argument(
+        "--timing-input",
+        choices=("bone", "random48"),
+        default="bone",
+        help="timing volume: bone (128³ sample, default) or random48 (a quick check)",
+    )
+    p.add_argument("--only", nargs="*", help="identity cases whose name contains one of these")
+    p.add_argument("--timeout", type=float, default=3600.0, help="seconds per command")
+    a = p.parse_args(argv)
+    if a.pairs < 1:
+        p.error("--pairs must be at least 1")
+
+    work = a.work.resolve()
+    work.mkdir(parents=True, exist_ok=True)
+    old = Tree("old", a.old, a.python, a.threads)
+    new = Tree("new", a.new, a.python, a.threads)
+    trees = {}
+    for t in (old, new):
+        trees[t.label] = {**t.git(), "dvao_imported_from": t.check_import(work)}
+        if trees[t.label]["src_uncommitted_changes"]:
+            print(
+                f"warning: {t.label} tree {t.root} has {trees[t.label]['src_uncommitted_changes']} "
+                "uncommitted change(s) under src/; its outputs are not those of its commit",
+                file=sys.stderr,
+            )
+    common = {
+        "trees": trees,
+        "python": a.python,
+        "threads": a.threads,
+        "cli": f"python -m {CLI_MODULE}",
+        "nice": os.nice(0),
+    }
+    status = 0
+    if not a.skip_identity:
+        print("identity:", file=sys.stderr)
+        ident = run_identity(old, new, work, a.timeout, a.only)
+        doc = {**common, **ident}
+        (work / "identity.json").write_text(json.dumps(doc, indent=1) + "\n")
+        print(format_table(ident["rows"]))
+        bad = [r["name"] for r in ident["rows"] if r.get("error") or not r["identical"]]
+        print(f"\n{len(ident['rows']) - len(bad)}/{len(ident['rows'])} identical; "
+              f"JSON: {work / 'identity.json'}")  # fmt: skip
+        status |= 1 if bad else 0
+    if a.timing:
+        print("timing:", file=sys.stderr)
+        tim = run_timing(old, new, work, a.pairs, a.tolerance, a.timing_input, a.timeout)
+        (work / "timing.json").write_text(json.dumps({**common, **tim}, indent=1) + "\n")
+        print()
+        print(timing_table(tim["commands"]))
+        m = tim["machine"]
+        print(f"\n{m['cpu_model']}, {m['cores']} cores, load {m['loadavg_before']} -> "
+              f"{m['loadavg_after']}; JSON: {work / 'timing.json'}")  # fmt: skip
+        status |= 0 if all(r["pass"] for r in tim["commands"].values()) else 1
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())
