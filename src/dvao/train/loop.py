@@ -337,7 +337,7 @@ def _build_run(
 def _init_weights(model_config, init: str) -> dict[str, torch.Tensor]:
     """The weights of the exported model ``init``, refused unless its architecture is the run's."""
     from dvao.models import model_kind, resolve_model
-    from dvao.train.checkpoint import load_model
+    from dvao.models.folder import load_model
 
     path = resolve_model(init)
     if model_kind(path) != "dvao":
