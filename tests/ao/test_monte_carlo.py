@@ -140,55 +140,23 @@ def test_simd_tile_step_equals_portable_lane_loop(rng):
         pytest.skip("CPU without AVX-512: only the portable step is compiled for this host")
     rows, width = _simd.ROWS, 48
 
-    @njit
-    def run(vp, lut, occ, dark, es):
-        masks = np.zeros(6, np.int64)
-        for n in range(6):  # six consecutive samples through the same tile, as the marcher does
-            masks[n] = _simd.tile_step_spread(
-                vp,
-                60 + 3 * n,
-                70,
-                70 * 9,
-                np.float32(0.1 * n),
-                np.float32(0.7),
-                np.float32(0.35),
-                lut,
-                occ,
-                dark,
-                width,
-                16,
-                19,
-                30,
-                0b1011,
-                es,
-                np.float32(1 - n / 6),
-            )
-        return masks
+    def runner(tile_step):
+        @njit
+        def run(vp, lut, occ, dark, es):
+            volume = _simd.TileVolume(vp, lut, 70, 70 * 9)
+            state = _simd.TileState(occ, dark, width, es)
+            masks = np.zeros(6, np.int64)
+            for n in range(6):  # six consecutive samples through the same tile, as the marcher does
+                weights = np.float32(0.1 * n), np.float32(0.7), np.float32(0.35)
+                sample = _simd.TileSample(
+                    60 + 3 * n, *weights, np.float32(1 - n / 6), 19, 30, 0b1011
+                )
+                masks[n] = tile_step(volume, state, sample, 16)
+            return masks
 
-    @njit
-    def run_portable(vp, lut, occ, dark, es):
-        masks = np.zeros(6, np.int64)
-        for n in range(6):
-            masks[n] = _simd.portable_tile_step_spread(
-                vp,
-                60 + 3 * n,
-                70,
-                70 * 9,
-                np.float32(0.1 * n),
-                np.float32(0.7),
-                np.float32(0.35),
-                lut,
-                occ,
-                dark,
-                width,
-                16,
-                19,
-                30,
-                0b1011,
-                es,
-                np.float32(1 - n / 6),
-            )
-        return masks
+        return run
+
+    run, run_portable = runner(_simd.tile_step_spread), runner(_simd.portable_tile_step_spread)
 
     vp = rng.random(70 * 9 * 3).astype(np.float32)
     lut = rng.random(4096).astype(np.float32) * 0.6

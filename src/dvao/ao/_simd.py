@@ -17,7 +17,9 @@ tile uses the same (direction, step), hence the same neighbour offsets and trili
 
 It returns a 64-bit mask with bit ``16·r + l`` set when lane ``l`` of row ``r`` is still live
 after the step; a tile whose mask is 0 is done for this direction (all three conditions only
-ever switch lanes off as the ray advances).
+ever switch lanes off as the ray advances). Its arguments come in named groups, as they change:
+:class:`TileVolume` and :class:`TileState` once per row group, :class:`TileSample` once per
+(direction, step), and the tile's first voxel ``b``.
 
 Why hand-written: LLVM's loop vectoriser splits short runs into scalar remainders and will not
 emit gathers on current x86 tunings, so the numba loops it replaced ran at a third of this
@@ -31,8 +33,10 @@ the cached builds (``find src -name '*.nbi' -o -name '*.nbc' | xargs rm``).
 from __future__ import annotations
 
 import os
+from typing import NamedTuple
 
 import llvmlite.binding as llvm
+import numpy as np
 from llvmlite import ir
 from numba import types
 from numba.core import cgutils
@@ -42,6 +46,50 @@ LANES = 16
 """Voxels per tile row (one 512-bit float32 vector)."""
 ROWS = 4
 """Output rows per tile: ``ROWS · LANES`` live bits fit the returned 64-bit mask."""
+
+
+class TileVolume(NamedTuple):
+    """What a tile step reads (the same for every tile of a row group)."""
+
+    vp: np.ndarray
+    """float32: the flat zero-padded volume (with a margin, so that masked lanes read in bounds)."""
+    lut: np.ndarray
+    """float32: the opacity table."""
+    sy: int
+    """The padded volume's row stride."""
+    sz: int
+    """Its plane stride."""
+
+
+class TileState(NamedTuple):
+    """The per-voxel state that a tile step updates (one row group's work rows)."""
+
+    occ: np.ndarray
+    """float32 flat ``[ROWS, width]``: accumulated occlusion."""
+    dark: np.ndarray
+    """float32 flat ``[ROWS, width]``: light-weighted occlusion increments (spread light only)."""
+    width: int
+    """Row length of ``occ`` and ``dark`` (a multiple of :data:`LANES`)."""
+    es: float
+    """The early stop (float32): lanes whose ``occ`` reached it are done."""
+
+
+class TileSample(NamedTuple):
+    """One (direction, step): the same for every tile that it advances."""
+
+    base: int
+    """Flat index of voxel ``i = 0``'s lower neighbour in padded row ``jy`` of plane ``kz``."""
+    wx: float
+    """Upper-neighbour weights (float32), per axis."""
+    wy: float
+    wz: float
+    wm: float
+    """The spread-light weight of this sample (float32)."""
+    lo: int
+    """Voxels ``lo ≤ i < hi`` still have this sample inside the box along ``x``."""
+    hi: int
+    rows: int
+    """Bit ``r``: row ``r`` still has this sample inside the box along ``y``."""
 
 
 def _host_has_avx512() -> bool:
@@ -116,33 +164,42 @@ def _texel_pairs(
     return a0, a1
 
 
+_GROUPS = (TileVolume, TileState, TileSample)
+"""The argument groups of a tile step, in its order (its last argument, ``b``, is a number)."""
+
+
 def _make_tile_step(spread: bool, avx512: bool):
     @intrinsic
-    def tile_step(
-        typingctx, vp, base, sy, sz, wx, wy, wz, lut, occ, dark, width, b, lo, hi, rows, es, wm
-    ):
+    def tile_step(typingctx, volume, state, sample, b):
         """Advance one tile by one sample; see the module docstring.
 
-        ``vp``: the flat zero-padded volume (with a margin so that masked lanes read in bounds);
-        ``base``: flat index of voxel ``i = 0``'s lower neighbour in padded row ``jy`` of plane
-        ``kz``; ``sy``/``sz``: row and plane strides; ``wx, wy, wz``: upper-neighbour weights;
-        ``occ``/``dark``: flat ``[ROWS, width]`` per-voxel state; ``b``: the tile's first voxel.
+        ``volume``: a :class:`TileVolume`; ``state``: a :class:`TileState`; ``sample``: a
+        :class:`TileSample`; ``b``: the tile's first voxel.
         """
-        sig = types.int64(
-            vp, base, sy, sz, wx, wy, wz, lut, occ, dark, width, b, lo, hi, rows, es, wm
-        )
+        sig = types.int64(volume, state, sample, b)
 
         def codegen(context, builder, signature, args):
-            def array(k):
-                return context.make_array(signature.args[k])(context, builder, args[k])
+            def field(k, name):
+                """``(numba type, LLVM value)`` of field ``name`` of argument ``k`` (0–2)."""
+                i = _GROUPS[k]._fields.index(name)
+                return signature.args[k].types[i], builder.extract_value(args[k], i)
 
-            def arg(k, ty=types.intp):
-                return context.cast(builder, args[k], signature.args[k], ty)
+            def array(k, name):
+                ty, value = field(k, name)
+                return context.make_array(ty)(context, builder, value)
 
-            avp, alut, aocc, adark = array(0), array(7), array(8), array(9)
-            base_, sy_, sz_, width_, b_ = arg(1), arg(2), arg(3), arg(10), arg(11)
-            ax1, ay1, az1, es_, wm_ = (arg(k, types.float32) for k in (4, 5, 6, 15, 16))
-            rows_ = arg(14, types.int64)
+            def arg(k, name, ty=types.intp):
+                fty, value = field(k, name) if name else (signature.args[k], args[k])
+                return context.cast(builder, value, fty, ty)
+
+            V, S, T, B = 0, 1, 2, 3  # volume, state, sample, b
+            avp, alut = array(V, "vp"), array(V, "lut")
+            aocc, adark = array(S, "occ"), array(S, "dark")
+            base_, sy_, sz_ = arg(T, "base"), arg(V, "sy"), arg(V, "sz")
+            width_, b_ = arg(S, "width"), arg(B, None)
+            ax1, ay1, az1, wm_ = (arg(T, k, types.float32) for k in ("wx", "wy", "wz", "wm"))
+            es_ = arg(S, "es", types.float32)
+            rows_ = arg(T, "rows", types.int64)
             one = ir.Constant(_f32, 1.0)
             vzero = ir.Constant(_vf, [0.0] * LANES)
             vone = ir.Constant(_vf, [1.0] * LANES)
@@ -180,11 +237,11 @@ def _make_tile_step(spread: bool, avx512: bool):
             vftop = _splat(builder, builder.sitofp(top, _f32))
             vtmax = _splat(builder, builder.sub(top, ir.Constant(_i32, 1)))
             lane = builder.add(
-                _splat(builder, arg(11, types.int32)), ir.Constant(_vi, list(range(LANES)))
+                _splat(builder, arg(B, None, types.int32)), ir.Constant(_vi, list(range(LANES)))
             )
             inside_x = builder.and_(
-                builder.icmp_signed(">=", lane, _splat(builder, arg(12, types.int32))),
-                builder.icmp_signed("<", lane, _splat(builder, arg(13, types.int32))),
+                builder.icmp_signed(">=", lane, _splat(builder, arg(T, "lo", types.int32))),
+                builder.icmp_signed("<", lane, _splat(builder, arg(T, "hi", types.int32))),
             )
             ves, vwm = _splat(builder, es_), _splat(builder, wm_)
             # Three phases over the rows, so that the four rows' table gathers are in flight together.

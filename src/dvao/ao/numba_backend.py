@@ -37,7 +37,15 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, prange, set_parallel_chunksize
 
-from dvao.ao._simd import LANES, ROWS, tile_step_occlusion, tile_step_spread
+from dvao.ao._simd import (
+    LANES,
+    ROWS,
+    TileSample,
+    TileState,
+    TileVolume,
+    tile_step_occlusion,
+    tile_step_spread,
+)
 from dvao.ao._slabs import Cancelled, Progress, ProgressMeter
 from dvao.ao.directions import ray_directions
 from dvao.ao.rays import ray_tables
@@ -138,12 +146,11 @@ class Grid(NamedTuple):
 
 
 @njit(inline="always")
-def _tile_step(spread, args):
-    """Advance one tile by one sample: the one call site of each :mod:`dvao.ao._simd` kernel
-    (``args`` in the order of :func:`dvao.ao._simd.tile_step`)."""
+def _tile_step(spread, volume, state, sample, b):
+    """Advance one tile by one sample: the one call site of each :mod:`dvao.ao._simd` kernel."""
     if spread:
-        return tile_step_spread(*args)
-    return tile_step_occlusion(*args)
+        return tile_step_spread(volume, state, sample, b)
+    return tile_step_occlusion(volume, state, sample, b)
 
 
 @njit(cache=_CACHE)
@@ -162,8 +169,8 @@ def _march_group(grid, rays, k, j0, ng, es, spread, occ, dark, light, dead):
     X2 = X + 2
     P = (Y + 2) * X2
     one = np.float32(1.0)
-    occ_flat = occ.reshape(-1)
-    dark_flat = dark.reshape(-1)
+    volume = TileVolume(vp, lut, X2, P)
+    state = TileState(occ.reshape(-1), dark.reshape(-1), W, es)
     light[:] = 0.0
     for d in range(D):
         occ[:] = 0.0
@@ -188,7 +195,7 @@ def _march_group(grid, rays, k, j0, ng, es, spread, occ, dark, light, dead):
             xo = ox[d, m] + 1
             base = margin + (kz * (Y + 2) + jy) * X2 + xo
             cbase = (kz * (Y + 1 + 2 * ROWS) + jy + ROWS) * X2 + xo
-            wm = wm_tab[m]
+            sample = TileSample(base, wx[d, m], wy[d, m], wz[d, m], wm_tab[m], lo, hi, rows)
             alive = False
             for blk in range(lo // LANES, (hi + LANES - 1) // LANES):
                 if dead[blk]:
@@ -200,10 +207,7 @@ def _march_group(grid, rays, k, j0, ng, es, spread, occ, dark, light, dead):
                 # Skip the tile when every cell its samples lie in is transparent (adds exactly 0).
                 if wcells[cbase + e] == wcells[cbase + s]:
                     continue
-                tile = (occ_flat, dark_flat, W, b, lo, hi, rows, es, wm)
-                live = _tile_step(
-                    spread, (vp, base, X2, P, wx[d, m], wy[d, m], wz[d, m], lut) + tile
-                )
+                live = _tile_step(spread, volume, state, sample, b)
                 if live == 0:
                     dead[blk] = 1  # every lane stopped or left the box: nothing more to add
             if not alive:
