@@ -36,14 +36,13 @@ from dvao.volume import Volume, normalization_of, resize_trilinear
 
 
 def resolve_device(device: str) -> str:
-    """Check that ``device`` exists here ("cpu", "cuda", "cuda:N")."""
-    import torch
+    """``device`` when a network can run there: a device that this machine has
+    (:func:`dvao.ao.devices.check_device`), but the AO marcher's own ``torch-cpu``."""
+    from dvao.ao.devices import check_device
 
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise DvaoError("--device cuda was asked for, but PyTorch sees no CUDA GPU on this machine")
-    if device != "cpu" and not device.startswith("cuda"):
-        raise DvaoError(f"unknown device {device!r}; use cpu or cuda")
-    return device
+    if device == "torch-cpu":
+        raise DvaoError("torch-cpu names an AO marcher; a network runs on cpu, cuda or cuda:N")
+    return check_device(device)
 
 
 @dataclass

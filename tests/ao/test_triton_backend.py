@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from dvao.ao import AOSettings, monte_carlo_ao
-from dvao.ao.devices import backend_for
+from dvao.ao.devices import backend_for, check_device
 from dvao.errors import DvaoError
 
 INTERPRETED = """
@@ -54,6 +54,36 @@ def test_backend_names(monkeypatch):
     for bad in ("tpu", "cuda:", "cuda:x", "cudax"):
         with pytest.raises(DvaoError):
             backend_for(bad)
+
+
+def test_one_device_check_for_the_marchers_and_the_networks(monkeypatch):
+    import torch
+
+    from dvao.infer import resolve_device
+
+    assert check_device("cpu") == "cpu" and check_device("torch-cpu") == "torch-cpu"
+    assert resolve_device("cpu") == "cpu"
+    for bad in ("tpu", "cuda:", "cudax"):
+        with pytest.raises(DvaoError, match="unknown device"):
+            check_device(bad)
+        with pytest.raises(DvaoError, match="unknown device"):
+            resolve_device(bad)
+    with pytest.raises(DvaoError, match="AO marcher"):
+        resolve_device("torch-cpu")
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    for name in ("cuda", "cuda:0"):
+        for check in (check_device, resolve_device):
+            with pytest.raises(DvaoError, match="no CUDA GPU"):
+                check(name)
+        with pytest.raises(DvaoError, match="no CUDA GPU"):
+            monte_carlo_ao(
+                np.zeros((4, 4, 4), np.float32), np.zeros(8, np.float32), (1, 1, 1), device=name
+            )
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
+    assert check_device("cuda:0") == "cuda:0"
+    with pytest.raises(DvaoError, match="sees 1 CUDA GPU"):
+        check_device("cuda:1")
 
 
 @pytest.mark.gpu

@@ -18,19 +18,45 @@ from dvao.ao.settings import AOSettings
 from dvao.errors import DvaoError
 
 
+def device_kind(device: str) -> str:
+    """``"cpu"``, ``"torch-cpu"`` or ``"cuda"`` for a device name (``cuda:N`` is ``"cuda"``).
+
+    The one place that decides which device names exist; any other name is refused in one line.
+    """
+    if device in ("cpu", "torch-cpu"):
+        return device
+    if device == "cuda" or (device.startswith("cuda:") and device[5:].isdigit()):
+        return "cuda"
+    raise DvaoError(f"unknown device {device!r}; use cpu, cuda, cuda:N or torch-cpu")
+
+
+def check_device(device: str) -> str:
+    """``device`` when it is a device name (:func:`device_kind`) that this machine has: for a CUDA
+    name, PyTorch must see a GPU (and, for ``cuda:N``, at least N + 1 of them)."""
+    if device_kind(device) == "cuda":
+        import torch
+
+        if not torch.cuda.is_available():
+            raise DvaoError(
+                f"device {device!r} asked for, but PyTorch sees no CUDA GPU; use --device cpu"
+            )
+        count = torch.cuda.device_count()
+        if device != "cuda" and int(device[5:]) >= count:
+            raise DvaoError(f"device {device!r} asked for, but PyTorch sees {count} CUDA GPU(s)")
+    return device
+
+
 def backend_for(device: str) -> str:
     """``"numba"``, ``"triton"`` or ``"torch"``: what :func:`march_on_device` would run."""
-    if device == "cpu":
+    kind = device_kind(device)
+    if kind == "cpu":
         return "numba"
-    if device == "torch-cpu":
-        return "torch"
-    if device == "cuda" or (device.startswith("cuda:") and device[5:].isdigit()):
+    if kind == "cuda":
         from dvao.ao import triton_backend
 
         if os.environ.get("DVAO_AO_BACKEND", "") != "torch" and triton_backend.available():
             return "triton"
-        return "torch"
-    raise DvaoError(f"unknown device {device!r}; use cpu, cuda, cuda:N or torch-cpu")
+    return "torch"
 
 
 def march_on_device(
@@ -47,15 +73,8 @@ def march_on_device(
     cancel: Callable[[], bool] | None,
 ) -> np.ndarray:
     """Run the PyTorch or Triton marcher for a non-``"cpu"`` device (see the module docstring)."""
-    backend = backend_for(device)
+    backend = backend_for(check_device(device))
     kw = dict(spread=spread, unit=unit, diagonal=diagonal, progress=progress, cancel=cancel)
-    if device.startswith("cuda"):
-        import torch
-
-        if not torch.cuda.is_available():
-            raise DvaoError(
-                f"device {device!r} asked for, but PyTorch sees no CUDA GPU; use --device cpu"
-            )
     if backend == "triton":
         from dvao.ao.triton_backend import triton_march
 

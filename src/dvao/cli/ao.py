@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from dvao.ao import ray_geometry
-    from dvao.ao.devices import backend_for
+    from dvao.ao.devices import backend_for, check_device
     from dvao.ao.monte_carlo import nominal_samples
     from dvao.ao.numba_backend import estimate_bytes, opaque_bits
     from dvao.cli._common import check_outputs, print_json, volume_output, write_ao_output
@@ -147,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     from dvao.infer import DEFAULT_PRECISION, Method, ambient_occlusion, resolve_model, settings_for
 
     method = _method(args)
-    backend = backend_for(args.device)  # refuses an unknown device before any work
+    backend = backend_for(check_device(args.device))  # refused before any work if not here
     inputs = [args.volume, args.tf]
     if method != "auto" and method.family == "dvao":
         inputs.append(str(resolve_model(method.model or "default")))

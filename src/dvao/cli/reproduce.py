@@ -150,15 +150,11 @@ def study_from_args(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from dvao.errors import DvaoError
+    from dvao.ao.devices import check_device
     from dvao.train import reproduce as r
 
     study = study_from_args(args)
-    if study.device == "cuda":
-        import torch
-
-        if not torch.cuda.is_available():
-            raise DvaoError("--device cuda: no CUDA device is available")
+    check_device(study.device)
     if args.study == "dataset":
         r.set_threads(study.threads)
         record = r.prepare_data(study, progress=args.progress)
