@@ -32,7 +32,6 @@ from dvao.models.folder import (
     LAST_FILE,
     check_finite,
     last_checkpoint,
-    load_model,
     one_line,
     read_json_object,
     save_model_dir,
@@ -42,14 +41,13 @@ __all__ = [
     "CONFIG_FILE",
     "has_checkpoint",
     "load_checkpoint",
-    "load_model",
     "rng_state",
     "save_checkpoint",
     "save_model_dir",
     "set_rng_state",
 ]
-"""``CONFIG_FILE`` (the run folder's ``config.json`` has the model folder's name), ``load_model``
-and ``save_model_dir`` are :mod:`dvao.models.folder`'s, handed on for the training loop."""
+"""``CONFIG_FILE`` (the run folder's ``config.json`` has the model folder's name) and
+``save_model_dir`` are :mod:`dvao.models`', handed on for the training loop."""
 
 
 def _flatten_optimizer(state: dict[str, Any]) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
