@@ -27,7 +27,7 @@ import torch
 
 from dvao.atomic import atomic_write_bytes, atomic_write_text
 from dvao.errors import DvaoError
-from dvao.models import CONFIG_FILE, WEIGHTS_FILE
+from dvao.models import WEIGHTS_FILE
 from dvao.models.folder import (
     LAST_FILE,
     check_finite,
@@ -36,18 +36,6 @@ from dvao.models.folder import (
     read_json_object,
     save_model_dir,
 )
-
-__all__ = [
-    "CONFIG_FILE",
-    "has_checkpoint",
-    "load_checkpoint",
-    "rng_state",
-    "save_checkpoint",
-    "save_model_dir",
-    "set_rng_state",
-]
-"""``CONFIG_FILE`` (the run folder's ``config.json`` has the model folder's name) and
-``save_model_dir`` are :mod:`dvao.models`', handed on for the training loop."""
 
 
 def _flatten_optimizer(state: dict[str, Any]) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:

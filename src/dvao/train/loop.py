@@ -32,13 +32,9 @@ from dvao._version import __version__
 from dvao.atomic import atomic_write_text
 from dvao.data.dataset import AODataset, collate, open_split
 from dvao.errors import DvaoError
-from dvao.train.checkpoint import (
-    CONFIG_FILE,
-    has_checkpoint,
-    load_checkpoint,
-    save_checkpoint,
-    save_model_dir,
-)
+from dvao.models import CONFIG_FILE
+from dvao.models.folder import save_model_dir
+from dvao.train.checkpoint import has_checkpoint, load_checkpoint, save_checkpoint
 from dvao.train.config import TrainConfig
 from dvao.train.optim import ranger
 
