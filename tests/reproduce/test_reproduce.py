@@ -12,6 +12,7 @@ import json
 import numpy as np
 import pytest
 
+from dvao.data.item import read_item
 from dvao.errors import DvaoError
 from dvao.train import reproduce as r
 
@@ -217,6 +218,12 @@ def test_table3_monte_carlo_with_the_ground_truths_rays_is_the_ground_truth(done
     assert result["rebuilt_vs_stored_max_abs"] < 1e-3  # the stored GT is this one, in float16
     assert set(s["dvao"]) == {"ssim2d", "ssim3d", "mse", "ms_median"}
     assert s["dvao"]["ssim2d"]["n"] == 2  # both seeds
+    # The floor: the training items' mean AO everywhere (an independent mean of the stored AO).
+    train = sorted((study.work_dir / "dataset" / "train").glob("[!.]*.safetensors"))
+    mean = np.mean([read_item(f).ao.astype(np.float64).mean() for f in train])
+    assert result["constant_ao"] == pytest.approx(mean, rel=1e-6)
+    assert s["constant"]["mse"] > s["mc-16"]["mse"]
+    assert "constant" in (study.work_dir / "table3.md").read_text()
     before = snapshot(study.work_dir)
     again = r.table3(study, lao_rays=(16,), mc_rays=(16, 512))
     assert json.loads(json.dumps(again)) == json.loads(json.dumps(result))

@@ -828,6 +828,7 @@ def table3(
         study.common()
         | {"strategy": strategy, "loss": BEST_LOSS, "lao_rays": list(lao_rays)}
         | {"mc_rays": list(mc_rays), "lao_light": "spread", "ao_device": study.device}
+        | {"floor": "training-mean"}
         | {"cells": [c["settings"] for c in cells], "test_manifest": record["test_manifest"]}
     )
     done = _read_json(study.work_dir / "table3.json")
@@ -842,6 +843,7 @@ def table3(
         raise DvaoError("Table 3 needs the ground truth on the item grid (gt_resolution = size)")
     methods = [f"lao-{k}" for k in lao_rays] + [f"mc-{k}" for k in mc_rays]
     dtype = torch.float16 if study.amp == "fp16" else torch.bfloat16
+    floor = training_mean_ao(study.train_dir)
 
     def sync() -> None:
         if dev.type == "cuda":
@@ -929,9 +931,10 @@ def table3(
             sync()
             ms = 1e3 * (time.perf_counter() - t0)
             row[f"dvao/seed{seed}"] = {**ao_metrics(pred, target), "ms": ms}
+        row["constant"] = {**ao_metrics(np.full_like(target, floor), target), "ms": 0.0}
         rows.append(row)
     summary: dict[str, Any] = {}
-    for m in [*(f"dvao/seed{s}" for s in study.seeds), *methods]:
+    for m in [*(f"dvao/seed{s}" for s in study.seeds), *methods, "constant"]:
         summary[m] = {
             **{k: float(np.mean([r[m][k] for r in rows])) for k in ("ssim2d", "ssim3d", "mse")},
             "ms_median": float(np.median([r[m]["ms"] for r in rows])),
@@ -953,6 +956,7 @@ def table3(
         "items": len(rows),
         "gt_seconds_median": float(np.median([r["gt_seconds"] for r in rows])),
         "rebuilt_vs_stored_max_abs": float(max(r["rebuilt_vs_stored_max_abs"] for r in rows)),
+        "constant_ao": floor,
         "summary": summary,
         "per_item": rows,
         "paper": PAPER_TABLE3,
@@ -961,6 +965,18 @@ def table3(
     }
     _finish(study, "table3", result, format_table3(result))
     return result
+
+
+def training_mean_ao(train_dir: str | Path) -> float:
+    """The mean ground-truth AO of a folder's items: Table 3's floor, the best constant guess
+    under MSE that the training data allows (a learned model that does not beat it has learned
+    nothing that transfers)."""
+    from dvao.data.manifest import read_manifest
+
+    files = [Path(train_dir) / it["file"] for it in read_manifest(train_dir)["items"]]
+    if not files:
+        raise DvaoError(f"{train_dir}: no training items")
+    return float(np.mean([_stored_ao(f).mean(dtype=np.float64) for f in files]))
 
 
 def generalization(
@@ -1129,6 +1145,12 @@ def format_table3(r: dict[str, Any]) -> str:
         lines.append(
             f"| {name} | {s[m]['ssim2d']:.3f} | {s[m]['ssim3d']:.3f} | {s[m]['mse']:.2e} | "
             f"{s[m]['ms_median']:.1f} | {ps} |"
+        )
+    if "constant" in s:  # absent from results written before the floor row existed
+        c = s["constant"]
+        lines.append(
+            f"| constant {r['constant_ao']:.3f} (training mean; floor) | {c['ssim2d']:.3f} | "
+            f"{c['ssim3d']:.3f} | {c['mse']:.2e} | — | — | — | — |"
         )
     return "\n".join(lines) + "\n"
 
