@@ -14,6 +14,7 @@ from collections.abc import Callable
 import numpy as np
 
 from dvao.ao._slabs import Progress
+from dvao.ao.numba_backend import march
 from dvao.ao.settings import AOSettings
 from dvao.errors import DvaoError
 
@@ -71,10 +72,14 @@ def march_on_device(
     device: str,
     progress: Progress,
     cancel: Callable[[], bool] | None,
+    desc: str,
 ) -> np.ndarray:
-    """Run the PyTorch or Triton marcher for a non-``"cpu"`` device (see the module docstring)."""
-    backend = backend_for(check_device(device))
+    """Run the marcher of ``device`` (see the module docstring): the one dispatch of Monte Carlo
+    and LAO. ``desc`` names the progress bar of the CPU kernel."""
     kw = dict(spread=spread, unit=unit, diagonal=diagonal, progress=progress, cancel=cancel)
+    if device == "cpu":
+        return march(intensity, lut, spacing, settings, desc=desc, **kw)
+    backend = backend_for(check_device(device))
     if backend == "triton":
         from dvao.ao.triton_backend import triton_march
 

@@ -21,7 +21,7 @@ from collections.abc import Callable
 import numpy as np
 
 from dvao.ao._slabs import Progress
-from dvao.ao.numba_backend import march
+from dvao.ao.devices import march_on_device
 from dvao.ao.settings import AOSettings
 from dvao.errors import DvaoError
 
@@ -55,22 +55,7 @@ def local_ambient_occlusion(
     if light not in LIGHTS:
         raise DvaoError(f"light must be one of {LIGHTS}, got {light!r}")
     spread = light == "spread"
-    if device != "cpu":
-        from dvao.ao.devices import march_on_device
-
-        return march_on_device(
-            intensity,
-            lut,
-            spacing,
-            settings,
-            spread=spread,
-            unit=unit,
-            diagonal=diagonal,
-            device=device,
-            progress=progress,
-            cancel=cancel,
-        )
-    return march(
+    return march_on_device(
         intensity,
         lut,
         spacing,
@@ -78,6 +63,7 @@ def local_ambient_occlusion(
         spread=spread,
         unit=unit,
         diagonal=diagonal,
+        device=device,
         progress=progress,
         cancel=cancel,
         desc=f"LAO ({light})",

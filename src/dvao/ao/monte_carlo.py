@@ -10,7 +10,7 @@ from collections.abc import Callable
 import numpy as np
 
 from dvao.ao._slabs import Progress
-from dvao.ao.numba_backend import march
+from dvao.ao.devices import march_on_device
 from dvao.ao.settings import GROUND_TRUTH, AOSettings
 
 
@@ -47,22 +47,7 @@ def monte_carlo_ao(
     Returns:
         float32 AO on the same grid, in ``[0, 1]``; 1 = unoccluded.
     """
-    if device != "cpu":
-        from dvao.ao.devices import march_on_device
-
-        return march_on_device(
-            intensity,
-            lut,
-            spacing,
-            settings,
-            spread=False,
-            unit=unit,
-            diagonal=diagonal,
-            device=device,
-            progress=progress,
-            cancel=cancel,
-        )
-    return march(
+    return march_on_device(
         intensity,
         lut,
         spacing,
@@ -70,6 +55,7 @@ def monte_carlo_ao(
         spread=False,
         unit=unit,
         diagonal=diagonal,
+        device=device,
         progress=progress,
         cancel=cancel,
         desc="ground-truth AO",
