@@ -584,6 +584,39 @@ def timing_table(results: dict) -> str:
     return "\n".join(lines)
 
 
+TRAIN_ARGS = [
+    "--injection", "preclassified", "--loss", "dssim2d+mse", "--filters", "8", "--steps", "30",
+    "--val-every", "15", "--val-items", "4", "--threads", "1", "--amp", "bf16", "--seed", "0",
+    "--no-progress",
+]  # fmt: skip
+
+
+def run_training(old: Tree, new: Tree, data: Path, work: Path, timeout: float) -> dict:
+    """Both trees train the same network on the same items for 30 steps (one thread, seed 0):
+    every step's loss and every validation's scores must be equal, bit for bit."""
+    logs = {}
+    for tree in (old, new):
+        out = work / f"train-{tree.label}"
+        shutil.rmtree(out, ignore_errors=True)
+        r = tree.run(["train", "--data", str(data), "--out", str(out), *TRAIN_ARGS], work, timeout)
+        if r.returncode != 0:
+            raise SystemExit(f"{tree.label} tree: dvao train failed: {_tail(r.stderr)}")
+        lines = (out / "log.jsonl").read_text().splitlines()
+        # Wall-clock fields differ by nature; everything else must be equal.
+        logs[tree.label] = [
+            {k: v for k, v in json.loads(line).items() if k != "seconds"} for line in lines
+        ]
+    a, b = logs["old"], logs["new"]
+    return {
+        "data": str(data),
+        "args": TRAIN_ARGS,
+        "entries": [len(a), len(b)],
+        "identical": a == b,
+        "losses": [e["loss"] for e in b if "loss" in e],
+        "validations": [e["val"] for e in b if "val" in e],
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--old", required=True, type=Path, help="checkout before the renovation")
@@ -607,6 +640,11 @@ def main(argv: list[str] | None = None) -> int:
         choices=("bone", "random48"),
         default="bone",
         help="timing volume: bone (128³ sample, default) or random48 (a quick check)",
+    )
+    p.add_argument(
+        "--train-data",
+        type=Path,
+        help="also train 30 steps with each tree on this dataset folder and compare the logs",
     )
     p.add_argument("--only", nargs="*", help="identity cases whose name contains one of these")
     p.add_argument("--timeout", type=float, default=3600.0, help="seconds per command")
@@ -645,6 +683,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\n{len(ident['rows']) - len(bad)}/{len(ident['rows'])} identical; "
               f"JSON: {work / 'identity.json'}")  # fmt: skip
         status |= 1 if bad else 0
+    if a.train_data:
+        print("training:", file=sys.stderr)
+        tr = run_training(old, new, a.train_data.resolve(), work, a.timeout)
+        (work / "training.json").write_text(json.dumps({**common, **tr}, indent=1) + "\n")
+        print(f"training, 30 steps on {tr['data']}: {tr['entries'][1]} log entries, "
+              f"{'identical' if tr['identical'] else 'DIFFERENT'}; JSON: {work / 'training.json'}")  # fmt: skip
+        status |= 0 if tr["identical"] else 1
     if a.timing:
         print("timing:", file=sys.stderr)
         tim = run_timing(old, new, work, a.pairs, a.tolerance, a.timing_input, a.timeout)
