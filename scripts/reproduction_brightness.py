@@ -8,6 +8,7 @@ part). Used in ``docs/reproduction.md`` ("Why the scores are low").
 
     python scripts/reproduction_brightness.py runs/reproduce-32 \\
         cells/all/preclassified/dssim2d+mse/F8/seed0 [--items DIR] [--json OUT]
+    python scripts/reproduction_brightness.py runs/paper64 --model paper --skip example_ct
 """
 
 from __future__ import annotations
@@ -23,19 +24,26 @@ import torch
 
 def main(argv: list[str] | None = None) -> int:
     from dvao.data.item import item_files, read_item
+    from dvao.models import resolve_model
     from dvao.models.folder import load_model
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("work", type=Path)
-    p.add_argument("cells", nargs="+", help="cell folders relative to WORK")
+    p.add_argument("cells", nargs="*", help="cell folders relative to WORK")
+    p.add_argument("--model", action="append", default=[], help="a model (name or folder)")
     p.add_argument("--items", type=Path, help="item folder (default WORK/dataset/test)")
+    p.add_argument("--skip", action="append", default=[], help="leave out items named so")
     p.add_argument("--json", type=Path)
     args = p.parse_args(argv)
     torch.set_num_threads(1)
-    items = [read_item(f) for f in item_files(args.items or args.work / "dataset" / "test")]
+    folder = args.items or args.work / "dataset" / "test"
+    files = [f for f in item_files(folder) if not any(k in f.name for k in args.skip)]
+    items = [read_item(f) for f in files]
     out = {}
-    for cell in args.cells:
-        model, config, _ = load_model(args.work / cell / "run" / "best")
+    models = {c: args.work / c / "run" / "best" for c in args.cells}
+    models |= {m: resolve_model(m) for m in args.model}
+    for cell, path in models.items():
+        model, config, _ = load_model(path)
         if config.injection != "preclassified":
             raise SystemExit(f"{cell}: only preclassified cells (their input is the opacity alone)")
         truth, pred, mse, mse_shifted = [], [], [], []
