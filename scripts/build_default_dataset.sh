@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# The exact commands that built the training set of the shipped default model
-# (src/dvao/models/paper/MODEL_CARD.md). Run from the repository root:
+# The exact commands that built the training set of the previous `paper` model (shipped until
+# 2026-12-16; its card is in git history, e.g. `git show 44235e5:src/dvao/models/paper/MODEL_CARD.md`).
+# Its split trained on a volume that the pinned validation set now holds (TotalSegmentator CT);
+# the current model: scripts/train_paper_model.sh. Run from the repository root:
 #     scripts/build_default_dataset.sh [OUT]        (default OUT: data-build/default-64)
 # Two passes: 6 TFs per volume for every volume first, then up to K (default 10), so that a build
 # cut short still covers every volume. Each pass is one resumable call per window group, under the

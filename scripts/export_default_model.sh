@@ -1,14 +1,16 @@
 #!/usr/bin/env bash
-# Export the trained default model into the package and score it (the exact commands used).
+# Export the previous `paper` model's run and score it (the exact commands used until 2026-12-16;
+# the current model: scripts/train_paper_model.sh export). OUT defaults to a folder of the run, so
+# that a rerun does not replace the shipped model.
 #     scripts/export_default_model.sh [DATA] [RUN]
-# 1. best validation weights → float16 src/dvao/models/paper/ (+ config.json, curves.csv/png);
+# 1. best validation weights → float16 OUT (+ config.json, curves.csv/png);
 # 2. dvao evaluate on the recorded validation items: model, LAO-16 and LAO-32, each with spread and
 #    with boundary light (one torch and one numba thread, so that the times compare);
 # 3. the evaluation means are recorded in config.json (shown by `dvao model info`).
 set -euo pipefail
 DATA=${1:-data-build/default-64}
 RUN=${2:-runs/default-64}
-OUT=${OUT:-src/dvao/models/paper}
+OUT=${OUT:-$RUN/export}
 PY=${PY:-.venv/bin/python}
 $PY - "$RUN" "$OUT" <<'PYEOF'
 import sys

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The exact command that trained the shipped default model (src/dvao/models/paper/MODEL_CARD.md).
+# The exact command that trained the previous `paper` model (shipped until 2026-12-16; see
+# scripts/build_default_dataset.sh; the current one: scripts/train_paper_model.sh).
 # Run from the repository root after scripts/build_default_dataset.sh:
 #     DEADLINE=02:03 scripts/train_default_model.sh [DATA] [RUN]
 # Training runs in the background at low priority with one torch thread (measured faster than two
