@@ -498,8 +498,9 @@ def choose_method(
     s = grids[grid][method]
     seconds = s["seconds"]
     return method, (
-        f"auto: {method} (fastest with mean SSIM-2D ≥ {min_ssim:.2f} at grid {grid} in the "
-        f"committed benchmark: {s['ssim2d']:.3f}, {seconds:.2f} s)"
+        f"auto: {method} (fastest, within {AUTO_TIME_TIE - 1:.0%}, with mean SSIM-2D ≥ "
+        f"{min_ssim:.2f} at grid {grid} in the committed benchmark: {s['ssim2d']:.3f}, "
+        f"{seconds:.2f} s)"
     )
 
 
