@@ -189,3 +189,27 @@ def test_the_front_doors_doctests():
     for module in (dvao.infer, dvao.nn.denoiser):
         failed, attempted = doctest.testmod(module)
         assert attempted >= 1 and failed == 0, module.__name__
+
+
+def test_a_benchmark_of_a_few_methods_merges_into_the_front_method_by_method(tmp_path):
+    from dvao.bench.quality import write_front
+
+    front = _front(
+        tmp_path,
+        {
+            "64": {
+                "mc-8": {"ssim2d": 0.85, "seconds": 0.01},
+                "mc-64": {"ssim2d": 0.97, "seconds": 0.08},
+            }
+        },
+    )
+    summary = {"64": {"mc-64": {"ssim2d": 0.96, "mse": 1e-4, "seconds": 0.07}}, "native": {}}
+    write_front(
+        front, summary, {"cpu": "x"}, "bench quality --methods mc-64", "2026-12-16T01:40:00Z"
+    )
+    doc = json.loads(front.read_text())
+    assert doc["grids"]["64"]["mc-8"] == {"ssim2d": 0.85, "seconds": 0.01}  # kept
+    assert doc["grids"]["64"]["mc-64"]["seconds"] == 0.07  # replaced
+    assert doc["grids"]["64"]["mc-64"]["measured"] == "2026-12-16T01:40:00Z"
+    assert doc["commands"] == ["bench quality --methods mc-64"]
+    assert choose_method((64, 64, 64), front=front)[0] == "mc-64"

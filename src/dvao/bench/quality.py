@@ -286,6 +286,7 @@ def run(args: argparse.Namespace) -> int:
     from dvao.bench._method import machine_info, write_json
     from dvao.infer import parse_method
 
+    started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     methods = args.methods or list(DEFAULT_METHODS)
     for m in methods:
         parse_method(m)  # unknown names refused before any work
@@ -334,6 +335,7 @@ def run(args: argparse.Namespace) -> int:
     print(table(summary))
     doc = {
         "benchmark": "quality",
+        "started": started,
         "command": " ".join(sys.argv),
         "machine": machine_info(),
         "methods": methods,
@@ -347,13 +349,16 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         plot(summary, args.plot, title=f"{len(records)} records, {time.strftime('%Y-%m-%d')}")
     if args.front:
-        write_front(args.front, summary, doc["machine"], doc["command"])
+        write_front(args.front, summary, doc["machine"], doc["command"], started)
     return 0
 
 
-def write_front(path, summary, machine, command: str) -> None:
+def write_front(path, summary, machine, command: str, measured: str | None = None) -> None:
     """The summary ``--method auto`` chooses from (:func:`dvao.infer.choose_method`): per
-    numeric grid, each method's mean SSIM-2D and median seconds; merged into an existing file."""
+    numeric grid, each method's mean SSIM-2D and median seconds, merged method by method into
+    an existing file (a run of a few methods replaces those and keeps the others). Each entry
+    names the run that measured it (``measured``: its start time), so that a file holding
+    several runs says so; compare times only within one run."""
     from dvao.atomic import atomic_write_text
 
     path = Path(path)
@@ -365,16 +370,24 @@ def write_front(path, summary, machine, command: str) -> None:
             raise DvaoError(f"{path}: not a front file (JSON); refusing to replace it") from None
     for grid, methods in summary.items():
         if grid.isdigit():
-            doc["grids"][grid] = {
-                m: {"ssim2d": s["ssim2d"], "mse": s["mse"], "seconds": s["seconds"]}
-                for m, s in methods.items()
-            }
+            doc["grids"].setdefault(grid, {}).update(
+                {
+                    m: {
+                        "ssim2d": s["ssim2d"],
+                        "mse": s["mse"],
+                        "seconds": s["seconds"],
+                        "measured": measured,
+                    }
+                    for m, s in methods.items()
+                }
+            )
     doc["about"] = (
         "Mean SSIM-2D (TF box) and median warm seconds per method on the pinned validation set "
         "(BENCHMARKS.md, Quality against time); read by --method auto."
     )
     doc["machine"] = {k: machine.get(k) for k in ("cpu", "cores", "torch", "numba") if k in machine}
-    doc["command"] = command
+    doc["commands"] = [*(c for c in doc.get("commands", [doc.get("command")]) if c), command]
+    doc.pop("command", None)
     atomic_write_text(path, json.dumps(doc, indent=1) + "\n")
 
 
