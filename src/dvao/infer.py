@@ -396,8 +396,6 @@ def ambient_occlusion(
     >>> r.ao.shape, r.record["method"], r.record["rays"]
     ((16, 16, 16), 'mc-8', 8)
     """
-    from dvao.ao import local_ambient_occlusion, monte_carlo_ao
-
     chosen = None
     if method == "auto":
         method, chosen = choose_method(volume.shape)
@@ -435,6 +433,8 @@ def ambient_occlusion(
             record.update(model_config=pred.config.to_dict(), injection=pred.config.injection)
         record.update(model=str(path), kind=kind, precision=precision, seconds=seconds)
         return AOResult(ao, record)
+    from dvao.ao import local_ambient_occlusion, monte_carlo_ao  # not needed by a learned method
+
     settings = settings_for(m, step)
     t0 = time.perf_counter()
     lut = tf.lookup_table(TEXELS)

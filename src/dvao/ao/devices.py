@@ -14,7 +14,6 @@ from collections.abc import Callable
 import numpy as np
 
 from dvao.ao._slabs import Progress
-from dvao.ao.numba_backend import march
 from dvao.ao.settings import AOSettings
 from dvao.errors import DvaoError
 
@@ -78,6 +77,10 @@ def march_on_device(
     and LAO. ``desc`` names the progress bar of the CPU kernel."""
     kw = dict(spread=spread, unit=unit, diagonal=diagonal, progress=progress, cancel=cancel)
     if device == "cpu":
+        # Imported here: the device checks above are used by commands that never march (numba's
+        # import and kernel cache cost ~0.2 s).
+        from dvao.ao.numba_backend import march
+
         return march(intensity, lut, spacing, settings, desc=desc, **kw)
     backend = backend_for(check_device(device))
     if backend == "triton":

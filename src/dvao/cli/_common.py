@@ -246,12 +246,18 @@ def _input_paths(item: PathLike) -> list[Path]:
     return paths
 
 
+_NEVER_DICOM = (".json", ".safetensors", ".itf", ".vp", ".xml", ".txt", ".csv", ".png")
+"""Endings of inputs that are not volumes (TFs, models): no DICOM check (it imports pydicom)."""
+
+
 def _is_dicom_file(path: Path) -> bool:
     from dvao.volume.io import _READ_KINDS, _ending
 
     ending = _ending(path, _READ_KINDS)
     if ending is not None:
         return _READ_KINDS[ending] == "dicom"
+    if path.name.lower().endswith(_NEVER_DICOM):
+        return False
     try:
         from dvao.volume.dicom import is_dicom_file
 
