@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Export the previous `paper` model's run and score it (the exact commands used until 2026-12-16;
-# the current model: scripts/train_paper_model.sh export). OUT defaults to a folder of the run, so
-# that a rerun does not replace the shipped model.
+# Export a training run of the paper's network as a model folder and score it (the exact commands
+# behind every shipped `paper` model; `scripts/train_paper_model.sh export` calls it with
+# OUT=src/dvao/models/paper). OUT defaults to a folder of the run, so that a rerun does not
+# replace the shipped model.
 #     scripts/export_default_model.sh [DATA] [RUN]
 # 1. best validation weights → float16 OUT (+ config.json, curves.csv/png);
 # 2. dvao evaluate on the recorded validation items: model, LAO-16 and LAO-32, each with spread and

@@ -14,7 +14,6 @@ WORK=${WORK:-runs/paper64}
 RUN=${RUN:-$WORK/run}
 DATA=$WORK/dataset/train
 DVAO=${DVAO:-.venv/bin/dvao}
-PY=${PY:-.venv/bin/python}
 export OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 MKL_NUM_THREADS=1
 case "${1:-}" in
 dataset)
@@ -28,23 +27,8 @@ train)
     --max-minutes "${MINUTES:-100}" --no-progress --json
   ;;
 export)
-  OUT=${2:-src/dvao/models/paper}
-  "$PY" - "$RUN" "$OUT" <<'PYEOF'
-import sys
-from dvao.train.export import export_model
-print(export_model(sys.argv[1], sys.argv[2]))
-PYEOF
-  "$DVAO" evaluate --data "$DATA" --model "$OUT" --threads 1 --json > "$RUN/evaluation.json"
-  "$PY" - "$RUN/evaluation.json" "$OUT" "$RUN" <<'PYEOF'
-import json, sys
-from dvao.train.evaluate import format_table
-from dvao.train.export import add_evaluation, write_curves
-result = json.load(open(sys.argv[1]))
-add_evaluation(sys.argv[2], result)
-refs = {m.upper(): s["ssim2d"] for m, s in result["summary"].items() if m != "model"}
-write_curves(sys.argv[3], sys.argv[2], references=refs)
-print(format_table(result))
-PYEOF
+  # The same export and scoring as every paper-network model so far (scripts/export_default_model.sh).
+  OUT=${2:-src/dvao/models/paper} exec scripts/export_default_model.sh "$DATA" "$RUN"
   ;;
 *)
   echo "usage: $0 dataset|train|export [OUT]" >&2
