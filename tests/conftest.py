@@ -37,3 +37,41 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(threads)
+
+
+class FullDisk:
+    """A small tmpfs of its own (:func:`full_disk`): ``path``, and ``fill(leave)`` to use up all
+    but ``leave`` bytes of it."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._filler = path / "filler"
+
+    def free(self) -> int:
+        st = os.statvfs(self.path)
+        return st.f_bavail * st.f_frsize
+
+    def fill(self, leave: int) -> None:
+        with open(self._filler, "ab") as f:
+            f.write(b"\0" * max(0, self.free() - leave))
+
+
+@pytest.fixture
+def full_disk(tmp_path):
+    """A 4 MiB tmpfs mounted for the test (root only: skipped where mounting is not allowed)."""
+    import subprocess
+
+    mount = tmp_path / "full"
+    mount.mkdir()
+    ok = os.geteuid() == 0 and (
+        subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(mount)], capture_output=True
+        ).returncode
+        == 0
+    )
+    if not ok:
+        pytest.skip("mounting a small tmpfs needs root")
+    try:
+        yield FullDisk(mount)
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], capture_output=True)

@@ -4,8 +4,9 @@ An interrupted or failed write never leaves a half-written file under the final 
 destroys a file already there. Outputs get the usual mode (``0666`` less the umask), also when the
 writer (safetensors, say) replaced the temporary file by one of its own.
 
-The temporary file is ``.NAME.part-PID-XXXXXXXX`` (same folder, same suffixes as ``NAME``): a
-process killed mid-write leaves it behind, and :func:`remove_stale_temporaries` deletes those whose
+The temporary file is ``.NAME.part-PID-XXXXXXXX.EXT`` (same folder; ``EXT`` is the final ending
+of ``NAME`` only, :func:`temporary_suffix`, so that a writer choosing its format by the ending
+sees the same format and nothing else): a process killed mid-write leaves it behind, and :func:`remove_stale_temporaries` deletes those whose
 writer is gone (its PID no longer runs) on the next run, never those of a writer still running.
 """
 
@@ -17,7 +18,7 @@ import re
 import shutil
 import tempfile
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 STALE_MARGIN_S = 10.0
@@ -27,18 +28,43 @@ _PART = re.compile(r"^\.(?P<name>.+)\.part-(?:(?P<pid>\d+)-)?[^/]*$")
 _SAFETENSORS_TMP = re.compile(r"^\.tmp[A-Za-z0-9]{6}$")  # safetensors' own temporary beside a file
 
 
-@contextlib.contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path (same folder, same suffixes) that replaces ``path`` on success.
+COMPRESSION_SUFFIXES = (".gz", ".bz2", ".xz", ".zst")
+"""Endings that belong to the one before them (``.nii.gz``, ``.raw.gz``)."""
 
-    The temporary name keeps the target's suffixes (``.nii.gz``, ``.nrrd``) so that writers which
-    choose a format by extension still work.
+
+def temporary_suffix(path: str | os.PathLike) -> str:
+    """The ending a temporary for ``path`` keeps: the last suffix, with the one before it when the
+    last is a compression (``.nii.gz``); never inner suffixes, which some writers read as a
+    format of their own (ITK writes ``a.img.nii`` as an Analyze ``.hdr``/``.img`` pair).
+
+    >>> temporary_suffix("ao.nii.gz"), temporary_suffix("a.img.nii"), temporary_suffix("x.nii.gz.nii")
+    ('.nii.gz', '.nii', '.nii')
+    >>> temporary_suffix("model"), temporary_suffix("a.hdr.nii.gz")
+    ('', '.nii.gz')
+    """
+    suffixes = Path(path).suffixes
+    if not suffixes:
+        return ""
+    if suffixes[-1].lower() in COMPRESSION_SUFFIXES and len(suffixes) >= 2:
+        return "".join(suffixes[-2:])
+    return suffixes[-1]
+
+
+@contextlib.contextmanager
+def atomic_path(
+    path: str | os.PathLike, verify: Callable[[Path], None] | None = None
+) -> Iterator[Path]:
+    """Yield a temporary path (same folder, :func:`temporary_suffix`) that replaces ``path`` on
+    success.
+
+    Before the rename the temporary is flushed to the disk (``fsync``: a full disk shows here at
+    the latest) and, with ``verify``, checked by ``verify(tmp)``, which raises when the file does
+    not hold what was meant to be written; then ``path`` is left as it was.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    suffix = "".join(path.suffixes) if path.suffixes else ""
     fd, tmp = tempfile.mkstemp(
-        prefix=f".{path.name}.part-{os.getpid()}-", suffix=suffix, dir=path.parent
+        prefix=f".{path.name}.part-{os.getpid()}-", suffix=temporary_suffix(path), dir=path.parent
     )
     os.close(fd)
     tmp_path = Path(tmp)
@@ -47,9 +73,23 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     try:
         yield tmp_path
         os.chmod(tmp_path, mode)  # the writer may have replaced the file (safetensors: 0600)
+        _fsync(tmp_path)
+        if verify is not None:
+            verify(tmp_path)
         os.replace(tmp_path, path)
     finally:
         tmp_path.unlink(missing_ok=True)
+
+
+def _fsync(path: Path) -> None:
+    """Flush a written file to the disk (folders, which some writers make, are left alone)."""
+    if path.is_dir():
+        return
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def _umask() -> int:

@@ -411,28 +411,51 @@ def write_itk(volume: Volume, path: str | os.PathLike) -> None:
 
     Spacing, origin and direction are kept. Two-file formats (``.mhd`` + ``.raw``, ``.nhdr`` +
     ``.raw.gz``) are written into a temporary folder and moved into place data file first, then
-    header, each move atomic.
+    header, each move atomic. Every file is read back and compared with ``volume`` before it
+    replaces anything (:func:`_verify_written`): ITK's NIfTI writer does not raise on a short
+    write (a full disk), it only prints ``** ERROR: NWAD``.
     """
     sitk = _sitk()
     path = Path(path)
     name = path.name.lower()
     image = _to_image(volume)
     compress = not name.endswith(".nii")
+
+    def verify(written: Path) -> None:
+        _verify_written(written, volume, path, messages())
+
+    with _captured_stderr() as messages:
+        try:
+            if name.endswith((".mhd", ".nhdr")):
+                path.parent.mkdir(parents=True, exist_ok=True)
+                with tempfile.TemporaryDirectory(
+                    prefix=f".{path.name}.part-", dir=path.parent
+                ) as tmp:
+                    header = Path(tmp) / path.name
+                    sitk.WriteImage(image, str(header), useCompression=compress)
+                    verify(header)
+                    for part in sorted(Path(tmp).iterdir()):
+                        if part != header:
+                            os.replace(part, path.parent / part.name)
+                    os.replace(header, path)
+            else:
+                with atomic_path(path, verify=verify) as tmp:
+                    sitk.WriteImage(image, str(tmp), useCompression=compress)
+        except RuntimeError as exc:
+            raise DvaoError(f"cannot write {path}: {one_line(exc)}") from None
+
+
+def _verify_written(written: Path, volume: Volume, path: Path, itk_messages: str) -> None:
+    """Raise unless ``written`` reads back as ``volume``'s voxels (shape and every value)."""
+    sitk = _sitk()
+    why = itk_messages or "it does not read back as written"
     try:
-        if name.endswith((".mhd", ".nhdr")):
-            path.parent.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(prefix=f".{path.name}.part-", dir=path.parent) as tmp:
-                sitk.WriteImage(image, str(Path(tmp) / path.name), useCompression=compress)
-                header = Path(tmp) / path.name
-                for part in sorted(Path(tmp).iterdir()):
-                    if part != header:
-                        os.replace(part, path.parent / part.name)
-                os.replace(header, path)
-        else:
-            with atomic_path(path) as tmp:
-                sitk.WriteImage(image, str(tmp), useCompression=compress)
-    except RuntimeError as exc:
-        raise DvaoError(f"cannot write {path}: {one_line(exc)}") from None
+        image = sitk.ReadImage(str(written))
+    except RuntimeError:
+        raise DvaoError(f"cannot write {path}: {why} (disk full?)") from None
+    back = sitk.GetArrayViewFromImage(image)  # a view: ``image`` must stay referenced
+    if back.shape != volume.data.shape or not np.array_equal(back, volume.data, equal_nan=True):
+        raise DvaoError(f"cannot write {path}: {why} (disk full?)")
 
 
 __all__ = ["read_itk", "write_itk"]
