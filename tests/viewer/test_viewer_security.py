@@ -427,3 +427,34 @@ def test_headers_head_and_options(srv):
     assert get(srv, "/api/nothing", verb="OPTIONS")[0] == 404
     status, headers, _ = get(srv, "/api/ao")  # GET on a POST route
     assert status == 405 and "POST" in headers["allow"]
+
+
+# ------------------------------------------- framing: Content-Length with Transfer-Encoding
+def _both_framings(host: str, path: str, declared: int, payload: bytes) -> bytes:
+    head = (
+        f"POST {path} HTTP/1.1\r\nHost: {host}\r\nContent-Type: application/json\r\n"
+        "X-Dvao-Client: test\r\n"
+        f"Content-Length: {declared}\r\nTransfer-Encoding: chunked\r\n\r\n"
+    )
+    return head.encode() + b"%x\r\n%s\r\n0\r\n\r\n" % (len(payload), payload)
+
+
+def test_content_length_with_transfer_encoding_is_refused_and_closes(srv):
+    """RFC 9112 §6.1: a message with both is an error; nothing after it is read as a request."""
+    with connect(srv) as sock:
+        sock.sendall(
+            _both_framings(host_of(srv), "/api/tf/random", 4, b'{"seed": 1}')
+            + raw_request("GET", "/api/health", host_of(srv))
+        )
+        data = read_all(sock, 5.0)
+    assert statuses(data) == [400], data
+    assert b"connection: close" in data.lower()
+    assert b"Transfer-Encoding" in data
+
+
+def test_both_framings_do_not_get_past_the_size_limit(srv):
+    big = b'{"name": "x.json", "text": "' + b"a" * (8 << 20) + b'"}'
+    with connect(srv) as sock:
+        sock.sendall(_both_framings(host_of(srv), "/api/tf/import", 10, big[:65536]))
+        data = read_all(sock, 5.0)
+    assert statuses(data) == [400], data

@@ -17,6 +17,8 @@ Security (see docs/viewer.md, "Security"):
   without ``Origin`` a ``Sec-Fetch-Site`` of ``same-origin`` or ``none``; no CORS is ever granted;
 * a reply to a request whose body was not read to its end closes the connection, so a body can
   never be parsed as a second request (h11 frames the body; the close makes sure);
+* a request that carries both ``Content-Length`` and ``Transfer-Encoding`` is refused (400) and
+  its connection closed, its body unread (RFC 9112 §6.1);
 * bodies are bounded (``MAX_JSON``, ``max_upload``; 413 names the size sent), JSON is validated
   against ``protocol.schema.json`` (too deep → 400); error messages are short and never show the
   server's temporary paths;
@@ -133,6 +135,8 @@ class _Body:
         length = headers.get(b"content-length")
         self.length = int(length) if length is not None else None  # h11 checked it is a number
         self.chunked = b"transfer-encoding" in headers
+        self.ambiguous = self.chunked and self.length is not None
+        """Both framings (RFC 9112 §6.1: an error; the connection closes after the reply)."""
         self.done = not self.chunked and not self.length
         self.timed_out = False
 
@@ -458,6 +462,10 @@ class _App:
         refused = False
         try:
             try:
+                if body.ambiguous:
+                    raise ProtocolError(
+                        400, "a request may not carry both Content-Length and Transfer-Encoding"
+                    )
                 self.server.check(request)
             except ProtocolError:
                 refused = True
@@ -477,7 +485,8 @@ class _App:
             # connection, so that no byte of it is ever taken for a request. Read small ones away
             # first, so that the client sees the reply and not a reset.
             try:
-                if not body.timed_out and body.length is not None and body.length <= DRAIN_LIMIT:
+                small = body.length is not None and body.length <= DRAIN_LIMIT
+                if not body.timed_out and not body.ambiguous and small:
                     await body.drain()
             except (ProtocolError, _Disconnected):
                 pass
