@@ -116,3 +116,27 @@ def test_read_png_refuses_garbage(tmp_path):
     (tmp_path / "x.png").write_bytes(b"not a png")
     with pytest.raises(DvaoError):
         read_png(tmp_path / "x.png")
+
+
+def test_save_png_never_writes_a_png_under_another_name(tmp_path):
+    volume = tmp_path / "hydrogen.vti"
+    volume.write_bytes(b"<VTKFile a volume/>")
+    with pytest.raises(DvaoError, match=r"\.png"):
+        save_png(np.zeros((4, 4, 3), np.float32), volume)
+    assert volume.read_bytes() == b"<VTKFile a volume/>"
+    folder = tmp_path / "shots.png"
+    folder.mkdir()
+    with pytest.raises(DvaoError, match="folder"):
+        save_png(np.zeros((4, 4, 3), np.float32), folder)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["hydrogen.vti", "shots.png"]
+
+
+def test_save_png_on_a_full_disk_keeps_the_old_image(full_disk):
+    target = full_disk.path / "image.png"
+    save_png(np.zeros((8, 8, 3), np.float32), target)
+    before = target.read_bytes()
+    full_disk.fill(leave=2_000)
+    noise = np.random.default_rng(0).random((200, 200, 3)).astype(np.float32)  # ~120 KB of PNG
+    with pytest.raises(DvaoError, match="cannot write"):
+        save_png(noise, target)
+    assert target.read_bytes() == before

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import numpy as np
 
@@ -32,13 +33,32 @@ def save_png(image: np.ndarray, path: str | os.PathLike, metadata: dict | None =
     arr = np.asarray(image)
     if arr.ndim != 3 or arr.shape[2] not in (3, 4) or min(arr.shape[:2]) < 1:
         raise DvaoError(f"an image must be (H, W, 3) or (H, W, 4), got shape {arr.shape}")
+    path = Path(path)
+    if path.suffix.lower() != ".png":
+        raise DvaoError(f"{path.name}: a PNG image needs a name ending in .png")
+    if path.is_dir():
+        raise DvaoError(f"{path} is a folder; give the PNG file's name")
     pixels = arr if arr.dtype == np.uint8 else to_uint8(arr)
     info = None
     if metadata is not None:
         info = PngImagePlugin.PngInfo()
         info.add_text("dvao", json.dumps(metadata, default=str))
-    with atomic_path(path) as tmp:
-        Image.fromarray(pixels).save(tmp, format="PNG", pnginfo=info)
+
+    def verify(written: Path) -> None:
+        try:
+            with Image.open(written) as back:
+                back.load()
+                ok = back.size == (pixels.shape[1], pixels.shape[0])
+        except (OSError, ValueError):
+            ok = False
+        if not ok:
+            raise DvaoError(f"cannot write {path}: the PNG does not read back (disk full?)")
+
+    try:
+        with atomic_path(path, verify=verify) as tmp:
+            Image.fromarray(pixels).save(tmp, format="PNG", pnginfo=info)
+    except OSError as exc:
+        raise DvaoError(f"cannot write {path}: {exc.strerror or exc}") from None
 
 
 def read_png(path: str | os.PathLike) -> np.ndarray:
