@@ -23,8 +23,9 @@ Identity part (always). The script writes a fixed set of inputs once into ``WORK
 For each input it computes, with each tree, the 512-ray Monte Carlo ground truth
 (``ao --method mc``), Monte Carlo with 16 and 64 rays (``--rays``), LAO-16 and LAO-32 with spread
 and with boundary light (``--method lao|lao-boundary --preset lao-16|lao-32``), ``dvao predict``
-with the paper model in bf16 (the default) and float32, and a DVR image without AO and with the
-old tree's ground-truth AO (``dvao render --ao FILE``). Outputs are compared as arrays
+with the paper model in bf16 and in float32 (both named, as the default differs between trees),
+and a DVR image without AO and with the old tree's ground-truth AO (``dvao render --ao FILE``).
+Outputs are compared as arrays
 (``np.array_equal`` and the sha256 of dtype, shape and bytes); a table is printed and
 ``WORK/identity.json`` written. Exit status 1 if any output differs or a command fails.
 
@@ -490,6 +491,8 @@ def timing_commands(inputs: Path, work: Path, volume: str) -> dict[str, object]:
             *base,
             "--model",
             str(model),
+            "--precision",
+            "bf16",
             "-o",
             str(out),
         ],  # fmt: skip
@@ -586,9 +589,15 @@ def timing_table(results: dict) -> str:
 
 TRAIN_ARGS = [
     "--injection", "preclassified", "--loss", "dssim2d+mse", "--filters", "8", "--steps", "30",
-    "--val-every", "15", "--val-items", "4", "--threads", "1", "--amp", "bf16", "--seed", "0",
-    "--no-progress",
+    "--val-every", "15", "--val-items", "4", "--threads", "1", "--seed", "0", "--no-progress",
 ]  # fmt: skip
+
+
+def bf16_flag(tree: Tree) -> list[str]:
+    """bf16 training in the tree's own words: ``--precision bf16``, or ``--amp bf16`` in trees
+    from before the precision vocabulary (``dvao.nn.precision``)."""
+    cli = (tree.root / "src" / "dvao" / "cli" / "train.py").read_text()
+    return ["--precision", "bf16"] if '"--precision"' in cli else ["--amp", "bf16"]
 
 
 def run_training(old: Tree, new: Tree, data: Path, work: Path, timeout: float) -> dict:
@@ -598,7 +607,8 @@ def run_training(old: Tree, new: Tree, data: Path, work: Path, timeout: float) -
     for tree in (old, new):
         out = work / f"train-{tree.label}"
         shutil.rmtree(out, ignore_errors=True)
-        r = tree.run(["train", "--data", str(data), "--out", str(out), *TRAIN_ARGS], work, timeout)
+        args = ["train", "--data", str(data), "--out", str(out), *TRAIN_ARGS, *bf16_flag(tree)]
+        r = tree.run(args, work, timeout)
         if r.returncode != 0:
             raise SystemExit(f"{tree.label} tree: dvao train failed: {_tail(r.stderr)}")
         lines = (out / "log.jsonl").read_text().splitlines()
@@ -609,7 +619,7 @@ def run_training(old: Tree, new: Tree, data: Path, work: Path, timeout: float) -
     a, b = logs["old"], logs["new"]
     return {
         "data": str(data),
-        "args": TRAIN_ARGS,
+        "args": [*TRAIN_ARGS, *bf16_flag(new)],
         "entries": [len(a), len(b)],
         "identical": a == b,
         "losses": [e["loss"] for e in b if "loss" in e],

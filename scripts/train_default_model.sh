@@ -16,5 +16,5 @@ if (( minutes < 1 )); then echo "deadline $DEADLINE has passed" >&2; exit 2; fi
 echo "training for at most $minutes minutes (until $DEADLINE UTC)" >&2
 exec nice -n 5 "$DVAO" train --data "$DATA" --out "$RUN" ${RESUME:+--resume} \
   --injection preclassified --loss dssim2d+mse --filters 16 --max-filters 128 \
-  --epochs 100 --threads 1 --amp bf16 --seed 0 --checkpoint-every 100 \
+  --epochs 100 --threads 1 --precision bf16 --seed 0 --checkpoint-every 100 \
   --max-minutes "$minutes" --no-progress --json

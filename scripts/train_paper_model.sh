@@ -8,7 +8,10 @@
 #                                                     # INIT=paper starts a new run from the model
 #     scripts/train_paper_model.sh export [OUT]       # float16 weights, config, curves, evaluation
 # WORK (default runs/paper64) holds the dataset and the run (ignored by git). One torch/numba
-# thread, low priority: the other core stays free for other work.
+# thread, low priority: the other core stays free for other work. PRECISION (default bf16, the
+# arithmetic the shipped model trained in, on a CPU with AMX) sets --precision: on a CPU without
+# AMX bf16 is not bit-reproducible (dvao train warns; docs/precision.md), and PRECISION=auto trains
+# in float32 there. A run resumes only in the precision it started in.
 set -euo pipefail
 WORK=${WORK:-runs/paper64}
 RUN=${RUN:-$WORK/run}
@@ -23,7 +26,7 @@ dataset)
 train)
   exec nice -n 5 "$DVAO" train --data "$DATA" --out "$RUN" ${RESUME:+--resume} ${INIT:+--init "$INIT"} \
     --injection preclassified --loss dssim2d+mse --filters 16 --max-filters 128 --epochs 100 \
-    --val-items 24 --threads 1 --amp bf16 --seed 0 --checkpoint-every 100 \
+    --val-items 24 --threads 1 --precision "${PRECISION:-bf16}" --seed 0 --checkpoint-every 100 \
     --max-minutes "${MINUTES:-100}" --no-progress --json
   ;;
 export)

@@ -30,6 +30,7 @@ import numpy as np
 
 from dvao.errors import DvaoError
 from dvao.models import resolve_model
+from dvao.nn.precision import DEFAULT_PRECISION, PRECISIONS  # noqa: F401 (the CLI reads both here)
 from dvao.tf import TEXELS, TransferFunction
 from dvao.tf.crop import crop_to_tf
 from dvao.volume import Volume, normalization_of, resize_trilinear
@@ -67,14 +68,15 @@ class Prediction:
 class Predictor:
     """A loaded DVAO model that predicts AO volumes (state: the model and the encoder cache)."""
 
-    def __init__(self, model: str | Path = "paper", device: str = "cpu", precision: str = "bf16"):
-
+    def __init__(
+        self, model: str | Path = "paper", device: str = "cpu", precision: str = DEFAULT_PRECISION
+    ):
         from dvao.models.folder import load_model
         from dvao.nn.inference import prepare_model
+        from dvao.nn.precision import resolve_precision
 
-        if precision not in PRECISIONS:
-            raise DvaoError(f"unknown precision {precision!r}; use {', '.join(PRECISIONS)}")
         self.device = resolve_device(device)
+        precision = resolve_precision(precision, self.device)  # once: "auto" becomes concrete
         self.path = resolve_model(model)
         model_, self.config, self.meta = load_model(self.path, device=self.device)
         # Mixed precision as in training (normalisation stays float32); the memory layout follows.
@@ -89,7 +91,7 @@ class Predictor:
         return int(self.config.size)
 
     def _autocast(self):
-        from dvao.nn.measure import autocast
+        from dvao.nn.precision import autocast
 
         return autocast(self.device, self.precision)
 
@@ -164,7 +166,7 @@ def predict_ao(
     tf: TransferFunction,
     model: str | Path = "default",
     device: str = "cpu",
-    precision: str = "bf16",
+    precision: str = DEFAULT_PRECISION,
 ) -> np.ndarray:
     """Learned AO (float32, volume's grid, 1 = unoccluded) by any model kind; models stay loaded."""
     method = Method("dvao", model=str(model))
@@ -177,13 +179,15 @@ def predict_ao(
 class Denoiser:
     """A loaded AO denoiser (:mod:`dvao.nn.denoiser`): few-ray Monte Carlo, then the network."""
 
-    def __init__(self, model: str | Path = "default", device: str = "cpu", precision: str = "bf16"):
+    def __init__(
+        self, model: str | Path = "default", device: str = "cpu", precision: str = DEFAULT_PRECISION
+    ):
         from dvao.models import load_denoiser
         from dvao.nn.inference import keep_freed_memory
+        from dvao.nn.precision import resolve_precision
 
-        if precision not in PRECISIONS:
-            raise DvaoError(f"unknown precision {precision!r}; use {', '.join(PRECISIONS)}")
         self.device = resolve_device(device)
+        precision = resolve_precision(precision, self.device)  # once: "auto" becomes concrete
         self.path = resolve_model(model)
         self.model, self.doc = load_denoiser(self.path, device=self.device)
         if precision != "float32":
@@ -203,7 +207,7 @@ class Denoiser:
         import torch
 
         from dvao.ao import GROUND_TRUTH, monte_carlo_ao
-        from dvao.nn.measure import autocast
+        from dvao.nn.precision import autocast
         from dvao.tf import lookup
 
         lut = tf.lookup_table(TEXELS)
@@ -239,10 +243,6 @@ def _denoiser(model: str, device: str, precision: str) -> Denoiser:
 
 
 # --- one front door for every AO method ---------------------------------------------------------
-
-PRECISIONS = ("float32", "bf16", "fp16")
-DEFAULT_PRECISION = "bf16"
-"""Arithmetic of learned methods everywhere (CLI, viewer, benchmarks): bf16 autocast, as trained."""
 
 METHOD_HELP = (
     "mc (ground truth, 512 rays), mc-N (Monte Carlo with N rays; mc-N@S: at step S, default "
@@ -424,14 +424,14 @@ def ambient_occlusion(
             seconds = time.perf_counter() - t0
             record.update(rays=net.hint_rays, model_config=net.model.config.to_dict())
         else:
-            pred = _predictor(str(path), device, precision)
+            pred = net = _predictor(str(path), device, precision)
             t0 = time.perf_counter()
             p = pred.predict(volume, tf)
             seconds = time.perf_counter() - t0
             ao = p.ao
             record.update(grid=pred.size, network_seconds=p.seconds, box=p.box)
             record.update(model_config=pred.config.to_dict(), injection=pred.config.injection)
-        record.update(model=str(path), kind=kind, precision=precision, seconds=seconds)
+        record.update(model=str(path), kind=kind, precision=net.precision, seconds=seconds)
         return AOResult(ao, record)
     from dvao.ao import local_ambient_occlusion, monte_carlo_ao  # not needed by a learned method
 

@@ -4,6 +4,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -205,3 +206,49 @@ def test_one_real_volume(shared_data, tmp_path):
         item = next(iter(items_of(tmp_path / "real").values()))
         assert item.ao.shape == (16, 16, 16) and 0 <= item.ao.min() <= item.ao.max() <= 1
         assert item.meta["source"]["sha256"] == source_sha256(path)
+
+
+def _state(pid: int) -> str | None:
+    """The process's state letter (``Z`` = zombie), None when it is gone."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return None
+
+
+def _children(pid: int) -> list[int]:
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc (Linux)")
+def test_a_killed_build_leaves_no_pool_workers_behind(tmp_path, volume_files):
+    cmd = [sys.executable, "-m", "dvao.cli.main", "dataset", "build", str(volume_files[0])]
+    cmd += ["--out", str(tmp_path / "w"), "--tfs-per-volume", "40", "--size", "12"]
+    cmd += ["--rays", "16", "--workers", "2", "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and len(item_files(tmp_path / "w")) < 1:
+            assert proc.poll() is None, proc.stderr.read().decode()
+            time.sleep(0.02)
+        workers = _children(proc.pid)
+        assert len(workers) >= 2  # the pool (and multiprocessing's resource tracker)
+    finally:
+        proc.kill()  # the parent alone, as the OOM killer or `kill -9 PID` would
+        proc.wait()
+
+    def running() -> list[int]:
+        return [w for w in workers if _state(w) not in (None, "Z")]
+
+    deadline = time.time() + 20
+    while time.time() < deadline and running():
+        time.sleep(0.1)
+    assert not running(), f"processes {running()} outlived their killed parent"

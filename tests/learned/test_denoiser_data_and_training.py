@@ -76,8 +76,13 @@ def _settings(**kw):
     return DenoiserTraining(**{**base, **kw})
 
 
+@pytest.mark.isa
 def test_training_resumes_bit_for_bit(items, tmp_path):
+    from dvao.nn.precision import resolve_precision
+
     full = train_denoiser(items / "train", items / "tune", tmp_path / "a", _settings(), log=print)
+    assert full["precision"] == resolve_precision("auto", "cpu")  # the default, made concrete
+    assert load_denoiser(tmp_path / "a" / "best")[1]["precision_resolved"] == full["precision"]
     part = _settings(steps=3)
     train_denoiser(items / "train", items / "tune", tmp_path / "b", part, log=print)
     rest = train_denoiser(

@@ -4,9 +4,10 @@ On the packaged test volume (qim3d's trabecular bone micro-CT with its packaged 
 the training split, so this is a regression probe, not a score — scores are the quality
 benchmark's) at a 48-voxel grid, each shipped denoiser must beat the Monte Carlo estimate it
 starts from by a wide margin and stay above a fixed SSIM-2D floor, against the 512-ray ground
-truth on the same grid. Measured when the models were shipped: default 0.988 (its MC-16@1 hint
-0.931), denoiser-mc8 0.982 (its MC-8 hint 0.885); the floors leave room for thread counts and
-bf16 rounding but sit far above the hints.
+truth on the same grid, in the default precision (auto: bf16 on a CPU with AMX, float32
+elsewhere). Measured when the models were shipped: default 0.988 (its MC-16@1 hint 0.931),
+denoiser-mc8 0.982 (its MC-8 hint 0.885); the floors leave room for thread counts and bf16
+rounding but sit far above the hints.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ def demo():
     return v, tf, gt
 
 
+@pytest.mark.isa
 @pytest.mark.parametrize(
     ("model", "hint", "floor"),
     [

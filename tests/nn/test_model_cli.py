@@ -15,13 +15,13 @@ TINY = ["--filters", "4", "--size", "16", "--max-filters", "16", "--repeats", "1
 
 
 @pytest.mark.parametrize(
-    "injection,dtype", [("preclassified", "float32"), ("adain-points", "bf16")]
+    "injection,precision", [("preclassified", "float32"), ("adain-points", "bf16")]
 )
-def test_summary_json(capsys, injection, dtype):
-    assert (
-        main(["model", "summary", "--injection", injection, "--dtype", dtype, "--json"] + TINY) == 0
-    )
+def test_summary_json(capsys, injection, precision):
+    argv = ["model", "summary", "--injection", injection, "--precision", precision, "--json"]
+    assert main(argv + TINY) == 0
     info = json.loads(capsys.readouterr().out)
+    assert info["precision"] == precision
     cfg = ModelConfig(injection=injection, filters=4, size=16, max_filters=16)
     assert info["parameters"] == count_parameters(build_model(cfg))
     assert info["parameter_mib_float16"] == pytest.approx(info["parameters"] * 2 / 2**20)
@@ -42,7 +42,7 @@ def test_summary_text_without_timing(capsys):
     [
         (["--size", "48"], "power of two"),
         (["--filters", "0"], "positive integer"),
-        (["--dtype", "fp16"], "fp16 is for CUDA"),
+        (["--precision", "fp16"], "fp16 needs CUDA"),
         (["--max-filters", "8", "--filters", "16"], "below filters"),
     ],
 )

@@ -8,7 +8,7 @@ from nn_inputs import inputs_for, sample_inputs
 
 from dvao.nn import ModelConfig, build_model
 from dvao.nn.inference import prepare_inputs, prepare_model
-from dvao.nn.measure import autocast
+from dvao.nn.precision import autocast
 
 pytestmark = [
     pytest.mark.gpu,

@@ -128,6 +128,7 @@ def test_rank_agreement_per_seed_against_the_paper():
     assert a["tau_spread"]["min"] == pytest.approx(-1.0)
 
 
+@pytest.mark.isa
 def test_table1_cells_hold_their_settings_and_seeds(done):
     study, result = done
     assert set(result["cells"]) == {"dssim2d+mse", "mse"}
@@ -171,6 +172,7 @@ def test_a_rerun_writes_nothing_new(done):
     assert json.loads(json.dumps(again)) == json.loads((study.work_dir / "table1.json").read_text())
 
 
+@pytest.mark.isa
 def test_cli_rerun_of_table1_is_a_resume(done, capsys):
     from dvao.cli.main import main
 
@@ -260,3 +262,17 @@ def test_a_pinned_or_excluded_volume_is_refused_for_training(tmp_path):
     study = tiny_study(tmp_path, train_volumes=(r.VolumeSpec("copy.npy", "MR"),))
     with pytest.raises(DvaoError, match="pinned validation set"):
         r.prepare_data(study)
+
+
+def test_cells_recorded_with_the_former_amp_key_are_reused(done):
+    study, _ = done
+    cells = sorted((study.work_dir / "cells").rglob("cell.json"))
+    for path in cells:  # what a work folder from before the precision vocabulary holds
+        doc = json.loads(path.read_text())
+        precision = doc["settings"].pop("precision")
+        doc["settings"]["amp"] = {"float32": "off"}.get(precision, precision)
+        path.write_text(json.dumps(doc))
+    before = snapshot(study.work_dir / "cells")
+    result = r.table1(study)
+    assert snapshot(study.work_dir / "cells") == before  # no cell trained or written again
+    assert result["settings"]["precision"] == study.resolved_precision()

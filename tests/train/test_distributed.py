@@ -46,8 +46,8 @@ def test_two_processes_equal_one_process_with_batch_two(synthetic_data, tmp_path
         "2",
         "--threads",
         "1",
-        "--amp",
-        "off",
+        "--precision",
+        "float32",
         "--no-progress",
         "--json",
     ]
@@ -59,7 +59,12 @@ def test_two_processes_equal_one_process_with_batch_two(synthetic_data, tmp_path
     train(
         ModelConfig(filters=4, max_filters=8, size=16),
         TrainConfig(
-            data=str(synthetic_data), steps=4, val_every=2, threads=1, amp="off", batch_size=2
+            data=str(synthetic_data),
+            steps=4,
+            val_every=2,
+            threads=1,
+            precision="float32",
+            batch_size=2,
         ),
         single,
         progress=False,

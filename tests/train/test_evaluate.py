@@ -25,7 +25,7 @@ def trained(synthetic_data, tmp_path):
 
 
 def test_evaluate_scores_the_recorded_validation_items(synthetic_data, trained):
-    result = evaluate(trained, synthetic_data, lao=(), amp="off")
+    result = evaluate(trained, synthetic_data, lao=(), precision="float32")
     assert result["items_from"] == "the model's recorded validation split"
     assert result["items"] == 2 and len({r["name"][:4] for r in result["per_item"]}) == 1
     model, _, _ = load_model(trained)
@@ -41,11 +41,11 @@ def test_evaluate_scores_the_recorded_validation_items(synthetic_data, trained):
         np.mean([r["model"]["mse"] for r in result["per_item"]])
     )
     assert "SSIM-2D" in format_table(result)
-    assert evaluate(trained, synthetic_data, split="all", lao=(), amp="off")["items"] == 6
+    assert evaluate(trained, synthetic_data, split="all", lao=(), precision="float32")["items"] == 6
 
 
 def test_lao_baselines_are_scored_on_the_same_items(synthetic_data, trained):
-    result = evaluate(trained, synthetic_data, lao=("lao-16", "lao-32"), amp="off")
+    result = evaluate(trained, synthetic_data, lao=("lao-16", "lao-32"), precision="float32")
     for row in result["per_item"]:
         for m in ("lao-16", "lao-32"):
             assert -1 <= row[m]["ssim2d"] <= 1 and row[m]["mse"] >= 0
@@ -55,7 +55,7 @@ def test_lao_baselines_are_scored_on_the_same_items(synthetic_data, trained):
 def test_boundary_lao_is_the_ground_truth_with_fewer_rays(synthetic_data, trained):
     from dvao.ao import AOSettings, monte_carlo_ao
 
-    result = evaluate(trained, synthetic_data, lao=LAO_METHODS, amp="off")
+    result = evaluate(trained, synthetic_data, lao=LAO_METHODS, precision="float32")
     assert set(result["summary"]) == {"model", *LAO_METHODS}
     names = [r["name"] for r in result["per_item"]]
     data = AODataset(synthetic_data, names, cache=False)
@@ -76,4 +76,4 @@ def test_boundary_lao_is_the_ground_truth_with_fewer_rays(synthetic_data, traine
         # spread light is never darker than the light at the ray's end
         assert row["lao-16"]["mse"] != row["lao-16/boundary"]["mse"]
     with pytest.raises(DvaoError):
-        evaluate(trained, synthetic_data, lao=("lao-16/sideways",), amp="off")
+        evaluate(trained, synthetic_data, lao=("lao-16/sideways",), precision="float32")

@@ -5,6 +5,7 @@ from safetensors import safe_open
 
 from dvao.models.folder import load_model, model_info
 from dvao.nn import ModelConfig
+from dvao.nn.precision import resolve_precision
 from dvao.train.config import TrainConfig
 from dvao.train.export import add_evaluation, export_model
 from dvao.train.loop import train
@@ -37,6 +38,8 @@ def test_export_half_precision_with_curves_and_info(synthetic_data, tmp_path):
     info = model_info(out)
     assert info["config"] == cfg.to_dict() and info["weights_dtype"] == "float16"
     assert info["training"]["steps"] == 6 and info["validation"]["model"]["ssim2d"] == 0.5
+    # the exported model says what arithmetic trained it
+    assert info["training"]["precision"] == resolve_precision("auto", "cpu")
     model, config, meta = load_model(out)
     best, _, _ = load_model(run)
     for (k, a), (_, b) in zip(best.state_dict().items(), model.state_dict().items()):

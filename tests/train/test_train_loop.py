@@ -12,6 +12,7 @@ from safetensors.torch import load_file
 from dvao.errors import DvaoError
 from dvao.models.folder import load_model, save_model_dir
 from dvao.nn import ModelConfig
+from dvao.nn.precision import resolve_precision
 from dvao.train.config import TrainConfig
 from dvao.train.loop import train
 
@@ -28,9 +29,14 @@ def cfg(data, **kw):
     return TrainConfig(**{**base, **kw})
 
 
+@pytest.mark.isa
 def test_resume_is_bit_identical(synthetic_data, tmp_path):
     straight = tmp_path / "straight"
-    train(TINY, cfg(synthetic_data), straight, progress=False)
+    summary = train(TINY, cfg(synthetic_data), straight, progress=False)
+    # the default, auto, is a concrete precision in the run's record
+    doc = json.loads((straight / "config.json").read_text())
+    assert doc["train"]["precision"] == "auto"
+    assert doc["precision_resolved"] == summary["precision"] == resolve_precision("auto", "cpu")
     split = tmp_path / "split"
     train(TINY, cfg(synthetic_data, steps=4), split, progress=False)
     summary = train(TINY, cfg(synthetic_data, steps=8), split, resume=True, progress=False)
@@ -43,6 +49,7 @@ def test_resume_is_bit_identical(synthetic_data, tmp_path):
     assert [e["step"] for e in logs if "loss" in e] == list(range(1, 9))
 
 
+@pytest.mark.isa
 def test_resume_after_sigkill_matches_straight_run(synthetic_data, tmp_path):
     run = tmp_path / "killed"
     cmd = [
@@ -152,7 +159,7 @@ def test_refuses_a_second_run_in_the_same_folder_and_changed_settings(synthetic_
 
 def test_bad_inputs_are_one_line_errors(tmp_path, synthetic_data):
     with pytest.raises(DvaoError):
-        TrainConfig(amp="fp8")
+        TrainConfig(precision="fp8")
     with pytest.raises(DvaoError, match="no such dataset"):
         train(TINY, cfg(tmp_path / "nowhere"), tmp_path / "r", progress=False)
     with pytest.raises(DvaoError, match="expects 32"):
@@ -165,3 +172,46 @@ def test_bad_inputs_are_one_line_errors(tmp_path, synthetic_data):
     (tmp_path / "junk.safetensors").write_bytes(b"not a model")
     with pytest.raises(DvaoError, match="not a readable model"):
         load_model(tmp_path / "junk.safetensors")
+
+
+def test_a_run_whose_config_says_amp_resumes(synthetic_data, tmp_path):
+    run = tmp_path / "old"
+    train(TINY, cfg(synthetic_data, steps=2, precision="float32"), run, progress=False)
+    doc = json.loads((run / "config.json").read_text())
+    # what a run folder written before the precision vocabulary holds
+    doc["train"]["amp"] = "off"
+    del doc["train"]["precision"], doc["precision_resolved"]
+    (run / "config.json").write_text(json.dumps(doc))
+    summary = train(
+        TINY, cfg(synthetic_data, steps=4, precision="float32"), run, resume=True, progress=False
+    )
+    assert summary["steps"] == 4
+    assert json.loads((run / "config.json").read_text())["precision_resolved"] == "float32"
+
+
+def test_named_bf16_warns_once_on_a_cpu_without_amx(synthetic_data, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: False)
+    summary = train(
+        TINY, cfg(synthetic_data, steps=2, precision="bf16"), tmp_path / "r", progress=False
+    )
+    assert capsys.readouterr().err.count("not bit-reproducible") == 1
+    assert summary["precision"] == "bf16"
+    assert json.loads((tmp_path / "r" / "config.json").read_text())["precision_resolved"] == "bf16"
+    train(TINY, cfg(synthetic_data, steps=2, precision="float32"), tmp_path / "f", progress=False)
+    assert "not bit-reproducible" not in capsys.readouterr().err
+
+
+def test_a_resume_where_auto_means_another_precision_is_refused(
+    synthetic_data, tmp_path, monkeypatch
+):
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: False)
+    monkeypatch.delenv("ONEDNN_MAX_CPU_ISA", raising=False)
+    run = tmp_path / "r"
+    train(TINY, cfg(synthetic_data, steps=2), run, progress=False)  # auto: float32 here
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: True)  # auto: bf16 there
+    with pytest.raises(DvaoError, match="trained in float32.*--precision float32"):
+        train(TINY, cfg(synthetic_data, steps=4), run, resume=True, progress=False)
+    with pytest.raises(DvaoError, match="precision"):
+        train(
+            TINY, cfg(synthetic_data, steps=4, precision="bf16"), run, resume=True, progress=False
+        )

@@ -82,6 +82,14 @@ def machine_info() -> dict[str, Any]:
         info["gpu"] = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
     except Exception:
         info["gpu"] = None
+    try:  # what decides the learned methods' arithmetic (dvao.nn.precision)
+        from dvao.nn.precision import cpu_facts
+
+        facts = cpu_facts()
+        info.update({k: facts[k] for k in ("isa_flags", "cpu_capability", "onednn_max_cpu_isa")})
+        info["precision_auto_cpu"] = facts["auto_cpu"]
+    except Exception:
+        pass
     return info
 
 

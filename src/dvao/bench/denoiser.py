@@ -15,7 +15,7 @@ import time
 import torch
 
 from dvao.nn.denoiser import AODenoiser, DenoiserConfig
-from dvao.nn.measure import autocast
+from dvao.nn.precision import autocast
 
 LAYOUTS = {
     "unet-unshuffle2-16/32/64": DenoiserConfig(arch="unet", unshuffle=2, filters=(16, 32, 64)),

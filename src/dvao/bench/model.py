@@ -104,7 +104,8 @@ def bench_inference(
 
     from dvao.nn import count_parameters
     from dvao.nn.inference import prepare_inputs, prepare_model, use_channels_last
-    from dvao.nn.measure import autocast, synthetic_inputs
+    from dvao.nn.measure import synthetic_inputs
+    from dvao.nn.precision import autocast
 
     model = model if model is not None else _model(injection, size, filters)
     model = prepare_model(model, device, dtype)
@@ -147,7 +148,8 @@ def bench_encoder_cache(
     import torch
 
     from dvao.nn.inference import prepare_inputs, prepare_model
-    from dvao.nn.measure import autocast, synthetic_inputs
+    from dvao.nn.measure import synthetic_inputs
+    from dvao.nn.precision import autocast
 
     model = prepare_model(_model(injection, size, filters), device, dtype)
     inputs = prepare_inputs(synthetic_inputs(model, device=device), device, dtype)
@@ -205,12 +207,13 @@ def model_sizes(size: int = 64, filters: int = 16, caps=(64, 128, 256, 512)) -> 
 
 def main(argv: list[str] | None = None) -> int:
     from dvao.nn import INJECTIONS
+    from dvao.nn.precision import PRECISIONS, resolve_precision
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", required=True, help="output JSON file")
     ap.add_argument("--sizes", type=int, nargs="+", default=[64, 128])
     ap.add_argument("--filters", type=int, nargs="+", default=[8, 16, 24])
-    ap.add_argument("--dtypes", nargs="+", default=["float32", "bf16"])
+    ap.add_argument("--dtypes", nargs="+", choices=PRECISIONS, default=["float32", "bf16"])
     ap.add_argument("--injections", nargs="+", default=list(INJECTIONS))
     ap.add_argument("--repeats", type=int, default=5, help="timed passes at sizes below 128")
     ap.add_argument("--repeats-large", type=int, default=2, help="timed passes at 128³ and above")
@@ -227,6 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="tiny run to check the script (16³, F=8)")
     ap.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     args = ap.parse_args(argv)
+    args.dtypes = list(dict.fromkeys(resolve_precision(d, args.device) for d in args.dtypes))
     if args.threads:
         import torch
 

@@ -139,8 +139,11 @@ def _metrics(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
     }
 
 
-def run_item(volume, tf, methods, repeats: int, cache: Path | None, log) -> list[dict]:
-    """Records of every method on one (volume on its grid, TF)."""
+def run_item(
+    volume, tf, methods, repeats: int, cache: Path | None, log, precision: str = "auto"
+) -> list[dict]:
+    """Records of every method on one (volume on its grid, TF); learned methods in
+    ``precision``."""
     from dvao.infer import ambient_occlusion, parse_method
     from dvao.tf import lookup
 
@@ -149,12 +152,13 @@ def run_item(volume, tf, methods, repeats: int, cache: Path | None, log) -> list
     parsed = [parse_method(m) for m in methods]
     scores, times, records = {}, {m: [] for m in methods}, {}
     for name, m in zip(methods, parsed):  # warm-up run, scored
-        r = ambient_occlusion(volume, tf, m)
+        r = ambient_occlusion(volume, tf, m, precision=precision)
         scores[name] = score(r.ao, gt, opacity)
         records[name] = r.record
     for _ in range(repeats):  # interleaved timed runs
         for name, m in zip(methods, parsed):
-            times[name].append(ambient_occlusion(volume, tf, m).record["seconds"])
+            r = ambient_occlusion(volume, tf, m, precision=precision)
+            times[name].append(r.record["seconds"])
     out = []
     for name in methods:
         t = times[name]
@@ -167,6 +171,7 @@ def run_item(volume, tf, methods, repeats: int, cache: Path | None, log) -> list
                 "seconds_max": max(t),
                 "rays": records[name].get("rays"),
                 "model": records[name].get("model"),
+                "precision": records[name].get("precision"),
             }
         )
         log(
@@ -325,7 +330,7 @@ def run(args: argparse.Namespace) -> int:
             for tf_name, tf in tfs[: args.max_tfs] if args.max_tfs else tfs:
                 log(f"{name} grid {grid} {list(v.shape)} TF {tf_name}")
                 before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-                for r in run_item(v, tf, methods, args.repeats, cache, log):
+                for r in run_item(v, tf, methods, args.repeats, cache, log, args.precision):
                     records.append(
                         {"volume": name, "tf": tf_name, "grid": grid, "shape": list(v.shape), **r}
                     )
@@ -392,6 +397,8 @@ def write_front(path, summary, machine, command: str, measured: str | None = Non
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from dvao.nn.precision import DEFAULT_PRECISION, PRECISION_HELP, PRECISIONS
+
     p.add_argument("volumes", nargs="*", metavar="VOLUME", help="volumes (default: the pinned set)")
     p.add_argument("--tf", action="append", metavar="FILE", help="a TF file or preset to score")
     p.add_argument("--tfs", type=int, default=0, help="random TFs (paper generator) per volume")
@@ -400,6 +407,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--methods", nargs="+", metavar="M", help="method names (dvao ao --method)")
     p.add_argument("--repeats", type=int, default=5, help="timed runs per method (default 5)")
+    p.add_argument(
+        "--precision",
+        choices=PRECISIONS,
+        default=DEFAULT_PRECISION,
+        help=PRECISION_HELP + " (learned methods; each record names the concrete one)",
+    )
     p.add_argument("--json", metavar="OUT", help="write every record and the summary")
     p.add_argument("--plot", metavar="OUT.png", help="write the Pareto plot")
     p.add_argument(

@@ -2,7 +2,7 @@
 
 Method: a synthetic 64³ item (fixed seed; the time of a step does not depend on the values), the
 model built with a fixed seed; 3 warm-up steps, then ``repeats`` timed steps; median, min and max.
-Each configuration (threads × amp × model size) in the same process, one after another, so ratios
+Each configuration (threads × precision × model size) in the same process, one after another, so ratios
 within one run are comparable. Machine facts recorded in the JSON.
 
     python -m dvao.bench.train --json OUT.json [--size 64] [--filters 16] [--max-filters 64 128 ...]
@@ -16,6 +16,8 @@ import os
 import platform
 import statistics
 import time
+
+from dvao.nn.precision import PRECISIONS, cpu_facts
 
 
 def machine() -> dict:
@@ -36,6 +38,7 @@ def machine() -> dict:
         "torch": torch.__version__,
         "numba": numba.__version__,
         "python": platform.python_version(),
+        **cpu_facts(),
     }
 
 
@@ -44,7 +47,7 @@ def time_steps(
     filters: int,
     max_filters: int,
     threads: int,
-    amp: str,
+    precision: str,
     repeats: int,
     loss: str = "dssim2d+mse",
 ) -> dict:
@@ -52,8 +55,10 @@ def time_steps(
 
     from dvao.metrics import loss_by_name
     from dvao.nn import ModelConfig, build_model, count_parameters
-    from dvao.nn.measure import autocast
+    from dvao.nn.precision import autocast, resolve_precision
     from dvao.train.optim import ranger
+
+    precision = resolve_precision(precision, "cpu")
 
     torch.set_num_threads(threads)
     torch.manual_seed(0)
@@ -67,7 +72,7 @@ def time_steps(
     for i in range(3 + repeats):
         t0 = time.perf_counter()
         opt.zero_grad(set_to_none=True)
-        with autocast("cpu", "bf16" if amp == "bf16" else "float32"):
+        with autocast("cpu", precision):
             pred = model(opacity=opacity)
         loss_fn(pred.float(), target).backward()
         opt.step()
@@ -78,7 +83,7 @@ def time_steps(
         "filters": filters,
         "max_filters": max_filters,
         "threads": threads,
-        "amp": amp,
+        "precision": precision,
         "parameters": count_parameters(model),
         "fp16_mb": count_parameters(model) * 2 / 1e6,
         "median_s": statistics.median(times),
@@ -95,14 +100,14 @@ def main(argv=None) -> int:
     p.add_argument("--filters", type=int, default=16)
     p.add_argument("--max-filters", type=int, nargs="+", default=[128])
     p.add_argument("--threads", type=int, nargs="+", default=[1, 2])
-    p.add_argument("--amp", nargs="+", default=["bf16", "off"])
+    p.add_argument("--precision", nargs="+", choices=PRECISIONS, default=["bf16", "float32"])
     p.add_argument("--repeats", type=int, default=5)
     args = p.parse_args(argv)
     results = []
     for mf in args.max_filters:
         for threads in args.threads:
-            for amp in args.amp:
-                r = time_steps(args.size, args.filters, mf, threads, amp, args.repeats)
+            for precision in args.precision:
+                r = time_steps(args.size, args.filters, mf, threads, precision, args.repeats)
                 print(json.dumps(r), flush=True)
                 results.append(r)
     doc = {

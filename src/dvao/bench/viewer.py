@@ -33,6 +33,8 @@ import subprocess
 import time
 from pathlib import Path
 
+from dvao.nn.precision import DEFAULT_PRECISION, PRECISION_HELP, PRECISIONS, resolve_precision
+
 FRONTEND = Path(__file__).resolve().parents[1] / "viewer" / "frontend"
 
 
@@ -115,7 +117,7 @@ def run(
     browser: bool,
     grids: list[int],
     model: str = "default",
-    precision: str = "float32",
+    precision: str = DEFAULT_PRECISION,
     only: list[str] | None = None,
 ) -> dict:
     from dvao.viewer import server, session
@@ -127,6 +129,7 @@ def run(
         "repeats": repeats,
         "model": model,
         "dvao_precision": precision,
+        "dvao_precision_resolved": resolve_precision(precision, "cpu"),
         "grids": {},
     }
     for grid in grids:
@@ -194,7 +197,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--browser", action="store_true", help="also time the browser (Chromium)")
     p.add_argument("--grids", type=int, nargs="+", default=[64, 128])
     p.add_argument("--model", default="default", help="DVAO model (default: the installed one)")
-    p.add_argument("--dvao-precision", default="float32", choices=("float32", "bf16", "fp16"))
+    p.add_argument(
+        "--precision", default=DEFAULT_PRECISION, choices=PRECISIONS, help=PRECISION_HELP
+    )
     p.add_argument(
         "--methods",
         nargs="+",
@@ -216,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
         model = untrained_model(
             Path(tempfile.mkdtemp(prefix="dvao-bench-model-")), args.untrained_dvao
         )
-    results = run(args.repeats, args.browser, args.grids, model, args.dvao_precision, args.methods)
+    results = run(args.repeats, args.browser, args.grids, model, args.precision, args.methods)
     if args.untrained_dvao:
         results["model"] = f"untrained {args.untrained_dvao}³ network, seed 0 (timing only)"
     text = json.dumps(results, indent=2)

@@ -14,7 +14,8 @@ from __future__ import annotations
 import argparse
 
 from dvao.cli._volume_args import VOLUME_HELP, add_volume_arguments
-from dvao.infer import METHOD_HELP, PRECISIONS
+from dvao.infer import METHOD_HELP
+from dvao.nn.precision import PRECISION_HELP, PRECISIONS
 from dvao.resources import available_memory
 
 GT_128_WORK = 128**3 * 512 * 45
@@ -64,7 +65,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--precision",
         default=None,
         choices=PRECISIONS,
-        help="arithmetic of a learned method (default bf16, as trained)",
+        help=PRECISION_HELP + " (learned methods only)",
     )
     p.add_argument("--rays", type=int, default=None, help="rays per voxel (default 512 for mc)")
     p.add_argument(

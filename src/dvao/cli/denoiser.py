@@ -36,6 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     items.add_argument("--seed", type=int, default=0)
     items.set_defaults(func=run_items)
 
+    from dvao.nn.precision import PRECISION_HELP, PRECISIONS
     from dvao.train.denoiser import DenoiserTraining
 
     train = sub.add_parser("train", help="train the denoiser on items")
@@ -58,6 +59,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--arch", default="fast", choices=("fast", "unet"))
     train.add_argument("--activation", default="gelu", choices=("gelu", "mish", "relu"))
     train.add_argument("--augment", action="store_true", help="random flips and axis permutations")
+    train.add_argument(
+        "--precision",
+        choices=PRECISIONS,
+        default=d.precision,
+        help=PRECISION_HELP + " (training runs on the CPU: not fp16)",
+    )
     train.add_argument("--resume", action="store_true")
     train.add_argument(
         "--init", metavar="MODEL_DIR", default=None, help="start from a model folder's weights"
@@ -110,7 +117,10 @@ def run_train(args: argparse.Namespace) -> int:
     )
     ints = ("steps", "batch", "patch", "eval_every", "seed", "threads", "warmup")
     settings = DenoiserTraining(
-        **{k: getattr(args, k) for k in (*ints, "lr", "lr_final", "mse_weight", "augment")},
+        **{
+            k: getattr(args, k)
+            for k in (*ints, "lr", "lr_final", "mse_weight", "augment", "precision")
+        },
         model=model.to_dict(),
     )
     out = train_denoiser(

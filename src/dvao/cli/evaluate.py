@@ -6,6 +6,8 @@ import argparse
 
 
 def register(subparsers) -> None:
+    from dvao.nn.precision import DEFAULT_PRECISION, PRECISION_HELP, PRECISIONS
+
     p = subparsers.add_parser(
         "evaluate",
         help="score a model on dataset items, beside LAO-16 and LAO-32",
@@ -26,7 +28,7 @@ def register(subparsers) -> None:
     p.add_argument("--threads", type=int, default=None, metavar="T", help="torch threads")
     p.add_argument("--no-lao", action="store_true", help="score the model only")
     p.add_argument(
-        "--amp", choices=("bf16", "off"), default="bf16", help="bf16 autocast or float32"
+        "--precision", choices=PRECISIONS, default=DEFAULT_PRECISION, help=PRECISION_HELP
     )
     p.add_argument("--json", action="store_true", help="print the full result as JSON")
     p.set_defaults(func=run)
@@ -60,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         args.data,
         split=args.split,
         lao=() if args.no_lao else LAO_METHODS,
-        amp=args.amp,
+        precision=args.precision,
         limit=args.limit,
         progress=not args.json,
     )

@@ -13,6 +13,7 @@ import argparse
 from typing import Any
 
 from dvao.errors import DvaoError
+from dvao.nn.precision import DEFAULT_PRECISION
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -32,6 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _register_summary(actions: argparse._SubParsersAction) -> None:
     from dvao.nn.config import INJECTIONS
+    from dvao.nn.precision import PRECISION_HELP, PRECISIONS
 
     p = actions.add_parser(
         "summary",
@@ -72,10 +74,7 @@ def _register_summary(actions: argparse._SubParsersAction) -> None:
     p.add_argument("--downsample", choices=("trilinear", "nearest"), default="trilinear")
     p.add_argument("--block-order", choices=("paper", "authors"), default="paper")
     p.add_argument(
-        "--dtype",
-        choices=("float32", "bf16", "fp16"),
-        default="float32",
-        help="compute precision: float32, or mixed precision via autocast",
+        "--precision", choices=PRECISIONS, default=DEFAULT_PRECISION, help=PRECISION_HELP
     )
     p.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     p.add_argument("--batch", type=int, default=1, help="batch size for the timing (default 1)")
@@ -87,24 +86,22 @@ def _register_summary(actions: argparse._SubParsersAction) -> None:
 
 def model_summary(
     config,
-    dtype: str = "float32",
+    precision: str = DEFAULT_PRECISION,
     device: str = "cpu",
     batch: int = 1,
     repeats: int = 3,
     measure: bool = True,
 ) -> dict[str, Any]:
-    """The facts ``dvao model summary`` reports, as a JSON-ready dict."""
+    """The facts ``dvao model summary`` reports, as a JSON-ready dict (``precision``: the
+    concrete one, ``auto`` resolved for ``device``)."""
     import torch
 
     from dvao.nn import build_model, count_parameters
     from dvao.nn.inference import prepare_inputs, prepare_model
-    from dvao.nn.measure import (
-        autocast,
-        parameter_bytes,
-        peak_memory_mib,
-        synthetic_inputs,
-        time_call,
-    )
+    from dvao.nn.measure import parameter_bytes, peak_memory_mib, synthetic_inputs, time_call
+    from dvao.nn.precision import autocast, resolve_precision
+
+    precision = resolve_precision(precision, device)
 
     torch.manual_seed(0)
     model = build_model(config)
@@ -116,7 +113,7 @@ def model_summary(
         "level_filters": config.level_filters(),
         "inputs": list(model.inputs),
         "decode_inputs": list(model.decode_inputs),
-        "dtype": dtype,
+        "precision": precision,
         "device": device,
         "batch": batch,
         "forward_ms": None,
@@ -124,11 +121,11 @@ def model_summary(
     }
     if not measure:
         return out
-    model = prepare_model(model, device, dtype)
-    inputs = prepare_inputs(synthetic_inputs(model, batch, device=device), device, dtype)
+    model = prepare_model(model, device, precision)
+    inputs = prepare_inputs(synthetic_inputs(model, batch, device=device), device, precision)
 
     def forward():
-        with torch.inference_mode(), autocast(device, dtype):
+        with torch.inference_mode(), autocast(device, precision):
             return model(**inputs)
 
     timing = time_call(forward, device, warmup=1, repeats=repeats)
@@ -149,14 +146,14 @@ def run_summary(args: argparse.Namespace) -> int:
     from dvao.cli._common import print_json
     from dvao.infer import resolve_device
     from dvao.nn import ModelConfig
+    from dvao.nn.precision import resolve_precision
 
     resolve_device(args.device)
+    resolve_precision(args.precision, args.device)  # refuses fp16 on the CPU before any work
     if args.batch < 1 or args.batch > 64:
         raise DvaoError(f"--batch must be between 1 and 64, got {args.batch}")
     if args.repeats < 1 or args.repeats > 1000:
         raise DvaoError(f"--repeats must be between 1 and 1000, got {args.repeats}")
-    if args.dtype == "fp16" and args.device == "cpu":
-        raise DvaoError("--dtype fp16 is for CUDA; use bf16 on CPU")
     config = ModelConfig(
         injection=args.injection,
         filters=args.filters,
@@ -171,7 +168,7 @@ def run_summary(args: argparse.Namespace) -> int:
             "add --no-time for the counts only"
         )
     info = model_summary(
-        config, args.dtype, args.device, args.batch, args.repeats, measure=not args.no_time
+        config, args.precision, args.device, args.batch, args.repeats, measure=not args.no_time
     )
     if args.json:
         print_json(info)
@@ -191,7 +188,7 @@ def run_summary(args: argparse.Namespace) -> int:
     if info["forward_ms"] is not None:
         peak = info["activation_peak_mib"]
         print(
-            f"  forward ({args.dtype}, batch {args.batch}, {args.device}, "
+            f"  forward ({info['precision']}, batch {args.batch}, {args.device}, "
             f"{info['threads']} threads): median {info['forward_ms']:.0f} ms "
             f"(min {info['forward_min_ms']:.0f}, max {info['forward_max_ms']:.0f}, "
             f"{args.repeats} runs after 1 warm-up)"

@@ -10,6 +10,8 @@ from dvao.cli._volume_args import VOLUME_HELP, add_volume_arguments, volume_from
 
 
 def register(subparsers) -> None:
+    from dvao.nn.precision import DEFAULT_PRECISION, PRECISION_HELP, PRECISIONS
+
     p = subparsers.add_parser(
         "predict",
         help="predict an AO volume with a trained DVAO model",
@@ -17,8 +19,9 @@ def register(subparsers) -> None:
         "The default model (the AO denoiser) corrects 8-ray Monte Carlo on the volume's own grid; "
         "the paper's network (--model paper) crops to the TF's non-transparent box, resizes to its "
         "grid, predicts and resizes back (AO = 1 outside the box). The output is written like "
-        "`dvao ao` output. In bf16 (the default) the result depends on the number of CPU threads "
-        "in the last bits (oneDNN's reduction order; measured up to 0.047 for the paper's "
+        "`dvao ao` output. In bf16 (what --precision auto picks on a CPU with AMX or a GPU with "
+        "bf16; float32 elsewhere) the result depends on the number of CPU threads in the last "
+        "bits (oneDNN's reduction order; measured up to 0.047 for the paper's "
         "network); at equal thread counts `ao --method dvao` and `predict` give bit-identical "
         "volumes.",
     )
@@ -39,9 +42,9 @@ def register(subparsers) -> None:
     p.add_argument("--device", default="cpu", help="cpu or cuda")
     p.add_argument(
         "--precision",
-        default="bf16",
-        choices=("float32", "bf16", "fp16"),  # dvao.infer.PRECISIONS; bf16 = DEFAULT_PRECISION
-        help="network arithmetic, as in training (normalisation layers stay float32); default bf16",
+        default=DEFAULT_PRECISION,
+        choices=PRECISIONS,
+        help=PRECISION_HELP + "; normalisation layers stay float32",
     )
     p.add_argument(
         "--json", action="store_true", help="print one JSON object with timings and settings"

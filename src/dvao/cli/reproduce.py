@@ -12,6 +12,8 @@ STUDIES = ("dataset", "table1", "table2", "table3", "generalization", "all")
 
 
 def register(subparsers) -> None:
+    from dvao.nn.precision import DEFAULT_PRECISION, PRECISION_HELP, PRECISIONS
+
     p = subparsers.add_parser(
         "reproduce",
         help="rerun the paper's experiments (Tables 1-3, Sect. 4.4), resumable",
@@ -68,7 +70,12 @@ def register(subparsers) -> None:
     p.add_argument("--lao-rays", type=int, nargs="+", default=[16, 32, 190], metavar="K")
     p.add_argument("--mc-rays", type=int, nargs="+", default=[16, 32, 190], metavar="K")
     p.add_argument("--lr", type=float, default=1e-3)
-    p.add_argument("--amp", choices=("bf16", "fp16", "off"), default="bf16")
+    p.add_argument(
+        "--precision",
+        choices=PRECISIONS,
+        default=DEFAULT_PRECISION,
+        help=PRECISION_HELP + "; cells record the concrete one",
+    )
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
     p.add_argument("--threads", type=int, default=None, metavar="T", help="torch/numba threads")
     p.add_argument("--workers", type=int, default=1, metavar="W", help="dataset build processes")
@@ -138,7 +145,7 @@ def study_from_args(args: argparse.Namespace):
         strategies=tuple(args.strategies or INJECTIONS),
         losses=tuple(args.losses),
         lr=args.lr,
-        amp=args.amp,
+        precision=args.precision,
         device=args.device,
         threads=args.threads,
         workers=args.workers,

@@ -14,14 +14,16 @@ _MODEL_OPTIONS = ("injection", "filters", "max_filters", "downsample", "block_or
 
 
 def register(subparsers) -> None:
-    from dvao.train.config import AMP_MODES, TrainConfig
+    from dvao.nn.precision import PRECISION_HELP, PRECISIONS
+    from dvao.train.config import TrainConfig
 
     d = TrainConfig()
     p = subparsers.add_parser(
         "train",
         help="train a model on a dataset folder",
-        description="RAdam + Lookahead (lr 1e-3), batch 1, mixed precision, ReduceLROnPlateau and early "
-        "stopping on the validation loss. Writes a run folder (checkpoints, log, best model).",
+        description="RAdam + Lookahead (lr 1e-3), batch 1, ReduceLROnPlateau and early stopping on "
+        "the validation loss; bf16 autocast on a CPU with AMX or a GPU with bf16, float32 "
+        "elsewhere (--precision auto). Writes a run folder (checkpoints, log, best model).",
     )
     p.add_argument(
         "--data", required=True, metavar="DIR", help="dataset folder (dvao dataset build)"
@@ -55,10 +57,10 @@ def register(subparsers) -> None:
     )
     p.add_argument("--lr", type=float, default=d.lr)
     p.add_argument(
-        "--amp",
-        choices=AMP_MODES,
-        default=d.amp,
-        help="mixed precision (fp16 needs CUDA)",
+        "--precision",
+        choices=PRECISIONS,
+        default=d.precision,
+        help=PRECISION_HELP + "; auto keeps runs and resumes bit-identical (docs/precision.md)",
     )
     p.add_argument("--threads", type=int, default=d.threads, metavar="T", help="torch threads")
     p.add_argument("--seed", type=int, default=d.seed, metavar="S")
@@ -141,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
         epochs=args.epochs,
         val_every=args.val_every,
         val_items=args.val_items,
-        amp=args.amp,
+        precision=args.precision,
         seed=args.seed,
         split_seed=args.split_seed,
         augment=not args.no_augment,

@@ -6,6 +6,8 @@ import argparse
 
 
 def register(subparsers) -> None:
+    from dvao.nn.precision import DEFAULT_PRECISION, PRECISION_HELP, PRECISIONS
+
     p = subparsers.add_parser(
         "view",
         help="open the interactive web viewer (TF editor, AO that follows TF edits)",
@@ -51,10 +53,10 @@ def register(subparsers) -> None:
         help="DVAO model: default (the installed one) or a model folder, run or file",
     )
     p.add_argument(
-        "--dvao-precision",
-        default="float32",
-        choices=("float32", "bf16", "fp16"),
-        help="DVAO inference precision (default float32)",
+        "--precision",
+        default=DEFAULT_PRECISION,
+        choices=PRECISIONS,
+        help=PRECISION_HELP + " (learned AO)",
     )
     p.add_argument(
         "--ao-grid",
@@ -90,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
             max_ao=args.ao_grid,
             window=window,
             model=args.model,
-            precision=args.dvao_precision,
+            precision=args.precision,
             device=args.device,
         ),
     )

@@ -29,6 +29,28 @@ def set_worker_threads(threads: int) -> None:
     torch.set_num_threads(threads)
 
 
+def die_with_parent(parent: int) -> None:
+    """End this worker when process ``parent`` ends, even by SIGKILL (Linux ``PR_SET_PDEATHSIG``;
+    elsewhere nothing): a killed build must not leave its pool running."""
+    import ctypes
+    import signal
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:  # the parent died before the request took effect
+        os._exit(1)
+
+
+def _init_worker(threads: int, parent: int) -> None:
+    die_with_parent(parent)
+    set_worker_threads(threads)
+
+
 def run_task(task: Task) -> Result:
     """Load (with a one-volume cache per process) and build one item; errors become a skip reason."""
     from dvao.volume.io import load_volume
@@ -60,8 +82,8 @@ def run_local(tasks: list[Task], workers: int) -> Iterator[Result]:
     with ProcessPoolExecutor(
         max_workers=workers,
         mp_context=mp.get_context("spawn"),
-        initializer=set_worker_threads,
-        initargs=(threads,),
+        initializer=_init_worker,
+        initargs=(threads, os.getpid()),
     ) as pool:
         # Chunks by volume keep the one-volume cache warm in each worker.
         futures = [pool.submit(_run_chunk, chunk) for chunk in _chunks_by_volume(tasks)]

@@ -26,8 +26,6 @@ import torch
 
 from dvao.nn.unet import DVAO
 
-DTYPES = {"float32": None, "bf16": torch.bfloat16, "fp16": torch.float16}
-
 
 def synthetic_inputs(
     model: DVAO, batch: int = 1, seed: int = 0, device: str | torch.device = "cpu"
@@ -44,20 +42,6 @@ def synthetic_inputs(
         "tf_points_mask": torch.ones(batch, 12, dtype=torch.bool),
     }
     return {k: all_inputs[k].to(device) for k in model.inputs}
-
-
-def autocast(device: str | torch.device, dtype: str) -> contextlib.AbstractContextManager:
-    """The one mixed-precision context of dvao: ``dtype`` "bf16" or "fp16" autocast, "float32"
-    (or its alias "off", the training configs' word) plain float32 — an enclosing autocast
-    included, so a float32 region stays float32 wherever it is entered."""
-    dtype = "float32" if dtype == "off" else dtype
-    if dtype not in DTYPES:
-        raise ValueError(f"unknown dtype {dtype!r}")
-    low = DTYPES[dtype]
-    kind = torch.device(device).type
-    if low is None:
-        return torch.autocast(kind, enabled=False)
-    return torch.autocast(kind, dtype=low)
 
 
 def _sync(device: torch.device) -> None:

@@ -7,8 +7,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from dvao.errors import DvaoError
-
-AMP_MODES = ("bf16", "fp16", "off")
+from dvao.nn.precision import DEFAULT_PRECISION, parse_precision
 
 
 @dataclass
@@ -41,8 +40,10 @@ class TrainConfig:
     """ReduceLROnPlateau patience, in validations (authors' code 2)."""
     early_stop_patience: int = 5
     """Stop when the validation loss has not improved for this many validations (authors' code 5)."""
-    amp: str = "bf16"
-    """Mixed precision: "bf16" autocast (CPU or CUDA), "fp16" autocast + GradScaler (CUDA), "off"."""
+    precision: str = DEFAULT_PRECISION
+    """Arithmetic (:mod:`dvao.nn.precision`): "auto" (bf16 on a CPU with AMX or a GPU with bf16,
+    float32 elsewhere), "float32", "bf16" autocast, "fp16" autocast + GradScaler (CUDA). The run
+    records what "auto" became (``precision_resolved`` in its ``config.json``)."""
     seed: int = 0
     """Seed of weight initialisation, data order and augmentation."""
     split_seed: int = 0
@@ -65,8 +66,7 @@ class TrainConfig:
     checkpoint. Its architecture must equal the run's; a resumed run ignores it."""
 
     def __post_init__(self) -> None:
-        if self.amp not in AMP_MODES:
-            raise DvaoError(f"amp must be one of {AMP_MODES}, got {self.amp!r}")
+        self.precision = parse_precision(self.precision)
         if not (self.lr > 0):
             raise DvaoError(f"learning rate must be positive, got {self.lr}")
         for name in (
@@ -94,6 +94,13 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        """The config of a ``config.json``'s ``"train"``; a former ``amp`` key (``bf16``, ``fp16``,
+        ``off``) reads as ``precision``."""
+        d = dict(d)
+        if "amp" in d:
+            if "precision" in d:
+                raise DvaoError("train config: give precision or the former amp, not both")
+            d["precision"] = d.pop("amp")
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:

@@ -1,13 +1,17 @@
 """Training the AO denoiser (:mod:`dvao.nn.denoiser`) on items of :mod:`dvao.data.denoise`.
 
 Random patches (``patch³``, biased to where something is visible) of whole-volume items, random
-flips and axis permutations, bf16 autocast on the CPU, Adam with a cosine learning-rate decay
-over a fixed step budget, loss ``DSSIM-2D + w · MSE``. Every ``eval_every`` steps the model is
-scored on the tune items (whole volumes, never the validation set); the best weights are kept.
+flips and axis permutations, on the CPU in ``precision`` (:mod:`dvao.nn.precision`: ``auto`` is
+bf16 autocast with the channels-last layout where oneDNN has AMX, float32 elsewhere), Adam with a
+cosine learning-rate decay over a fixed step budget, loss ``DSSIM-2D + w · MSE``. Every
+``eval_every`` steps the model is scored on the tune items (whole volumes, never the validation
+set) in the same precision; the best weights are kept.
 
 Resumable: ``RUN/last.safetensors`` (weights and Adam moments) and ``RUN/last.json`` (step, RNG
-states, history) are written atomically every ``eval_every`` steps; ``resume=True`` continues from
-them bit for bit. ``RUN/best/`` is an exported model folder (:func:`dvao.models.save_denoiser`).
+states, history, ``precision_resolved``) are written atomically every ``eval_every`` steps;
+``resume=True`` continues from them bit for bit in the precision ``auto`` picks (bf16 asked for on
+a CPU without AMX warns that it continues within bf16's tolerance only). ``RUN/best/`` is an
+exported model folder (:func:`dvao.models.save_denoiser`) that records ``precision_resolved``.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -25,7 +30,12 @@ import torch
 
 from dvao.errors import DvaoError
 from dvao.nn.denoiser import AODenoiser, DenoiserConfig, hint_key
-from dvao.nn.measure import autocast
+from dvao.nn.precision import (
+    DEFAULT_PRECISION,
+    autocast,
+    reproducibility_warning,
+    resolve_precision,
+)
 
 
 @dataclass
@@ -43,6 +53,9 @@ class DenoiserTraining:
     seed: int = 0
     threads: int = 2
     augment: bool = False
+    precision: str = DEFAULT_PRECISION
+    """Arithmetic of training and tune scoring (:data:`dvao.nn.precision.PRECISIONS`; the CPU
+    takes auto, float32 or bf16)."""
     model: dict[str, Any] = field(default_factory=lambda: DenoiserConfig().to_dict())
 
 
@@ -128,16 +141,21 @@ def loss_fn(
     return 1.0 - ssim2d(pred[:, :, s], target[:, :, s]) + mse_weight * mse(pred, target)
 
 
-def evaluate(model: AODenoiser, items, threads: int | None = None) -> dict[str, float]:
-    """Mean SSIM-2D, SSIM-3D and MSE of the model (bf16, whole volumes) and of the hint alone."""
+def evaluate(
+    model: AODenoiser, items, threads: int | None = None, precision: str = DEFAULT_PRECISION
+) -> dict[str, float]:
+    """Mean SSIM-2D, SSIM-3D and MSE of the model (in ``precision``, whole volumes) and of the
+    hint alone."""
     from dvao.metrics.evaluate import ao_metrics
+
+    precision = resolve_precision(precision, "cpu")
 
     scores: dict[str, list[float]] = {}
     model.eval()
     for it in items:
         op = torch.from_numpy(it["opacity"].astype(np.float32))[None, None]
         hint = torch.from_numpy(it["hint"].astype(np.float32))[None, None]
-        with torch.inference_mode(), autocast("cpu", "bf16"):
+        with torch.inference_mode(), autocast("cpu", precision):
             pred = model(op, hint).float()[0, 0].numpy()
         gt = it["ao"].astype(np.float32)
         for prefix, a in (("", pred), ("hint_", hint[0, 0].numpy())):
@@ -155,7 +173,7 @@ def _lr(settings: DenoiserTraining, step: int) -> float:
     return settings.lr_final + 0.5 * (settings.lr - settings.lr_final) * (1 + math.cos(math.pi * t))
 
 
-def _save_last(run: Path, model, opt, step: int, rng, history, best) -> None:
+def _save_last(run: Path, model, opt, step: int, rng, history, best, precision: str) -> None:
     from safetensors.torch import save
 
     from dvao.atomic import atomic_write_bytes, atomic_write_text
@@ -178,6 +196,7 @@ def _save_last(run: Path, model, opt, step: int, rng, history, best) -> None:
         },
         "history": history,
         "best": best,
+        "precision_resolved": precision,
     }
     atomic_write_text(run / "last.json", json.dumps(state) + "\n")
 
@@ -218,9 +237,10 @@ def train_denoiser(
     Its architecture must equal ``settings.model``.
     """
     from dvao.models import save_denoiser
-    from dvao.nn.inference import keep_freed_memory
+    from dvao.nn.inference import keep_freed_memory, use_channels_last
 
     settings = DenoiserTraining() if settings is None else settings
+    precision = resolve_precision(settings.precision, "cpu")  # refuses fp16 (the CPU)
     keep_freed_memory()
     run = Path(run)
     for d in (train_dir, tune_dir):
@@ -232,7 +252,9 @@ def train_denoiser(
     torch.set_num_threads(settings.threads)
     torch.manual_seed(settings.seed)
     config = DenoiserConfig.from_dict(settings.model)
-    model = AODenoiser(config).to(memory_format=torch.channels_last_3d)
+    # bf16 runs fastest channels-last, float32 in the plain layout (dvao.nn.inference).
+    fmt = torch.channels_last_3d if use_channels_last(precision) else torch.contiguous_format
+    model = AODenoiser(config).to(memory_format=fmt)
     opt = torch.optim.Adam(model.parameters(), lr=settings.lr)
     items = load_items(train_dir, config.hint_rays, config.hint_step)
     tune = load_items(tune_dir, config.hint_rays, config.hint_step)
@@ -254,8 +276,18 @@ def train_denoiser(
         model.load_state_dict(start.state_dict())
         log(f"starting from the weights of {init}")
     if resume and (run / "last.json").exists():
+        # runs written before the record trained in bf16, the one arithmetic of that time
+        was = json.loads((run / "last.json").read_text()).get("precision_resolved", "bf16")
+        if was != precision:
+            raise DvaoError(
+                f"{run}: the run trained in {was}, but precision {settings.precision} is "
+                f"{precision} here; resume it with --precision {was}"
+            )
         step, rng, history, best = _load_last(run, model, opt)
         log(f"resumed at step {step}")
+    warning = reproducibility_warning(precision, "cpu")
+    if warning:
+        print(warning, file=sys.stderr, flush=True)
     (run / "settings.json").write_text(json.dumps(asdict(settings), indent=2) + "\n")
     t_start = time.perf_counter()
     model.train()
@@ -264,11 +296,8 @@ def train_denoiser(
         for g in opt.param_groups:
             g["lr"] = _lr(settings, step)
         op, hint, gt = batch(items, settings.patch, settings.batch, rng, settings.augment)
-        with autocast("cpu", "bf16"):
-            pred = model(
-                op.to(memory_format=torch.channels_last_3d),
-                hint.to(memory_format=torch.channels_last_3d),
-            )
+        with autocast("cpu", precision):
+            pred = model(op.to(memory_format=fmt), hint.to(memory_format=fmt))
         loss = loss_fn(pred.float(), gt, settings.mse_weight)
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -276,7 +305,7 @@ def train_denoiser(
         step += 1
         losses.append(float(loss.detach()))
         if step % settings.eval_every == 0 or step == settings.steps:
-            scores = evaluate(model, tune)
+            scores = evaluate(model, tune, precision=precision)
             entry = {
                 "step": step,
                 "loss": float(np.mean(losses)),
@@ -292,10 +321,15 @@ def train_denoiser(
                 save_denoiser(
                     run / "best",
                     model,
-                    {"training": asdict(settings), "tune": best, "train_items": len(items)},
+                    {
+                        "training": asdict(settings),
+                        "precision_resolved": precision,
+                        "tune": best,
+                        "train_items": len(items),
+                    },
                 )
-            _save_last(run, model, opt, step, rng, history, best)
+            _save_last(run, model, opt, step, rng, history, best, precision)
             if max_minutes is not None and (time.perf_counter() - t_start) / 60 > max_minutes:
                 log(f"stopped at step {step}: the {max_minutes}-minute budget is spent")
                 break
-    return {"step": step, "best": best, "history": history}
+    return {"step": step, "best": best, "history": history, "precision": precision}

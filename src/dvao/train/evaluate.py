@@ -24,6 +24,7 @@ import torch
 from dvao.data.dataset import AODataset, collate, split_by_volume
 from dvao.data.manifest import read_manifest
 from dvao.errors import DvaoError
+from dvao.nn.precision import DEFAULT_PRECISION, autocast, resolve_precision
 
 LAO_METHODS = ("lao-16", "lao-32", "lao-16/boundary", "lao-32/boundary")
 """``lao-K``: Hernell's spread light; ``lao-K/boundary``: light at the ray's end (the ground truth's
@@ -81,13 +82,16 @@ def evaluate(
     *,
     split: str = "val",
     lao: tuple[str, ...] = LAO_METHODS,
-    amp: str = "bf16",
+    precision: str = DEFAULT_PRECISION,
     limit: int | None = None,
     progress: bool = False,
 ) -> dict[str, Any]:
-    """Scores of the model and of each LAO variant over the chosen items (means and per item)."""
+    """Scores of the model (in ``precision``, resolved for the CPU) and of each LAO variant over
+    the chosen items (means and per item)."""
     from dvao.metrics import ao_metrics
     from dvao.models.folder import load_model
+
+    precision = resolve_precision(precision, "cpu")
 
     model, config, meta = load_model(model_path)
     manifest = read_manifest(data_dir)
@@ -104,9 +108,6 @@ def evaluate(
     per_item: list[dict[str, Any]] = []
     from tqdm import tqdm
 
-    from dvao.nn.measure import autocast
-
-    precision = "bf16" if amp == "bf16" else "float32"
     with torch.no_grad():
         warm = collate([data[0]])
         with autocast("cpu", precision):
@@ -144,6 +145,7 @@ def evaluate(
         "items_from": source,
         "model_path": meta.get("path"),
         "threads": torch.get_num_threads(),
+        "precision": precision,
         "summary": summary,
         "per_item": per_item,
     }
@@ -152,7 +154,8 @@ def evaluate(
 def format_table(result: dict[str, Any]) -> str:
     """A plain-text table of the mean scores."""
     lines = [
-        f"{result['items']} items ({result['items_from']}), {result['threads']} thread(s)",
+        f"{result['items']} items ({result['items_from']}), {result['threads']} thread(s), "
+        f"model in {result['precision']}",
         f"{'method':<16} {'SSIM-2D':>8} {'SSIM-3D':>8} {'MSE':>10} {'ms (median)':>12}",
     ]
     for m, s in result["summary"].items():

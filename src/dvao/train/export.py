@@ -107,6 +107,16 @@ def write_curves(
     plt.close(fig)
 
 
+def run_precision(run_doc: dict[str, Any]) -> str:
+    """The concrete arithmetic a run trained in: its recorded ``precision_resolved``, or for a
+    run written before that record, its configured precision (the former ``amp``)."""
+    from dvao.train.config import TrainConfig
+
+    if run_doc.get("precision_resolved"):
+        return str(run_doc["precision_resolved"])
+    return TrainConfig.from_dict(run_doc["train"]).precision
+
+
 def export_model(
     run: str | Path,
     out_dir: str | Path,
@@ -126,6 +136,7 @@ def export_model(
         "train_items": len(run_doc["split"]["train"]),
         "val_items": len(run_doc["split"]["val"]),
         "validations": len(vals),
+        "precision": run_precision(run_doc),
     }
     doc_meta = {
         "training": training,

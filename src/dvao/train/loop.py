@@ -4,7 +4,11 @@ ReduceLROnPlateau and early stopping on the validation loss (as in the authors' 
 One explicit loop, step by step. Everything random is a function of the seeds and the step: weights
 from ``seed``; the order of items in epoch ``e`` from ``DistributedSampler(seed, epoch=e)`` (also
 with one process); augmentation from ``(seed, epoch, index)``. A run resumed from a checkpoint
-therefore continues bit for bit as if it had never stopped (same threads, same machine).
+therefore continues bit for bit as if it had never stopped (same threads, same machine), in the
+precision that ``auto`` picks (:mod:`dvao.nn.precision`). bf16 asked for by name on a CPU without
+AMX is the exception: oneDNN's bf16 kernels there do not repeat bit for bit, so such a run warns
+once and a resume continues within bf16's tolerance. The run records its concrete precision
+(``precision_resolved`` in ``config.json``); a resume must resolve to the same one.
 
 Data-parallel training: start with ``torchrun --nproc-per-node P -m dvao.cli train ...``
 (gloo on CPU, NCCL on CUDA); each process takes every P-th item of an epoch, gradients are averaged
@@ -34,6 +38,7 @@ from dvao.data.dataset import AODataset, collate, open_split
 from dvao.errors import DvaoError
 from dvao.models import CONFIG_FILE
 from dvao.models.folder import save_model_dir
+from dvao.nn.precision import autocast, reproducibility_warning, resolve_precision
 from dvao.train.checkpoint import has_checkpoint, load_checkpoint, save_checkpoint
 from dvao.train.config import TrainConfig
 from dvao.train.optim import ranger
@@ -77,20 +82,16 @@ def _all_sum(values: list[float], dist: Dist, device) -> list[float]:
     return t.tolist()
 
 
-def _autocast(device: torch.device, amp: str):
-    if amp == "off":
-        return torch.autocast(device.type, enabled=False)
-    dtype = torch.bfloat16 if amp == "bf16" else torch.float16
-    return torch.autocast(device.type, dtype=dtype)
-
-
 def model_inputs(model, batch: dict[str, Any], device) -> dict[str, torch.Tensor]:
     return {k: batch[k].to(device, non_blocking=True) for k in model.inputs}
 
 
 @torch.no_grad()
-def validate(model, dataset: AODataset, loss_fn, device, amp: str, dist: Dist) -> dict[str, float]:
-    """Mean loss, SSIM-2D, SSIM-3D and MSE over ``dataset`` (shared out over processes)."""
+def validate(
+    model, dataset: AODataset, loss_fn, device, precision: str, dist: Dist
+) -> dict[str, float]:
+    """Mean loss, SSIM-2D, SSIM-3D and MSE over ``dataset`` (shared out over processes), in
+    ``precision`` (a concrete one, :func:`dvao.nn.precision.resolve_precision`)."""
     from dvao.metrics import mse, ssim2d, ssim3d
 
     was_training = model.training
@@ -98,7 +99,7 @@ def validate(model, dataset: AODataset, loss_fn, device, amp: str, dist: Dist) -
     sums = [0.0, 0.0, 0.0, 0.0, 0.0]
     for i in range(dist.rank, len(dataset), dist.world):
         batch = collate([dataset[i]])
-        with _autocast(device, amp):
+        with autocast(device, precision):
             pred = model(**model_inputs(model, batch, device))
         pred, target = pred.float(), batch["ao"].to(device)
         sums[0] += float(loss_fn(pred, target))
@@ -131,13 +132,24 @@ def _check_resume_config(run: Path, doc: dict[str, Any]) -> None:
         raise DvaoError(
             f"{run}: --resume with another model config than the run's ({old.get('model')})"
         )
-    a = {k: v for k, v in old.get("train", {}).items() if k not in RESUME_MAY_CHANGE}
+    try:  # a run written with the former "amp" key reads as its precision
+        old_train = TrainConfig.from_dict(old.get("train", {})).to_dict()
+    except (DvaoError, TypeError):
+        old_train = old.get("train", {})
+    a = {k: v for k, v in old_train.items() if k not in RESUME_MAY_CHANGE}
     b = {k: v for k, v in doc["train"].items() if k not in RESUME_MAY_CHANGE}
     if a != b:
         diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+        hint = f" (the run's precision is {a.get('precision')})" if "precision" in diff else ""
         raise DvaoError(
-            f"{run}: --resume with other training settings ({', '.join(diff)}); "
+            f"{run}: --resume with other training settings ({', '.join(diff)}){hint}; "
             f"only {', '.join(RESUME_MAY_CHANGE)} may change"
+        )
+    was = old.get("precision_resolved")
+    if was is not None and was != doc["precision_resolved"]:
+        raise DvaoError(
+            f"{run}: the run trained in {was}, but precision {doc['train']['precision']} is "
+            f"{doc['precision_resolved']} here; resume it with --precision {was}"
         )
     if old.get("manifest_hash") != doc["manifest_hash"]:
         raise DvaoError(
@@ -193,6 +205,8 @@ class Run:
     model_config: Any
     doc: dict[str, Any]
     """The run config (``config.json``), also kept with the best weights."""
+    precision: str
+    """The concrete arithmetic of every step and validation (``config.precision`` resolved)."""
     dist: Dist
     device: torch.device
     model: torch.nn.Module
@@ -230,19 +244,19 @@ class Run:
             )
 
 
-def _open_device(config: TrainConfig) -> tuple[Dist, torch.device]:
+def _open_device(config: TrainConfig) -> tuple[Dist, torch.device, str]:
+    """The process group, this process's device and the concrete precision there."""
     from dvao.infer import resolve_device
 
     resolve_device(config.device)
-    if config.amp == "fp16" and config.device != "cuda":
-        raise DvaoError("amp fp16 needs CUDA; use bf16 (or off) on the CPU")
+    precision = resolve_precision(config.precision, config.device)  # refuses fp16 on the CPU
     dist = init_distributed(config.device)
     device = torch.device(f"cuda:{dist.local_rank}" if config.device == "cuda" else "cpu")
     if config.device == "cuda":
         torch.cuda.set_device(device)
     if config.threads:
         torch.set_num_threads(config.threads)
-    return dist, device
+    return dist, device, precision
 
 
 def _open_data(config: TrainConfig, model_config, dist: Dist):
@@ -314,12 +328,13 @@ def _build_run(
         config=config,
         model_config=model_config,
         doc=doc,
+        precision=doc["precision_resolved"],
         dist=dist,
         device=device,
         model=model,
         optimizer=optimizer,
         scheduler=scheduler,
-        scaler=torch.amp.GradScaler("cuda") if config.amp == "fp16" else None,
+        scaler=torch.amp.GradScaler("cuda") if doc["precision_resolved"] == "fp16" else None,
         loss_fn=loss_fn,
         train_set=train_set,
         val_set=AODataset(config.data, val_names),
@@ -394,14 +409,15 @@ def _batches(run: Run):
 def train_step(run: Run, batch: dict[str, Any]) -> float:
     """One optimisation step on ``batch`` (logged); returns the training loss, averaged over
     processes."""
-    device, amp = run.device, run.config.amp
+    device = run.device
     run.optimizer.zero_grad(set_to_none=True)
-    with _autocast(device, amp):
+    with autocast(device, run.precision):
         pred = run.net(**model_inputs(run.model, batch, device))
     loss = run.loss_fn(pred.float(), batch["ao"].to(device))
     if not torch.isfinite(loss):
         raise DvaoError(
-            f"training loss became {float(loss)} at step {run.step}; lower --lr or use --amp off"
+            f"training loss became {float(loss)} at step {run.step} ({run.precision}); "
+            "lower --lr or use --precision float32"
         )
     if run.scaler is not None:
         run.scaler.scale(loss).backward()
@@ -429,7 +445,7 @@ def train_step(run: Run, batch: dict[str, Any]) -> float:
 def _validate_step(run: Run) -> bool:
     """Validate, step the scheduler, keep the best weights; True when early stopping triggers."""
     state = run.state
-    metrics = validate(run.model, run.val_set, run.loss_fn, run.device, run.config.amp, run.dist)
+    metrics = validate(run.model, run.val_set, run.loss_fn, run.device, run.precision, run.dist)
     run.scheduler.step(metrics["loss"])
     if state.best is None or metrics["loss"] < state.best["loss"]:
         state.best = {**metrics, "step": run.step, "epoch": state.epoch}
@@ -478,12 +494,16 @@ def validate_and_checkpoint(run: Run) -> str | None:
     return stop
 
 
-def _run_doc(model_config, config: TrainConfig, manifest, split, dist: Dist) -> dict[str, Any]:
-    """The run config, ``config.json``: what a resume must match."""
+def _run_doc(
+    model_config, config: TrainConfig, precision: str, manifest, split, dist: Dist
+) -> dict[str, Any]:
+    """The run config, ``config.json``: what a resume must match (``precision_resolved``: the
+    arithmetic ``config.precision`` became on this machine)."""
     return {
         "format": "dvao-run",
         "model": model_config.to_dict(),
         "train": config.to_dict(),
+        "precision_resolved": precision,
         "manifest_hash": manifest["hash"],
         "build": manifest.get("build"),
         "split": split.to_dict(),
@@ -507,6 +527,7 @@ def _summary(run: Run, stop_reason: str | None, split) -> dict[str, Any]:
         "train_items": len(split.train),
         "val_items": len(run.val_set),
         "world_size": run.dist.world,
+        "precision": run.precision,
     }
 
 
@@ -524,15 +545,18 @@ def train(
     from dvao.metrics import loss_by_name
 
     out = Path(out)
-    dist, device = _open_device(config)
+    dist, device, precision = _open_device(config)
     loss_fn = loss_by_name(config.loss)
     manifest, split = _open_data(config, model_config, dist)
-    doc = _run_doc(model_config, config, manifest, split, dist)
+    doc = _run_doc(model_config, config, precision, manifest, split, dist)
     # Checked before anything is written; a resumed run continues its own weights instead.
     init_weights = None
     if config.init is not None and not (resume and has_checkpoint(out)):
         init_weights = _init_weights(model_config, config.init)
     _write_run_config(out, doc, resume, dist)
+    warning = reproducibility_warning(precision, device)
+    if warning and dist.main:
+        print(warning, file=sys.stderr, flush=True)
     run = _build_run(out, model_config, config, doc, split, dist, device, loss_fn, init_weights)
     resumed = resume and has_checkpoint(out)
     if resumed:

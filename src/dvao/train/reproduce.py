@@ -46,6 +46,7 @@ from dvao._version import __version__
 from dvao.atomic import atomic_write_text
 from dvao.errors import DvaoError
 from dvao.nn.config import INJECTIONS
+from dvao.nn.precision import DEFAULT_PRECISION, autocast, parse_precision, resolve_precision
 
 REPO = Path(__file__).resolve().parents[3]
 VALIDATION_FILE = REPO / "docs" / "benchmarks" / "validation.json"
@@ -191,7 +192,9 @@ class Study:
     strategies: tuple[str, ...] = INJECTIONS
     losses: tuple[str, ...] = DEFAULT_LOSSES
     lr: float = 1e-3
-    amp: str = "bf16"
+    precision: str = DEFAULT_PRECISION
+    """Arithmetic of training and scoring (:mod:`dvao.nn.precision`); results record the concrete
+    one (:meth:`resolved_precision`), so a cell trained in bf16 is not reused for float32."""
     device: str = "cpu"
     threads: int | None = None
     """torch (and numba) threads; None: the libraries' defaults."""
@@ -223,6 +226,15 @@ class Study:
                 raise DvaoError(f"unknown loss {loss!r}; choose from {', '.join(LOSSES)}")
         if self.device not in ("cpu", "cuda"):
             raise DvaoError(f"device must be 'cpu' or 'cuda', got {self.device!r}")
+        object.__setattr__(self, "precision", parse_precision(self.precision))
+        if self.precision == "fp16" and self.device != "cuda":
+            raise DvaoError("fp16 needs CUDA; on the CPU use auto, float32 or bf16")
+
+    def resolved_precision(self) -> str:
+        """The concrete precision of :attr:`precision` on :attr:`device` here."""
+        from dvao.nn.precision import resolve_precision
+
+        return resolve_precision(self.precision, self.device)
 
     @property
     def work_dir(self) -> Path:
@@ -257,7 +269,7 @@ class Study:
             "filters": self.filters,
             "max_filters": self.max_filters,
             "lr": self.lr,
-            "amp": self.amp,
+            "precision": self.resolved_precision(),
             "device": self.device,
             "threads": self.threads,
             "val_every": self.resolved_val_every(),
@@ -480,6 +492,22 @@ class Cell:
         return f"{self.subset}/{self.strategy}/{self.loss}/F{self.filters}/seed{self.seed}"
 
 
+def _current(settings: Any) -> Any:
+    """Recorded settings in today's words: a former ``amp`` (``bf16``, ``fp16``, ``off``) is
+    ``precision`` (``off`` = ``float32``), also in Table 3's list of cells."""
+    if not isinstance(settings, dict):
+        return settings
+    out = dict(settings)
+    if "amp" in out and "precision" not in out:
+        try:
+            out["precision"] = parse_precision(out.pop("amp"))
+        except DvaoError:
+            return settings
+    if isinstance(out.get("cells"), list):
+        out["cells"] = [_current(c) for c in out["cells"]]
+    return out
+
+
 def cell_settings(study: Study, cell: Cell, data_hash: str, test_hash: str) -> dict[str, Any]:
     return {
         **dataclasses.asdict(cell),
@@ -487,7 +515,7 @@ def cell_settings(study: Study, cell: Cell, data_hash: str, test_hash: str) -> d
         "max_filters": study.max_filters,
         "steps": study.steps,
         "lr": study.lr,
-        "amp": study.amp,
+        "precision": study.resolved_precision(),
         "device": study.device,
         "val_every": study.resolved_val_every(),
         "val_items": study.val_items,
@@ -511,8 +539,8 @@ def run_cell(study: Study, cell: Cell, data_dir: Path, progress: bool = False) -
         study, cell, read_manifest(data_dir)["hash"], read_manifest(study.test_dir)["hash"]
     )
     done = _read_json(result_path)
-    if done is not None and done.get("settings") == settings:
-        return done
+    if done is not None and _current(done.get("settings")) == settings:
+        return {**done, "settings": settings}
     model_config = ModelConfig(
         injection=cell.strategy,
         filters=cell.filters,
@@ -528,7 +556,7 @@ def run_cell(study: Study, cell: Cell, data_dir: Path, progress: bool = False) -
         val_every=study.resolved_val_every(),
         val_items=study.val_items,
         early_stop_patience=10**9,
-        amp=study.amp,
+        precision=settings["precision"],
         seed=cell.seed,
         checkpoint_every=max(study.resolved_val_every(), 50),
         threads=study.threads,
@@ -539,7 +567,9 @@ def run_cell(study: Study, cell: Cell, data_dir: Path, progress: bool = False) -
     t0 = time.perf_counter()
     summary = train(model_config, config, run, resume=has_checkpoint(run), progress=progress)
     wall = time.perf_counter() - t0
-    test = score_model(run / "best", study.test_dir, device=study.device, amp=study.amp)
+    test = score_model(
+        run / "best", study.test_dir, device=study.device, precision=settings["precision"]
+    )
     result = {
         "format": "dvao-reproduce-cell",
         "settings": settings,
@@ -568,9 +598,14 @@ def run_cell(study: Study, cell: Cell, data_dir: Path, progress: bool = False) -
 
 
 def score_model(
-    model_dir: str | Path, test_dir: str | Path, *, device: str = "cpu", amp: str = "bf16"
+    model_dir: str | Path,
+    test_dir: str | Path,
+    *,
+    device: str = "cpu",
+    precision: str = DEFAULT_PRECISION,
 ) -> dict[str, Any]:
-    """SSIM-2D, SSIM-3D, MSE and forward time of a model over every item of ``test_dir``.
+    """SSIM-2D, SSIM-3D, MSE and forward time of a model over every item of ``test_dir``, in
+    ``precision`` (resolved for ``device``).
 
     Time: each item's forward pass after one warm-up pass (synchronised on CUDA); for the
     strategies whose encoder reads the intensity alone (all but Preclassified) also the decoder on
@@ -591,7 +626,7 @@ def score_model(
     if not names:
         raise DvaoError(f"{test_dir}: no test items")
     data = AODataset(test_dir, names, cache=False)
-    dtype = torch.float16 if amp == "fp16" else torch.bfloat16
+    precision = resolve_precision(precision, dev)
     explicit = model.injection.encoder_input == "intensity"  # the encoding survives a TF edit
 
     def sync() -> None:
@@ -602,7 +637,7 @@ def score_model(
         return {k: batch[k].to(dev) for k in keys}
 
     rows = []
-    with torch.no_grad(), torch.autocast(dev.type, dtype=dtype, enabled=amp != "off"):
+    with torch.no_grad(), autocast(dev, precision):
         warm = collate([data[0]])
         model(**inputs(warm, model.inputs))
         for i in range(len(data)):
@@ -638,6 +673,7 @@ def score_model(
         ),
         "threads": torch.get_num_threads(),
         "device": device,
+        "precision": precision,
         "per_item": rows,
     }
 
@@ -832,8 +868,8 @@ def table3(
         | {"cells": [c["settings"] for c in cells], "test_manifest": record["test_manifest"]}
     )
     done = _read_json(study.work_dir / "table3.json")
-    if done is not None and done.get("settings") == settings:
-        return done  # measured already: a rerun writes nothing
+    if done is not None and _current(done.get("settings")) == settings:
+        return {**done, "settings": settings}  # measured already: a rerun writes nothing
     dev = torch.device(study.device)
     models = [load_model(Path(c["run"]) / "best", device=dev)[0] for c in cells]
     manifest = read_manifest(study.test_dir)
@@ -842,7 +878,7 @@ def table3(
     if config.gt_size != config.size:
         raise DvaoError("Table 3 needs the ground truth on the item grid (gt_resolution = size)")
     methods = [f"lao-{k}" for k in lao_rays] + [f"mc-{k}" for k in mc_rays]
-    dtype = torch.float16 if study.amp == "fp16" else torch.bfloat16
+    precision = settings["precision"]
     floor = training_mean_ao(study.train_dir)
 
     def sync() -> None:
@@ -879,7 +915,7 @@ def table3(
             torch.from_numpy(mask)[None],
         )
         x = {k: x[k].to(dev) for k in model.inputs}
-        with torch.no_grad(), torch.autocast(dev.type, dtype=dtype, enabled=study.amp != "off"):
+        with torch.no_grad(), autocast(dev, precision):
             return model(**x).float()[0, 0].cpu().numpy()
 
     volumes: dict[str, Any] = {}

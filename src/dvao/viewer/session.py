@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from dvao.errors import DvaoError
+from dvao.nn.precision import DEFAULT_PRECISION
 from dvao.samples import SAMPLE_VOLUME
 from dvao.tf.transfer_function import TransferFunction
 from dvao.viewer import protocol
@@ -48,9 +49,9 @@ class SessionConfig:
     """Intensity window ``(low, high)`` in data values; None = min-max."""
     model: str = "default"
     """DVAO model for ``dvao.infer.predict_ao``: ``"default"`` or a model folder, run or file."""
-    precision: str = "bf16"
-    """Learned-AO precision: ``float32``, ``bf16`` or ``fp16`` (autocast); bf16 is the one default
-    of every learned method (``dvao.infer.DEFAULT_PRECISION``)."""
+    precision: str = DEFAULT_PRECISION
+    """Learned-AO precision (:data:`dvao.nn.precision.PRECISIONS`); ``auto``, the one default of
+    every learned method, is bf16 on a CPU with AMX or a GPU with bf16 and float32 elsewhere."""
     device: str = "cpu"
     """Where AO and DVAO run: ``cpu`` or ``cuda``."""
 
