@@ -83,9 +83,13 @@ def test_bad_model_and_device_are_one_line_errors(tmp_path, model_dirs):
         Predictor(model_dirs["preclassified"]).predict(Volume(np.zeros((4, 4, 4))), TF)
 
 
-def test_bf16_default_is_close_to_float32(model_dirs):
+def test_bf16_is_close_to_float32_and_the_default_is_resolved(model_dirs):
+    from dvao.nn.precision import resolve_precision
+
     vol = sphere_volume()
-    low = Predictor(model_dirs["preclassified"]).predict(vol, TF)
+    low = Predictor(model_dirs["preclassified"], precision="bf16").predict(vol, TF)
     full = Predictor(model_dirs["preclassified"], precision="float32").predict(vol, TF)
-    assert low.info["precision"] == "bf16"
+    assert low.info["precision"] == "bf16" and full.info["precision"] == "float32"
     assert np.abs(low.ao - full.ao).max() < 0.02
+    default = Predictor(model_dirs["preclassified"])
+    assert default.precision == resolve_precision("auto", "cpu") in ("float32", "bf16")
