@@ -176,6 +176,21 @@ def predict_ao(
 # --- the AO denoiser ------------------------------------------------------------------------------
 
 
+DEFAULT_BRICK = 256
+"""Largest brick edge (voxels, halo included) of the learned AO's network: 256³ voxels take about
+3.5 GB of activations in float32 (BENCHMARKS.md, "Learned AO at scale"); larger volumes run in
+bricks."""
+
+
+def check_brick(brick: int) -> int:
+    """``brick`` when it is a usable brick edge, else a one-line :class:`DvaoError`."""
+    if isinstance(brick, bool) or not isinstance(brick, int) or not 16 <= brick <= 4096:
+        raise DvaoError(
+            f"the brick edge must be a whole number of voxels in 16…4096, got {brick!r}"
+        )
+    return brick
+
+
 class Denoiser:
     """A loaded AO denoiser (:mod:`dvao.nn.denoiser`): few-ray Monte Carlo, then the network."""
 
@@ -195,20 +210,40 @@ class Denoiser:
 
             self.model = self.model.to(memory_format=torch.channels_last_3d)
         if self.device == "cpu":
+            from dvao.ao.numba_backend import start_thread_pool
+
             keep_freed_memory()
+            start_thread_pool()  # the same float32 bits in every process (its docstring)
         self.precision = precision
         self.hint_rays = self.model.config.hint_rays
         self.hint_step = self.model.config.hint_step
 
     def __call__(
-        self, volume: Volume, tf: TransferFunction, progress=False, cancel=None
+        self,
+        volume: Volume,
+        tf: TransferFunction,
+        progress=False,
+        cancel=None,
+        brick: int = DEFAULT_BRICK,
+        engine: str = "local",
+        address: str | None = None,
     ) -> np.ndarray:
-        """AO on ``volume``'s grid (normalised volume, normalised-space TF)."""
-        import torch
+        """AO on ``volume``'s grid (normalised volume, normalised-space TF).
 
-        from dvao.ao import GROUND_TRUTH, monte_carlo_ao
-        from dvao.nn.precision import autocast
+        The hint is marched on the whole grid; the network runs on bricks of at most
+        ``brick``³ voxels, halo included (:mod:`dvao.volume.bricks`), whose halo holds the
+        network's whole reach (:attr:`dvao.nn.denoiser.AODenoiser.brick_halo`), so the result
+        is the one-piece result and memory is one brick's. A volume that fits one brick runs
+        in one piece. ``engine="dask"`` sends the bricks to the Dask scheduler at ``address``
+        (a local cluster when None; :func:`dvao.data.distributed.run_bricks_on_dask`): each
+        worker loads the model itself (the same path must exist there) and runs
+        :meth:`network`, so with the same torch thread count the result is the same bit for
+        bit.
+        """
+        from dvao.ao import GROUND_TRUTH, Cancelled, monte_carlo_ao
+        from dvao.ao._slabs import ProgressMeter
         from dvao.tf import lookup
+        from dvao.volume.bricks import apply_in_bricks, brick_core_for, bricks
 
         lut = tf.lookup_table(TEXELS)
         hint = monte_carlo_ao(
@@ -220,21 +255,60 @@ class Denoiser:
             progress=progress,
             cancel=cancel,
         )
-        opacity = lookup(lut, volume.data)
-        if not opacity.any():
-            return hint
+        low, high = self.model.brick_halo
+        halo, align = max(low, high), self.model.multiple
+        core = brick_core_for(volume.shape, halo, check_brick(brick) ** 3, align)
+        parts = bricks(volume.shape, core, halo, align)
+        if not any(lookup(lut, volume.data[b.core_slices]).any() for b in parts):
+            return hint  # nothing occludes: the hint is exact (AO = 1)
+        meter = ProgressMeter(
+            progress if len(parts) > 1 else False, len(parts), desc="bricks", unit="brick"
+        )
+
+        def done(_done: int, _total: int) -> None:
+            meter.update(1)
+
+        if engine == "dask":
+            from dvao.data.distributed import run_bricks_on_dask
+
+            def inputs(b) -> tuple:
+                opacity = lookup(lut, volume.data[b.outer_slices])
+                hint_b = np.ascontiguousarray(hint[b.outer_slices])
+                return str(self.path), self.device, self.precision, opacity, hint_b
+
+            out = np.empty(volume.shape, np.float32)
+            ao = run_bricks_on_dask(_denoise_brick, inputs, parts, out, address, done, cancel)
+        elif engine == "local":
+
+            def run(b) -> np.ndarray:
+                if cancel is not None and cancel():
+                    raise Cancelled("cancelled")
+                return self.network(lookup(lut, volume.data[b.outer_slices]), hint[b.outer_slices])
+
+            ao = apply_in_bricks(run, parts, np.empty(volume.shape, np.float32), progress=done)
+        else:
+            raise DvaoError(f"unknown engine {engine!r}; use local or dask")
+        meter.close()
+        if not np.isfinite(ao).all():
+            raise DvaoError(f"{self.path}: the model produced non-finite AO")
+        return ao
+
+    def network(self, opacity: np.ndarray, hint: np.ndarray) -> np.ndarray:
+        """The network alone on one box: float32 AO from its opacity and hint (same shape)."""
+        import torch
+
+        from dvao.nn.precision import autocast
+
         dev = torch.device(self.device)
         fmt = torch.contiguous_format if self.precision == "float32" else torch.channels_last_3d
 
         def tensor(a: np.ndarray) -> torch.Tensor:
-            return torch.from_numpy(a)[None, None].to(dev).to(memory_format=fmt)
+            t = torch.from_numpy(np.ascontiguousarray(a, np.float32))[None, None]
+            return t.to(dev).to(memory_format=fmt)
 
         with torch.inference_mode(), autocast(dev, self.precision):
             out = self.model(tensor(opacity), tensor(hint))
-        ao = out[0, 0].float().cpu().numpy()
-        if not np.isfinite(ao).all():
-            raise DvaoError(f"{self.path}: the model produced non-finite AO")
-        return np.ascontiguousarray(ao, dtype=np.float32)
+        return out[0, 0].float().cpu().numpy()
 
 
 @functools.lru_cache(maxsize=4)
@@ -242,7 +316,14 @@ def _denoiser(model: str, device: str, precision: str) -> Denoiser:
     return Denoiser(model, device, precision)
 
 
+def _denoise_brick(model: str, device: str, precision: str, opacity, hint, inner) -> np.ndarray:
+    """One brick on a Dask worker: the network on its outer box (the model stays loaded in the
+    worker process), its core back."""
+    return _denoiser(model, device, precision).network(opacity, hint)[inner]
+
+
 # --- one front door for every AO method ---------------------------------------------------------
+
 
 METHOD_HELP = (
     "mc (ground truth, 512 rays), mc-N (Monte Carlo with N rays; mc-N@S: at step S, default "
@@ -381,12 +462,18 @@ def ambient_occlusion(
     cancel=None,
     unit: float | None = None,
     diagonal: float | None = None,
+    brick: int = DEFAULT_BRICK,
+    engine: str = "local",
+    address: str | None = None,
 ) -> AOResult:
     """AO of a normalised ``volume`` under a normalised-space ``tf`` by any method.
 
     ``unit`` and ``diagonal`` (mm) let Monte Carlo and LAO on a reduced grid keep the world
     units of the volume it was reduced from (:func:`dvao.ao.ray_geometry`); learned methods
-    always work on the grid they are given, as a scan in its own right.
+    always work on the grid they are given, as a scan in its own right. ``brick``: the largest brick edge
+    (voxels, halo included) of the denoiser's network (:meth:`Denoiser.__call__`): memory is
+    one brick's, the result the same; ``engine="dask"`` runs those bricks on the Dask
+    scheduler at ``address`` (:meth:`Denoiser.__call__`).
 
     >>> import numpy as np
     >>> from dvao.volume import Volume, normalize
@@ -410,6 +497,8 @@ def ambient_occlusion(
     }
     if chosen is not None:
         record["auto"] = chosen
+    if engine not in ("local", "dask"):
+        raise DvaoError(f"unknown engine {engine!r}; use local or dask")
     if m.family == "dvao":
         if step is not None:
             raise DvaoError("--step does not apply to a learned method")
@@ -420,10 +509,20 @@ def ambient_occlusion(
         if kind == "denoiser":
             net = _denoiser(str(path), device, precision)
             t0 = time.perf_counter()
-            ao = net(volume, tf, progress=progress, cancel=cancel)
+            ao = net(
+                volume,
+                tf,
+                progress=progress,
+                cancel=cancel,
+                brick=brick,
+                engine=engine,
+                address=address,
+            )
             seconds = time.perf_counter() - t0
             record.update(rays=net.hint_rays, model_config=net.model.config.to_dict())
         else:
+            if engine != "local":
+                raise DvaoError("the dask engine runs the denoiser's bricks; use it with dvao")
             pred = net = _predictor(str(path), device, precision)
             t0 = time.perf_counter()
             p = pred.predict(volume, tf)
@@ -434,6 +533,9 @@ def ambient_occlusion(
         record.update(model=str(path), kind=kind, precision=net.precision, seconds=seconds)
         return AOResult(ao, record)
     from dvao.ao import local_ambient_occlusion, monte_carlo_ao  # not needed by a learned method
+
+    if engine != "local":
+        raise DvaoError("the dask engine runs the learned AO's bricks; use it with dvao")
 
     settings = settings_for(m, step)
     t0 = time.perf_counter()

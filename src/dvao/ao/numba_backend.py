@@ -61,6 +61,24 @@ GROUPS_PER_CHUNK = 256
 
 
 @njit(parallel=True, cache=True)
+def _touch(x):
+    for i in prange(x.shape[0]):
+        x[i] = i
+
+
+def start_thread_pool() -> None:
+    """Start numba's parallel thread pool now (it starts on the first parallel kernel).
+
+    Starting it changes state of the OpenMP runtime that torch's CPU kernels share, and with it
+    the last bit of some float32 network outputs (measured: 1 ulp on ~5 % of the denoiser's
+    voxels). A process that runs the learned AO starts it before the network's first pass, so the
+    network gives the same bits whether or not that process marched the hint itself (a Dask
+    worker does not).
+    """
+    _touch(np.zeros(2))
+
+
+@njit(parallel=True, cache=True)
 def _opaque_bits(vp, nonzero, out):
     """``out[kz, jy, x] = 1`` where cell (kz, jy, x) of the padded grid can be non-transparent."""
     nz, ny, nx = out.shape

@@ -91,6 +91,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help=f"run even when the work exceeds {MAX_WORK:.0e} samples (about an hour on two cores)",
     )
+    p.add_argument(
+        "--engine",
+        choices=("local", "dask"),
+        default="local",
+        help="learned methods: run the network's bricks here (local) or on a Dask cluster",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="Dask scheduler address, e.g. tcp://127.0.0.1:8786 (with --engine dask; default: "
+        "a local cluster of two workers)",
+    )
+    p.add_argument(
+        "--brick",
+        type=int,
+        default=None,
+        metavar="N",
+        help="learned methods: the network runs on bricks of at most N³ voxels, halo included "
+        "(default 256; the result does not depend on it, memory does)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object with timings")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     add_volume_arguments(p)
@@ -145,9 +165,20 @@ def run(args: argparse.Namespace) -> int:
     from dvao.cli._tf_args import tf_for_volume
     from dvao.cli._volume_args import volume_from_args
     from dvao.errors import DvaoError
-    from dvao.infer import DEFAULT_PRECISION, Method, ambient_occlusion, resolve_model, settings_for
+    from dvao.infer import (
+        DEFAULT_BRICK,
+        DEFAULT_PRECISION,
+        Method,
+        ambient_occlusion,
+        check_brick,
+        resolve_model,
+        settings_for,
+    )
 
     method = _method(args)
+    brick = check_brick(args.brick) if args.brick is not None else DEFAULT_BRICK
+    if args.engine == "dask" and (method == "auto" or method.family != "dvao"):
+        raise DvaoError("--engine dask runs the learned AO's bricks: use it with --method dvao")
     backend = backend_for(check_device(args.device))  # refused before any work if not here
     inputs = [args.volume, args.tf]
     if method != "auto" and method.family == "dvao":
@@ -212,6 +243,9 @@ def run(args: argparse.Namespace) -> int:
             device=args.device,
             precision=args.precision or DEFAULT_PRECISION,
             progress=not args.no_progress and not args.json,
+            brick=brick,
+            engine=args.engine,
+            address=args.address,
         )
         ao, record = result.ao, dict(result.record)
     if auto is not None:

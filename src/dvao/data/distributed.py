@@ -54,3 +54,64 @@ def run_dask(
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+# --------------------------------------------------------------- learned AO in bricks on Dask
+CONNECT_TIMEOUT = 30.0
+"""Seconds to wait for a Dask scheduler to answer."""
+
+IN_FLIGHT_PER_WORKER = 2
+"""Bricks sent ahead per worker: enough to keep each busy, few enough that the client holds only
+a few bricks' data at a time."""
+
+
+def run_bricks_on_dask(fn, inputs_of, parts, out, address=None, progress=None, cancel=None):
+    """``out[core] = fn(*inputs_of(brick), brick.inner)`` for every brick of ``parts``
+    (:mod:`dvao.volume.bricks`), run by the Dask workers of the scheduler at ``address`` (a
+    :class:`LocalCluster` of two single-threaded workers when None); ``fn`` returns the brick's
+    core. A few bricks per worker are in flight at a time, so this process holds only their
+    inputs; ``progress(done, total)`` as each comes back, ``cancel()`` checked between them.
+    """
+    from dvao.ao import Cancelled
+
+    try:
+        from dask.distributed import Client, LocalCluster, wait
+    except ImportError:
+        raise DvaoError(
+            "the dask engine needs the 'distributed' package (pip install distributed)"
+        ) from None
+    cluster = None
+    try:
+        if address is None:
+            cluster = LocalCluster(
+                n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+            )
+            client = Client(cluster)
+        else:
+            client = Client(address, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError) as exc:
+        if cluster is not None:
+            cluster.close()
+        raise DvaoError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+    try:
+        ahead = IN_FLIGHT_PER_WORKER * max(1, len(client.scheduler_info()["workers"]))
+        todo, running, finished = list(parts), {}, 0
+        while todo or running:
+            while todo and len(running) < ahead:
+                b = todo.pop(0)
+                running[client.submit(fn, *inputs_of(b), b.inner, pure=False)] = b
+            done, _ = wait(list(running), return_when="FIRST_COMPLETED")
+            for fut in done:
+                b = running.pop(fut)
+                out[b.core_slices] = fut.result()
+                fut.release()
+                finished += 1
+                if progress is not None:
+                    progress(finished, len(parts))
+            if cancel is not None and cancel():
+                raise Cancelled("cancelled")
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return out

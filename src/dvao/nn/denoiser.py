@@ -226,6 +226,63 @@ class AODenoiser(nn.Module):
             y = self.refine[i](self.ups[i](y) + skips[i])
         return self.head(y)
 
+    def input_support(self, lo: int, hi: int) -> tuple[int, int]:
+        """The voxels ``[lo', hi')`` along one axis that the outputs ``[lo, hi)`` can depend on.
+
+        Exact for the ``fast`` layout: each 3³ convolution widens an interval by one cell of its
+        level, a strided 2³ convolution maps cells ``[a, b)`` of level ``L + 1`` to
+        ``[2a, 2b)`` of level ``L``, a transposed one maps cells ``[a, b)`` of level ``L`` to
+        ``[⌊a/2⌋, ⌈b/2⌉)`` of level ``L + 1``, and folding (``unshuffle = r``) makes a level-0
+        cell ``r`` voxels. ``tests/learned/test_bricks.py`` checks it against the support of the
+        network's gradient.
+        """
+        c = self.config
+        if c.arch != "fast":
+            raise DvaoError("the input support is known for the 'fast' layout only")
+        levels, r = len(c.filters), c.unshuffle
+
+        def hull(a: tuple[int, int], b: tuple[int, int]) -> tuple[int, int]:
+            return min(a[0], b[0]), max(a[1], b[1])
+
+        def skip(level: int, cells: tuple[int, int]) -> tuple[int, int]:
+            """Level-0 cells that ``skips[level]`` on ``cells`` reads."""
+            if level == 0:
+                return cells[0] - 1, cells[1] + 1  # the stem's 3³ convolution
+            k = 2 if level == levels - 1 else 1  # 3³ convolutions after the strided one
+            a, b = cells[0] - k, cells[1] + k
+            return skip(level - 1, (2 * a, 2 * b))
+
+        def decoded(level: int, cells: tuple[int, int]) -> tuple[int, int]:
+            """Level-0 cells that the decoder's output at ``level`` on ``cells`` reads."""
+            if level == levels - 1:
+                return skip(level, cells)
+            widen = 1 if (level or not c.light_top) else 0  # refine's 3³ convolution
+            a, b = cells[0] - widen, cells[1] + widen
+            coarse = (a // 2, -(-b // 2))
+            return hull(skip(level, (a, b)), decoded(level + 1, coarse))
+
+        a, b = decoded(0, (lo // r, -(-hi // r)))
+        return a * r, b * r
+
+    @property
+    def receptive_radius(self) -> int:
+        """Voxels along an axis beyond which an input cannot change one output voxel (the
+        largest over the voxel's place in its block of :attr:`multiple`)."""
+        m = self.multiple
+        return max(
+            max(p - lo, hi - p - 1)
+            for p in range(m, 2 * m)
+            for lo, hi in [self.input_support(p, p + 1)]
+        )
+
+    @property
+    def brick_halo(self) -> tuple[int, int]:
+        """``(low, high)``: voxels that a core starting and ending on a multiple of
+        :attr:`multiple` reads beyond itself along each axis (what a brick's halo must hold)."""
+        m = self.multiple
+        lo, hi = self.input_support(4 * m, 8 * m)
+        return 4 * m - lo, hi - 8 * m
+
     @property
     def multiple(self) -> int:
         """Inputs are padded to a multiple of this along every axis."""

@@ -1,0 +1,99 @@
+"""The learned AO's bricks on a real Dask cluster (a ``dask scheduler`` and two ``dask worker``
+processes on localhost) give the local result bit for bit."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dvao.errors import DvaoError
+from dvao.infer import ambient_occlusion
+from dvao.tf import TransferFunction
+from dvao.volume import Volume, normalize
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+DASK = Path(sys.executable).with_name("dask")
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """``tcp://127.0.0.1:PORT`` of a scheduler with two single-threaded workers."""
+    folder = tmp_path_factory.mktemp("dask")
+    file = folder / "scheduler.json"
+    common = ["--no-dashboard", "--host", "127.0.0.1"]
+    procs = [
+        subprocess.Popen(
+            [str(DASK), "scheduler", "--scheduler-file", str(file), "--port", "0", *common],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
+    try:
+        deadline = time.time() + 60
+        while not file.exists() and time.time() < deadline:
+            time.sleep(0.1)
+        address = json.loads(file.read_text())["address"]
+        for _ in range(2):
+            worker = [str(DASK), "worker", address, "--nthreads", "1", *common]
+            procs.append(
+                subprocess.Popen(
+                    worker + ["--local-directory", str(folder)],
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                )
+            )
+        from dask.distributed import Client
+
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=120)
+        yield address
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def _scan():
+    z, y, x = np.mgrid[:160, :64, :64].astype(np.float32)
+    data = np.sin(z / 7.0) * np.cos(y / 5.0) * np.sin(x / 6.0) + 0.002 * z
+    tf = TransferFunction([(0.0, 0.0), (0.55, 0.0), (0.75, 0.6), (1.0, 0.9)], [])
+    return normalize(Volume(data, spacing=(1.0, 1.0, 1.0))), tf
+
+
+def test_bricks_on_real_dask_workers_equal_the_local_result_bit_for_bit(cluster):
+    volume, tf = _scan()
+    local = ambient_occlusion(volume, tf, "dvao", brick=80).ao
+    heard = []
+    remote = ambient_occlusion(
+        volume,
+        tf,
+        "dvao",
+        brick=80,
+        engine="dask",
+        address=cluster,
+        progress=lambda d, t: heard.append((d, t)),
+    ).ao
+    assert np.array_equal(local, remote)
+    assert (3, 3) in heard  # three bricks, each reported as it came back
+
+
+def test_the_dask_engine_is_for_the_learned_ao_and_needs_a_scheduler(monkeypatch):
+    from dvao.data import distributed
+
+    monkeypatch.setattr(distributed, "CONNECT_TIMEOUT", 2.0)
+    volume, tf = _scan()
+    with pytest.raises(DvaoError, match="dask engine"):
+        ambient_occlusion(volume, tf, "mc-4", engine="dask")
+    with pytest.raises(DvaoError, match="cannot reach the Dask scheduler"):
+        ambient_occlusion(volume, tf, "dvao", brick=80, engine="dask", address="tcp://127.0.0.1:9")
