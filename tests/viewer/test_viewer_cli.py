@@ -97,7 +97,7 @@ def test_reduced_ao_grid_keeps_the_box_unit_and_diagonal():
     vol = normalize(Volume(data, spacing=(2.5, 1.0, 1.0)))
     s = session.Session(vol, "aniso", session.SessionConfig(max_ao=30))
     try:
-        assert s.ao_volume.shape == (10, 20, 30) and s.reduced
+        assert s.ao_volume.shape == (20, 20, 30) and s.reduced  # 2 mm AO voxels: z kept
         np.testing.assert_allclose(s.ao_volume.extent_mm, vol.extent_mm)  # same box
         assert s.unit == 1.0
         assert math.isclose(s.diagonal, math.sqrt(50**2 + 40**2 + 60**2))

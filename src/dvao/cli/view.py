@@ -61,8 +61,16 @@ def register(subparsers) -> None:
     p.add_argument(
         "--ao-grid",
         type=int,
+        default=256,
+        help="longest axis of the AO grid, in voxels of about equal size in mm, never finer than "
+        "the scan (default 256)",
+    )
+    p.add_argument(
+        "--ao-preview",
+        type=int,
         default=64,
-        help="longest axis of the grid AO is computed on (default 64; 128 is ~14x slower on CPU)",
+        help="longest axis of the preview grid: where the AO grid is larger, each edit's AO is "
+        "computed here first and replaced by the AO grid's (default 64; 0 = no preview)",
     )
     p.add_argument("--device", default="cpu", help="where AO and DVAO run: cpu or cuda")
     p.set_defaults(func=run)
@@ -81,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
         raise DvaoError(f"port must be 0…65535, got {args.port}")
     if args.max_upload_mib < 1 or args.ao_grid < 8:
         raise DvaoError("--max-upload-mib must be ≥ 1 and --ao-grid ≥ 8")
+    if args.ao_preview != 0 and not 8 <= args.ao_preview:
+        raise DvaoError("--ao-preview must be 0 (no preview) or ≥ 8")
     window = tuple(args.window) if args.window else None
     config = server.ServerConfig(
         host=args.host,
@@ -90,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
         allow_hosts=tuple(args.allow_host),
         session=session.SessionConfig(
             max_ao=args.ao_grid,
+            preview_ao=args.ao_preview,
             window=window,
             model=args.model,
             precision=args.precision,

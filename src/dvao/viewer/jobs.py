@@ -63,22 +63,32 @@ class Unavailable(DvaoError):
     """A stage's method cannot run here (e.g. no DVAO model installed); the job goes on."""
 
 
-def stages_for(method: str, refine: bool) -> list[str]:
+PREVIEW = "/preview"
+"""Suffix of a stage that runs on the session's coarse preview grid (the mode's first answer)."""
+
+
+def stages_for(method: str, refine: bool, preview: bool = False) -> list[str]:
     """The stages of a job: ``none`` → nothing; ``auto``/``dvao``/``lao`` → themselves, then ``mc``
-    if ``refine``."""
+    if ``refine``. With ``preview`` (the AO grid is finer than the preview grid) the mode first
+    runs on the preview grid (``MODE/preview``), then on the AO grid, each replacing the last."""
     if method == "none":
         return []
-    if method in ("auto", "dvao", "lao") and refine:
-        return [method, "mc"]
-    return [method]
+    stages = [method, "mc"] if method in ("auto", "dvao", "lao") and refine else [method]
+    return [method + PREVIEW, *stages] if preview else stages
+
+
+def stage_mode(stage: str) -> tuple[str, bool]:
+    """``(mode, on the preview grid)`` of a stage name."""
+    return (stage[: -len(PREVIEW)], True) if stage.endswith(PREVIEW) else (stage, False)
 
 
 class AOJobs:
     """State of the viewer's AO computation: the newest job, its worker thread, events and results."""
 
-    def __init__(self, compute: Compute, *, reduced: bool = False) -> None:
+    def __init__(self, compute: Compute, *, reduced: bool = False, preview: bool = False) -> None:
         self._compute = compute
         self._reduced = reduced
+        self._preview = preview
         self._cond = threading.Condition()
         self._job = _current("job")  # id of the newest job; older jobs are stale
         self._pending: tuple[int, TransferFunction, list[str]] | None = None
@@ -105,7 +115,7 @@ class AOJobs:
                     final=True,
                 )
             self._job = _next("job")
-            self._pending = (self._job, tf, stages_for(method, refine))
+            self._pending = (self._job, tf, stages_for(method, refine, self._preview))
             if method == "none":
                 self._pending = None
                 self._emit(self._job, "none", "done", message="AO off", final=True)
@@ -174,18 +184,21 @@ class AOJobs:
         result: np.ndarray | None = None,
         extra: dict[str, Any] | None = None,
     ) -> None:
-        """Record one event (caller holds the lock)."""
+        """Record one event (caller holds the lock); ``method`` is the stage (``MODE/preview`` is
+        reported as ``MODE`` with ``preview`` true)."""
+        mode, preview = stage_mode(method)
         self._seq = _next("seq")
         self._events.append(
             {
                 **(extra or {}),
                 "seq": self._seq,
                 "job": job,
-                "method": method,
+                "method": mode,
+                "preview": preview,
                 "state": state,
                 "seconds": None if seconds is None else round(float(seconds), 4),
                 "grid": None if grid is None else [int(n) for n in grid],
-                "reduced": self._reduced,
+                "reduced": self._reduced or preview,
                 "message": message,
                 "final": final,
             }
@@ -235,7 +248,7 @@ class AOJobs:
                         method,
                         "progress",
                         seconds=now - start,
-                        message=f"{method} AO: {now - start:.1f} s",
+                        message=f"{stage_mode(method)[0]} AO: {now - start:.1f} s",
                         extra={"fraction": fraction[0], "estimate": estimate},
                     )
 
@@ -299,7 +312,8 @@ class AOJobs:
                     "done",
                     seconds=seconds,
                     grid=ao.shape,
-                    message=f"{method} AO in {seconds:.2f} s",
+                    message=f"{stage_mode(method)[0]} AO in {seconds:.2f} s"
+                    + (" (preview grid)" if stage_mode(method)[1] else ""),
                     final=last,
                     result=ao,
                 )

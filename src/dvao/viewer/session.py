@@ -3,8 +3,10 @@
 *Display grid.* The intensity texture is the normalised volume, resized (trilinear, same box) when
 an axis is longer than ``max_display`` voxels.
 
-*AO grid.* AO is computed on the volume resized so that its longest axis has at most ``max_ao``
-voxels (default 64), on the same world box, following the ground-truth spec's rules for other
+*AO grid.* AO is computed on the volume resized so that its longest physical axis has at most
+``max_ao`` voxels (default 64) and its voxels are near-cubic in mm, never finer than the scan's
+(:func:`dvao.volume.grid.extent_grid_shape`: a 46 × 512 × 512 CT at 3 × 0.84 × 0.84 mm gets
+21 × 64 × 64), on the same world box, following the ground-truth spec's rules for other
 resolutions: the world unit and the ray length stay those of the original volume (``unit`` =
 min original spacing, ``diagonal`` = original box diagonal), and the ground truth's step grows to
 half an AO-grid voxel with opacity correction. The UI says when the AO grid is reduced.
@@ -37,8 +39,13 @@ SAMPLE = SAMPLE_VOLUME
 class SessionConfig:
     """Settings of a viewer session."""
 
-    max_ao: int = 64
-    """Longest axis of the AO grid, in voxels (64: LAO answers in ~0.3 s on two CPU cores)."""
+    max_ao: int = 256
+    """Longest axis of the AO grid, in voxels (never finer than the scan): the grid the final AO
+    of every edit lives on."""
+    preview_ao: int = 64
+    """Longest axis of the preview grid: where the AO grid is finer, each edit's mode runs here
+    first (LAO in ~0.3 s, the learned AO in about 1 s on two CPU cores) and is replaced by the AO
+    grid's answer; 0 = no preview."""
     max_display: int = 256
     """Longest axis of the intensity texture, in voxels."""
     lao_preset: str = "lao-32"
@@ -84,14 +91,21 @@ class Session:
         from dvao.volume.grid import resample_to_grid
 
         reduce = max(volume.shape) > config.max_ao
-        self.ao_volume = resample_to_grid(volume, config.max_ao) if reduce else volume
+        self.ao_volume = (
+            resample_to_grid(volume, config.max_ao, by_extent=True) if reduce else volume
+        )
         self.reduced = self.ao_volume.shape != volume.shape
+        # The preview grid: a coarser one, when the AO grid is larger than it.
+        preview = 0 < config.preview_ao < max(self.ao_volume.shape)
+        self.preview_volume = (
+            resample_to_grid(volume, config.preview_ao, by_extent=True) if preview else None
+        )
         self.unit = min(volume.spacing)
         self.diagonal = float(math.sqrt(sum(e * e for e in volume.extent_mm)))
         self.histogram = protocol.histogram(volume.data)
         self._auto: tuple[str, str] | None = None  # auto_method's choice, made once
         self._first_tf: TransferFunction | None = None  # first_tf's choice, made once
-        self.jobs = AOJobs(self.compute_ao, reduced=self.reduced)
+        self.jobs = AOJobs(self.compute_ao, reduced=self.reduced, preview=preview)
 
     @classmethod
     def open(cls, path: str | Path | None, config: SessionConfig = SessionConfig()) -> Session:
@@ -149,6 +163,9 @@ class Session:
             "display_shape": list(self.display.shape),
             "ao_shape": list(self.ao_volume.shape),
             "ao_reduced": self.reduced,
+            "preview_shape": (
+                list(self.preview_volume.shape) if self.preview_volume is not None else None
+            ),
             "normalization": {k: norm.get(k) for k in ("rule", "low", "high")},
             # The unit of the data values (the TF editor's x axis): "HU" when the data range
             # looks like a CT in Hounsfield units (the first-TF rule), else unknown (None).
@@ -193,25 +210,29 @@ class Session:
         raise DvaoError(f"unknown AO method {mode!r}")
 
     def compute_ao(self, method: str, tf: TransferFunction, cancel, progress=False) -> np.ndarray:
-        """AO of the AO grid for ``tf`` in viewer mode ``method``, through the one front door;
+        """AO for ``tf`` in viewer mode ``method`` (a job stage: ``MODE`` on the AO grid,
+        ``MODE/preview`` on the preview grid), through the one front door;
         ``progress(done, total)`` hears the kernel's progress (:mod:`dvao.viewer.jobs`)."""
         from dvao.infer import ambient_occlusion
+        from dvao.viewer.jobs import stage_mode
 
+        method, preview = stage_mode(method)
+        grid = (
+            self.preview_volume if preview and self.preview_volume is not None else self.ao_volume
+        )
         m = self.front_door_method(method)
         kw: dict[str, Any] = {"cancel": cancel, "progress": progress, "device": self.config.device}
         if m.family == "dvao":
             try:
-                return ambient_occlusion(
-                    self.ao_volume, tf, m, precision=self.config.precision, **kw
-                ).ao
+                return ambient_occlusion(grid, tf, m, precision=self.config.precision, **kw).ao
             except DvaoError as exc:
                 raise Unavailable(f"no model installed: {exc}") from None
         step = None
-        if self.reduced:
-            voxel = min(self.ao_volume.spacing) / self.unit  # AO-grid voxel in world units
+        if grid.shape != self.volume.shape:
+            voxel = min(grid.spacing) / self.unit  # AO-grid voxel in world units
             step = max(0.5, 0.5 * voxel)
         return ambient_occlusion(
-            self.ao_volume, tf, m, step=step, unit=self.unit, diagonal=self.diagonal, **kw
+            grid, tf, m, step=step, unit=self.unit, diagonal=self.diagonal, **kw
         ).ao
 
 

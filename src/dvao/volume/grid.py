@@ -25,7 +25,25 @@ def grid_shape(shape: tuple[int, int, int], longest: int) -> tuple[int, int, int
     return tuple(max(2, round(n * factor)) for n in shape)  # type: ignore[return-value]
 
 
-def resample_to_grid(volume: Volume, longest: int) -> Volume:
+def extent_grid_shape(
+    shape: tuple[int, int, int], spacing: tuple[float, float, float], longest: int
+) -> tuple[int, int, int]:
+    """A grid of near-cubic voxels on the world box of ``shape`` × ``spacing``: the longest
+    physical axis gets ``longest`` voxels, each other axis as many as its extent holds (≥ 2),
+    never more than it has (the grid coarsens, never refines).
+
+    >>> extent_grid_shape((46, 512, 512), (3.0, 0.84, 0.84), 64)  # a thick-slice CT
+    (21, 64, 64)
+    >>> extent_grid_shape((46, 512, 512), (3.0, 0.84, 0.84), 256)
+    (46, 256, 256)
+    """
+    grid_shape(shape, longest)  # the same check of ``longest``
+    extent = [n * float(s) for n, s in zip(shape, spacing)]
+    edge = max(extent) / longest
+    return tuple(min(n, max(2, round(e / edge))) for n, e in zip(shape, extent))  # type: ignore[return-value]
+
+
+def resample_to_grid(volume: Volume, longest: int, *, by_extent: bool = False) -> Volume:
     """``volume`` resampled trilinearly so that its longest axis has ``longest`` voxels.
 
     The world box is kept: spacing ``s' = s · n / n'`` per axis. Returns the volume itself when
@@ -35,8 +53,14 @@ def resample_to_grid(volume: Volume, longest: int) -> Volume:
     >>> v = Volume(np.zeros((10, 20, 40), np.float32), spacing=(1.0, 1.0, 1.0))
     >>> resample_to_grid(v, 20).shape, resample_to_grid(v, 20).spacing
     ((5, 10, 20), (2.0, 2.0, 2.0))
+
+    ``by_extent``: the grid of :func:`extent_grid_shape` (near-cubic voxels on an anisotropic
+    scan, never finer than the scan) instead of the voxel counts scaled alike.
     """
-    shape = grid_shape(volume.shape, longest)
+    if by_extent:
+        shape = extent_grid_shape(volume.shape, volume.spacing, longest)
+    else:
+        shape = grid_shape(volume.shape, longest)
     if shape == tuple(volume.shape):
         return volume.with_data(volume.data, grid=int(longest))
     spacing = tuple(float(s) * n / m for s, n, m in zip(volume.spacing, volume.shape, shape))

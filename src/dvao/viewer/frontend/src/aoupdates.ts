@@ -63,8 +63,10 @@ async function handleEvent(v: Viewer, e: api.AOEvent): Promise<void> {
     stats.aoUploads++;
     stats.lastAO = { seq: e.seq, job: e.job, method: e.method, seconds: e.seconds ?? 0, latencyMs,
       uploadMs: now - t0 };
-    show(`${name} AO: ${(e.seconds ?? 0).toFixed(2)} s to compute, on screen ` +
-      `${(latencyMs / 1000).toFixed(2)} s after the edit` + (e.final ? "" : " (ground truth follows)"));
+    const grid = e.grid ? ` on ${e.grid.join("×")}` : "";
+    const next = e.final ? "" : e.preview ? " (preview grid; the AO grid's follows)" : " (ground truth follows)";
+    show(`${name} AO: ${(e.seconds ?? 0).toFixed(2)} s to compute${grid}, on screen ` +
+      `${(latencyMs / 1000).toFixed(2)} s after the edit` + next);
     state.shown = { method: e.method, job: e.job, at: now, seconds: e.seconds ?? 0, final: e.final };
     updateOverlay(v);
     requestRender(v);

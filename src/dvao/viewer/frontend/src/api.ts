@@ -13,6 +13,7 @@ export interface AOEvent {
   seq: number;
   job: number;
   method: string;
+  preview: boolean; // the stage ran on the coarse preview grid; the AO grid's answer follows
   state: "running" | "progress" | "done" | "cancelled" | "unavailable" | "error";
   seconds: number | null;
   grid: number[] | null;
@@ -32,6 +33,7 @@ export interface Info {
   display_shape: [number, number, number];
   ao_shape: [number, number, number];
   ao_reduced: boolean;
+  preview_shape: [number, number, number] | null; // first AO of each edit, when the AO grid is larger
   normalization: { rule: string | null; low: number | null; high: number | null };
   data_unit: "HU" | null;
   methods: { none: string; auto: string; lao: string; mc: string; dvao: string }; // "ok" or why not
@@ -49,7 +51,7 @@ export interface Info {
  * with the schema's. */
 export const INFO_KEYS = {
   name: true, shape: true, spacing: true, display_shape: true, ao_shape: true, ao_reduced: true,
-  normalization: true, data_unit: true, methods: true, auto: true, gt_rays: true, lao: true,
+  preview_shape: true, normalization: true, data_unit: true, methods: true, auto: true, gt_rays: true, lao: true,
   presets: true, export_formats: true, open_path: true, max_upload: true, first_tf: true,
 } satisfies Record<keyof Info, true>;
 

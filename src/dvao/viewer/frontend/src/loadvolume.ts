@@ -21,9 +21,10 @@ export async function loadVolume(v: Viewer, info: api.Info): Promise<void> {
   editor.dataAxis = { low: norm.low as number, high: norm.high as number, unit: info.data_unit ?? null };
   $("volume-info").textContent = `${info.shape.join("×")} voxels (z, y, x), spacing ` +
     `${info.spacing.map((s: number) => s.toPrecision(3)).join(" × ")} mm; TF x=0…1 ↔ data ${round(norm.low)} … ${round(norm.high)}${info.data_unit ? ` ${info.data_unit}` : ""}`;
-  $("ao-grid").textContent = info.ao_reduced
-    ? `AO is computed on a reduced ${info.ao_shape.join("×")} grid for speed (same box).`
-    : `AO grid ${info.ao_shape.join("×")} (the volume's own).`;
+  $("ao-grid").textContent = (info.ao_reduced
+    ? `AO is computed on a reduced ${info.ao_shape.join("×")} grid (same box).`
+    : `AO grid ${info.ao_shape.join("×")} (the volume's own).`) +
+    (info.preview_shape ? ` Each edit shows a ${info.preview_shape.join("×")} preview first.` : "");
   $("ao-grid").title = $("ao-grid").textContent ?? "";
   labelModes(info);
   const first = info.first_tf ? `Opened with ${info.first_tf}.` : "";
