@@ -23,6 +23,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     add_arguments(q)
     q.set_defaults(func=_run)
+    s = sub.add_parser(
+        "scale",
+        help="seconds and peak memory of AO methods on a scan resampled to growing grids",
+        description="Each grid and method runs as its own `dvao ao` process (its peak "
+        "resident memory is that run's); seconds are the AO computation's. Optional SSIM-2D "
+        "and MSE against a cached 512-ray ground truth.",
+    )
+    from dvao.bench.scale import add_arguments as scale_arguments
+
+    scale_arguments(s)
+    s.set_defaults(func=_run_scale)
+
+
+def _run_scale(args: argparse.Namespace) -> int:
+    from dvao.bench.scale import run
+
+    return run(args)
 
 
 def _run(args: argparse.Namespace) -> int:
