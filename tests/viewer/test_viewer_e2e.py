@@ -265,3 +265,38 @@ def test_viewer_first_use_in_headless_chromium():
     for s in samples:
         assert abs(s["point"][1] - s["a"]) <= 1.5 * px, s
     assert abs(drag["sideways"][1] - drag["before"][1]) <= 1.5 * px, drag
+
+
+@pytest.mark.e2e
+def test_a_reload_shows_no_earlier_pages_ao_in_headless_chromium():
+    """Issue 26, item 2: after a reload the page starts with AO off and shows none of the AO of
+    the jobs before it, also of one that finishes after the reload (``frontend/e2e_reload.mjs``)."""
+    why = _missing()
+    if why:
+        pytest.skip(why)
+    # A 48³ AO grid whose 128-ray ground truth takes a few seconds: it finishes after the reload.
+    config = session.SessionConfig(max_ao=48, gt_rays=128)
+    sess = session.Session.open(None, config)
+    srv, _ = server.serve_in_thread(sess, server.ServerConfig(session=config))
+    try:
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        run = subprocess.run(
+            ["node", "e2e_reload.mjs", srv.url, str(ARTIFACTS)],
+            cwd=FRONTEND,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert run.returncode == 0, run.stderr[-3000:]
+        out = json.loads(run.stdout.strip().splitlines()[-1])
+        events = sess.jobs.events(0)[0]
+    finally:
+        srv.shutdown()
+        srv.server_close()
+    assert out["errors"] == [], out["errors"]
+    assert out["steps"]["before"]["shown"]["method"] == "lao"
+    after = out["steps"]["after"]
+    assert after["mode"] == "none" and after["shown"] is None and after["uploads"] == 0, after
+    assert "gone" not in after["error"] and "computing" not in after["status"], after
+    # The earlier page's ground truth did finish after the reload (the case being tested).
+    assert any(e["method"] == "mc" and e["state"] == "done" for e in events), events

@@ -18,6 +18,7 @@ export async function submitAO(v: Viewer): Promise<void> {
   const s = v.state;
   s.lastSubmit = performance.now();
   const editAt = performance.now();
+  s.submitting++;
   try {
     const job = await api.submitAO(v.editor.model.toMessage(), s.mode, s.refine);
     s.job = Math.max(s.job, job);
@@ -31,6 +32,8 @@ export async function submitAO(v: Viewer): Promise<void> {
     }
   } catch (e) {
     showError(e);
+  } finally {
+    s.submitting--;
   }
 }
 
@@ -39,6 +42,9 @@ async function handleEvent(v: Viewer, e: api.AOEvent): Promise<void> {
   stats.events.push(e);
   if (stats.events.length > 200) stats.events.shift();
   if (e.job < state.job || e.method === "none") return;
+  // Jobs of an earlier page (before a reload) or of another tab are not this page's: its TF and
+  // mode may differ. Before this page has a job number, only a request in flight can be its own.
+  if (state.job === 0 && state.submitting === 0) return;
   const name = METHOD_NAMES[e.method] ?? e.method;
   if (e.job > state.statusJob) {
     state.statusLines.clear();
@@ -73,9 +79,9 @@ async function handleEvent(v: Viewer, e: api.AOEvent): Promise<void> {
   }
 }
 
-/** Long-polls the AO events for as long as the page is open. */
-export async function pollAO(v: Viewer): Promise<void> {
-  let after = 0;
+/** Long-polls the AO events after event ``after`` (the last one before this page started: older
+ * events, and the AO volumes they name, belong to earlier pages) for as long as the page is open. */
+export async function pollAO(v: Viewer, after: number): Promise<void> {
   for (;;) {
     try {
       const { events, last } = await api.aoEvents(after, 25);

@@ -29,6 +29,7 @@ async function start(state: ViewerState, stats: Stats, started: (v: Viewer) => v
   const v = { state, stats, canvas, renderer } as Viewer; // the editor follows
   renderer.onFrameTime = (ms) => onFrameTime(v, ms);
   const info = await api.getInfo();
+  const before = (await api.aoEvents(0, 0)).last; // events up to here are earlier pages'
   v.editor = new TFEditor($<HTMLCanvasElement>("tf-editor"), new TFModel({ opacity: [[0, 0]], color: [] }),
     (final) => onTFChange(v, final));
   started(v);
@@ -41,7 +42,7 @@ async function start(state: ViewerState, stats: Stats, started: (v: Viewer) => v
   await loadVolume(v, info);
   updateOverlay(v);
   setInterval(() => updateOverlay(v), 1000);
-  void pollAO(v);
+  void pollAO(v, before);
 }
 
 const state = initialState();

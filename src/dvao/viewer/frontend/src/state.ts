@@ -9,7 +9,8 @@ export interface ViewerState {
   settings: RenderSettings;
   mode: string; // the AO mode of the menu
   refine: boolean; // replace by ground truth
-  job: number; // the newest AO job
+  job: number; // the newest AO job this page submitted (0: none yet)
+  submitting: number; // AO requests of this page still waiting for their job number
   editAt: Map<number, number>; // job -> time of the edit that started it
   info: Info | null;
   box: Vec3;
@@ -46,6 +47,7 @@ export function initialState(): ViewerState {
     mode: "none",
     refine: true,
     job: 0,
+    submitting: 0,
     editAt: new Map(),
     info: null,
     box: [1, 1, 1],
