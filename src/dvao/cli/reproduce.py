@@ -104,16 +104,14 @@ def register(subparsers) -> None:
 
 
 def study_from_args(args: argparse.Namespace):
-    import os
     from pathlib import Path
 
+    from dvao.data.pinned import DATA_ROOT, VALIDATION_FILE
     from dvao.errors import DvaoError
     from dvao.nn.config import INJECTIONS
-    from dvao.train.reproduce import REPO, TRAIN_VOLUMES, VALIDATION_FILE, Study, VolumeSpec
+    from dvao.train.reproduce import TRAIN_VOLUMES, Study, VolumeSpec
 
-    root = (
-        args.data_root or os.environ.get("DVAO_SHARED_DATA") or str(REPO.parent / "shared" / "data")
-    )
+    root = args.data_root or str(DATA_ROOT)
     if not Path(root).is_dir():
         raise DvaoError(f"{root}: no such data folder (pass --data-root)")
     volumes = TRAIN_VOLUMES

@@ -110,8 +110,13 @@ def build_dataset(
     engine: str = "local",
     address: str | None = None,
     progress: bool = True,
+    for_training: bool = True,
 ) -> dict[str, Any]:
-    """Build (or resume) a dataset folder and rebuild its manifest; returns a summary."""
+    """Build (or resume) a dataset folder and rebuild its manifest; returns a summary.
+
+    A dataset ``for_training`` refuses the volumes of the pinned validation set
+    (:mod:`dvao.data.pinned`); only a test set of ``dvao reproduce`` is built from them.
+    """
     if not (1 <= tfs_per_volume <= 10_000):
         raise DvaoError(f"tfs per volume must be between 1 and 10000, got {tfs_per_volume}")
     if workers < 1:
@@ -126,6 +131,10 @@ def build_dataset(
 
     paths = list(paths)
     sources = resolve_sources(paths, window, log)
+    if for_training:
+        from dvao.data.pinned import check_training_sources
+
+        check_training_sources((s.path, s.sha256) for s in sources)
     if not sources:  # a dataset of nothing is an error, not an empty success
         raise DvaoError(
             f"none of the {len(paths)} volume(s) could be read; nothing was built"

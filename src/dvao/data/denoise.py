@@ -238,8 +238,10 @@ def build_items(
     """
     from dvao.data.build import source_sha256
     from dvao.data.item import item_files
+    from dvao.data.pinned import check_training_sources
     from dvao.volume import load_volume
 
+    check_training_sources((str(s), source_sha256(s)) for s in map(Path, sources) if s.exists())
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = 0

@@ -63,6 +63,7 @@ def load_items(folder: str | Path, hint_rays: int, hint_step: float = 0.5) -> li
     """Items of a folder as float16 arrays ``opacity``, ``hint``, ``ao`` (+ ``meta``)."""
     from dvao.data.denoise import read_item
     from dvao.data.item import item_files
+    from dvao.data.pinned import check_training_sources
 
     files = item_files(folder)
     if not files:
@@ -70,6 +71,7 @@ def load_items(folder: str | Path, hint_rays: int, hint_step: float = 0.5) -> li
     items = []
     for f in files:
         it = read_item(f)
+        check_training_sources([(f.name, it["meta"].get("sha256", ""))])
         a = it["arrays"]
         key = hint_key(hint_rays, hint_step)
         if key not in a:

@@ -261,7 +261,10 @@ def _open_device(config: TrainConfig) -> tuple[Dist, torch.device, str]:
 
 def _open_data(config: TrainConfig, model_config, dist: Dist):
     """The dataset's manifest and split, refused when they cannot train this model."""
+    from dvao.data.pinned import check_training_sources
+
     manifest, split = open_split(config.data, config.split_seed, config.val_fraction)
+    check_training_sources((it["name"], it["source_sha256"]) for it in manifest["items"])
     sizes = {it["size"] for it in manifest["items"]}
     if sizes != {model_config.size}:
         raise DvaoError(

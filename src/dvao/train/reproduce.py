@@ -44,13 +44,10 @@ import numpy as np
 
 from dvao._version import __version__
 from dvao.atomic import atomic_write_text
+from dvao.data.pinned import VALIDATION_FILE, check_training_sources, pinned_set
 from dvao.errors import DvaoError
 from dvao.nn.config import INJECTIONS
 from dvao.nn.precision import DEFAULT_PRECISION, autocast, parse_precision, resolve_precision
-
-REPO = Path(__file__).resolve().parents[3]
-VALIDATION_FILE = REPO / "docs" / "benchmarks" / "validation.json"
-"""The pinned validation set (the quality benchmark's): test volumes here, never training ones."""
 
 HU_WINDOW = (-1024.0, 3071.0)
 
@@ -283,16 +280,6 @@ class Study:
 # --- the pinned validation set ---------------------------------------------------------------------
 
 
-def pinned_set(validation_file: str | Path) -> dict[str, Any]:
-    path = Path(validation_file)
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise DvaoError(f"{path}: the pinned validation set is missing") from None
-    except (OSError, json.JSONDecodeError) as exc:
-        raise DvaoError(f"{path}: unreadable pinned validation set ({exc})") from None
-
-
 def pinned_test_volumes(validation_file: str | Path) -> tuple[VolumeSpec, ...]:
     """The pinned volumes as test volumes (min–max normalised, as the benchmark does)."""
     doc = pinned_set(validation_file)
@@ -302,32 +289,6 @@ def pinned_test_volumes(validation_file: str | Path) -> tuple[VolumeSpec, ...]:
         modality = "CT" if kind.startswith("CT") else kind
         out.append(VolumeSpec(v["path"], modality, None, v["name"]))
     return tuple(out)
-
-
-def forbidden_checksums(data_root: str | Path, validation_file: str | Path) -> dict[str, str]:
-    """sha256 → file of every pinned volume and every ``excluded`` file that exists here."""
-    from dvao.data.build_item import source_sha256
-
-    doc = pinned_set(validation_file)
-    out = {v["sha256"]: v["path"] for v in doc.get("volumes", []) if v.get("sha256")}
-    for rel in doc.get("excluded", []):
-        p = Path(data_root) / rel
-        if p.exists():
-            out.setdefault(source_sha256(p), rel)
-    return out
-
-
-def check_training_sources(
-    sources: Iterable[tuple[VolumeSpec, str]], data_root: str | Path, validation_file: str | Path
-) -> None:
-    """Refuse a training volume (``(spec, sha256)``) that is pinned or excluded."""
-    forbidden = forbidden_checksums(data_root, validation_file)
-    for spec, sha in sources:
-        if sha in forbidden:
-            raise DvaoError(
-                f"{spec.path}: is {forbidden[sha]} of the pinned validation set "
-                f"({validation_file}); it must never be used for training or tuning"
-            )
 
 
 # --- the dataset -----------------------------------------------------------------------------------
@@ -368,7 +329,7 @@ def prepare_data(study: Study, progress: bool = False) -> dict[str, Any]:
     train = _resolve(study.train_volumes, study.data_root)
     test = _resolve(test_specs, study.data_root)
     check_training_sources(
-        [(s, sha) for s, _, sha in train], study.data_root, study.validation_file
+        [(s.path, sha) for s, _, sha in train], study.data_root, study.validation_file
     )
     overlap = {sha for *_, sha in train} & {sha for *_, sha in test}
     if overlap:
@@ -396,6 +357,7 @@ def prepare_data(study: Study, progress: bool = False) -> dict[str, Any]:
                 window=window,
                 workers=study.workers,
                 progress=progress,
+                for_training=role == "train",
             )
             summary["wall_seconds"] = time.perf_counter() - t0
             if summary["pending_before"] or key not in builds:
