@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -93,6 +94,56 @@ def test_training_resumes_bit_for_bit(items, tmp_path):
     wb = load_denoiser(tmp_path / "b" / "best")[0].state_dict()
     for k in wa:
         torch.testing.assert_close(wa[k], wb[k], rtol=0, atol=0)
+
+
+def test_a_kill_between_the_checkpoints_two_files_resumes_from_the_pair_before(
+    items, tmp_path, monkeypatch
+):
+    """Issue 27, item 4: the weights of step 6 are written, the process dies before last.json
+    says so; the resume starts from the complete step-3 pair and ends where a straight run does."""
+    from dvao.train import denoiser as trainer
+
+    settings = _settings(steps=9)
+    full = train_denoiser(items / "train", items / "tune", tmp_path / "a", settings, log=print)
+    real, calls = trainer.atomic_write_text, []
+
+    def dies_at_the_second_last_json(path, text):
+        if Path(path).name == "last.json":
+            calls.append(path)
+            if len(calls) == 2:
+                raise KeyboardInterrupt("killed between the weights and last.json")
+        return real(path, text)
+
+    monkeypatch.setattr(trainer, "atomic_write_text", dies_at_the_second_last_json)
+    with pytest.raises(KeyboardInterrupt):
+        train_denoiser(items / "train", items / "tune", tmp_path / "b", settings, log=print)
+    monkeypatch.setattr(trainer, "atomic_write_text", real)
+    assert json.loads((tmp_path / "b" / "last.json").read_text())["step"] == 3
+    rest = train_denoiser(
+        items / "train", items / "tune", tmp_path / "b", settings, resume=True, log=print
+    )
+    assert [h["loss"] for h in full["history"]] == [h["loss"] for h in rest["history"]]
+    assert sorted(p.name for p in (tmp_path / "b").glob("last*.safetensors")) == [
+        "last-00000009.safetensors"
+    ]
+
+
+@pytest.mark.parametrize(
+    ("change", "named"),
+    [({"lr": 0.5}, "lr"), ({"model": DenoiserConfig(filters=(4, 16)).to_dict()}, "model")],
+)
+def test_a_resume_with_other_settings_is_refused_in_one_line(items, tmp_path, change, named):
+    train_denoiser(items / "train", items / "tune", tmp_path, _settings(steps=3), log=print)
+    before = (tmp_path / "settings.json").read_text()
+    with pytest.raises(DvaoError, match=f"these differ: {named}"):
+        train_denoiser(
+            items / "train", items / "tune", tmp_path, _settings(**change), resume=True, log=print
+        )
+    assert (tmp_path / "settings.json").read_text() == before
+    # steps (how far), threads and eval_every may change
+    train_denoiser(
+        items / "train", items / "tune", tmp_path, _settings(steps=4), resume=True, log=print
+    )
 
 
 def test_a_second_run_into_the_same_folder_is_refused(items, tmp_path):

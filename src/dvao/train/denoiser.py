@@ -7,9 +7,11 @@ cosine learning-rate decay over a fixed step budget, loss ``DSSIM-2D + w · MSE`
 ``eval_every`` steps the model is scored on the tune items (whole volumes, never the validation
 set) in the same precision; the best weights are kept.
 
-Resumable: ``RUN/last.safetensors`` (weights and Adam moments) and ``RUN/last.json`` (step, RNG
-states, history, ``precision_resolved``) are written atomically every ``eval_every`` steps;
-``resume=True`` continues from them bit for bit in the precision ``auto`` picks (bf16 asked for on
+Resumable: ``RUN/last-STEP.safetensors`` (weights and Adam moments) and ``RUN/last.json`` (the
+weights file's name, step, RNG states, history, ``precision_resolved``) are written every
+``eval_every`` steps, the weights first and ``last.json`` last, so that a kill between them leaves
+the previous pair; ``resume=True`` continues from them, with the run's own settings (only
+``steps``, ``threads`` and ``eval_every`` may change), bit for bit in the precision ``auto`` picks (bf16 asked for on
 a CPU without AMX warns that it continues within bf16's tolerance only). ``RUN/best/`` is an
 exported model folder (:func:`dvao.models.save_denoiser`) that records ``precision_resolved``.
 """
@@ -28,6 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from dvao.atomic import atomic_write_bytes, atomic_write_text
 from dvao.errors import DvaoError
 from dvao.nn.denoiser import AODenoiser, DenoiserConfig, hint_key
 from dvao.nn.precision import (
@@ -178,16 +181,19 @@ def _lr(settings: DenoiserTraining, step: int) -> float:
 def _save_last(run: Path, model, opt, step: int, rng, history, best, precision: str) -> None:
     from safetensors.torch import save
 
-    from dvao.atomic import atomic_write_bytes, atomic_write_text
-
     tensors = {f"model.{k}": v.detach().contiguous() for k, v in model.state_dict().items()}
     for i, p in enumerate(model.parameters()):
         st = opt.state.get(p, {})
         for key in ("exp_avg", "exp_avg_sq"):
             if key in st:
                 tensors[f"opt.{i}.{key}"] = st[key].contiguous()
-    atomic_write_bytes(run / "last.safetensors", save(tensors))
+    # The pair is committed by last.json alone: the weights go to a file of their own step first,
+    # last.json names it, and only then are older weight files removed. A kill between any two
+    # writes leaves last.json naming a complete file of its own step.
+    weights = f"last-{step:08d}.safetensors"
+    atomic_write_bytes(run / weights, save(tensors))
     state = {
+        "weights": weights,
         "step": step,
         "rng": rng.bit_generator.state,
         "torch_rng": torch.get_rng_state().tolist(),
@@ -201,13 +207,16 @@ def _save_last(run: Path, model, opt, step: int, rng, history, best, precision: 
         "precision_resolved": precision,
     }
     atomic_write_text(run / "last.json", json.dumps(state) + "\n")
+    for old in run.glob("last*.safetensors"):
+        if old.name != weights:
+            old.unlink(missing_ok=True)
 
 
 def _load_last(run: Path, model, opt):
     from safetensors.torch import load_file
 
     state = json.loads((run / "last.json").read_text())
-    tensors = load_file(str(run / "last.safetensors"))
+    tensors = load_file(str(run / state.get("weights", "last.safetensors")))
     model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
     for i, p in enumerate(model.parameters()):
         if str(i) in state["opt_step"]:
@@ -220,6 +229,30 @@ def _load_last(run: Path, model, opt):
     rng.bit_generator.state = state["rng"]
     torch.set_rng_state(torch.tensor(state["torch_rng"], dtype=torch.uint8))
     return state["step"], rng, state["history"], state["best"]
+
+
+RESUMABLE_CHANGES = ("steps", "threads", "eval_every")
+"""Settings a resumed run may change: how far it goes, on how many threads, how often it scores."""
+
+
+def check_resume_settings(run: Path, settings: DenoiserTraining) -> None:
+    """Refuse to resume ``run`` with settings that differ from its own in anything but
+    :data:`RESUMABLE_CHANGES` (the learning rate, the model, the seed... make another run)."""
+    try:
+        old = json.loads((run / "settings.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise DvaoError(f"{run}/settings.json: unreadable ({exc})") from None
+    new = asdict(settings)
+    changed = [
+        f"{k} {old.get(k)!r} → {v!r}"
+        for k, v in new.items()
+        if k not in RESUMABLE_CHANGES and k != "precision" and old.get(k, v) != v
+    ]
+    if changed:
+        raise DvaoError(
+            f"{run}: --resume continues a run with its own settings, and these differ: "
+            f"{'; '.join(changed)}; drop them or train a new run (another --out)"
+        )
 
 
 def train_denoiser(
@@ -277,6 +310,8 @@ def train_denoiser(
             )
         model.load_state_dict(start.state_dict())
         log(f"starting from the weights of {init}")
+    if resume and (run / "settings.json").exists():
+        check_resume_settings(run, settings)
     if resume and (run / "last.json").exists():
         # runs written before the record trained in bf16, the one arithmetic of that time
         was = json.loads((run / "last.json").read_text()).get("precision_resolved", "bf16")
@@ -290,7 +325,7 @@ def train_denoiser(
     warning = reproducibility_warning(precision, "cpu")
     if warning:
         print(warning, file=sys.stderr, flush=True)
-    (run / "settings.json").write_text(json.dumps(asdict(settings), indent=2) + "\n")
+    atomic_write_text(run / "settings.json", json.dumps(asdict(settings), indent=2) + "\n")
     t_start = time.perf_counter()
     model.train()
     losses = []
