@@ -61,6 +61,44 @@ class DenoiserTraining:
     takes auto, float32 or bf16)."""
     model: dict[str, Any] = field(default_factory=lambda: DenoiserConfig().to_dict())
 
+    def __post_init__(self) -> None:
+        whole = {
+            "steps": 1,
+            "batch": 1,
+            "patch": MIN_PATCH,
+            "eval_every": 1,
+            "seed": 0,
+            "threads": 1,
+            "warmup": 0,
+        }
+        for name, low in whole.items():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                raise DvaoError(f"{name} must be a whole number ≥ {low}, got {v!r}")
+        if self.patch > MAX_PATCH:
+            raise DvaoError(f"patch must be at most {MAX_PATCH} voxels, got {self.patch}")
+        for name, positive in (("lr", True), ("lr_final", False), ("mse_weight", False)):
+            v = getattr(self, name)
+            if (
+                not isinstance(v, int | float)
+                or not math.isfinite(v)
+                or v < 0
+                or (positive and v == 0)
+            ):
+                bound = "> 0" if positive else "≥ 0"
+                raise DvaoError(
+                    f"{name.replace('_', '-')} must be a finite number {bound}, got {v!r}"
+                )
+
+
+MIN_PATCH = 16
+"""Smallest training patch: the SSIM window (11) and the network's coarsest level need it."""
+MAX_PATCH = 256
+
+TRAIN_BYTES_PER_VOXEL = 600
+"""Memory of one training step per patch voxel (activations, gradients; measured: batch 4 of
+200³ patches grew to 18 GB)."""
+
 
 def load_items(folder: str | Path, hint_rays: int, hint_step: float = 0.5) -> list[dict[str, Any]]:
     """Items of a folder as float16 arrays ``opacity``, ``hint``, ``ao`` (+ ``meta``)."""
@@ -255,6 +293,26 @@ def check_resume_settings(run: Path, settings: DenoiserTraining) -> None:
         )
 
 
+def check_patch(settings: DenoiserTraining, items: list[dict[str, Any]]) -> None:
+    """Refuse a patch that no item fills (it would be edge padding) or that does not fit in
+    memory, before the first step."""
+    from dvao.resources import available_memory
+
+    longest = max(max(it["ao"].shape) for it in items)
+    if settings.patch > longest:
+        raise DvaoError(
+            f"--patch {settings.patch} is larger than every item (the largest is {longest} "
+            "voxels along its longest axis); use a patch at most that large"
+        )
+    need = settings.batch * settings.patch**3 * TRAIN_BYTES_PER_VOXEL
+    have = available_memory()
+    if have is not None and need > have:
+        raise DvaoError(
+            f"batch {settings.batch} of {settings.patch}³ patches needs about {need / 2**30:.1f} "
+            f"GiB, but {have / 2**30:.1f} GiB are available; use a smaller --patch or --batch"
+        )
+
+
 def train_denoiser(
     train_dir: str | Path,
     tune_dir: str | Path,
@@ -275,6 +333,8 @@ def train_denoiser(
     from dvao.nn.inference import keep_freed_memory, use_channels_last
 
     settings = DenoiserTraining() if settings is None else settings
+    if max_minutes is not None and not (math.isfinite(max_minutes) and max_minutes > 0):
+        raise DvaoError(f"max-minutes must be a positive number, got {max_minutes}")
     precision = resolve_precision(settings.precision, "cpu")  # refuses fp16 (the CPU)
     keep_freed_memory()
     run = Path(run)
@@ -293,6 +353,7 @@ def train_denoiser(
     opt = torch.optim.Adam(model.parameters(), lr=settings.lr)
     items = load_items(train_dir, config.hint_rays, config.hint_step)
     tune = load_items(tune_dir, config.hint_rays, config.hint_step)
+    check_patch(settings, items)
     run.mkdir(parents=True, exist_ok=True)  # only once the items are known to be there
     step, rng, history, best = 0, np.random.default_rng(settings.seed), [], None
     if init is not None and not (resume and (run / "last.json").exists()):
