@@ -77,18 +77,10 @@ class DenoiserTraining:
                 raise DvaoError(f"{name} must be a whole number ≥ {low}, got {v!r}")
         if self.patch > MAX_PATCH:
             raise DvaoError(f"patch must be at most {MAX_PATCH} voxels, got {self.patch}")
-        for name, positive in (("lr", True), ("lr_final", False), ("mse_weight", False)):
+        for name in ("lr", "lr_final", "mse_weight"):  # 0 is allowed: a run that holds still
             v = getattr(self, name)
-            if (
-                not isinstance(v, int | float)
-                or not math.isfinite(v)
-                or v < 0
-                or (positive and v == 0)
-            ):
-                bound = "> 0" if positive else "≥ 0"
-                raise DvaoError(
-                    f"{name.replace('_', '-')} must be a finite number {bound}, got {v!r}"
-                )
+            if not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+                raise DvaoError(f"{name.replace('_', '-')} must be a finite number ≥ 0, got {v!r}")
 
 
 MIN_PATCH = 16
