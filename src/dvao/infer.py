@@ -437,6 +437,52 @@ def settings_for(method: Method, step: float | None = None):
     return base.replace(rays=method.rays, **({"step": step} if step is not None else {}))
 
 
+GT_128_WORK = 128**3 * 512 * 45
+"""Samples of the 128³ ground truth (512 rays × 45 steps), about 15 s on two cores."""
+MAX_WORK = 1e13
+"""More samples than this (≈ 200× the 128³ ground truth, about an hour on two cores) are refused
+unless the caller allows slow work (``allow_slow``, ``--allow-slow``)."""
+
+
+def check_work(
+    shape: tuple[int, int, int],
+    spacing: tuple[float, float, float],
+    settings,
+    *,
+    unit: float | None = None,
+    diagonal: float | None = None,
+    allow_slow: bool = False,
+    explicit_step: bool = False,
+) -> tuple[float, str | None]:
+    """``(samples, warning)`` of marching ``settings`` on a grid: refuses more than
+    :data:`MAX_WORK` samples unless ``allow_slow``, and an explicit step so long that every ray
+    takes one sample (binary AO); the warning (None below ten 128³ ground truths) says how much
+    work it is."""
+    from dvao.ao import ray_geometry
+    from dvao.ao.monte_carlo import nominal_samples
+
+    geo = ray_geometry(shape, spacing, settings, unit, diagonal)
+    if explicit_step and geo.samples < 2:
+        raise DvaoError(
+            f"step {settings.step:g} is as long as the rays ({geo.samples} sample each, "
+            "AO would be 0 or 1); use a shorter step"
+        )
+    work = nominal_samples(shape, settings.rays, geo.samples)
+    if work > MAX_WORK and not allow_slow:
+        raise DvaoError(
+            f"{work:.3g} samples ({list(shape)} voxels × {settings.rays} rays × "
+            f"{geo.samples} steps) is {work / GT_128_WORK:.0f}× the 128³ ground truth (about 15 s "
+            "on two cores); use a larger step or fewer rays, or allow slow work (--allow-slow)"
+        )
+    warning = None
+    if work > 10 * GT_128_WORK:
+        warning = (
+            f"{work:.3g} samples, {work / GT_128_WORK:.0f}× the work of the 128³ ground truth "
+            "(about 15 s on two cores)"
+        )
+    return work, warning
+
+
 @dataclass
 class AOResult:
     """An AO volume on the input's grid with the record of how it was made."""
@@ -465,6 +511,7 @@ def ambient_occlusion(
     brick: int = DEFAULT_BRICK,
     engine: str = "local",
     address: str | None = None,
+    allow_slow: bool = False,
 ) -> AOResult:
     """AO of a normalised ``volume`` under a normalised-space ``tf`` by any method.
 
@@ -472,7 +519,8 @@ def ambient_occlusion(
     units of the volume it was reduced from (:func:`dvao.ao.ray_geometry`); learned methods
     always work on the grid they are given, as a scan in its own right. ``brick``: the largest brick edge
     (voxels, halo included) of the denoiser's network (:meth:`Denoiser.__call__`): memory is
-    one brick's, the result the same; ``engine="dask"`` runs those bricks on the Dask
+    one brick's, the result the same; ``allow_slow``: Monte Carlo and LAO above
+    :data:`MAX_WORK` samples run instead of being refused (:func:`check_work`); ``engine="dask"`` runs those bricks on the Dask
     scheduler at ``address`` (:meth:`Denoiser.__call__`).
 
     >>> import numpy as np
@@ -538,6 +586,19 @@ def ambient_occlusion(
         raise DvaoError("the dask engine runs the learned AO's bricks; use it with dvao")
 
     settings = settings_for(m, step)
+    _, warning = check_work(
+        volume.shape,
+        volume.spacing,
+        settings,
+        unit=unit,
+        diagonal=diagonal,
+        allow_slow=allow_slow,
+        explicit_step=step is not None or m.step is not None,
+    )
+    if warning is not None:
+        import warnings
+
+        warnings.warn(warning, stacklevel=2)
     t0 = time.perf_counter()
     lut = tf.lookup_table(TEXELS)
     kw = dict(device=device, progress=progress, cancel=cancel, unit=unit, diagonal=diagonal)

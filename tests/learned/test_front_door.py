@@ -213,3 +213,29 @@ def test_a_benchmark_of_a_few_methods_merges_into_the_front_method_by_method(tmp
     assert doc["grids"]["64"]["mc-64"]["measured"] == "2026-12-16T01:40:00Z"
     assert doc["commands"] == ["bench quality --methods mc-64"]
     assert choose_method((64, 64, 64), front=front)[0] == "mc-64"
+
+
+def test_the_front_door_refuses_hours_of_work_unless_allowed_and_warns_before_minutes():
+    """Issue 27, item 9: the Python API has the CLI's work guard (one check, dvao.infer)."""
+    from dvao.infer import MAX_WORK, check_work, settings_for
+
+    rng = np.random.default_rng(0)
+    far = normalize(Volume(rng.random((128, 128, 128), np.float32), spacing=(50.0, 1.0, 1.0)))
+    tf = TransferFunction([(0.0, 0.0), (0.5, 0.5), (1.0, 0.9)], [])
+    with pytest.raises(DvaoError, match="allow slow work"):
+        ambient_occlusion(far, tf, "mc-4096")
+    work, _ = check_work(
+        far.shape, far.spacing, settings_for(parse_method("mc-4096")), allow_slow=True
+    )
+    assert work > MAX_WORK
+    long = normalize(Volume(rng.random((128, 128, 128), np.float32), spacing=(30.0, 1.0, 1.0)))
+    _, warning = check_work(long.shape, long.spacing, settings_for(parse_method("mc")))
+    assert warning is not None and "the work of the 128³ ground truth" in warning
+
+
+def test_a_step_as_long_as_the_rays_is_refused(scan):
+    v, tf = scan
+    with pytest.raises(DvaoError, match="as long as the rays"):
+        ambient_occlusion(v, tf, "mc-4@1e9")
+    with pytest.raises(DvaoError, match="as long as the rays"):
+        ambient_occlusion(v, tf, "lao-8", step=1e9)

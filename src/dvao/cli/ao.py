@@ -14,14 +14,9 @@ from __future__ import annotations
 import argparse
 
 from dvao.cli._volume_args import VOLUME_HELP, add_volume_arguments
-from dvao.infer import METHOD_HELP
+from dvao.infer import MAX_WORK, METHOD_HELP
 from dvao.nn.precision import PRECISION_HELP, PRECISIONS
 from dvao.resources import available_memory
-
-GT_128_WORK = 128**3 * 512 * 45
-"""Samples of the 128³ ground truth (512 rays × 45 steps), about 15 s on two cores."""
-MAX_WORK = 1e13
-"""Refuse more samples than this (≈ 200× the 128³ ground truth) unless ``--allow-slow``."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -171,6 +166,7 @@ def run(args: argparse.Namespace) -> int:
         Method,
         ambient_occlusion,
         check_brick,
+        check_work,
         resolve_model,
         settings_for,
     )
@@ -200,21 +196,18 @@ def run(args: argparse.Namespace) -> int:
     marched = method if method.family != "dvao" else Method("mc", rays=16)
     settings = settings_for(marched, args.step)
     geo = ray_geometry(volume.shape, volume.spacing, settings)
-    work = nominal_samples(volume.shape, settings.rays, geo.samples)
-    if work > MAX_WORK and not args.allow_slow:
-        raise DvaoError(
-            f"{work:.3g} samples ({list(volume.shape)} voxels × {settings.rays} rays × "
-            f"{geo.samples} steps) is {work / GT_128_WORK:.0f}× the 128³ ground truth (about 15 s "
-            "on two cores); use a larger --step or fewer --rays, or pass --allow-slow"
-        )
-    if work > 10 * GT_128_WORK:
+    _, warning = check_work(
+        volume.shape,
+        volume.spacing,
+        settings,
+        allow_slow=args.allow_slow,
+        explicit_step=method.family != "dvao"
+        and (args.step is not None or method.step is not None),
+    )
+    if warning is not None:
         import sys
 
-        print(
-            f"dvao: warning: {work:.3g} samples, {work / GT_128_WORK:.0f}× the work of the 128³ "
-            "ground truth (about 15 s on two cores)",
-            file=sys.stderr,
-        )
+        print(f"dvao: warning: {warning}", file=sys.stderr)
     need = estimate_bytes(volume.shape, settings.rays, geo.samples)
     have = available_memory()
     if have is not None and need > have:
@@ -243,6 +236,7 @@ def run(args: argparse.Namespace) -> int:
             device=args.device,
             precision=args.precision or DEFAULT_PRECISION,
             progress=not args.no_progress and not args.json,
+            allow_slow=True,  # checked above, before the memory checks
             brick=brick,
             engine=args.engine,
             address=args.address,
