@@ -642,7 +642,7 @@ def choose_method(
     import json
 
     try:
-        doc = json.loads(Path(front).read_text())
+        doc = json.loads(Path(front).read_text(encoding="utf-8"))
         grids = {int(g): m for g, m in doc["grids"].items()}
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise DvaoError(

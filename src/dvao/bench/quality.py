@@ -188,7 +188,7 @@ def items_from_set(set_path: Path, data_root: Path, volumes: list[str] | None):
     from dvao.data.build import source_sha256
     from dvao.tf.formats import tf_from_document
 
-    doc = json.loads(Path(set_path).read_text())
+    doc = json.loads(Path(set_path).read_text(encoding="utf-8"))
     out = []
     for v in doc["volumes"]:
         if volumes and v["name"] not in volumes:
@@ -370,7 +370,7 @@ def write_front(path, summary, machine, command: str, measured: str | None = Non
     doc = {"grids": {}}
     if path.exists():
         try:
-            doc = json.loads(path.read_text())
+            doc = json.loads(path.read_text(encoding="utf-8"))
         except ValueError:
             raise DvaoError(f"{path}: not a front file (JSON); refusing to replace it") from None
     for grid, methods in summary.items():

@@ -117,7 +117,7 @@ def main(argv=None) -> int:
         + " ".join(argv if argv is not None else __import__("sys").argv[1:]),
         "results": results,
     }
-    with open(args.json, "w") as f:
+    with open(args.json, "w", encoding="utf-8") as f:
         json.dump(doc, f, indent=2)
     return 0
 

@@ -91,7 +91,7 @@ def check_dataset_files(folder, names=("build.json", "manifest.json")) -> None:
         if not path.is_file():
             continue
         try:
-            doc = json.loads(path.read_text())
+            doc = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise DvaoError(f"{path}: corrupt ({exc}); remove it or use another folder") from None
         problem = None

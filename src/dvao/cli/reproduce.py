@@ -184,5 +184,5 @@ def run(args: argparse.Namespace) -> int:
             )
         elif name == "generalization":
             r.generalization(study, args.strategy, progress=args.progress)
-        print((study.work_dir / f"{name}.md").read_text())
+        print((study.work_dir / f"{name}.md").read_text(encoding="utf-8"))
     return 0

@@ -52,7 +52,7 @@ def check_build_file(out: Path, config: BuildConfig) -> None:
     want = {"format": "dvao-dataset", "config": config.to_dict()}
     if path.exists():
         try:
-            have = json.loads(path.read_text())
+            have = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, json.JSONDecodeError) as exc:
             raise DvaoError(f"{path}: unreadable ({exc}); remove it or use another --out") from None
         if have.get("config") != want["config"]:

@@ -37,7 +37,7 @@ def rebuild_manifest(out: str | Path) -> dict[str, Any]:
         )
     for p in item_files(out, SKIP_SUFFIX):
         try:
-            rec = json.loads(p.read_text())
+            rec = json.loads(p.read_text(encoding="utf-8"))
             skipped.append({"name": rec.get("name"), "reason": rec.get("reason")})
         except (OSError, json.JSONDecodeError):
             skipped.append(
@@ -45,7 +45,7 @@ def rebuild_manifest(out: str | Path) -> dict[str, Any]:
             )
     build = None
     if (out / BUILD_FILE).exists():
-        build = json.loads((out / BUILD_FILE).read_text()).get("config")
+        build = json.loads((out / BUILD_FILE).read_text(encoding="utf-8")).get("config")
     # Identity of the item set: names, sources, seeds and build settings (not timings).
     content = [{k: it[k] for k in ("name", "source_sha256", "tf_seed", "size")} for it in items]
     digest = hashlib.sha256(json.dumps([build, content], sort_keys=True).encode()).hexdigest()
@@ -70,6 +70,6 @@ def read_manifest(data_dir: str | Path) -> dict[str, Any]:
     if not path.exists():
         return rebuild_manifest(data_dir)
     try:
-        return json.loads(path.read_text())
+        return json.loads(path.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
         raise DvaoError(f"{path}: corrupt manifest ({exc}); delete it to rebuild") from None

@@ -69,7 +69,7 @@ def model_kind(path: str | Path) -> str:
     cfg = Path(path) / CONFIG_FILE
     if Path(path).is_dir() and cfg.is_file():
         try:
-            doc = json.loads(cfg.read_text())
+            doc = json.loads(cfg.read_text(encoding="utf-8"))
         except (json.JSONDecodeError, UnicodeDecodeError, OSError) as exc:
             raise DvaoError(f"{cfg}: not a readable model config ({exc})") from None
         if isinstance(doc, dict) and doc.get("kind") == "denoiser":
@@ -119,7 +119,7 @@ def load_denoiser(folder: str | Path, device: str = "cpu"):
     if file.stat().st_size > MAX_WEIGHTS_BYTES:
         raise DvaoError(f"{file}: larger than {MAX_WEIGHTS_BYTES >> 20} MiB; refused")
     try:
-        doc = json.loads((folder / CONFIG_FILE).read_text())
+        doc = json.loads((folder / CONFIG_FILE).read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise DvaoError(f"{folder / CONFIG_FILE}: not a readable model config ({exc})") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("model"), dict):

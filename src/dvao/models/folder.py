@@ -173,7 +173,7 @@ def one_line(exc: BaseException) -> str:
 def read_json_object(path: Path) -> dict[str, Any]:
     """A JSON file that must hold one object; anything else is a one-line :class:`DvaoError`."""
     try:
-        doc = json.loads(path.read_text())
+        doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise DvaoError(f"{path}: corrupt ({one_line(exc)})") from None
     if not isinstance(doc, dict):

@@ -245,7 +245,7 @@ def _save_last(run: Path, model, opt, step: int, rng, history, best, precision: 
 def _load_last(run: Path, model, opt):
     from safetensors.torch import load_file
 
-    state = json.loads((run / "last.json").read_text())
+    state = json.loads((run / "last.json").read_text(encoding="utf-8"))
     tensors = load_file(str(run / state.get("weights", "last.safetensors")))
     model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
     for i, p in enumerate(model.parameters()):
@@ -367,7 +367,9 @@ def train_denoiser(
         check_resume_settings(run, settings)
     if resume and (run / "last.json").exists():
         # runs written before the record trained in bf16, the one arithmetic of that time
-        was = json.loads((run / "last.json").read_text()).get("precision_resolved", "bf16")
+        was = json.loads((run / "last.json").read_text(encoding="utf-8")).get(
+            "precision_resolved", "bf16"
+        )
         if was != precision:
             raise DvaoError(
                 f"{run}: the run trained in {was}, but precision {settings.precision} is "

@@ -23,7 +23,7 @@ def read_log(run: str | Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]
     if not path.exists():
         raise DvaoError(f"{path}: no training log")
     steps, vals = [], []
-    for line in path.read_text().splitlines():
+    for line in path.read_text(encoding="utf-8").splitlines():
         try:
             e = json.loads(line)
         except json.JSONDecodeError:
@@ -126,7 +126,7 @@ def export_model(
     """Write the run's best weights as float16 to ``out_dir`` with config, curves and ``extra_meta``."""
     run = Path(run)
     model, config, meta = load_model(run)
-    run_doc = json.loads((run / CONFIG_FILE).read_text())
+    run_doc = json.loads((run / CONFIG_FILE).read_text(encoding="utf-8"))
     steps, vals = read_log(run)
     training = {
         "steps": steps[-1]["step"] if steps else 0,
@@ -161,7 +161,7 @@ def export_model(
 def add_evaluation(model_dir: str | Path, evaluation: dict[str, Any]) -> None:
     """Record ``dvao evaluate`` means (model, LAO-16, LAO-32) in the model's ``config.json``."""
     path = Path(model_dir) / CONFIG_FILE
-    doc = json.loads(path.read_text())
+    doc = json.loads(path.read_text(encoding="utf-8"))
     doc.setdefault("meta", {})["evaluation"] = evaluation["summary"]
     doc["meta"]["evaluation_items"] = {
         "count": evaluation["items"],

@@ -121,7 +121,7 @@ def validate(
 
 def _check_resume_config(run: Path, doc: dict[str, Any]) -> None:
     try:
-        old = json.loads((run / CONFIG_FILE).read_text())
+        old = json.loads((run / CONFIG_FILE).read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise DvaoError(f"{run}: --resume, but the run has no {CONFIG_FILE}") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -162,7 +162,7 @@ def _truncate_log(path: Path, step: int) -> None:
     if not path.exists():
         return
     keep = []
-    for line in path.read_text().splitlines():
+    for line in path.read_text(encoding="utf-8").splitlines():
         try:
             if json.loads(line).get("step", 0) <= step:
                 keep.append(line)
@@ -391,7 +391,7 @@ def _start(run: Run, resumed: bool) -> None:
     # A fresh run starts its log afresh: lines of a run killed before its first checkpoint are
     # not continued (a resumed run's log was cut back to its checkpoint in _restore).
     if run.dist.main:
-        run.log_file = open(run.out / LOG_FILE, "a" if resumed else "w")
+        run.log_file = open(run.out / LOG_FILE, "a" if resumed else "w", encoding="utf-8")
 
 
 def _batches(run: Run):

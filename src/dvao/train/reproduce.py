@@ -415,8 +415,8 @@ def subset_folder(data_dir: Path, out: Path, keep: Callable[[dict[str, Any]], bo
         (out / name).unlink()
     for name in wanted - have:
         os.symlink(os.path.relpath(data_dir / name, out), out / name)
-    build = (data_dir / BUILD_FILE).read_text()
-    if not (out / BUILD_FILE).exists() or (out / BUILD_FILE).read_text() != build:
+    build = (data_dir / BUILD_FILE).read_text(encoding="utf-8")
+    if not (out / BUILD_FILE).exists() or (out / BUILD_FILE).read_text(encoding="utf-8") != build:
         atomic_write_text(out / BUILD_FILE, build)
     old = _read_json(out / "manifest.json")
     fresh = {it["file"] for it in (old or {}).get("items", [])} == wanted
@@ -835,7 +835,7 @@ def table3(
     dev = torch.device(study.device)
     models = [load_model(Path(c["run"]) / "best", device=dev)[0] for c in cells]
     manifest = read_manifest(study.test_dir)
-    build = json.loads((study.test_dir / "build.json").read_text())["config"]
+    build = json.loads((study.test_dir / "build.json").read_text(encoding="utf-8"))["config"]
     config = BuildConfig(**build)
     if config.gt_size != config.size:
         raise DvaoError("Table 3 needs the ground truth on the item grid (gt_resolution = size)")
@@ -1223,7 +1223,7 @@ def _stored_ao(path: Path) -> np.ndarray:
 
 def _read_json(path: Path) -> dict[str, Any] | None:
     try:
-        doc = json.loads(Path(path).read_text())
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError):
         return None
     return doc if isinstance(doc, dict) else None
@@ -1247,7 +1247,7 @@ def _write_text_if_changed(path: Path, text: str) -> bool:
     """Write atomically, unless the file already holds exactly ``text`` (a rerun writes nothing);
     whether it wrote."""
     try:
-        if path.read_text() == text:
+        if path.read_text(encoding="utf-8") == text:
             return False
     except OSError:
         pass
