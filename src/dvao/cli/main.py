@@ -14,6 +14,7 @@ import argparse
 import importlib
 import os
 import sys
+from typing import NoReturn
 
 from dvao._version import __version__
 from dvao.errors import DvaoError
@@ -38,8 +39,16 @@ COMMANDS = (
 )
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse with the one-line error of every dvao failure (argparse prints its whole usage
+    block); subcommands inherit it (``add_subparsers`` takes the parent's class)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"dvao: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog="dvao",
         description="Deep Volumetric Ambient Occlusion: ground truth, LAO and learned AO for DVR.",
     )
