@@ -56,3 +56,26 @@ def test_read_tf_re_expresses_data_units_on_the_volume():
     for hu, opacity in ((150, 0.0), (400, 0.35)):
         x = (hu + 1024) / 2048
         assert float(np.interp(x, *tf.opacity_points.T)) == pytest.approx(opacity, abs=1e-6)
+
+
+def test_the_api_takes_what_a_notebook_holds_or_says_what_to_pass():
+    """Issue 27, item 14: an ndarray volume and a preset name work; anything else is a TypeError
+    that names what to pass (it was an AttributeError on 'meta')."""
+    import numpy as np
+    import pytest
+
+    import dvao
+
+    z, y, x = np.mgrid[:20, :20, :20]
+    ball = (400 - (x - 10) ** 2 - (y - 10) ** 2 - (z - 10) ** 2).astype(np.float32)
+    r = dvao.ambient_occlusion(ball, "ramp", "mc-4")
+    assert r.ao.shape == (20, 20, 20) and r.ao.min() < 1.0
+    assert dvao.render_image(ball, "ramp", ao=r.ao, size=(16, 16)).shape == (16, 16, 3)
+    assert dvao.random_tf(ball, seed=1).meta["seed"] == 1
+    for bad in (None, [1, 2, 3], np.zeros((4, 4))):
+        with pytest.raises(TypeError, match="volume"):
+            dvao.ambient_occlusion(bad, "ramp", "mc-4")
+    with pytest.raises(TypeError, match="tf must be"):
+        dvao.ambient_occlusion(ball, 42, "mc-4")
+    with pytest.raises(TypeError, match="volume"):
+        dvao.render_image(None, "ramp")

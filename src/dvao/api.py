@@ -27,6 +27,35 @@ from dvao.volume import Volume
 PathLike = str | os.PathLike
 
 
+def _volume(volume: Any) -> Volume:
+    """A normalised :class:`Volume` from what a notebook holds: a Volume (normalised when it is
+    not yet) or a 3-D NumPy array (spacing 1 mm, min–max normalised); a ``TypeError`` else."""
+    from dvao.volume import normalize
+
+    if isinstance(volume, Volume):
+        return volume if "normalization" in volume.meta else normalize(volume)
+    if isinstance(volume, np.ndarray):
+        if volume.ndim != 3:
+            raise TypeError(f"a volume array must be 3-D [z, y, x], got shape {volume.shape}")
+        return normalize(Volume(volume))
+    raise TypeError(
+        "volume must be a dvao Volume (dvao.load_volume(path)) or a 3-D NumPy array, "
+        f"got {type(volume).__name__}"
+    )
+
+
+def _tf(tf: Any, volume: Volume) -> TransferFunction:
+    """A TF from a TransferFunction, or a TF file or preset name (:func:`read_tf`)."""
+    if isinstance(tf, TransferFunction):
+        return tf
+    if isinstance(tf, str | os.PathLike):
+        return read_tf(tf, volume)
+    raise TypeError(
+        "tf must be a dvao TransferFunction (dvao.read_tf, dvao.random_tf), a TF file or a "
+        f"preset name, got {type(tf).__name__}"
+    )
+
+
 def load_volume(path: PathLike, window: tuple[float, float] | None = None, **options) -> Volume:
     """Read any volume dvao reads (DICOM folder, NIfTI, NRRD, MetaImage, TIFF, VTI, VTK, raw +
     ``.dat``, NumPy) and normalise it to ``[0, 1]`` (min–max, or ``window`` in data units, e.g.
@@ -70,15 +99,17 @@ def random_tf(volume: Volume, seed: int, variant: str = "paper") -> TransferFunc
     """
     from dvao.tf.random import random_transfer_function
 
-    return random_transfer_function(volume.data, seed, variant)
+    return random_transfer_function(_volume(volume).data, seed, variant)
 
 
 def ambient_occlusion(
     volume: Volume, tf: TransferFunction, method: str = "dvao", **options
 ) -> AOResult:
     """AO by any method name (``mc``, ``mc-N``, ``mc-N+filter``, ``lao-N``, ``dvao[:MODEL]``,
-    ``auto``): :func:`dvao.infer.ambient_occlusion`, here with the learned default first."""
-    return _front_door(volume, tf, method, **options)
+    ``auto``): :func:`dvao.infer.ambient_occlusion`, here with the learned default first.
+    ``volume`` may be a 3-D NumPy array and ``tf`` a TF file or preset name."""
+    volume = _volume(volume)
+    return _front_door(volume, _tf(tf, volume), method, **options)
 
 
 def render_image(
@@ -93,10 +124,13 @@ def render_image(
     **settings: Any,
 ) -> np.ndarray:
     """A direct volume rendering ``[H, W, 3]`` (linear RGB in ``[0, 1]``) with optional AO;
-    ``settings`` are fields of :class:`dvao.render.RenderSettings` (``shading``, ``step``, ...)."""
+    ``settings`` are fields of :class:`dvao.render.RenderSettings` (``shading``, ``step``, ...).
+    ``volume`` may be a 3-D NumPy array and ``tf`` a TF file or preset name."""
     from dvao.render import Camera, RenderSettings
     from dvao.render import render as _render
 
+    volume = _volume(volume)
+    tf = _tf(tf, volume)
     image = _render(
         volume.data,
         volume.spacing,
