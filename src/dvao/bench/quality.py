@@ -297,6 +297,12 @@ def run(args: argparse.Namespace) -> int:
         parse_method(m)  # unknown names refused before any work
     if args.repeats < 1:
         raise DvaoError(f"--repeats must be at least 1, got {args.repeats}")
+    if args.max_tfs is not None and args.max_tfs < 1:
+        raise DvaoError(f"--max-tfs must be at least 1, got {args.max_tfs}")
+    if args.only and args.volumes:
+        raise DvaoError("--only picks volumes of the pinned set; it does not apply to VOLUME")
+    if args.plot and Path(args.plot).suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise DvaoError(f"--plot {args.plot}: the plot is written as .png, .pdf or .svg")
     grids = []
     for g in args.grid or ["64"]:
         if g != "native" and not (g.isdigit() and 8 <= int(g) <= 1024):
@@ -315,6 +321,9 @@ def run(args: argparse.Namespace) -> int:
         native = None
     else:
         items, native = items_from_set(Path(args.set), Path(args.data), args.only)
+        missing = sorted(set(args.only or []) - {name for name, *_ in items})
+        if missing:
+            raise DvaoError(f"--only: no volume {', '.join(missing)} in the pinned set {args.set}")
     cache = Path(args.cache) if args.cache else None
     log = print if not args.quiet else (lambda *a, **k: None)
     from dvao.volume import load_volume

@@ -85,6 +85,9 @@ def run_items(args: argparse.Namespace) -> int:
     missing = [v for v in args.volumes if not Path(v).exists()]
     if missing:
         raise DvaoError(f"{missing[0]}: no such file or folder")
+    i, n = args.shard
+    if not 0 <= i < n:
+        raise DvaoError(f"--shard I N builds every N-th item from I: need 0 ≤ I < N, got {i} {n}")
     check_output_folder(args.out, args.volumes)  # never on or inside an input
     plan = DEFAULT_PLAN
     if args.items:
