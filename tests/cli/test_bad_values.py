@@ -1,4 +1,5 @@
-"""Bad values are refused in one line with exit 2 before any work (issue 27, items 10 and 12)."""
+"""Bad values are refused in one line with exit 2 before any work or any write (issue 27,
+items 10 and 12)."""
 
 from __future__ import annotations
 
@@ -16,12 +17,29 @@ from dvao.samples import SAMPLE_VOLUME
         (["bench", "quality", SAMPLE_VOLUME, "--only", "nope"], "--only"),
         (["bench", "quality", SAMPLE_VOLUME, "--plot", "{tmp}/b.txt"], "--plot"),
         (["bench", "quality", SAMPLE_VOLUME, "--max-tfs", "0"], "--max-tfs"),
+        (["reproduce", "table3", "--work", "{tmp}/w", "--seeds", "-1"], "seeds"),
+        (["reproduce", "table3", "--work", "{tmp}/w", "--val-every", "0"], "val-every"),
+        (["reproduce", "table3", "--work", "{tmp}/w", "--threads", "0"], "threads"),
+        (["reproduce", "table3", "--work", "{tmp}/w", "--lao-rays", "0"], "--lao-rays"),
+        (["reproduce", "table3", "--work", "{tmp}/w", "--mc-rays", "0"], "--mc-rays"),
+        (["reproduce", "table3", "--work", "{tmp}/w", "--strategy", "foo"], "--strategy"),
+        (
+            ["reproduce", "dataset", "--work", "{tmp}/w", "--train-volume", "{tf}", "CT"],
+            "not a volume",
+        ),
+        (
+            ["reproduce", "dataset", "--work", "{tmp}/dcm/w", "--train-volume", "{tmp}/dcm", "CT"],
+            "join the input",
+        ),
     ],
 )
 def test_a_bad_value_is_one_line_before_any_work(tmp_path, capsys, argv, words):
-    rc = main([str(a).replace("{tmp}", str(tmp_path)) for a in argv])
+    (tmp_path / "dcm").mkdir()
+    tf = SAMPLE_VOLUME.with_name("bone_tf.json")
+    rc = main([str(a).replace("{tmp}", str(tmp_path)).replace("{tf}", str(tf)) for a in argv])
     out, err = capsys.readouterr()
     lines = err.strip().splitlines()
     assert rc == 2 and len(lines) == 1 and lines[0].startswith("dvao: error: "), err
     assert words in lines[0] and "SSIM" not in out  # no method was run
-    assert not (tmp_path / "items").exists()
+    assert not (tmp_path / "items").exists() and not (tmp_path / "w").exists()
+    assert not (tmp_path / "dcm" / "w").exists()

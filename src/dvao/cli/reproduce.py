@@ -128,6 +128,17 @@ def study_from_args(args: argparse.Namespace):
             VolumeSpec(path, modality, None, Path(path).name.split(".")[0])
             for path, modality in args.train_volume
         )
+        from dvao.cli._common import check_output_folder
+        from dvao.volume.io import SUPPORTED_READ, _ending
+
+        for path, _ in args.train_volume:
+            if not Path(path).is_dir() and _ending(Path(path), SUPPORTED_READ) is None:
+                raise DvaoError(
+                    f"--train-volume {path}: not a volume format dvao reads "
+                    f"({', '.join(SUPPORTED_READ)})"
+                )
+        # the work folder never joins an input (a DICOM series folder, say)
+        check_output_folder(args.work, [p for p, _ in args.train_volume])
     return Study(
         work=args.work,
         data_root=root,
@@ -160,6 +171,18 @@ def run(args: argparse.Namespace) -> int:
 
     study = study_from_args(args)
     check_device(study.device)
+    from dvao.ao.settings import MAX_RAYS
+    from dvao.errors import DvaoError
+    from dvao.nn.config import INJECTIONS
+
+    for flag, rays in (("--lao-rays", args.lao_rays), ("--mc-rays", args.mc_rays)):
+        bad = [k for k in rays if not 1 <= k <= MAX_RAYS]
+        if bad:
+            raise DvaoError(f"{flag} takes ray counts in 1…{MAX_RAYS}, got {bad[0]}")
+    if args.strategy is not None and args.strategy not in INJECTIONS:
+        raise DvaoError(
+            f"unknown --strategy {args.strategy!r}; choose from {', '.join(INJECTIONS)}"
+        )
     if args.study == "dataset":
         r.set_threads(study.threads)
         record = r.prepare_data(study, progress=args.progress)

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import time
 from collections.abc import Callable, Iterable
@@ -213,6 +214,15 @@ class Study:
                 raise DvaoError(f"{name} must be a positive integer, got {v!r}")
         if not self.seeds:
             raise DvaoError("at least one seed is needed")
+        for seed in self.seeds:
+            if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+                raise DvaoError(f"seeds must be whole numbers ≥ 0, got {seed!r}")
+        for name in ("threads", "val_every", "val_items", "max_filters"):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
+                raise DvaoError(f"{name.replace('_', '-')} must be a positive integer, got {v!r}")
+        if not (isinstance(self.lr, int | float) and math.isfinite(self.lr) and self.lr > 0):
+            raise DvaoError(f"lr must be a positive number, got {self.lr!r}")
         for s in self.strategies:
             if s not in INJECTIONS:
                 raise DvaoError(f"unknown strategy {s!r}; choose from {', '.join(INJECTIONS)}")
