@@ -27,6 +27,11 @@ from dvao.samples import SAMPLE_VOLUME
             ["reproduce", "dataset", "--work", "{tmp}/w", "--train-volume", "{tf}", "CT"],
             "not a volume",
         ),
+        (["bench", "quality", "--set", "{tf}"], "not a pinned validation set"),
+        (
+            ["reproduce", "dataset", "--work", "{tmp}/w", "--validation-file", "{tf}"],
+            "not a pinned",
+        ),
         (
             ["reproduce", "dataset", "--work", "{tmp}/dcm/w", "--train-volume", "{tmp}/dcm", "CT"],
             "join the input",
@@ -43,3 +48,17 @@ def test_a_bad_value_is_one_line_before_any_work(tmp_path, capsys, argv, words):
     assert words in lines[0] and "SSIM" not in out  # no method was run
     assert not (tmp_path / "items").exists() and not (tmp_path / "w").exists()
     assert not (tmp_path / "dcm" / "w").exists()
+
+
+def test_dataset_build_on_a_full_disk_fails_in_one_line_and_leaves_no_broken_item(
+    full_disk, capsys
+):
+    """Issue 27, item 12: a full disk was a SafetensorError with status 1."""
+    out = full_disk.path / "ds"
+    args = ["dataset", "build", str(SAMPLE_VOLUME), "--out", str(out), "--size", "32"]
+    full_disk.fill(leave=30_000)  # an item of 32³ float16 volumes is ~200 KB
+    rc = main([*args, "--rays", "8", "--tfs-per-volume", "2", "--no-progress"])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and lines and lines[-1].startswith("dvao: error: "), lines
+    assert "Traceback" not in "\n".join(lines)
+    assert not list(out.glob("*.safetensors"))  # no broken item under a final name

@@ -186,9 +186,10 @@ def run_item(
 def items_from_set(set_path: Path, data_root: Path, volumes: list[str] | None):
     """``(name, path, [(tf_name, tf), ...])`` of the pinned validation set (sha256 checked)."""
     from dvao.data.build import source_sha256
+    from dvao.data.pinned import pinned_set
     from dvao.tf.formats import tf_from_document
 
-    doc = json.loads(Path(set_path).read_text(encoding="utf-8"))
+    doc = pinned_set(set_path)
     out = []
     for v in doc["volumes"]:
         if volumes and v["name"] not in volumes:
@@ -198,6 +199,8 @@ def items_from_set(set_path: Path, data_root: Path, volumes: list[str] | None):
             raise DvaoError(f"{path}: validation volume missing (is --data right?)")
         if source_sha256(path) != v["sha256"]:
             raise DvaoError(f"{path}: sha256 differs from {set_path}; the set is pinned")
+        if not isinstance(v.get("tfs"), list) or not v["tfs"]:
+            raise DvaoError(f"{set_path}: volume {v['name']} lists no TFs")
         tfs = [(t["name"], tf_from_document(t["tf"], t["name"])) for t in v["tfs"]]
         out.append((v["name"], path, tfs))
     return out, doc.get("native")
@@ -301,8 +304,6 @@ def run(args: argparse.Namespace) -> int:
         raise DvaoError(f"--max-tfs must be at least 1, got {args.max_tfs}")
     if args.only and args.volumes:
         raise DvaoError("--only picks volumes of the pinned set; it does not apply to VOLUME")
-    if args.plot and Path(args.plot).suffix.lower() not in (".png", ".pdf", ".svg"):
-        raise DvaoError(f"--plot {args.plot}: the plot is written as .png, .pdf or .svg")
     grids = []
     for g in args.grid or ["64"]:
         if g != "native" and not (g.isdigit() and 8 <= int(g) <= 1024):
@@ -314,6 +315,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.volumes:
         inputs += [args.set, args.data]
     check_outputs([args.json, args.plot, args.front], inputs)  # no output may replace an input
+    if args.plot and Path(args.plot).suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise DvaoError(f"--plot {args.plot}: the plot is written as .png, .pdf or .svg")
     if args.cache:
         check_output_folder(args.cache, inputs)
     if args.volumes:

@@ -79,15 +79,24 @@ class Item:
 
 
 def write_item(path: str | Path, item: Item) -> None:
-    """Write ``item`` to ``path`` atomically (volumes as float16, TF as float32)."""
+    """Write ``item`` to ``path`` atomically (volumes as float16, TF as float32), read back before
+    it replaces anything."""
     from safetensors.numpy import save_file
 
     tensors = {k: np.ascontiguousarray(getattr(item, k), dtype=np.float16) for k in VOLUME_KEYS}
     tensors["tf_texture"] = np.ascontiguousarray(item.tf_texture, dtype=np.float32)
     tensors["tf_points"] = np.ascontiguousarray(item.tf_points, dtype=np.float32)
+    from safetensors import SafetensorError
+
     meta = {"format_version": FORMAT_VERSION, **item.meta}
-    with atomic_path(path) as tmp:
-        save_file(tensors, str(tmp), metadata={META_KEY: json.dumps(meta, default=json_default)})
+    try:
+        # read back before the rename: a short write (a full disk) must not become an item
+        with atomic_path(path, verify=read_item) as tmp:
+            save_file(
+                tensors, str(tmp), metadata={META_KEY: json.dumps(meta, default=json_default)}
+            )
+    except SafetensorError as exc:
+        raise DvaoError(f"cannot write {path}: {exc}") from None
 
 
 def read_item(path: str | Path) -> Item:

@@ -27,13 +27,27 @@ DATA_ROOT = Path(os.environ.get("DVAO_SHARED_DATA", REPO.parent / "shared" / "da
 
 
 def pinned_set(validation_file: str | Path = VALIDATION_FILE) -> dict[str, Any]:
+    """The pinned set's document, checked: ``volumes`` (each with ``name``, ``path`` and
+    ``sha256``; the quality benchmark also reads their ``tfs``), ``excluded`` paths."""
     path = Path(validation_file)
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise DvaoError(f"{path}: the pinned validation set is missing") from None
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError) as exc:
         raise DvaoError(f"{path}: unreadable pinned validation set ({exc})") from None
+    volumes = doc.get("volumes") if isinstance(doc, dict) else None
+    keys = ("name", "path", "sha256")
+    if not isinstance(volumes, list) or not all(
+        isinstance(v, dict) and all(k in v for k in keys) for v in volumes
+    ):
+        raise DvaoError(
+            f"{path}: not a pinned validation set (a JSON object whose 'volumes' each have "
+            f"{', '.join(keys)})"
+        )
+    if not isinstance(doc.get("excluded", []), list):
+        raise DvaoError(f"{path}: not a pinned validation set ('excluded' must be a list)")
+    return doc
 
 
 def forbidden_checksums(
