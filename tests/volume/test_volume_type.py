@@ -102,3 +102,18 @@ def _umask():
     m = os.umask(0)
     os.umask(m)
     return m
+
+
+def test_a_volume_larger_than_memory_is_refused_before_the_copy(monkeypatch):
+    """Issue 27, item 9: a 2048³ view of one voxel was a MemoryError (32 GiB as float32)."""
+    import numpy as np
+    import pytest
+
+    from dvao import resources
+    from dvao.errors import DvaoError
+    from dvao.volume import Volume
+
+    monkeypatch.setattr(resources, "available_memory", lambda: 2**30)  # 1 GiB free
+    with pytest.raises(DvaoError, match="4.0 GiB as float32"):
+        Volume(np.broadcast_to(np.uint8(0), (1024, 1024, 1024)))
+    assert Volume(np.zeros((64, 64, 64), np.uint8)).data.dtype == np.float32  # 1 MiB: fine

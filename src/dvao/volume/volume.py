@@ -67,6 +67,15 @@ class Volume:
             data.dtype, np.complexfloating
         ):
             raise DvaoError(f"voxel type {data.dtype} is not a real number type")
+        if not (data.dtype == np.float32 and data.flags.c_contiguous):  # a float32 copy is made
+            from dvao.resources import available_memory
+
+            need, have = data.size * 4, available_memory()
+            if have is not None and need > have:
+                raise DvaoError(
+                    f"a {list(data.shape)} volume takes {need / 2**30:.1f} GiB as float32, but "
+                    f"only {have / 2**30:.1f} GiB are available; crop or resample it"
+                )
         self.data = np.ascontiguousarray(data, dtype=np.float32)
         spacing = tuple(float(s) for s in self.spacing)
         if len(spacing) != 3 or not all(np.isfinite(s) and s > 0 for s in spacing):
