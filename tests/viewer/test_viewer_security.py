@@ -458,3 +458,17 @@ def test_both_framings_do_not_get_past_the_size_limit(srv):
         sock.sendall(_both_framings(host_of(srv), "/api/tf/import", 10, big[:65536]))
         data = read_all(sock, 5.0)
     assert statuses(data) == [400], data
+
+
+def test_a_host_header_with_more_than_a_port_is_refused(srv):
+    host, port = srv.server_address[:2]
+    status, _, _ = get(srv, "/api/health", host=f"{host}:{port}@evil.example")
+    assert status == 403
+    assert get(srv, "/api/health")[0] == 200
+
+
+def test_cross_site_reads_are_refused(srv):
+    for path in ("/api/info", "/api/ao/events?after=0&timeout=0", "/"):
+        assert get(srv, path, headers={"Sec-Fetch-Site": "cross-site"})[0] == 403, path
+    assert get(srv, "/api/info", headers={"Sec-Fetch-Site": "same-origin"})[0] == 200
+    assert get(srv, "/", headers={"Sec-Fetch-Site": "none"})[0] == 200  # typed in the address bar

@@ -381,7 +381,9 @@ def test_ground_truth_reports_progress_from_the_real_kernel():
     # 512 rays on 80³: about 2 s on the development cores, so that even a machine 3× faster
     # runs long enough for several progress events (at most one per PROGRESS_EVERY = 0.25 s).
     volume = normalize(Volume(sphere(80)))
-    sess = session.Session(volume, "sphere80", session.SessionConfig(gt_rays=512))
+    # No preview grid: one stage, whose progress rises from 0.
+    config = session.SessionConfig(gt_rays=512, preview_ao=0)
+    sess = session.Session(volume, "sphere80", config)
     srv, _ = server.serve_in_thread(sess)
     c = Client(srv)
     try:

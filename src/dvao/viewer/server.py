@@ -357,6 +357,8 @@ class ViewerServer:
     def check(self, request: Request) -> None:
         """The checks every request passes before routing; a refusal raises ProtocolError(403)."""
         host, port = _split_host(request.headers.get("host", ""))
+        if port < 0:  # "127.0.0.1:8780@evil.example": a name the browser did not address
+            raise ProtocolError(403, "the Host header is not a host and port")
         if not self.host_allowed(host):
             names = "127.0.0.1, localhost or ::1" if self.loopback else "an IP address, localhost"
             raise ProtocolError(
@@ -369,6 +371,10 @@ class ViewerServer:
             raise ProtocolError(
                 403, "this server needs its token: open the address dvao view printed (…?token=…)"
             )
+        if request.headers.get("sec-fetch-site") == "cross-site":
+            # a page of another site, also for reads (a long-poll, a volume): the browser would
+            # only hide the answer, the server need not compute it
+            raise ProtocolError(403, "requests from another origin (cross-site) are refused")
         if request.method in SAFE_METHODS:
             return
         origin = request.headers.get("origin")
