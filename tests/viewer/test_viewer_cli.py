@@ -77,7 +77,8 @@ def test_non_loopback_host_warns(tmp_path):
     )
     try:
         line = proc.stdout.readline()
-        assert "http://0.0.0.0:" in line
+        assert "http://127.0.0.1:" in line and "?token=" in line  # an address a browser opens
+        assert "listening on every address" in line
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=20)
         assert "warning" in proc.stderr.read()

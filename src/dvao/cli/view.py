@@ -138,7 +138,12 @@ def run(args: argparse.Namespace) -> int:
     # runners and process pools) would otherwise never stop on Ctrl-C.
     previous = {s: signal.signal(s, interrupt) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
-        print(f"dvao view: {current.name} at {httpd.url}  (Ctrl-C stops)", flush=True)
+        everywhere = args.host in ("0.0.0.0", "::")
+        where = " (listening on every address: from another machine, use this one's)"
+        print(
+            f"dvao view: {current.name} at {httpd.url}{where if everywhere else ''}  (Ctrl-C stops)",
+            flush=True,
+        )
         if not args.no_browser:
             webbrowser.open(httpd.url)
         httpd.serve_forever()

@@ -288,8 +288,11 @@ class ViewerServer:
 
     @property
     def url(self) -> str:
-        """The address to open; off loopback it carries the token (``?token=…``)."""
+        """The address to open; off loopback it carries the token (``?token=…``). A server bound
+        to every address (``0.0.0.0``, ``::``) is shown at the loopback address, which a browser
+        can open; other machines use this machine's address with the same path."""
         host, port = self.server_address[:2]
+        host = {"0.0.0.0": "127.0.0.1", "::": "::1"}.get(str(host), host)
         shown = f"[{host}]" if ":" in str(host) else host
         return f"http://{shown}:{port}/" + (f"?token={self.token}" if self.token else "")
 
