@@ -4,6 +4,7 @@ processes on localhost) give the local result bit for bit."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -71,11 +72,41 @@ def _scan():
     return normalize(Volume(data, spacing=(1.0, 1.0, 1.0))), tf
 
 
-def test_bricks_on_real_dask_workers_equal_the_local_result_bit_for_bit(cluster):
+def _dvao_ao(tmp_path, volume, out, *extra) -> np.ndarray:
+    """``dvao ao --method dvao`` in a fresh one-thread process, as a Dask worker runs (torch's
+    float32 convolutions can change their last bit after a process ran them on other thread
+    counts, so the reference is not computed in this test process)."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}  # what a Dask nanny sets for its worker
+    cmd = [sys.executable, "-m", "dvao.cli.main", "ao", str(volume), "--tf", "ramp"]
+    cmd += ["--method", "dvao", "--brick", "80", "-o", str(out), "--no-progress", *extra]
+    run = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    return np.load(out)
+
+
+def test_bricks_on_real_dask_workers_equal_the_local_result_bit_for_bit(cluster, tmp_path):
+    from dvao.volume.io import write_volume
+
+    volume, _ = _scan()
+    write_volume(volume, tmp_path / "scan.npz")
+    local = _dvao_ao(tmp_path, tmp_path / "scan.npz", tmp_path / "local.npy")
+    remote = _dvao_ao(
+        tmp_path,
+        tmp_path / "scan.npz",
+        tmp_path / "remote.npy",
+        "--engine",
+        "dask",
+        "--address",
+        cluster,
+    )
+    assert local.min() < 0.9  # the TF occludes: the network's correction is at work
+    assert np.array_equal(local, remote)
+
+
+def test_bricks_on_dask_report_each_brick(cluster):
     volume, tf = _scan()
-    local = ambient_occlusion(volume, tf, "dvao", brick=80).ao
     heard = []
-    remote = ambient_occlusion(
+    ambient_occlusion(
         volume,
         tf,
         "dvao",
@@ -83,8 +114,7 @@ def test_bricks_on_real_dask_workers_equal_the_local_result_bit_for_bit(cluster)
         engine="dask",
         address=cluster,
         progress=lambda d, t: heard.append((d, t)),
-    ).ao
-    assert np.array_equal(local, remote)
+    )
     assert (3, 3) in heard  # three bricks, each reported as it came back
 
 

@@ -61,3 +61,30 @@ def test_a_patch_larger_than_every_item_is_refused_before_training(tmp_path, cap
     rc = main([*args, str(tmp_path / "run"), "--patch", "200", "--hint-rays", "8"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "larger than every item" in err[0], err
+
+
+def test_init_takes_a_shipped_name_and_a_run_folder_is_a_model(tmp_path, capsys):
+    """Issue 27, item 11: --init denoiser said 'no model.safetensors'; dvao:RUN of a denoiser
+    run failed on unknown config fields (RUN/best worked)."""
+    from dvao.data.denoise import GridPlan, build_items
+    from dvao.infer import ambient_occlusion
+    from dvao.models import resolve_model, shipped_model_dir
+    from dvao.samples import SAMPLE_VOLUME
+    from dvao.tf import preset
+    from dvao.volume import load_volume
+
+    build_items([SAMPLE_VOLUME], tmp_path / "items", (GridPlan(24, 24, 2),), log=lambda *a: None)
+    args = ["denoiser", "train", str(tmp_path / "items"), str(tmp_path / "items")]
+    common = ["--steps", "2", "--eval-every", "2", "--patch", "16", "--threads", "1"]
+    model = ["--hint-rays", "16", "--hint-step", "1"]
+    assert main([*args, str(tmp_path / "run"), "--init", "denoiser", *common, *model]) == 0
+    capsys.readouterr()
+    rc = main([*args, str(tmp_path / "run2"), "--init", "paper", *common, *model])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "not an AO-denoiser model" in err[0], err
+    assert not (tmp_path / "run2").exists()
+    assert resolve_model(tmp_path / "run") == tmp_path / "run" / "best"
+    assert resolve_model("denoiser") == shipped_model_dir("denoiser")
+    v = load_volume(SAMPLE_VOLUME)
+    ao = ambient_occlusion(v, preset("ramp"), f"dvao:{tmp_path / 'run'}", brick=256).ao
+    assert ao.shape == v.shape

@@ -47,7 +47,8 @@ def default_model_dir() -> Path:
 
 
 def resolve_model(model: str | Path) -> Path:
-    """A shipped model's name (``default``, ``denoiser``, ``paper``) → its folder; else a path."""
+    """A shipped model's name (``default``, ``denoiser``, ``paper``) → its folder; a denoiser run
+    folder (``dvao denoiser train``'s ``RUN``) → ``RUN/best``; else the path."""
     if str(model) == "default" or str(model) in SHIPPED:
         return shipped_model_dir(str(model))
     path = Path(model)
@@ -55,6 +56,12 @@ def resolve_model(model: str | Path) -> Path:
         raise DvaoError(
             f"{path}: no such model file or folder (shipped models: default, {', '.join(SHIPPED)})"
         )
+    if (
+        path.is_dir()
+        and not (path / CONFIG_FILE).exists()
+        and (path / "best" / CONFIG_FILE).exists()
+    ):
+        return path / "best"  # a denoiser run folder: its best weights
     return path
 
 

@@ -346,12 +346,18 @@ def train_denoiser(
     items = load_items(train_dir, config.hint_rays, config.hint_step)
     tune = load_items(tune_dir, config.hint_rays, config.hint_step)
     check_patch(settings, items)
-    run.mkdir(parents=True, exist_ok=True)  # only once the items are known to be there
+    if init is not None:
+        from dvao.models import model_kind, resolve_model
+
+        init_folder = resolve_model(init)  # a shipped name, a model folder or a run
+        if model_kind(init_folder) != "denoiser":
+            raise DvaoError(f"{init}: not an AO-denoiser model (it is the paper's network)")
+    run.mkdir(parents=True, exist_ok=True)  # only once the items and the model are known
     step, rng, history, best = 0, np.random.default_rng(settings.seed), [], None
     if init is not None and not (resume and (run / "last.json").exists()):
         from dvao.models import load_denoiser
 
-        start, doc = load_denoiser(init)
+        start, doc = load_denoiser(init_folder)
         # The hint's rays and step are inputs' settings, not weights: a model may start a run
         # on another hint (the layout must match).
         same_hint = dataclasses.replace(
