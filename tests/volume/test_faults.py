@@ -49,3 +49,41 @@ def test_temporaries_keep_only_the_final_ending():
     assert temporary_suffix("x.nii.gz.nii.gz") == ".nii.gz"
     assert temporary_suffix("weights.v2.safetensors") == ".safetensors"
     assert temporary_suffix("README") == ""
+
+
+def _npy_header(path, shape):
+    with open(path, "wb") as f:
+        header = {"descr": "<f4", "fortran_order": False, "shape": shape}
+        np.lib.format.write_array_header_1_0(f, header)
+        f.write(b"\0" * 1024)
+
+
+@pytest.mark.parametrize("kind", ["npy", "npz", "mhd", "mhd-compressed"])
+def test_a_truncated_file_is_refused_before_its_volume_is_allocated(tmp_path, kind):
+    """Issue 27, item 9: headers claiming 1200³ float32 (6.9 GB) over 1 KB of data allocated the
+    whole volume before refusing (or, for a compressed MetaImage, returned it)."""
+    import resource
+    import zipfile
+
+    if kind == "npy":
+        path = tmp_path / "t.npy"
+        _npy_header(path, (1200, 1200, 1200))
+    elif kind == "npz":
+        _npy_header(tmp_path / "data.npy", (1200, 1200, 1200))
+        path = tmp_path / "t.npz"
+        with zipfile.ZipFile(path, "w") as zf:
+            zf.write(tmp_path / "data.npy", "data.npy")
+    else:
+        compressed = kind == "mhd-compressed"
+        (tmp_path / "t.raw").write_bytes(np.random.default_rng(0).bytes(1024))
+        extra = "CompressedData = True\nCompressedDataSize = 1024\n" if compressed else ""
+        path = tmp_path / "t.mhd"
+        path.write_text(
+            "ObjectType = Image\nNDims = 3\nDimSize = 1200 1200 1200\nElementType = MET_FLOAT\n"
+            f"{extra}ElementDataFile = t.raw\n"
+        )
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with pytest.raises(DvaoError, match="truncated or its header is wrong"):
+        read_volume(path)
+    grown = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before
+    assert grown < 200 * 1024  # KiB: nothing of the claimed 6.9 GB was allocated

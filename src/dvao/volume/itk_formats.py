@@ -263,6 +263,19 @@ def _vtk_header(path: Path) -> np.dtype:
     return dtype
 
 
+def _metaimage_data_bytes(path: Path, head: bytes, data_file: str) -> int | None:
+    """Bytes of voxel data a MetaImage has: after the header (``LOCAL``) or in its one data file;
+    None for file lists and patterns, and for a missing data file (ITK says which)."""
+    if data_file.upper() == "LOCAL":
+        at = head.lower().find(b"elementdatafile")
+        end = head.find(b"\n", at)
+        return path.stat().st_size - (end + 1) if at >= 0 and end >= 0 else None
+    if not data_file or data_file.upper().startswith("LIST") or "%" in data_file:
+        return None
+    data = path.parent / data_file
+    return data.stat().st_size if data.is_file() else None
+
+
 def _metaimage_header(path: Path) -> tuple[np.dtype, dict]:
     """Check a MetaImage header (``key = value`` lines up to ``ElementDataFile``).
 
@@ -301,6 +314,11 @@ def _metaimage_header(path: Path) -> tuple[np.dtype, dict]:
     if ncomp != 1:
         raise DvaoError(f"{path.name}: MetaImage has {ncomp} channels; only scalar volumes work")
     check_size(dims, dtype.itemsize, path.name)
+    present = _metaimage_data_bytes(path, head, fields["elementdatafile"])
+    if present is not None:  # a truncated file is refused before ITK allocates the volume
+        compressed = fields.get("compresseddata", "false").lower() == "true"
+        kind = "gzip" if compressed else "raw"
+        check_bytes_present(path.name, tuple(dims[::-1]), dtype.itemsize, present, kind)
     modality = fields.get("modality", "").upper().removeprefix("MET_MOD_")
     return dtype, ({"modality": modality} if modality and modality != "UNKNOWN" else {})
 

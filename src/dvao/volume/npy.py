@@ -16,14 +16,16 @@ import numpy as np
 
 from dvao.atomic import atomic_path
 from dvao.errors import DvaoError
-from dvao.volume._io_common import check_size, make_volume, one_line
+from dvao.volume._io_common import check_bytes_present, check_size, make_volume, one_line
 from dvao.volume.volume import Volume
 
 _GEOMETRY = ("spacing", "origin", "direction")
 
 
-def _header_check(fp, name: str) -> None:
-    """Check a ``.npy`` stream's shape and dtype before its data is read."""
+def _header_check(fp, name: str, size: int | None = None) -> None:
+    """Check a ``.npy`` stream's shape and dtype before its data is read; with ``size`` (the
+    stream's bytes), also that the data the header claims is there (a truncated file is refused
+    before its array is allocated)."""
     version = np.lib.format.read_magic(fp)
     if version == (1, 0):
         shape, _, dtype = np.lib.format.read_array_header_1_0(fp)
@@ -32,18 +34,20 @@ def _header_check(fp, name: str) -> None:
     if dtype.hasobject:
         raise DvaoError(f"{name}: holds Python objects, not numbers")
     check_size(shape, dtype.itemsize, name)
+    if size is not None:
+        check_bytes_present(name, tuple(shape), dtype.itemsize, size - fp.tell())
 
 
 def _load_npy(path: Path, name: str) -> np.ndarray:
     with open(path, "rb") as f:
-        _header_check(f, name)
+        _header_check(f, name, path.stat().st_size)
         f.seek(0)
         return np.lib.format.read_array(f, allow_pickle=False)
 
 
 def _load_member(zf: zipfile.ZipFile, member: str, name: str) -> np.ndarray:
     with zf.open(member) as f:
-        _header_check(f, name)
+        _header_check(f, name, zf.getinfo(member).file_size)
     with zf.open(member) as f:
         return np.lib.format.read_array(f, allow_pickle=False)
 
