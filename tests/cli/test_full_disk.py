@@ -30,3 +30,54 @@ def test_dvao_ao_on_a_full_disk_keeps_the_old_output(work, dvao, full_disk, endi
     assert_one_line_error(rc, err, "cannot write")
     after = {k: v for k, v in snapshot(full_disk.path).items() if k != "filler"}
     assert after == before_filled
+
+
+def _commands():
+    from test_outputs_never_replace_inputs import COMMANDS
+
+    return COMMANDS
+
+
+@pytest.mark.parametrize("command", list(_commands()))
+def test_every_writing_command_on_a_full_disk_fails_in_one_line_and_keeps_the_old_output(
+    work, dvao, full_disk, command
+):
+    """Issue 27: each command of the output-protection catalogue, its output on a full disk."""
+    build, _, ext = _commands()[command]
+    out = full_disk.path / f"out{ext}"
+    rc, _, err = dvao(*build(work, out))
+    assert rc == 0, err
+    before = snapshot(full_disk.path)
+    full_disk.fill(leave=0)
+    rc, _, err = dvao(*build(work, out))
+    assert_one_line_error(rc, err)
+    after = snapshot(full_disk.path)
+    assert {k: v for k, v in after.items() if k != "filler"} == {
+        k: v for k, v in before.items() if k != "filler"
+    }
+
+
+def test_training_and_item_builds_on_a_full_disk_fail_in_one_line(work, dvao, full_disk):
+    """dvao train, denoiser items and denoiser train, their folders on a full disk: one line,
+    exit 2, and no file under a final name that does not read back."""
+    from cli_cases import make_dataset
+
+    from dvao.data.denoise import GridPlan, build_items, read_item
+    from dvao.samples import SAMPLE_VOLUME
+
+    data = make_dataset(work / "ds")
+    build_items([SAMPLE_VOLUME], work / "items", (GridPlan(24, 24, 1),), log=lambda *a: None)
+    full_disk.fill(leave=0)
+    runs = {
+        "train": ["train", "--data", data, "--out", full_disk.path / "run", "--steps", "2"],
+        "denoiser items": ["denoiser", "items", full_disk.path / "items", SAMPLE_VOLUME],
+        "denoiser train": ["denoiser", "train", work / "items", work / "items"]
+        + [full_disk.path / "drun", "--steps", "2", "--patch", "16", "--eval-every", "1"]
+        + ["--hint-rays", "16", "--hint-step", "1", "--threads", "1"],
+    }
+    for name, argv in runs.items():
+        rc, _, err = dvao(*argv)
+        assert rc == 2, (name, err)
+        assert_one_line_error(rc, err)
+    for item in (full_disk.path / "items").glob("*.safetensors"):
+        read_item(item)  # nothing broken under a final name
