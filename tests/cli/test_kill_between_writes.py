@@ -1,0 +1,123 @@
+"""A kill between any two writes of a command (issue 27): the process stops right before its
+N-th file commit (every file dvao writes is committed by one rename in ``dvao.atomic``), for N =
+1, 2, 3; then every file under a final name must read back whole, and the command run again must
+succeed and give what an uninterrupted run gives."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from cli_cases import make_dataset
+
+from dvao import atomic as atomic_module
+from dvao.samples import SAMPLE_VOLUME
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+
+class _Killed(BaseException):
+    """Stands for SIGKILL: nothing of the command's own error handling catches it."""
+
+
+class _KillAtCommit:
+    """``os`` for dvao.atomic, whose ``replace`` (the commit of one file) dies at call ``n``."""
+
+    def __init__(self, n: int) -> None:
+        self.n, self.calls = n, 0
+
+    def __getattr__(self, name):
+        return getattr(os, name)
+
+    def replace(self, src, dst):
+        self.calls += 1
+        if self.calls == self.n:
+            raise _Killed(f"killed before committing {dst}")
+        return os.replace(src, dst)
+
+
+def _readable(path: Path) -> None:
+    """Raise unless ``path`` (a final name, not a temporary) reads back whole."""
+    from dvao.render.image import read_png
+    from dvao.volume import read_volume
+
+    name = path.name
+    if name.endswith((".json", ".jsonl")):
+        text = path.read_text(encoding="utf-8")
+        for line in text.splitlines() if name.endswith(".jsonl") else [text]:
+            if line.strip():
+                json.loads(line)
+    elif name.endswith(".png"):
+        read_png(path)
+    elif name.endswith(".safetensors"):
+        from safetensors import safe_open
+
+        with safe_open(str(path), framework="numpy") as f:
+            for key in f.keys():
+                f.get_tensor(key)
+    elif name.endswith((".nrrd", ".nii.gz", ".nii", ".mha", ".npy")):
+        read_volume(path)
+
+
+def _final_files(folder: Path) -> list[Path]:
+    return [p for p in folder.rglob("*") if p.is_file() and ".part-" not in str(p)]
+
+
+def _commands(w: Path) -> dict[str, list]:
+    data = make_dataset(w / "ds") if not (w / "ds").exists() else w / "ds"
+    out = w / "out"
+    return {
+        "ao": ["ao", w / "vol.nrrd", "--tf", w / "tf.json", "-o", out / "ao.nrrd", "--rays", "4"]
+        + ["--no-progress"],
+        "render": ["render", w / "vol.nrrd", "--tf", w / "tf.json", "--ao", w / "ao.nrrd"]
+        + ["-o", out / "img.png", "--size", "8", "8"],
+        "tf random": ["tf", "random", w / "vol.nrrd", "--seed", "1", "-o", out / "tf.json"],
+        "dataset build": ["dataset", "build", SAMPLE_VOLUME, "--out", out / "ds", "--size", "16"]
+        + ["--rays", "8", "--tfs-per-volume", "3", "--no-progress"],
+        "train": ["train", "--data", data, "--out", out / "run", "--steps", "3"]
+        + ["--filters", "4", "--max-filters", "8", "--checkpoint-every", "1", "--val-every", "1"],
+    }
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+@pytest.mark.parametrize("command", ["ao", "render", "tf random", "dataset build", "train"])
+def test_a_kill_before_any_commit_leaves_only_whole_files_and_a_rerun_succeeds(
+    work, dvao, monkeypatch, command, n
+):
+    argv = _commands(work)[command]
+    (work / "out").mkdir(exist_ok=True)
+    killer = _KillAtCommit(n)
+    monkeypatch.setattr(atomic_module, "os", killer)
+    try:
+        rc, _, err = dvao(*argv)
+    except _Killed:
+        rc = None
+    monkeypatch.setattr(atomic_module, "os", os)
+    if rc is not None:  # the command committed fewer than n files: nothing to interrupt
+        assert rc == 0, err
+        assert killer.calls < n
+        return
+    for path in _final_files(work / "out"):
+        _readable(path)
+    rc, _, err = dvao(*argv)
+    assert rc == 0, err
+    for path in _final_files(work / "out"):
+        _readable(path)
+
+
+def test_a_killed_ao_reruns_to_the_same_volume(work, dvao, monkeypatch):
+    argv = _commands(work)["ao"]
+    (work / "out").mkdir()
+    assert dvao(*argv)[0] == 0
+    from dvao.volume import read_volume
+
+    reference = read_volume(work / "out" / "ao.nrrd").data
+    monkeypatch.setattr(atomic_module, "os", _KillAtCommit(2))  # the volume lands, the sidecar not
+    with pytest.raises(_Killed):
+        dvao(*argv)
+    monkeypatch.setattr(atomic_module, "os", os)
+    assert dvao(*argv)[0] == 0
+    np.testing.assert_array_equal(read_volume(work / "out" / "ao.nrrd").data, reference)
