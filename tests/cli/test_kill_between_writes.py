@@ -67,9 +67,16 @@ def _final_files(folder: Path) -> list[Path]:
 
 
 def _commands(w: Path) -> dict[str, list]:
+    from test_outputs_never_replace_inputs import COMMANDS
+
     data = make_dataset(w / "ds") if not (w / "ds").exists() else w / "ds"
     out = w / "out"
-    return {
+    catalogue = {
+        name: build(w, out / f"output{ext}")
+        for name, (build, _, ext) in COMMANDS.items()
+        if name not in ("ao", "render", "tf random")
+    }
+    return catalogue | {
         "ao": ["ao", w / "vol.nrrd", "--tf", w / "tf.json", "-o", out / "ao.nrrd", "--rays", "4"]
         + ["--no-progress"],
         "render": ["render", w / "vol.nrrd", "--tf", w / "tf.json", "--ao", w / "ao.nrrd"]
@@ -79,11 +86,30 @@ def _commands(w: Path) -> dict[str, list]:
         + ["--rays", "8", "--tfs-per-volume", "3", "--no-progress"],
         "train": ["train", "--data", data, "--out", out / "run", "--steps", "3"]
         + ["--filters", "4", "--max-filters", "8", "--checkpoint-every", "1", "--val-every", "1"],
+        "bench quality": ["bench", "quality", w / "vol.nrrd", "--grid", "16", "--tfs", "1"]
+        + ["--methods", "mc-4", "mc-8", "--repeats", "1", "--json", out / "q.json"]
+        + ["--cache", out / "gt", "--quiet"],
     }
 
 
+ALL = (
+    "ao",
+    "predict",
+    "compare -o",
+    "compare --table",
+    "render",
+    "render dvao",
+    "tf random",
+    "tf convert",
+    "tf show",
+    "dataset build",
+    "train",
+    "bench quality",
+)
+
+
 @pytest.mark.parametrize("n", [1, 2, 3])
-@pytest.mark.parametrize("command", ["ao", "render", "tf random", "dataset build", "train"])
+@pytest.mark.parametrize("command", ALL)
 def test_a_kill_before_any_commit_leaves_only_whole_files_and_a_rerun_succeeds(
     work, dvao, monkeypatch, command, n
 ):
