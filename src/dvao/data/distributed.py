@@ -9,24 +9,27 @@ paths but no shared output folder, and the atomic-write and resume guarantees of
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Iterator
 
 from dvao.data.build_item import Result, Task
 from dvao.data.workers import run_task, set_worker_threads
 from dvao.errors import DvaoError
 
+CONNECT_TIMEOUT = 30.0
+"""Seconds to wait for a Dask scheduler to answer."""
 
-def run_dask(
-    tasks: list[Task], address: str | None = None, workers: int = 1, threads_per_worker: int = 1
-) -> Iterator[Result]:
-    """Yield one :class:`Result` per task as the cluster finishes them (in completion order)."""
+
+@contextlib.contextmanager
+def dask_client(address: str | None, workers: int = 1, threads_per_worker: int = 1):
+    """A ``dask.distributed.Client`` of the scheduler at ``address``, or of a
+    :class:`LocalCluster` of ``workers`` processes when None; closed (with its cluster) after."""
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, LocalCluster
     except ImportError:
         raise DvaoError(
             "the dask engine needs the 'distributed' package (pip install distributed)"
         ) from None
-
     cluster = None
     try:
         if address is None:
@@ -38,28 +41,35 @@ def run_dask(
             )
             client = Client(cluster)
         else:
-            client = Client(address, timeout=30)
+            client = Client(address, timeout=CONNECT_TIMEOUT)
     except (OSError, TimeoutError) as exc:
         if cluster is not None:
             cluster.close()
         raise DvaoError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     try:
-        client.run(set_worker_threads, threads_per_worker)
-        # pure=False: every task runs even if two had equal arguments (they never do).
-        futures = client.map(run_task, tasks, pure=False)
-        for fut in as_completed(futures):
-            yield fut.result()
-            fut.release()
+        yield client
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
 
 
-# --------------------------------------------------------------- learned AO in bricks on Dask
-CONNECT_TIMEOUT = 30.0
-"""Seconds to wait for a Dask scheduler to answer."""
+def run_dask(
+    tasks: list[Task], address: str | None = None, workers: int = 1, threads_per_worker: int = 1
+) -> Iterator[Result]:
+    """Yield one :class:`Result` per task as the cluster finishes them (in completion order)."""
+    with dask_client(address, workers, threads_per_worker) as client:
+        from dask.distributed import as_completed
 
+        client.run(set_worker_threads, threads_per_worker)
+        # pure=False: every task runs even if two had equal arguments (they never do).
+        futures = client.map(run_task, tasks, pure=False)
+        for fut in as_completed(futures):
+            yield fut.result()
+            fut.release()
+
+
+# --------------------------------------------------------------- learned AO in bricks on Dask
 IN_FLIGHT_PER_WORKER = 2
 """Bricks sent ahead per worker: enough to keep each busy, few enough that the client holds only
 a few bricks' data at a time."""
@@ -74,26 +84,9 @@ def run_bricks_on_dask(fn, inputs_of, parts, out, address=None, progress=None, c
     """
     from dvao.ao import Cancelled
 
-    try:
-        from dask.distributed import Client, LocalCluster, wait
-    except ImportError:
-        raise DvaoError(
-            "the dask engine needs the 'distributed' package (pip install distributed)"
-        ) from None
-    cluster = None
-    try:
-        if address is None:
-            cluster = LocalCluster(
-                n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-            )
-            client = Client(cluster)
-        else:
-            client = Client(address, timeout=CONNECT_TIMEOUT)
-    except (OSError, TimeoutError) as exc:
-        if cluster is not None:
-            cluster.close()
-        raise DvaoError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
-    try:
+    with dask_client(address, workers=2) as client:
+        from dask.distributed import wait
+
         ahead = IN_FLIGHT_PER_WORKER * max(1, len(client.scheduler_info()["workers"]))
         todo, running, finished = list(parts), {}, 0
         while todo or running:
@@ -110,8 +103,4 @@ def run_bricks_on_dask(fn, inputs_of, parts, out, address=None, progress=None, c
                     progress(finished, len(parts))
             if cancel is not None and cancel():
                 raise Cancelled("cancelled")
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
     return out
