@@ -48,6 +48,31 @@ def write_png(path: Path, rgb: np.ndarray) -> None:
     save_png(rgb, path)
 
 
+def _run_page_script(script: str, config, name: str, timeout: int):
+    """Serve the built-in sample with ``config``, run ``frontend/SCRIPT URL ARTIFACTS`` in node;
+    its log and JSON answer go to ``ARTIFACTS/NAME-log.txt`` and ``NAME.json``. Returns the
+    answer and the server's AO events."""
+    sess = session.Session.open(None, config)
+    srv, _ = server.serve_in_thread(sess, server.ServerConfig(session=config))
+    try:
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        run = subprocess.run(
+            ["node", script, srv.url, str(ARTIFACTS)],
+            cwd=FRONTEND,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+        )
+        (ARTIFACTS / f"{name}-log.txt").write_text(run.stderr)
+        assert run.returncode == 0, run.stderr[-3000:]
+        out = json.loads(run.stdout.strip().splitlines()[-1])
+        (ARTIFACTS / f"{name}.json").write_text(json.dumps(out, indent=2))
+        return out, sess.jobs.events(0)[0]
+    finally:
+        srv.shutdown()
+        srv.server_close()
+
+
 @pytest.mark.e2e
 def test_viewer_end_to_end_in_headless_chromium():
     why = _missing()
@@ -182,24 +207,7 @@ def test_viewer_first_use_in_headless_chromium():
         pytest.skip(why)
     # A 64³ AO grid and the 512-ray ground truth: seconds per run, so progress events arrive.
     config = session.SessionConfig(max_ao=64, gt_rays=512)
-    sess = session.Session.open(None, config)
-    srv, _ = server.serve_in_thread(sess, server.ServerConfig(session=config))
-    try:
-        ARTIFACTS.mkdir(parents=True, exist_ok=True)
-        run = subprocess.run(
-            ["node", "e2e_first_use.mjs", srv.url, str(ARTIFACTS)],
-            cwd=FRONTEND,
-            capture_output=True,
-            text=True,
-            timeout=400,
-        )
-        (ARTIFACTS / "first-use-log.txt").write_text(run.stderr)
-        assert run.returncode == 0, run.stderr[-3000:]
-        out = json.loads(run.stdout.strip().splitlines()[-1])
-        (ARTIFACTS / "first-use.json").write_text(json.dumps(out, indent=2))
-    finally:
-        srv.shutdown()
-        srv.server_close()
+    out, _ = _run_page_script("e2e_first_use.mjs", config, "first-use", timeout=400)
     assert out["errors"] == [], out["errors"]
     steps = out["steps"]
 
@@ -276,23 +284,7 @@ def test_a_reload_shows_no_earlier_pages_ao_in_headless_chromium():
         pytest.skip(why)
     # A 48³ AO grid whose 128-ray ground truth takes a few seconds: it finishes after the reload.
     config = session.SessionConfig(max_ao=48, gt_rays=128)
-    sess = session.Session.open(None, config)
-    srv, _ = server.serve_in_thread(sess, server.ServerConfig(session=config))
-    try:
-        ARTIFACTS.mkdir(parents=True, exist_ok=True)
-        run = subprocess.run(
-            ["node", "e2e_reload.mjs", srv.url, str(ARTIFACTS)],
-            cwd=FRONTEND,
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
-        assert run.returncode == 0, run.stderr[-3000:]
-        out = json.loads(run.stdout.strip().splitlines()[-1])
-        events = sess.jobs.events(0)[0]
-    finally:
-        srv.shutdown()
-        srv.server_close()
+    out, events = _run_page_script("e2e_reload.mjs", config, "reload", timeout=300)
     assert out["errors"] == [], out["errors"]
     assert out["steps"]["before"]["shown"]["method"] == "lao"
     after = out["steps"]["after"]
