@@ -73,10 +73,18 @@ def _run_once(volume: Path, tf: str, method: str, out: Path, brick: int | None) 
 def run(args: argparse.Namespace) -> int:
     from dvao.bench._method import machine_info
     from dvao.bench.quality import ground_truth, score
+    from dvao.cli._common import check_output_folder, check_outputs
     from dvao.cli._tf_args import tf_for_volume
     from dvao.tf import lookup
     from dvao.volume import load_volume, read_volume
 
+    inputs = [args.volume, args.tf if Path(args.tf).exists() else None]
+    check_outputs([args.json], inputs)  # no output may replace an input
+    check_output_folder(args.work, inputs)
+    for name in ("grid", "repeats"):
+        values = args.grid if name == "grid" else [args.repeats]
+        if any(v < (8 if name == "grid" else 1) for v in values):
+            raise DvaoError(f"--{name} must be at least {8 if name == 'grid' else 1}")
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
     source = read_volume(args.volume)  # data units: the TF reads every grid the same way
