@@ -177,9 +177,9 @@ def predict_ao(
 
 
 DEFAULT_BRICK = 256
-"""Largest brick edge (voxels, halo included) of the learned AO's network: 256³ voxels take about
-3.5 GB of activations in float32 (BENCHMARKS.md, "Learned AO at scale"); larger volumes run in
-bricks."""
+"""Largest brick edge (voxels, halo included) of the learned AO's network; larger volumes run in
+bricks. In float32 on the CPU one piece takes about 220 bytes per voxel (BENCHMARKS.md, "Learned
+AO at scale"), so a 256³ brick about 3.7 GB."""
 
 
 def check_brick(brick: int) -> int:
@@ -245,6 +245,8 @@ class Denoiser:
         from dvao.tf import lookup
         from dvao.volume.bricks import apply_in_bricks, brick_core_for, bricks
 
+        if engine not in ("local", "dask"):
+            raise DvaoError(f"unknown engine {engine!r}; use local or dask")
         lut = tf.lookup_table(TEXELS)
         hint = monte_carlo_ao(
             volume.data,
@@ -278,7 +280,7 @@ class Denoiser:
 
             out = np.empty(volume.shape, np.float32)
             ao = run_bricks_on_dask(_denoise_brick, inputs, parts, out, address, done, cancel)
-        elif engine == "local":
+        else:
 
             def run(b) -> np.ndarray:
                 if cancel is not None and cancel():
@@ -286,8 +288,6 @@ class Denoiser:
                 return self.network(lookup(lut, volume.data[b.outer_slices]), hint[b.outer_slices])
 
             ao = apply_in_bricks(run, parts, np.empty(volume.shape, np.float32), progress=done)
-        else:
-            raise DvaoError(f"unknown engine {engine!r}; use local or dask")
         meter.close()
         if not np.isfinite(ao).all():
             raise DvaoError(f"{self.path}: the model produced non-finite AO")

@@ -235,6 +235,7 @@ class AOJobs:
         last_emit = [start]
         fraction: list[float | None] = [None]
         estimate = self._took.get(method)
+        mode = stage_mode(method)[0]
 
         def tick() -> None:
             now = time.perf_counter()
@@ -248,7 +249,7 @@ class AOJobs:
                         method,
                         "progress",
                         seconds=now - start,
-                        message=f"{stage_mode(method)[0]} AO: {now - start:.1f} s",
+                        message=f"{mode} AO: {now - start:.1f} s",
                         extra={"fraction": fraction[0], "estimate": estimate},
                     )
 
@@ -270,6 +271,7 @@ class AOJobs:
             return self._job != job
 
         for i, method in enumerate(stages):
+            mode, preview = stage_mode(method)
             last = i == len(stages) - 1
             with self._cond:
                 if stale():
@@ -312,8 +314,8 @@ class AOJobs:
                     "done",
                     seconds=seconds,
                     grid=ao.shape,
-                    message=f"{stage_mode(method)[0]} AO in {seconds:.2f} s"
-                    + (" (preview grid)" if stage_mode(method)[1] else ""),
+                    message=f"{mode} AO in {seconds:.2f} s"
+                    + (" (preview grid)" if preview else ""),
                     final=last,
                     result=ao,
                 )

@@ -4,12 +4,15 @@
 an axis is longer than ``max_display`` voxels.
 
 *AO grid.* AO is computed on the volume resized so that its longest physical axis has at most
-``max_ao`` voxels (default 64) and its voxels are near-cubic in mm, never finer than the scan's
+``max_ao`` voxels (default 256) and its voxels are near-cubic in mm, never finer than the scan's
 (:func:`dvao.volume.grid.extent_grid_shape`: a 46 × 512 × 512 CT at 3 × 0.84 × 0.84 mm gets
-21 × 64 × 64), on the same world box, following the ground-truth spec's rules for other
+46 × 256 × 256, and 21 × 64 × 64 at ``max_ao = 64``), on the same world box, following the ground-truth spec's rules for other
 resolutions: the world unit and the ray length stay those of the original volume (``unit`` =
 min original spacing, ``diagonal`` = original box diagonal), and the ground truth's step grows to
 half an AO-grid voxel with opacity correction. The UI says when the AO grid is reduced.
+
+*Preview grid.* Where the AO grid is larger than ``preview_ao`` (default 64), each edit's mode
+runs on that coarser grid first (:data:`dvao.viewer.jobs.PREVIEW` stages), then on the AO grid.
 """
 
 from __future__ import annotations
@@ -44,8 +47,7 @@ class SessionConfig:
     of every edit lives on."""
     preview_ao: int = 64
     """Longest axis of the preview grid: where the AO grid is finer, each edit's mode runs here
-    first (LAO in ~0.3 s, the learned AO in about 1 s on two CPU cores) and is replaced by the AO
-    grid's answer; 0 = no preview."""
+    first and is replaced by the AO grid's answer; 0 = no preview."""
     max_display: int = 256
     """Longest axis of the intensity texture, in voxels."""
     lao_preset: str = "lao-32"
