@@ -58,14 +58,14 @@ class FullDisk:
 
 @pytest.fixture
 def full_disk(tmp_path):
-    """A 4 MiB tmpfs mounted for the test (root only: skipped where mounting is not allowed)."""
+    """A 32 MiB tmpfs mounted for the test (root only: skipped where mounting is not allowed)."""
     import subprocess
 
     mount = tmp_path / "full"
     mount.mkdir()
     ok = os.geteuid() == 0 and (
         subprocess.run(
-            ["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(mount)], capture_output=True
+            ["mount", "-t", "tmpfs", "-o", "size=32m", "tmpfs", str(mount)], capture_output=True
         ).returncode
         == 0
     )

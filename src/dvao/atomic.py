@@ -71,14 +71,44 @@ def atomic_path(
     mode = 0o666 & ~_umask()
     os.chmod(tmp_path, mode)  # mkstemp makes 0600; outputs get the usual mode
     try:
-        yield tmp_path
-        os.chmod(tmp_path, mode)  # the writer may have replaced the file (safetensors: 0600)
-        _fsync(tmp_path)
+        try:
+            yield tmp_path
+            os.chmod(tmp_path, mode)  # the writer may have replaced the file (safetensors: 0600)
+            _fsync(tmp_path)
+        except OSError as exc:  # name the output, not the temporary (or nothing, as torch does)
+            if exc.filename not in (None, str(tmp_path)) or exc.errno is None:
+                raise
+            raise OSError(exc.errno, f"cannot write {path}: {exc.strerror or exc}") from exc
         if verify is not None:
             verify(tmp_path)
         os.replace(tmp_path, path)
     finally:
         tmp_path.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def set_aside(path: str | os.PathLike) -> Iterator[None]:
+    """Move ``path`` (when it exists) to a hidden temporary name for the block: put back when the
+    block raises, deleted when it succeeds.
+
+    For a record that describes another file: set the old record aside, commit the file, then
+    commit the new record; a kill in between leaves the file without a record (the aside is a stale
+    temporary that :func:`remove_stale_temporaries` deletes), never beside the record of the file
+    it replaced.
+    """
+    path = Path(path)
+    aside = path.with_name(f".{path.name}.part-{os.getpid()}-aside")
+    try:
+        os.rename(path, aside)  # a move, not a commit (commits are the os.replace calls)
+    except FileNotFoundError:
+        yield
+        return
+    try:
+        yield
+    except BaseException:
+        os.rename(aside, path)
+        raise
+    aside.unlink(missing_ok=True)
 
 
 def _fsync(path: Path) -> None:

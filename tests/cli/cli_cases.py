@@ -1,9 +1,11 @@
 """Helpers of the command-line tests: a 16³ sphere, a DICOM series writer, file snapshots and
-the one-line-error check."""
+the one-line-error check, and the kill-before-the-N-th-commit of the fault tests."""
 
 from __future__ import annotations
 
 import hashlib
+import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -101,3 +103,50 @@ def make_dataset(folder: Path, volumes: int = 3, tfs: int = 2, n: int = 16) -> P
 
 TRAIN = ["--filters", "4", "--max-filters", "8", "--threads", "1", "--no-progress"]
 """Options of a tiny, quick ``dvao train``."""
+
+
+class Killed(BaseException):
+    """Stands for SIGKILL: nothing of the command's own error handling catches it."""
+
+
+class KillAtCommit:
+    """``os`` for dvao.atomic, whose ``replace`` (the commit of one file) dies at call ``n``."""
+
+    def __init__(self, n: int) -> None:
+        self.n, self.calls = n, 0
+
+    def __getattr__(self, name):
+        return getattr(os, name)
+
+    def replace(self, src, dst):
+        self.calls += 1
+        if self.calls == self.n:
+            raise Killed(f"killed before committing {dst}")
+        return os.replace(src, dst)
+
+
+def readable(path: Path) -> None:
+    """Raise unless ``path`` (a final name, not a temporary) reads back whole."""
+    from dvao.render.image import read_png
+    from dvao.volume import read_volume
+
+    name = path.name
+    if name.endswith((".json", ".jsonl")):
+        text = path.read_text(encoding="utf-8")
+        for line in text.splitlines() if name.endswith(".jsonl") else [text]:
+            if line.strip():
+                json.loads(line)
+    elif name.endswith(".png"):
+        read_png(path)
+    elif name.endswith(".safetensors"):
+        from safetensors import safe_open
+
+        with safe_open(str(path), framework="numpy") as f:
+            for key in f.keys():
+                f.get_tensor(key)
+    elif name.endswith((".nrrd", ".nii.gz", ".nii", ".mha", ".npy")):
+        read_volume(path)
+
+
+def final_files(folder: Path) -> list[Path]:
+    return [p for p in folder.rglob("*") if p.is_file() and ".part-" not in str(p)]

@@ -11,59 +11,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_cases import make_dataset
+from cli_cases import KillAtCommit, Killed, final_files, make_dataset, readable
 
 from dvao import atomic as atomic_module
 from dvao.samples import SAMPLE_VOLUME
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
-
-
-class _Killed(BaseException):
-    """Stands for SIGKILL: nothing of the command's own error handling catches it."""
-
-
-class _KillAtCommit:
-    """``os`` for dvao.atomic, whose ``replace`` (the commit of one file) dies at call ``n``."""
-
-    def __init__(self, n: int) -> None:
-        self.n, self.calls = n, 0
-
-    def __getattr__(self, name):
-        return getattr(os, name)
-
-    def replace(self, src, dst):
-        self.calls += 1
-        if self.calls == self.n:
-            raise _Killed(f"killed before committing {dst}")
-        return os.replace(src, dst)
-
-
-def _readable(path: Path) -> None:
-    """Raise unless ``path`` (a final name, not a temporary) reads back whole."""
-    from dvao.render.image import read_png
-    from dvao.volume import read_volume
-
-    name = path.name
-    if name.endswith((".json", ".jsonl")):
-        text = path.read_text(encoding="utf-8")
-        for line in text.splitlines() if name.endswith(".jsonl") else [text]:
-            if line.strip():
-                json.loads(line)
-    elif name.endswith(".png"):
-        read_png(path)
-    elif name.endswith(".safetensors"):
-        from safetensors import safe_open
-
-        with safe_open(str(path), framework="numpy") as f:
-            for key in f.keys():
-                f.get_tensor(key)
-    elif name.endswith((".nrrd", ".nii.gz", ".nii", ".mha", ".npy")):
-        read_volume(path)
-
-
-def _final_files(folder: Path) -> list[Path]:
-    return [p for p in folder.rglob("*") if p.is_file() and ".part-" not in str(p)]
 
 
 def _commands(w: Path) -> dict[str, list]:
@@ -115,23 +68,23 @@ def test_a_kill_before_any_commit_leaves_only_whole_files_and_a_rerun_succeeds(
 ):
     argv = _commands(work)[command]
     (work / "out").mkdir(exist_ok=True)
-    killer = _KillAtCommit(n)
+    killer = KillAtCommit(n)
     monkeypatch.setattr(atomic_module, "os", killer)
     try:
         rc, _, err = dvao(*argv)
-    except _Killed:
+    except Killed:
         rc = None
     monkeypatch.setattr(atomic_module, "os", os)
     if rc is not None:  # the command committed fewer than n files: nothing to interrupt
         assert rc == 0, err
         assert killer.calls < n
         return
-    for path in _final_files(work / "out"):
-        _readable(path)
+    for path in final_files(work / "out"):
+        readable(path)
     rc, _, err = dvao(*argv)
     assert rc == 0, err
-    for path in _final_files(work / "out"):
-        _readable(path)
+    for path in final_files(work / "out"):
+        readable(path)
 
 
 def test_a_killed_ao_reruns_to_the_same_volume(work, dvao, monkeypatch):
@@ -141,9 +94,33 @@ def test_a_killed_ao_reruns_to_the_same_volume(work, dvao, monkeypatch):
     from dvao.volume import read_volume
 
     reference = read_volume(work / "out" / "ao.nrrd").data
-    monkeypatch.setattr(atomic_module, "os", _KillAtCommit(2))  # the volume lands, the sidecar not
-    with pytest.raises(_Killed):
+    monkeypatch.setattr(atomic_module, "os", KillAtCommit(2))  # the volume lands, the sidecar not
+    with pytest.raises(Killed):
         dvao(*argv)
     monkeypatch.setattr(atomic_module, "os", os)
     assert dvao(*argv)[0] == 0
     np.testing.assert_array_equal(read_volume(work / "out" / "ao.nrrd").data, reference)
+
+
+def test_a_kill_between_an_ao_volume_and_its_sidecar_never_pairs_it_with_another_runs_record(
+    work, dvao, monkeypatch
+):
+    argv = _commands(work)["ao"]
+    (work / "out").mkdir()
+    assert dvao(*argv, "--method", "mc-4")[0] == 0
+    sidecar = work / "out" / "ao.nrrd.json"
+    assert json.loads(sidecar.read_text())["method"] == "mc-4"
+    monkeypatch.setattr(atomic_module, "os", KillAtCommit(2))  # the volume lands, the sidecar not
+    with pytest.raises(Killed):
+        dvao(*argv, "--method", "mc-8")
+    monkeypatch.setattr(atomic_module, "os", os)
+    from dvao.volume import read_volume
+
+    read_volume(work / "out" / "ao.nrrd")  # the mc-8 volume, whole
+    assert not sidecar.exists()  # no record rather than mc-4's
+    monkeypatch.setattr(atomic_module, "os", KillAtCommit(1))  # the volume does not land
+    with pytest.raises(Killed):
+        dvao(*argv, "--method", "mc-4")
+    monkeypatch.setattr(atomic_module, "os", os)
+    assert dvao(*argv, "--method", "mc-4")[0] == 0
+    assert json.loads(sidecar.read_text())["method"] == "mc-4"

@@ -62,7 +62,9 @@ def _run_once(volume: Path, tf: str, method: str, out: Path, brick: int | None) 
     wall = time.perf_counter() - t0
     lines = proc.stderr.strip().splitlines()
     if proc.returncode != 0 or not lines or not lines[-1].startswith("peak_kib "):
-        raise DvaoError(f"dvao ao --method {method} failed: {' '.join(lines[-2:])}")
+        said = [line for line in lines if not line.startswith("peak_kib ")]
+        reason = said[-1].removeprefix("dvao: error: ") if said else f"status {proc.returncode}"
+        raise DvaoError(f"dvao ao --method {method} failed: {reason}")
     record = json.loads(proc.stdout)
     peak = int(lines[-1].split()[1])
     if peak < 0:

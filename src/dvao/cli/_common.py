@@ -304,11 +304,14 @@ def write_ao_output(volume, ao, path, record: dict[str, Any]) -> None:
     The sidecar holds the method, settings, seeds and timings that made the volume, for every
     output format (``.npy`` has no room for them inside). AO that is not finite everywhere (a model
     with NaN weights, say) is refused: the output is documented as float32 in ``[0, 1]``.
-    Temporaries that a killed earlier write of this output left behind are removed first.
+    Temporaries that a killed earlier write of this output left behind are removed first. The new
+    sidecar is written before the volume, the old one set aside while the volume is committed
+    (:func:`dvao.atomic.set_aside`): a kill between the two commits leaves a volume without a
+    record, never a volume beside the record of another run.
     """
     import numpy as np
 
-    from dvao.atomic import atomic_write_text, remove_stale_temporaries
+    from dvao.atomic import atomic_path, remove_stale_temporaries, set_aside
     from dvao.volume.io import write_volume
 
     bad = int(np.size(ao) - np.count_nonzero(np.isfinite(ao)))
@@ -318,8 +321,9 @@ def write_ao_output(volume, ao, path, record: dict[str, Any]) -> None:
             "nothing was written"
         )
     path = Path(path)
-    remove_stale_temporaries(path.parent, [f.name for f in volume_output(path)])
-    write_volume(volume.with_data(ao, ao=record), path)
-    atomic_write_text(
-        str(path) + ".json", json.dumps(record, indent=2, default=json_default) + "\n"
-    )
+    sidecar = Path(str(path) + ".json")
+    remove_stale_temporaries(path.parent, [f.name for f in volume_output(path)] + [sidecar.name])
+    with atomic_path(sidecar) as tmp:  # written first: a full disk shows before anything moves
+        tmp.write_text(json.dumps(record, indent=2, default=json_default) + "\n", encoding="utf-8")
+        with set_aside(sidecar):
+            write_volume(volume.with_data(ao, ao=record), path)
