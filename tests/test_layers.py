@@ -12,7 +12,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 LAYERS = {
     "base": ("errors", "atomic", "serialize", "resources", "samples", "_version", "timing"),
     "compute": ("volume", "tf", "ao", "nn", "metrics", "render"),
-    "orchestration": ("models", "data", "train", "infer", "compare"),
+    "orchestration": ("models", "data", "train", "infer", "outofcore", "compare"),
     "edges": ("cli", "viewer", "bench", "api"),
 }
 """Lowest first. ``api`` (the notebook functions that ``import dvao`` hands on) is a way in, as the

@@ -17,7 +17,7 @@ Layers (imports point downwards only; ``tests/test_layers.py`` checks it):
 - compute: :mod:`dvao.volume`, :mod:`dvao.tf`, :mod:`dvao.ao`, :mod:`dvao.nn`,
   :mod:`dvao.metrics`, :mod:`dvao.render`
 - orchestration: :mod:`dvao.models`, :mod:`dvao.data`, :mod:`dvao.train`, :mod:`dvao.infer`,
-  :mod:`dvao.compare`
+  :mod:`dvao.outofcore`, :mod:`dvao.compare`
 - edges: :mod:`dvao.cli`, :mod:`dvao.viewer`, :mod:`dvao.bench`, :mod:`dvao.api` and this
   package face
 """

@@ -86,6 +86,64 @@ def atomic_path(
         tmp_path.unlink(missing_ok=True)
 
 
+def _fsync_tree(folder: Path) -> None:
+    for p in sorted(folder.rglob("*")):
+        if p.is_file() and not p.is_symlink():
+            _fsync(p)
+
+
+def commit_folder(src: str | os.PathLike, dst: str | os.PathLike) -> None:
+    """Put the finished folder ``src`` (beside ``dst``) under the name ``dst``.
+
+    A folder cannot be renamed over a non-empty one, so an existing ``dst`` is first moved to a
+    hidden name, then ``src`` is renamed (the commit), then the old one is deleted: a kill between
+    the two renames leaves the old output under the hidden ``.NAME.part-PID-replaced`` name.
+    """
+    src, dst = Path(src), Path(dst)
+    _fsync_tree(src)
+    old = None
+    if dst.exists() or dst.is_symlink():
+        old = dst.with_name(f".{dst.name}.part-{os.getpid()}-replaced")
+        os.rename(dst, old)
+    try:
+        os.replace(src, dst)
+    except BaseException:
+        if old is not None and not dst.exists():
+            os.rename(old, dst)
+        raise
+    if old is not None:
+        if old.is_dir() and not old.is_symlink():
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            old.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def atomic_folder(
+    path: str | os.PathLike, verify: Callable[[Path], None] | None = None
+) -> Iterator[Path]:
+    """Yield a temporary folder beside ``path`` (a folder format: ``.zarr``) that replaces it on
+    success (:func:`commit_folder`), after ``verify(tmp)`` when given; on failure it is deleted
+    and ``path`` left as it was."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.part-{os.getpid()}-", dir=path.parent))
+    os.chmod(tmp, 0o777 & ~_umask())
+    try:
+        try:
+            yield tmp
+        except OSError as exc:
+            if exc.errno is None:
+                raise
+            raise OSError(exc.errno, f"cannot write {path}: {exc.strerror or exc}") from exc
+        if verify is not None:
+            verify(tmp)
+        commit_folder(tmp, path)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
 @contextlib.contextmanager
 def set_aside(path: str | os.PathLike) -> Iterator[None]:
     """Move ``path`` (when it exists) to a hidden temporary name for the block: put back when the

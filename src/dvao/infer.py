@@ -228,70 +228,146 @@ class Denoiser:
         engine: str = "local",
         address: str | None = None,
     ) -> np.ndarray:
-        """AO on ``volume``'s grid (normalised volume, normalised-space TF).
+        """AO on ``volume``'s grid (normalised volume, normalised-space TF): :meth:`run` with the
+        volume, the hint and the output in memory."""
+        data = volume.data
+        out = np.empty(volume.shape, np.float32)
+        hint = np.empty(volume.shape, np.float32)
+        return self.run(
+            lambda slices: data[slices],
+            volume.shape,
+            volume.spacing,
+            tf,
+            out,
+            hint,
+            progress=progress,
+            cancel=cancel,
+            brick=brick,
+            engine=engine,
+            address=address,
+        )
 
-        The hint is marched on the whole grid; the network runs on bricks of at most
+    def run(
+        self,
+        read,
+        shape: tuple[int, int, int],
+        spacing: tuple[float, float, float],
+        tf: TransferFunction,
+        out,
+        hint,
+        *,
+        progress=False,
+        cancel=None,
+        brick: int = DEFAULT_BRICK,
+        engine: str = "local",
+        address: str | None = None,
+        journal=None,
+        slab: int | None = None,
+    ):
+        """AO of a volume read box by box, into ``out``.
+
+        ``read(slices)`` gives the normalised intensities of a box; ``out`` and ``hint`` take
+        slice assignment (NumPy arrays, memory maps, zarr arrays). The hint is marched slab by
+        slab (:func:`dvao.ao.monte_carlo_ao_in_slabs`: each slab reads the rays' reach beyond
+        it, and the values are the whole grid's); the network runs on bricks of at most
         ``brick``³ voxels, halo included (:mod:`dvao.volume.bricks`), whose halo holds the
-        network's whole reach (:attr:`dvao.nn.denoiser.AODenoiser.brick_halo`), so the result
-        is the one-piece result and memory is one brick's. A volume that fits one brick runs
-        in one piece. ``engine="dask"`` sends the bricks to the Dask scheduler at ``address``
-        (a local cluster when None; :func:`dvao.data.distributed.run_bricks_on_dask`): each
-        worker loads the model itself (the same path must exist there) and runs
-        :meth:`network`, so with the same torch thread count the result is the same bit for
-        bit.
+        network's whole reach (:attr:`dvao.nn.denoiser.AODenoiser.brick_halo`), so the result is
+        the one-piece result and memory is one slab's or one brick's. ``engine="dask"`` sends
+        the bricks to the Dask scheduler at ``address`` (a local cluster when None;
+        :func:`dvao.data.distributed.run_bricks_on_dask`): each worker loads the model itself
+        (the same path must exist there) and runs :meth:`network`, so with the same torch thread
+        count the result is the same bit for bit. ``journal`` (optional) records finished slabs
+        and bricks and says which are finished already (``slab_done(z0, z1)``,
+        ``mark_slab(z0, z1)``, ``brick_done(brick)``, ``mark_brick(brick)``, ``opaque``): a
+        resumed run does only the rest. ``slab``: slices per hint slab (default
+        :func:`dvao.ao.monte_carlo.slab_for`: the whole depth when it fits 1 GiB). Returns ``out``.
         """
-        from dvao.ao import GROUND_TRUTH, Cancelled, monte_carlo_ao
+        from dvao.ao import GROUND_TRUTH, Cancelled, monte_carlo_ao_in_slabs
         from dvao.ao._slabs import ProgressMeter
+        from dvao.ao.monte_carlo import slab_for
         from dvao.tf import lookup
         from dvao.volume.bricks import apply_in_bricks, brick_core_for, bricks
 
         if engine not in ("local", "dask"):
             raise DvaoError(f"unknown engine {engine!r}; use local or dask")
         lut = tf.lookup_table(TEXELS)
-        hint = monte_carlo_ao(
-            volume.data,
-            lut,
-            volume.spacing,
-            GROUND_TRUTH.replace(rays=self.hint_rays, step=self.hint_step),
-            device=self.device,
-            progress=progress,
-            cancel=cancel,
-        )
+        settings = GROUND_TRUTH.replace(rays=self.hint_rays, step=self.hint_step)
         low, high = self.model.brick_halo
         halo, align = max(low, high), self.model.multiple
-        core = brick_core_for(volume.shape, halo, check_brick(brick) ** 3, align)
-        parts = bricks(volume.shape, core, halo, align)
-        if not any(lookup(lut, volume.data[b.core_slices]).any() for b in parts):
-            return hint  # nothing occludes: the hint is exact (AO = 1)
+        core = brick_core_for(shape, halo, check_brick(brick) ** 3, align)
+        parts = bricks(shape, core, halo, align)
+        slab = slab or slab_for(shape, spacing, settings)
+        slabs = -(-shape[0] // slab)
         meter = ProgressMeter(
-            progress if len(parts) > 1 else False, len(parts), desc="bricks", unit="brick"
+            progress, slabs + len(parts), desc="learned AO (hint slabs, bricks)", unit="part"
         )
+        opaque = [bool(journal.opaque) if journal is not None else False]
+        every = (slice(None), slice(None))
 
-        def done(_done: int, _total: int) -> None:
+        def read_slab(z0: int, z1: int) -> np.ndarray:
+            part = np.ascontiguousarray(read((slice(z0, z1), *every)), np.float32)
+            opaque[0] = opaque[0] or bool(lookup(lut, part).any())
+            return part
+
+        def slab_stored(z0: int, z1: int) -> None:
             meter.update(1)
+            if journal is not None:
+                journal.mark_slab(z0, z1, opaque[0])
 
-        if engine == "dask":
-            from dvao.data.distributed import run_bricks_on_dask
+        try:
+            monte_carlo_ao_in_slabs(
+                read_slab,
+                shape,
+                lut,
+                spacing,
+                settings,
+                hint,
+                slab=slab,
+                skip=journal.slab_done if journal is not None else None,
+                done=slab_stored,
+                cancel=cancel,
+                device=self.device,
+            )
+            if journal is not None:
+                opaque[0] = opaque[0] or bool(journal.opaque)
+            if not opaque[0]:  # nothing occludes: the hint is exact (AO = 1)
+                for z0 in range(0, shape[0], slab):
+                    out[z0 : z0 + slab] = hint[z0 : z0 + slab]
+                return out
+            todo = [b for b in parts if journal is None or not journal.brick_done(b)]
+            meter.update(len(parts) - len(todo))
+
+            def stored(b) -> None:
+                if journal is not None:
+                    journal.mark_brick(b)
+
+            def done(_done: int, _total: int) -> None:
+                meter.update(1)
 
             def inputs(b) -> tuple:
-                opacity = lookup(lut, volume.data[b.outer_slices])
-                hint_b = np.ascontiguousarray(hint[b.outer_slices])
-                return str(self.path), self.device, self.precision, opacity, hint_b
+                opacity = lookup(lut, np.asarray(read(b.outer_slices), np.float32))
+                return opacity, np.ascontiguousarray(hint[b.outer_slices], np.float32)
 
-            out = np.empty(volume.shape, np.float32)
-            ao = run_bricks_on_dask(_denoise_brick, inputs, parts, out, address, done, cancel)
-        else:
+            if engine == "dask":
+                from dvao.data.distributed import run_bricks_on_dask
 
-            def run(b) -> np.ndarray:
-                if cancel is not None and cancel():
-                    raise Cancelled("cancelled")
-                return self.network(lookup(lut, volume.data[b.outer_slices]), hint[b.outer_slices])
+                def remote(b) -> tuple:
+                    return (str(self.path), self.device, self.precision, *inputs(b))
 
-            ao = apply_in_bricks(run, parts, np.empty(volume.shape, np.float32), progress=done)
-        meter.close()
-        if not np.isfinite(ao).all():
-            raise DvaoError(f"{self.path}: the model produced non-finite AO")
-        return ao
+                run_bricks_on_dask(
+                    _denoise_brick, remote, todo, out, address, done, cancel, stored=stored
+                )
+            else:
+
+                def run(b) -> np.ndarray:
+                    if cancel is not None and cancel():
+                        raise Cancelled("cancelled")
+                    return _finite(self.network(*inputs(b)), self.path)
+
+                apply_in_bricks(run, todo, out, progress=done, stored=stored)
+        finally:
+            meter.close()
+        return out
 
     def network(self, opacity: np.ndarray, hint: np.ndarray) -> np.ndarray:
         """The network alone on one box: float32 AO from its opacity and hint (same shape)."""
@@ -311,6 +387,12 @@ class Denoiser:
         return out[0, 0].float().cpu().numpy()
 
 
+def _finite(ao: np.ndarray, path) -> np.ndarray:
+    if not np.isfinite(ao).all():
+        raise DvaoError(f"{path}: the model produced non-finite AO")
+    return ao
+
+
 @functools.lru_cache(maxsize=4)
 def _denoiser(model: str, device: str, precision: str) -> Denoiser:
     return Denoiser(model, device, precision)
@@ -319,7 +401,7 @@ def _denoiser(model: str, device: str, precision: str) -> Denoiser:
 def _denoise_brick(model: str, device: str, precision: str, opacity, hint, inner) -> np.ndarray:
     """One brick on a Dask worker: the network on its outer box (the model stays loaded in the
     worker process), its core back."""
-    return _denoiser(model, device, precision).network(opacity, hint)[inner]
+    return _finite(_denoiser(model, device, precision).network(opacity, hint)[inner], model)
 
 
 # --- one front door for every AO method ---------------------------------------------------------

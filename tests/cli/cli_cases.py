@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 
 import numpy as np
+
+from fault_injection import KillAtCommit, Killed  # noqa: F401 (the fault tests' names)
 
 N = 16
 
@@ -103,26 +104,6 @@ def make_dataset(folder: Path, volumes: int = 3, tfs: int = 2, n: int = 16) -> P
 
 TRAIN = ["--filters", "4", "--max-filters", "8", "--threads", "1", "--no-progress"]
 """Options of a tiny, quick ``dvao train``."""
-
-
-class Killed(BaseException):
-    """Stands for SIGKILL: nothing of the command's own error handling catches it."""
-
-
-class KillAtCommit:
-    """``os`` for dvao.atomic, whose ``replace`` (the commit of one file) dies at call ``n``."""
-
-    def __init__(self, n: int) -> None:
-        self.n, self.calls = n, 0
-
-    def __getattr__(self, name):
-        return getattr(os, name)
-
-    def replace(self, src, dst):
-        self.calls += 1
-        if self.calls == self.n:
-            raise Killed(f"killed before committing {dst}")
-        return os.replace(src, dst)
 
 
 def readable(path: Path) -> None:

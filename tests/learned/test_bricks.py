@@ -120,7 +120,7 @@ def test_the_front_door_in_bricks_equals_one_piece():
     ).ao
     assert one.min() < 0.9  # the TF occludes: the network's correction is at work
     assert np.abs(three - one).max() <= 1e-3
-    assert 3 in heard  # the brick phase reports its own progress (3 bricks)
+    assert 4 in heard  # the learned AO reports its parts: one hint slab and three bricks
 
 
 @pytest.mark.parametrize("brick", [0, 8, 5000, 64.0, True])

@@ -115,7 +115,8 @@ def test_bricks_on_dask_report_each_brick(cluster):
         address=cluster,
         progress=lambda d, t: heard.append((d, t)),
     )
-    assert (3, 3) in heard  # three bricks, each reported as it came back
+    # one hint slab, then three bricks, each reported as it came back
+    assert [d for d, t in heard if t == 4][-4:] == [1, 2, 3, 4]
 
 
 def test_the_dask_engine_is_for_the_learned_ao_and_needs_a_scheduler(monkeypatch):

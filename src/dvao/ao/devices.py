@@ -72,21 +72,31 @@ def march_on_device(
     progress: Progress,
     cancel: Callable[[], bool] | None,
     desc: str,
+    slices: tuple[int, int] | None = None,
 ) -> np.ndarray:
     """Run the marcher of ``device`` (see the module docstring): the one dispatch of Monte Carlo
-    and LAO. ``desc`` names the progress bar of the CPU kernel."""
+    and LAO. ``desc`` names the progress bar of the CPU kernel. ``slices=(k0, k1)``: the AO of
+    those slices only (the CPU kernel marches just them; the device backends march the whole
+    and return those slices)."""
     kw = dict(spread=spread, unit=unit, diagonal=diagonal, progress=progress, cancel=cancel)
     if device == "cpu":
         # Imported here: the device checks above are used by commands that never march (numba's
         # import and kernel cache cost ~0.2 s).
         from dvao.ao.numba_backend import march
 
-        return march(intensity, lut, spacing, settings, desc=desc, **kw)
+        return march(intensity, lut, spacing, settings, desc=desc, slices=slices, **kw)
     backend = backend_for(check_device(device))
     if backend == "triton":
         from dvao.ao.triton_backend import triton_march
 
-        return triton_march(intensity, lut, spacing, settings, device=device, **kw)
-    from dvao.ao.torch_backend import torch_march
+        out = triton_march(intensity, lut, spacing, settings, device=device, **kw)
+    else:
+        from dvao.ao.torch_backend import torch_march
 
-    return torch_march(intensity, lut, spacing, settings, device=device, **kw)
+        out = torch_march(intensity, lut, spacing, settings, device=device, **kw)
+    if slices is None:
+        return out
+    from dvao.ao.numba_backend import check_slices
+
+    k0, k1 = check_slices(slices, out.shape[0])
+    return np.ascontiguousarray(out[k0:k1])

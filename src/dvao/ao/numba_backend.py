@@ -50,6 +50,7 @@ from dvao.ao._slabs import Cancelled, Progress, ProgressMeter
 from dvao.ao.directions import ray_directions
 from dvao.ao.rays import ray_tables
 from dvao.ao.settings import AOSettings, check_inputs, corrected_lut, ray_geometry
+from dvao.errors import DvaoError
 
 _CACHE = not os.environ.get("DVAO_NO_AVX512")
 """Numba's cache does not see the build choice of :mod:`dvao.ao._simd`; the override compiles afresh."""
@@ -241,11 +242,12 @@ def _march_group(grid, rays, k, j0, ng, es, spread, occ, dark, light, dead):
 
 
 @njit(parallel=True, cache=_CACHE)
-def _march_groups(grid, rays, q0, q1, early_stop, spread, scratch, dead, out):
+def _march_groups(grid, rays, q0, q1, early_stop, spread, scratch, dead, out, k_out):
     """AO of the row groups ``q0 ≤ q < q1`` (group ``q``: slice ``q // G``, rows ``ROWS·(q % G) …``).
 
     ``grid``: a :class:`Grid`; ``rays``: :class:`~dvao.ao.rays.RayTables`; ``scratch`` float32
     ``[q1 − q0, 3, ROWS, W]`` and ``dead`` uint8 ``[q1 − q0, W / 16]`` are per-group buffers.
+    Slice ``k`` is written to ``out[k − k_out]``.
     """
     Y, X = grid.Y, grid.X
     es = np.float32(early_stop)
@@ -260,7 +262,17 @@ def _march_groups(grid, rays, q0, q1, early_stop, spread, scratch, dead, out):
         _march_group(grid, rays, k, j0, ng, es, spread, s[0], s[1], s[2], dead[r])
         for g in range(ng):
             for i in range(X):
-                out[k, j0 + g, i] = s[2, g, i] * inv
+                out[k - k_out, j0 + g, i] = s[2, g, i] * inv
+
+
+def check_slices(slices: tuple[int, int] | None, depth: int) -> tuple[int, int]:
+    """``(k0, k1)`` of a slice range within ``depth`` slices (``None``: all of them)."""
+    if slices is None:
+        return 0, depth
+    k0, k1 = (int(k) for k in slices)
+    if not 0 <= k0 < k1 <= depth:
+        raise DvaoError(f"slices must satisfy 0 <= k0 < k1 <= {depth}, got {tuple(slices)}")
+    return k0, k1
 
 
 def estimate_bytes(shape: tuple[int, int, int], rays: int, samples: int) -> int:
@@ -290,8 +302,14 @@ def march(
     progress: Progress,
     cancel: Callable[[], bool] | None,
     desc: str,
+    slices: tuple[int, int] | None = None,
 ) -> np.ndarray:
-    """Shared driver of the CPU kernel: validate, build tables, march chunk by chunk of rows."""
+    """Shared driver of the CPU kernel: validate, build tables, march chunk by chunk of rows.
+
+    ``slices=(k0, k1)``: only the AO of the slices ``k0 ≤ k < k1`` of ``intensity`` (shape
+    ``[k1 − k0, Y, X]``); each voxel's rays are the same as in the whole (see the module
+    docstring), so these are the very values the whole grid gives there.
+    """
     intensity, lut = check_inputs(intensity, lut)
     geo = ray_geometry(intensity.shape, spacing, settings, unit, diagonal)
     rays = ray_tables(intensity.shape, geo, ray_directions(settings))
@@ -305,18 +323,20 @@ def march(
     grid = vp[margin : margin + padded].reshape(Z + 2, Y + 2, X + 2)
     grid[1:-1, 1:-1, 1:-1] = intensity
     wcells = tile_cells(opaque_bits(grid, lut))
-    groups = Z * (-(-Y // ROWS))
+    k0, k1 = check_slices(slices, Z)
+    gy = -(-Y // ROWS)
+    groups = k1 * gy
     per_group = float(ROWS * X) * settings.rays * geo.samples
     chunk = max(2, min(groups, GROUPS_PER_CHUNK, int(SLAB_SAMPLES // max(per_group, 1.0))))
-    out = np.empty((Z, Y, X), np.float32)
+    out = np.empty((k1 - k0, Y, X), np.float32)
     width = -(-X // LANES) * LANES
     scratch = np.zeros((chunk, 3, ROWS, width), np.float32)
     dead = np.zeros((chunk, width // LANES), np.uint8)
     grid_args = Grid(vp, margin, wcells, lut, Z, Y, X)
-    meter = ProgressMeter(progress, Z * Y, desc=desc, unit="row")
+    meter = ProgressMeter(progress, (k1 - k0) * Y, desc=desc, unit="row")
     previous_chunksize = set_parallel_chunksize(1)  # dynamic: groups differ widely in work
     try:
-        for q0 in range(0, groups, chunk):
+        for q0 in range(k0 * gy, groups, chunk):
             if cancel is not None and cancel():
                 raise Cancelled(f"{desc} cancelled")
             q1 = min(groups, q0 + chunk)
@@ -330,6 +350,7 @@ def march(
                 scratch,
                 dead,
                 out,
+                k0,
             )
             meter.update(sum(min(ROWS, Y - (q % -(-Y // ROWS)) * ROWS) for q in range(q0, q1)))
     finally:

@@ -179,6 +179,13 @@ def run(args: argparse.Namespace) -> int:
     inputs = [args.volume, args.tf]
     if method != "auto" and method.family == "dvao":
         inputs.append(str(resolve_model(method.model or "default")))
+    from dvao.volume.zarr_store import is_zarr
+
+    if is_zarr(args.output) and _in_bricks(method):
+        from dvao.outofcore import resume_folder
+
+        check_outputs([*volume_output(args.output), resume_folder(args.output)], inputs)
+        return _run_to_zarr(args, method, brick, backend)
     check_outputs(volume_output(args.output), inputs)
     volume = volume_from_args(args, args.volume)
     auto = None
@@ -262,6 +269,114 @@ def run(args: argparse.Namespace) -> int:
         }
     )
     write_ao_output(volume, ao, out, record)
+    if args.json:
+        print_json(record)
+    return 0
+
+
+def _in_bricks(method) -> bool:
+    """Whether ``method`` writes a ``.zarr`` output slab by slab or brick by brick."""
+    if method == "auto":
+        return False
+    if method.family == "mc":
+        return not method.filter
+    if method.family == "dvao":
+        from dvao.infer import resolve_model
+        from dvao.models import model_kind
+
+        return model_kind(resolve_model(method.model or "default")) == "denoiser"
+    return False
+
+
+def _source(args: argparse.Namespace):
+    """The input, normalised: read box by box when it is a ``.zarr`` store, else whole."""
+    from dvao.cli._volume_args import volume_from_args
+    from dvao.errors import DvaoError
+    from dvao.volume.zarr_store import is_zarr, open_chunked
+
+    if not is_zarr(args.volume):
+        return volume_from_args(args, args.volume)
+    if args.npz_key:
+        raise DvaoError("--npz-key applies to .npz files only")
+    source = open_chunked(args.volume)
+    if args.window:
+        low, high = (float(v) for v in args.window)
+        if not high > low:
+            raise DvaoError(f"--window must be LOW < HIGH, got {low:g} {high:g}")
+        rule = "window"
+    else:
+        (low, high), rule = source.value_range(), "minmax"
+    source.meta["normalization"] = {"rule": rule, "low": low, "high": high}
+    return source
+
+
+def _any_opaque(source, lut) -> bool:
+    """Whether the TF makes any voxel of ``source`` opaque (read 32 slices at a time)."""
+    from dvao.outofcore import _reader
+    from dvao.tf import lookup
+
+    read, every = _reader(source), (slice(None), slice(None))
+    return any(
+        lookup(lut, read((slice(z, z + 32), *every))).any() for z in range(0, source.shape[0], 32)
+    )
+
+
+def _run_to_zarr(args: argparse.Namespace, method, brick: int, backend: str) -> int:
+    """``dvao ao … -o OUT.zarr`` with Monte Carlo or the denoiser: :mod:`dvao.outofcore`."""
+    import sys
+
+    from dvao.ao.monte_carlo import SLAB_BYTES
+    from dvao.cli._common import print_json
+    from dvao.cli._tf_args import tf_for_volume
+    from dvao.errors import DvaoError
+    from dvao.infer import Method, check_work, settings_for
+    from dvao.outofcore import NETWORK_BYTES_PER_VOXEL, ambient_occlusion_to_zarr
+
+    source = _source(args)
+    tf = tf_for_volume(args.tf, source)
+    marched = method if method.family != "dvao" else Method("mc", rays=16)
+    settings = settings_for(marched, args.step)
+    _, warning = check_work(
+        source.shape,
+        source.spacing,
+        settings,
+        allow_slow=args.allow_slow,
+        explicit_step=method.family != "dvao"
+        and (args.step is not None or method.step is not None),
+    )
+    if warning is not None:
+        print(f"dvao: warning: {warning}", file=sys.stderr)
+    need = SLAB_BYTES + (NETWORK_BYTES_PER_VOXEL * brick**3 if method.family == "dvao" else 0)
+    have = available_memory()
+    if have is not None and need > have:
+        raise DvaoError(
+            f"one slab and one brick need about {need / 2**30:.2f} GiB, but only "
+            f"{have / 2**30:.2f} GiB are available; give a smaller --brick"
+        )
+    if not args.allow_transparent and not _any_opaque(source, tf.lookup_table()):
+        raise DvaoError(
+            "the TF makes every sample of this volume transparent, so AO = 1 everywhere; pass "
+            "--allow-transparent to write that volume"
+        )
+    record = ambient_occlusion_to_zarr(
+        source,
+        tf,
+        method,
+        args.output,
+        step=args.step,
+        device=args.device,
+        precision=args.precision,
+        brick=brick,
+        engine=args.engine,
+        address=args.address,
+        progress=not args.no_progress and not args.json,
+        record={
+            "backend": backend,
+            "input": str(args.volume),
+            "tf": str(args.tf),
+            "normalization": source.meta.get("normalization"),
+        },
+    )
     if args.json:
         print_json(record)
     return 0

@@ -75,12 +75,15 @@ IN_FLIGHT_PER_WORKER = 2
 a few bricks' data at a time."""
 
 
-def run_bricks_on_dask(fn, inputs_of, parts, out, address=None, progress=None, cancel=None):
+def run_bricks_on_dask(
+    fn, inputs_of, parts, out, address=None, progress=None, cancel=None, stored=None
+):
     """``out[core] = fn(*inputs_of(brick), brick.inner)`` for every brick of ``parts``
     (:mod:`dvao.volume.bricks`), run by the Dask workers of the scheduler at ``address`` (a
     :class:`LocalCluster` of two single-threaded workers when None); ``fn`` returns the brick's
     core. A few bricks per worker are in flight at a time, so this process holds only their
-    inputs; ``progress(done, total)`` as each comes back, ``cancel()`` checked between them.
+    inputs; ``progress(done, total)`` as each comes back, ``stored(brick)`` once its core is in
+    ``out``, ``cancel()`` checked between them.
     """
     from dvao.ao import Cancelled
 
@@ -98,6 +101,8 @@ def run_bricks_on_dask(fn, inputs_of, parts, out, address=None, progress=None, c
                 b = running.pop(fut)
                 out[b.core_slices] = fut.result()
                 fut.release()
+                if stored is not None:
+                    stored(b)
                 finished += 1
                 if progress is not None:
                     progress(finished, len(parts))

@@ -141,11 +141,13 @@ def apply_in_bricks(
     out: np.ndarray,
     *,
     progress: Callable[[int, int], None] | None = None,
+    stored: Callable[[Brick], None] | None = None,
 ) -> np.ndarray:
     """``out[core] = fn(brick)[inner]`` for every brick; ``fn`` returns its ``outer`` box.
 
-    ``out`` may be any array that takes slice assignment (a ``numpy.memmap`` keeps memory to one
-    brick's). ``progress(done, total)`` after each brick.
+    ``out`` may be any array that takes slice assignment (a ``numpy.memmap`` or a zarr array keeps
+    memory to one brick's). ``progress(done, total)`` after each brick; ``stored(brick)`` once its
+    core is in ``out`` (a journal of finished bricks).
     """
     total = len(bricks_)
     for done, brick in enumerate(bricks_):
@@ -153,6 +155,8 @@ def apply_in_bricks(
         if result.shape != brick.outer_shape:
             raise DvaoError(f"a brick's result has shape {result.shape}, not {brick.outer_shape}")
         out[brick.core_slices] = result[brick.inner]
+        if stored is not None:
+            stored(brick)
         if progress is not None:
             progress(done + 1, total)
     return out

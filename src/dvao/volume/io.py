@@ -39,6 +39,7 @@ SUPPORTED_READ: dict[str, str] = {
     ".npy": "NumPy array",
     ".npz": "NumPy archive (key 'data', the only array, or file.npz:key)",
     ".dcm": "DICOM file (any name; reads the file's series from its folder)",
+    ".zarr": "Zarr array or OME-Zarr image (folder; read in bricks where dvao can)",
     "folder/": "DICOM series, or a folder of single-page TIFFs",
 }
 """Readable formats: name ending → description."""
@@ -52,6 +53,7 @@ SUPPORTED_WRITE: dict[str, str] = {
     ".mhd": "MetaImage header + .zraw",
     ".npy": "NumPy array (data only)",
     ".npz": "NumPy archive: data, spacing, origin, direction",
+    ".zarr": "OME-Zarr 0.4 image (folder; written in bricks by dvao ao)",
 }
 """Writable formats: name ending → description."""
 
@@ -145,6 +147,10 @@ def _quiet_libraries():
 
 
 def _read(path: Path, key: str | None) -> Volume:
+    from dvao.volume.zarr_store import is_zarr, read_zarr
+
+    if is_zarr(path):
+        return read_zarr(path)
     if path.is_dir():
         from dvao.volume.dicom import is_dicom_folder, read_dicom
         from dvao.volume.tiff import read_tiff, tiff_files
@@ -213,6 +219,10 @@ def write_volume(volume: Volume, path: str | os.PathLike) -> None:
             from dvao.volume.npy import write_numpy
 
             write_numpy(volume, path)
+        elif ending == ".zarr":
+            from dvao.volume.zarr_store import write_zarr
+
+            write_zarr(volume, path)
         else:
             from dvao.volume.itk_formats import write_itk
 

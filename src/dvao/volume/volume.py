@@ -141,14 +141,21 @@ def normalize(volume: Volume, window: tuple[float, float] | None = None) -> Volu
         low, high, rule = float(window[0]), float(window[1]), "window"
         if not (np.isfinite(low) and np.isfinite(high) and high > low):
             raise DvaoError(f"window must be two finite numbers low < high, got {window}")
-    scale = high - low
-    if scale > 0:
-        out = (volume.data - np.float32(low)) * np.float32(1.0 / scale)
-        np.clip(out, 0.0, 1.0, out=out)
-    else:
-        out = np.zeros_like(volume.data)
+    out = normalized_values(volume.data, low, high)
     norm = {"rule": rule, "low": low, "high": high}
-    return volume.with_data(out.astype(np.float32, copy=False), normalization=norm)
+    return volume.with_data(out, normalization=norm)
+
+
+def normalized_values(data: np.ndarray, low: float, high: float) -> np.ndarray:
+    """float32 ``(data − low) / (high − low)`` clipped to ``[0, 1]`` (0 where ``high ≤ low``): the
+    voxel rule of :func:`normalize`, also applied brick by brick to volumes read in chunks."""
+    data = np.asarray(data, dtype=np.float32)
+    scale = high - low
+    if not scale > 0:
+        return np.zeros(data.shape, np.float32)
+    out = (data - np.float32(low)) * np.float32(1.0 / scale)
+    np.clip(out, 0.0, 1.0, out=out)
+    return out.astype(np.float32, copy=False)
 
 
 def normalization_of(volume: Volume) -> dict[str, Any]:

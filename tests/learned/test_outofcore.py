@@ -1,0 +1,128 @@
+"""AO into OME-Zarr slab by slab and brick by brick (:mod:`dvao.outofcore`): the values of the
+whole-volume computation, a kill anywhere resumed to the same result, and a changed run started
+afresh."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from dvao import atomic as atomic_module
+from dvao.cli.main import main
+from dvao.infer import ambient_occlusion, parse_method
+from dvao.outofcore import ambient_occlusion_to_zarr, resume_folder
+from dvao.tf import TransferFunction
+from dvao.volume import Volume, normalize, read_volume, write_volume
+from dvao.volume.zarr_store import open_chunked
+from fault_injection import KillAtCommit, Killed
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+TF = TransferFunction([(0.0, 0.0), (0.55, 0.0), (0.75, 0.6), (1.0, 0.9)], [])
+
+
+@pytest.fixture(scope="module")
+def scan(tmp_path_factory):
+    """A 160 × 64 × 64 int16 scan as a zarr store, its chunked and its in-memory view."""
+    z, y, x = np.mgrid[:160, :64, :64].astype(np.float32)
+    data = (np.sin(z / 7.0) * np.cos(y / 5.0) * np.sin(x / 6.0) + 0.002 * z) * 1000
+    path = tmp_path_factory.mktemp("scan") / "scan.zarr"
+    write_volume(Volume(data.astype(np.int16), spacing=(1.2, 1.0, 1.0), origin=(4, 5, 6)), path)
+    return path
+
+
+def _chunked(path):
+    source = open_chunked(path)
+    low, high = source.value_range()
+    source.meta["normalization"] = {"rule": "minmax", "low": low, "high": high}
+    return source
+
+
+@pytest.fixture(scope="module")
+def in_memory(scan):
+    """The in-memory results, with one torch thread as the tests (float32 sums depend on it)."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    volume = normalize(read_volume(scan))
+    try:
+        return {
+            "whole": ambient_occlusion(volume, TF, "dvao", brick=256).ao,
+            "bricks": ambient_occlusion(volume, TF, "dvao", brick=80).ao,
+            "mc-8": ambient_occlusion(volume, TF, "mc-8").ao,
+        }
+    finally:
+        torch.set_num_threads(threads)
+
+
+def test_the_learned_ao_in_slabs_and_bricks_is_the_whole_volumes(scan, in_memory, tmp_path):
+    out = tmp_path / "ao.zarr"
+    record = ambient_occlusion_to_zarr(
+        _chunked(scan), TF, parse_method("dvao"), out, brick=80, slab=24
+    )
+    ao = read_volume(out)
+    assert in_memory["whole"].min() < 0.9  # the TF occludes: the network's correction works
+    # the same bricks: the same sums, up to the last bit of float32 convolutions, which oneDNN
+    # may order differently between calls in one process
+    np.testing.assert_allclose(ao.data, in_memory["bricks"], rtol=0, atol=1e-6)
+    assert np.abs(ao.data - in_memory["whole"]).max() <= 1e-3  # no seams against one piece
+    assert ao.spacing == (1.2, 1.0, 1.0) and ao.origin == (4.0, 5.0, 6.0)
+    assert record["slab"] == 24 and record["resumed_parts"] == 0
+    assert json.loads((tmp_path / "ao.zarr.json").read_text())["method"] == "dvao"
+    assert not resume_folder(out).exists()
+    chunks = open_chunked(out).array.chunks
+    assert chunks[0] < 160  # written brick by brick: chunks are the bricks' cores
+
+
+def test_monte_carlo_in_slabs_is_the_whole_volumes(scan, in_memory, tmp_path):
+    ambient_occlusion_to_zarr(_chunked(scan), TF, parse_method("mc-8"), tmp_path / "a.zarr",
+                              slab=16)  # fmt: skip
+    np.testing.assert_array_equal(read_volume(tmp_path / "a.zarr").data, in_memory["mc-8"])
+
+
+@pytest.mark.parametrize("n", [2, 5, 9])
+def test_a_kill_resumes_to_the_same_volume(scan, in_memory, tmp_path, monkeypatch, n):
+    """Killed before the n-th file commit (journal entries, then the output), the same call
+    again does only the rest and gives the uninterrupted result."""
+    out = tmp_path / "ao.zarr"
+    monkeypatch.setattr(atomic_module, "os", KillAtCommit(n))
+    with pytest.raises(Killed):
+        ambient_occlusion_to_zarr(_chunked(scan), TF, parse_method("dvao"), out, brick=80,
+                                  slab=24)  # fmt: skip
+    monkeypatch.setattr(atomic_module, "os", os)
+    assert not out.exists() and resume_folder(out).is_dir()
+    record = ambient_occlusion_to_zarr(_chunked(scan), TF, parse_method("dvao"), out, brick=80,
+                                       slab=24)  # fmt: skip
+    assert record["resumed_parts"] == n - 2  # the journal's first write is its empty start
+    np.testing.assert_allclose(read_volume(out).data, in_memory["bricks"], rtol=0, atol=1e-6)
+
+
+def test_a_changed_run_starts_afresh(scan, tmp_path, monkeypatch):
+    out = tmp_path / "ao.zarr"
+    monkeypatch.setattr(atomic_module, "os", KillAtCommit(4))
+    with pytest.raises(Killed):
+        ambient_occlusion_to_zarr(_chunked(scan), TF, parse_method("mc-8"), out, slab=16)
+    monkeypatch.setattr(atomic_module, "os", os)
+    other = TransferFunction([(0.0, 0.0), (0.5, 0.0), (0.8, 0.9), (1.0, 0.9)], [])
+    record = ambient_occlusion_to_zarr(_chunked(scan), other, parse_method("mc-8"), out, slab=16)
+    assert record["resumed_parts"] == 0
+
+
+def test_the_command_writes_zarr_in_slabs_and_other_methods_whole(scan, in_memory, tmp_path,
+                                                                  capsys):  # fmt: skip
+    base = ["ao", str(scan), "--tf", "ramp", "--no-progress"]
+    assert main([*base, "--method", "mc-8", "-o", str(tmp_path / "mc.zarr")]) == 0
+    assert main([*base, "--method", "mc-8", "-o", str(tmp_path / "mc.nrrd")]) == 0
+    np.testing.assert_array_equal(read_volume(tmp_path / "mc.zarr").data,
+                                  read_volume(tmp_path / "mc.nrrd").data)  # fmt: skip
+    assert json.loads((tmp_path / "mc.zarr.json").read_text())["slab"] == 160
+    assert main([*base, "--method", "lao-16", "-o", str(tmp_path / "lao.zarr")]) == 0
+    assert read_volume(tmp_path / "lao.zarr").shape == (160, 64, 64)
+    capsys.readouterr()
+    rc = main([*base, "--method", "mc-8+filter", "-o", str(scan)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "input" in err[0], err
