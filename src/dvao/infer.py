@@ -285,6 +285,7 @@ class Denoiser:
         from dvao.ao import GROUND_TRUTH, Cancelled, monte_carlo_ao_in_slabs
         from dvao.ao._slabs import ProgressMeter
         from dvao.ao.monte_carlo import slab_for
+        from dvao.nn.inference import release_freed_memory
         from dvao.tf import lookup
         from dvao.volume.bricks import apply_in_bricks, brick_core_for, bricks
 
@@ -310,6 +311,8 @@ class Denoiser:
             return part
 
         def slab_stored(z0: int, z1: int) -> None:
+            if slabs > 1:
+                release_freed_memory()
             meter.update(1)
             if journal is not None:
                 journal.mark_slab(z0, z1, opaque[0])
@@ -338,6 +341,8 @@ class Denoiser:
             meter.update(len(parts) - len(todo))
 
             def stored(b) -> None:
+                if len(parts) > 1:
+                    release_freed_memory()
                 if journal is not None:
                     journal.mark_brick(b)
 

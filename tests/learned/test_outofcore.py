@@ -126,3 +126,18 @@ def test_the_command_writes_zarr_in_slabs_and_other_methods_whole(scan, in_memor
     rc = main([*base, "--method", "mc-8+filter", "-o", str(scan)])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "input" in err[0], err
+
+
+def test_a_zarr_output_replaces_a_zarr_store_but_no_other_folder(scan, tmp_path, capsys):
+    base = ["ao", str(scan), "--tf", "ramp", "--no-progress", "--method", "mc-4", "-o"]
+    assert main([*base, str(tmp_path / "a.zarr")]) == 0
+    assert main([*base, str(tmp_path / "a.zarr")]) == 0  # a rerun replaces its own output
+    (tmp_path / "mine.zarr").mkdir()
+    (tmp_path / "mine.zarr" / "notes.txt").write_text("keep me")
+    (tmp_path / "f.zarr").write_text("a file")
+    capsys.readouterr()
+    for name, words in (("mine.zarr", "not a zarr store"), ("f.zarr", "a file is in its place")):
+        assert main([*base, str(tmp_path / name)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and words in err[0], err
+    assert (tmp_path / "mine.zarr" / "notes.txt").read_text() == "keep me"

@@ -9,6 +9,8 @@ run of a process includes oneDNN's and numba's first-call costs, which are small
 work at these grids. Reported: median, min and max of the seconds, the largest peak, and, where
 a 512-ray ground truth of that grid is cached or asked for (``--ground-truth``), SSIM-2D and MSE
 in the TF's box (:func:`dvao.bench.quality.score`). Results go to ``--json``, with the machine.
+With ``--zarr`` the grids are ``.zarr`` stores and the output ``OUT.zarr``: the run in slabs and
+bricks of :mod:`dvao.outofcore`, whose memory does not grow with the volume.
 """
 
 from __future__ import annotations
@@ -26,11 +28,11 @@ import numpy as np
 from dvao.errors import DvaoError
 
 
-def _grid_file(volume, grid: int, work: Path) -> Path:
+def _grid_file(volume, grid: int, work: Path, ending: str = ".npz") -> Path:
     from dvao.volume import Volume, resize_trilinear
     from dvao.volume.io import write_volume
 
-    path = work / f"grid-{grid}.npz"
+    path = work / f"grid-{grid}{ending}"
     if not path.exists():
         scale = [n / grid for n in volume.shape]
         spacing = tuple(s * f for s, f in zip(volume.spacing, scale))
@@ -93,7 +95,9 @@ def run(args: argparse.Namespace) -> int:
     tf_for_volume(args.tf, load_volume(args.volume))  # a bad TF is refused before any work
     rows = []
     for grid in args.grid:
-        path = _grid_file(source, grid, work)
+        ending = ".zarr" if args.zarr else ".npz"
+        path = _grid_file(source, grid, work, ending)
+        out_path = work / f"out{'.zarr' if args.zarr else '.npy'}"
         gt = None
         if grid in args.ground_truth:
             v = load_volume(path)
@@ -102,8 +106,7 @@ def run(args: argparse.Namespace) -> int:
             opacity = lookup(tf.lookup_table(), v.data)
         for method in args.methods:
             runs = [
-                _run_once(path, args.tf, method, work / "out.npy", args.brick)
-                for _ in range(args.repeats)
+                _run_once(path, args.tf, method, out_path, args.brick) for _ in range(args.repeats)
             ]
             secs = [r["seconds"] for r in runs]
             row = {
@@ -118,9 +121,10 @@ def run(args: argparse.Namespace) -> int:
                 "peak_gib": max(r["peak_kib"] for r in runs) / 2**20,
                 "wall_seconds_median": statistics.median(r["wall_seconds"] for r in runs),
                 "precision": runs[0]["record"].get("precision"),
+                "zarr": bool(args.zarr),
             }
             if gt is not None:
-                row.update(score(np.load(work / "out.npy"), gt, opacity))
+                row.update(score(read_volume(out_path).data, gt, opacity))
             rows.append(row)
             print(json.dumps(row), flush=True)
     doc = {
@@ -156,3 +160,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cache", default="data-build/gt-cache", help="ground-truth cache folder")
     p.add_argument("--work", default="data-build/scale", help="folder of the resampled volumes")
     p.add_argument("--json", default=None, help="write the results here")
+    p.add_argument(
+        "--zarr",
+        action="store_true",
+        help="each grid as a .zarr store and the AO into OUT.zarr: the run in slabs and bricks "
+        "that never holds the volume whole (dvao.outofcore)",
+    )

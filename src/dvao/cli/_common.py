@@ -111,10 +111,21 @@ def check_outputs(
 
 
 def check_writable(path: PathLike) -> None:
-    """Refuse an output that is a folder, whose folder is blocked by a file or is not writable."""
+    """Refuse an output that is a folder (but for a folder format, ``.zarr``), whose folder is
+    blocked by a file or is not writable."""
+    from dvao.volume.zarr_store import is_zarr
+
     path = Path(path)
-    if path.is_dir():
+    if path.is_dir() and not is_zarr(path):
         raise DvaoError(f"{path}: is a folder; give a file name for this output")
+    if is_zarr(path) and path.exists():
+        if not path.is_dir():
+            raise DvaoError(f"{path}: a .zarr output is a folder, and a file is in its place")
+        if not any((path / name).is_file() for name in (".zgroup", ".zarray", "zarr.json")):
+            raise DvaoError(
+                f"{path}: this folder is not a zarr store, and writing the output would replace "
+                "it; choose another output name"
+            )
     folder = path.parent if str(path.parent) else Path(".")
     existing = folder
     while not existing.exists():

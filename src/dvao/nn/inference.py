@@ -33,6 +33,17 @@ def keep_freed_memory() -> bool:
     return False
 
 
+def release_freed_memory() -> None:
+    """Give the memory that freed blocks hold back to the system (glibc ``malloc_trim``).
+
+    :func:`keep_freed_memory` keeps it for the next forward pass of the same size; work in parts
+    of other sizes (slabs, then bricks) would otherwise keep every part's blocks in the heaps of
+    every thread that freed them (numba's, zarr's, Dask's), and the process's peak would grow with
+    the number of parts rather than stay one part's."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+
+
 def use_channels_last(dtype: str) -> bool:
     """Whether the channels-last 3D layout is the faster one for this precision (CPU and CUDA)."""
     return dtype in ("bf16", "fp16")
