@@ -79,7 +79,7 @@ def test_viewer_end_to_end_in_headless_chromium():
     if why:
         pytest.skip(why)
     # AO on a reduced 48³ grid with a 64-ray ground truth keeps the run near a minute on two cores.
-    config = session.SessionConfig(max_ao=48, gt_rays=64)
+    config = session.SessionConfig(max_ao=48, gt_rays=64, start_mode="none")
     sess = session.Session.open(None, config)
     assert sess.info()["methods"]["mc"] == "ok" and sess.info()["methods"]["lao"] == "ok"
     fast = "lao"
@@ -206,7 +206,7 @@ def test_viewer_first_use_in_headless_chromium():
     if why:
         pytest.skip(why)
     # A 64³ AO grid and the 512-ray ground truth: seconds per run, so progress events arrive.
-    config = session.SessionConfig(max_ao=64, gt_rays=512)
+    config = session.SessionConfig(max_ao=64, gt_rays=512, start_mode="none")
     out, _ = _run_page_script("e2e_first_use.mjs", config, "first-use", timeout=400)
     assert out["errors"] == [], out["errors"]
     steps = out["steps"]
@@ -277,13 +277,14 @@ def test_viewer_first_use_in_headless_chromium():
 
 @pytest.mark.e2e
 def test_a_reload_shows_no_earlier_pages_ao_in_headless_chromium():
-    """Issue 26, item 2: after a reload the page starts with AO off and shows none of the AO of
-    the jobs before it, also of one that finishes after the reload (``frontend/e2e_reload.mjs``)."""
+    """Issue 26, item 2: after a reload the page (started with AO off, ``--ao-mode none``) shows
+    none of the AO of the jobs before it, also of one that finishes after the reload
+    (``frontend/e2e_reload.mjs``)."""
     why = _missing()
     if why:
         pytest.skip(why)
     # A 48³ AO grid whose 128-ray ground truth takes a few seconds: it finishes after the reload.
-    config = session.SessionConfig(max_ao=48, gt_rays=128)
+    config = session.SessionConfig(max_ao=48, gt_rays=128, start_mode="none")
     out, events = _run_page_script("e2e_reload.mjs", config, "reload", timeout=300)
     assert out["errors"] == [], out["errors"]
     assert out["steps"]["before"]["shown"]["method"] == "lao"
@@ -292,3 +293,22 @@ def test_a_reload_shows_no_earlier_pages_ao_in_headless_chromium():
     assert "gone" not in after["error"] and "computing" not in after["status"], after
     # The earlier page's ground truth did finish after the reload (the case being tested).
     assert any(e["method"] == "mc" and e["state"] == "done" for e in events), events
+
+
+@pytest.mark.e2e
+def test_the_page_starts_with_ao_on_in_headless_chromium():
+    """Issue 26, item 4: in the default start mode (auto) the first TF's AO is computed and shown
+    without a click, and the menu and the image say which (``frontend/e2e_start.mjs``)."""
+    why = _missing()
+    if why:
+        pytest.skip(why)
+    config = session.SessionConfig(max_ao=48, preview_ao=0, gt_rays=64)
+    assert config.start_mode == "auto"
+    out, events = _run_page_script("e2e_start.mjs", config, "start", timeout=300)
+    assert out["errors"] == [], out["errors"]
+    assert out["steps"]["loaded"]["mode"] == "auto"
+    shown = out["steps"]["shown"]
+    assert shown["mode"] == "auto" and "benchmark" in shown["help"], shown
+    assert shown["uploads"] >= 1 and shown["shown"] is not None, shown
+    assert shown["age"].startswith("AO: ") and shown["age"] != "AO: off", shown
+    assert any(e["state"] == "done" and e["method"] != "none" for e in events), events

@@ -7,6 +7,7 @@ import argparse
 
 def register(subparsers) -> None:
     from dvao.nn.precision import DEFAULT_PRECISION, PRECISION_HELP, PRECISIONS
+    from dvao.viewer.protocol import AO_MODES
 
     p = subparsers.add_parser(
         "view",
@@ -72,6 +73,13 @@ def register(subparsers) -> None:
         help="longest axis of the preview grid: where the AO grid is larger, each edit's AO is "
         "computed here first and replaced by the AO grid's (default 64; 0 = no preview)",
     )
+    p.add_argument(
+        "--ao-mode",
+        choices=AO_MODES,
+        default="auto",
+        help="the AO mode the page starts in (default auto: the quality benchmark's pick, "
+        "computed for the first TF without a click; none: AO off)",
+    )
     p.add_argument("--device", default="cpu", help="where AO and DVAO run: cpu or cuda")
     p.set_defaults(func=run)
 
@@ -105,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
             model=args.model,
             precision=args.precision,
             device=args.device,
+            start_mode=args.ao_mode,
         ),
     )
     if config.open_root is not None and not config.open_root.is_dir():

@@ -19,6 +19,9 @@ from dvao.errors import DvaoError
 from dvao.tf.transfer_function import TransferFunction
 
 SCHEMA_PATH = Path(__file__).with_name("protocol.schema.json")
+AO_MODES = ("none", "auto", "lao", "dvao", "mc")
+"""The viewer's AO modes (the page's menu, the schema's ``start_mode``): off, the quality
+benchmark's pick, LAO, the learned AO, the ground truth."""
 HISTOGRAM_BINS = 256
 """Bins of the intensity histogram drawn under the TF editor (normalised intensity [0, 1])."""
 

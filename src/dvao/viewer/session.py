@@ -63,6 +63,9 @@ class SessionConfig:
     every learned method, is bf16 on a CPU with AMX or a GPU with bf16 and float32 elsewhere."""
     device: str = "cpu"
     """Where AO and DVAO run: ``cpu`` or ``cuda``."""
+    start_mode: str = "auto"
+    """The AO mode a page starts in (:data:`dvao.viewer.protocol.AO_MODES`): ``auto`` (the quality benchmark's pick)
+    computes AO for the first TF without a click; ``none`` starts with AO off."""
 
 
 def fit_shape(shape: tuple[int, int, int], longest: int) -> tuple[int, int, int]:
@@ -176,7 +179,13 @@ class Session:
             "auto": dict(zip(("method", "why"), self.auto_method())),
             "gt_rays": self.config.gt_rays,
             "lao": self.config.lao_preset,
+            "start_mode": self.start_mode(),
         }
+
+    def start_mode(self) -> str:
+        """The mode a page starts in: the configured one where it can run here, else ``auto``."""
+        mode = self.config.start_mode
+        return mode if available_methods(self.config.model).get(mode) == "ok" else "auto"
 
     # ------------------------------------------------------------------- AO
     def auto_method(self) -> tuple[str, str]:

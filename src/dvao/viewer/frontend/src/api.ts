@@ -40,6 +40,7 @@ export interface Info {
   auto: { method: string; why: string };
   gt_rays: number;
   lao: string;
+  start_mode: "none" | "auto" | "lao" | "dvao" | "mc"; // the AO mode the page starts in
   presets: string[];
   export_formats: string[];
   open_path: boolean;
@@ -52,7 +53,7 @@ export interface Info {
 export const INFO_KEYS = {
   name: true, shape: true, spacing: true, display_shape: true, ao_shape: true, ao_reduced: true,
   preview_shape: true, normalization: true, data_unit: true, methods: true, auto: true, gt_rays: true, lao: true,
-  presets: true, export_formats: true, open_path: true, max_upload: true, first_tf: true,
+  start_mode: true, presets: true, export_formats: true, open_path: true, max_upload: true, first_tf: true,
 } satisfies Record<keyof Info, true>;
 
 const HEADERS = { "X-Dvao-Client": "1" };

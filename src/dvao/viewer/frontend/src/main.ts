@@ -2,7 +2,7 @@
 // (controls/*.ts) and starts the AO updates (aoupdates.ts).
 import * as api from "./api";
 import { pollAO } from "./aoupdates";
-import { bindAOMode } from "./controls/aomode";
+import { bindAOMode, startAO } from "./controls/aomode";
 import { bindMouse } from "./controls/mouse";
 import { bindTFControls, fillTFMenus } from "./controls/tf";
 import { bindViewControls } from "./controls/view";
@@ -40,6 +40,7 @@ async function start(state: ViewerState, stats: Stats, started: (v: Viewer) => v
   bindMouse(v);
   fillTFMenus(info);
   await loadVolume(v, info);
+  startAO(v, info);
   updateOverlay(v);
   setInterval(() => updateOverlay(v), 1000);
   void pollAO(v, before);

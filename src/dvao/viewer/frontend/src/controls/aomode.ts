@@ -41,3 +41,12 @@ export function labelModes(info: Info): void {
   auto.textContent = info.auto ? `auto: ${info.auto.method}` : "auto";
   auto.title = info.auto?.why ?? "";
 }
+
+/** The mode the server says a page starts in (auto: AO for the first TF without a click). */
+export function startAO(v: Viewer, info: Info): void {
+  if (info.start_mode === "none") return;
+  v.state.mode = info.start_mode;
+  $<HTMLSelectElement>("ao-mode").value = info.start_mode;
+  showModeHelp(v.state);
+  void submitAO(v);
+}

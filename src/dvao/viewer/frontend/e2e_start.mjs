@@ -1,0 +1,39 @@
+// The page starts with AO on: in the server's start mode (default auto, the quality benchmark's
+// pick) the first TF's AO arrives and is shown without a click, and the menu and the image say
+// which AO it is. Usage: node e2e_start.mjs URL [ARTIFACTS_DIR] -> one JSON object on stdout
+// (checked by test_viewer_e2e.py).
+import { join } from "node:path";
+import { chromium } from "playwright-core";
+
+const [url, artifacts] = process.argv.slice(2);
+const ARGS = ["--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
+  "--disable-background-networking", "--disable-gpu-sandbox"];
+const out = { errors: [], steps: {} };
+
+const browser = await chromium.launch({ executablePath: process.env.DVAO_CHROMIUM || "/usr/bin/chromium", args: ARGS });
+try {
+  const page = await browser.newPage({ viewport: { width: 1100, height: 800 } });
+  page.on("pageerror", (e) => out.errors.push(`pageerror: ${e.message}`));
+  page.on("console", (m) => { if (m.type() === "error") out.errors.push(`console: ${m.text()}`); });
+  await page.goto(`${url}?size=128`);
+  await page.evaluate(() => window.dvao.ready);
+  out.steps.loaded = await page.evaluate(() => ({ mode: document.getElementById("ao-mode").value }));
+  // No click: the AO of the first TF arrives by itself.
+  await page.waitForFunction(() => window.dvao.stats.lastAO && window.dvao.state.shown, null,
+    { timeout: 180_000, polling: 100 });
+  await page.waitForTimeout(1500); // the overlay's age is updated once a second
+  out.steps.shown = await page.evaluate(() => ({
+    mode: document.getElementById("ao-mode").value,
+    help: document.getElementById("ao-mode-help").textContent,
+    shown: window.dvao.state.shown,
+    last: window.dvao.stats.lastAO,
+    uploads: window.dvao.stats.aoUploads,
+    age: document.getElementById("ao-age").textContent,
+  }));
+  if (artifacts) await page.screenshot({ path: join(artifacts, "start-ao-on.png") });
+} catch (e) {
+  out.errors.push(`start: ${e.message}`);
+} finally {
+  await browser.close();
+}
+process.stdout.write(JSON.stringify(out) + "\n");
