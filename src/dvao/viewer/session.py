@@ -256,7 +256,9 @@ def available_methods(model: str = "default") -> dict[str, str]:
         dvao_ok = "ok"
     except DvaoError as exc:
         dvao_ok = f"no model installed: {exc}"
-    return {"none": "ok", "auto": "ok", "lao": "ok", "mc": "ok", "dvao": dvao_ok}
+    from dvao.viewer.protocol import AO_MODES
+
+    return {mode: dvao_ok if mode == "dvao" else "ok" for mode in AO_MODES}
 
 
 # ---------------------------------------------------------------------- TF files and generators
