@@ -312,3 +312,7 @@ def test_the_page_starts_with_ao_on_in_headless_chromium():
     assert shown["uploads"] >= 1 and shown["shown"] is not None, shown
     assert shown["age"].startswith("AO: ") and shown["age"] != "AO: off", shown
     assert any(e["state"] == "done" and e["method"] != "none" for e in events), events
+    # Item 7: a failed upload shows its error and puts the open volume's note back.
+    failed = out["steps"]["failed_upload"]
+    assert "voxels" in failed["before"] and failed["after"] == failed["before"], failed
+    assert failed["error"], failed

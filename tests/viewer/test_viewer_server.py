@@ -225,6 +225,8 @@ def test_export_then_import_round_trips(served, fmt):
     status, headers, body = c.request("POST", "/api/tf/export", {"tf": TF, "format": fmt})
     assert status == 200, body
     name = headers["Content-Disposition"].split('filename="')[1].rstrip('"')
+    ending = {"json": ".json", "itf": ".itf", "paraview": "-paraview.json"}[fmt]
+    assert name.endswith(ending) and (fmt != "json" or not name.endswith("-paraview.json"))
     status, back = c.json("POST", "/api/tf/import", body, headers={"X-Dvao-Filename": name})
     assert status == 200
     from dvao.viewer.protocol import tf_from_message

@@ -262,8 +262,9 @@ def available_methods(model: str = "default") -> dict[str, str]:
 
 
 # ---------------------------------------------------------------------- TF files and generators
-EXPORT_FORMATS = {"json": ".json", "paraview": ".json", "itf": ".itf"}
-"""Export formats → file suffix (``json`` is dvao's native ParaView-compatible JSON)."""
+EXPORT_FORMATS = {"json": ".json", "paraview": "-paraview.json", "itf": ".itf"}
+"""Export formats → file name ending (``json`` is dvao's native ParaView-compatible JSON; the
+ParaView export gets its own name, so that saving both keeps both)."""
 
 
 def default_tf() -> TransferFunction:

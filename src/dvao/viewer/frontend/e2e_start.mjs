@@ -1,6 +1,6 @@
 // The page starts with AO on: in the server's start mode (default auto, the quality benchmark's
 // pick) the first TF's AO arrives and is shown without a click, and the menu and the image say
-// which AO it is. Usage: node e2e_start.mjs URL [ARTIFACTS_DIR] -> one JSON object on stdout
+// which AO it is; a failed upload leaves the open volume's note. Usage: node e2e_start.mjs URL [ARTIFACTS_DIR] -> one JSON object on stdout
 // (checked by test_viewer_e2e.py).
 import { join } from "node:path";
 import { chromium } from "playwright-core";
@@ -14,7 +14,8 @@ const browser = await chromium.launch({ executablePath: process.env.DVAO_CHROMIU
 try {
   const page = await browser.newPage({ viewport: { width: 1100, height: 800 } });
   page.on("pageerror", (e) => out.errors.push(`pageerror: ${e.message}`));
-  page.on("console", (m) => { if (m.type() === "error") out.errors.push(`console: ${m.text()}`); });
+  // The refused upload is logged by the browser as a 400: expected.
+  page.on("console", (m) => { if (m.type() === "error" && !m.text().includes("400")) out.errors.push(`console: ${m.text()}`); });
   await page.goto(`${url}?size=128`);
   await page.evaluate(() => window.dvao.ready);
   out.steps.loaded = await page.evaluate(() => ({ mode: document.getElementById("ao-mode").value }));
@@ -31,6 +32,16 @@ try {
     age: document.getElementById("ao-age").textContent,
   }));
   if (artifacts) await page.screenshot({ path: join(artifacts, "start-ao-on.png") });
+  // A failed upload: the error shows, and the volume note is the open volume's again.
+  const note = await page.evaluate(() => document.getElementById("volume-info").textContent);
+  await page.setInputFiles("#volume-upload", { name: "broken.nii", mimeType: "application/octet-stream",
+    buffer: Buffer.from("this is not a volume") });
+  await page.waitForFunction(() => !document.getElementById("error").hidden, null, { timeout: 30_000 });
+  out.steps.failed_upload = await page.evaluate((before) => ({
+    before,
+    after: document.getElementById("volume-info").textContent,
+    error: document.getElementById("error").textContent,
+  }), note);
 } catch (e) {
   out.errors.push(`start: ${e.message}`);
 } finally {

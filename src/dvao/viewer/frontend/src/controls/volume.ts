@@ -10,10 +10,12 @@ export function bindVolumeControls(v: Viewer, info: api.Info): void {
   vfile.onchange = async () => {
     const f = vfile.files?.[0];
     if (!f) return;
+    const note = $("volume-info").textContent; // the open volume's, put back if the upload fails
     try {
       $("volume-info").textContent = `uploading ${f.name}…`;
       await loadVolume(v, await api.uploadVolume(f, f.name));
     } catch (e) {
+      $("volume-info").textContent = note;
       showError(e);
     }
     vfile.value = "";
