@@ -316,3 +316,7 @@ def test_the_page_starts_with_ao_on_in_headless_chromium():
     failed = out["steps"]["failed_upload"]
     assert "voxels" in failed["before"] and failed["after"] == failed["before"], failed
     assert failed["error"], failed
+    # Item 7: a newer error is not hidden by an older one's timer, and a click dismisses it.
+    second = out["steps"]["second_error"]
+    assert not second["hidden"] and "second.nrrd" in second["text"], second
+    assert out["steps"]["dismissed"]["hidden"], out["steps"]

@@ -42,6 +42,18 @@ try {
     after: document.getElementById("volume-info").textContent,
     error: document.getElementById("error").textContent,
   }), note);
+  // A second error 7 s later stays up past the first one's 8 s, then a click dismisses it.
+  await page.waitForTimeout(7000);
+  await page.setInputFiles("#volume-upload", { name: "second.nrrd", mimeType: "application/octet-stream",
+    buffer: Buffer.from("this is not a volume either") });
+  await page.waitForFunction(() => document.getElementById("error").textContent.includes("second.nrrd"),
+    null, { timeout: 30_000 });
+  await page.waitForTimeout(2500);
+  const banner = () => page.evaluate(() => ({ hidden: document.getElementById("error").hidden,
+    text: document.getElementById("error").textContent }));
+  out.steps.second_error = await banner();
+  await page.click("#error");
+  out.steps.dismissed = await banner();
 } catch (e) {
   out.errors.push(`start: ${e.message}`);
 } finally {
