@@ -312,6 +312,13 @@ def test_the_page_starts_with_ao_on_in_headless_chromium():
     assert shown["uploads"] >= 1 and shown["shown"] is not None, shown
     assert shown["age"].startswith("AO: ") and shown["age"] != "AO: off", shown
     assert any(e["state"] == "done" and e["method"] != "none" for e in events), events
+    # Item 6: "on screen" is the time until the first frame with the AO finished, after its
+    # upload (by at least part of a frame), and the status line says that time.
+    seen = out["steps"]["on_screen"]
+    last = seen["last"]
+    assert last["onScreenMs"] >= last["latencyMs"] + 0.3 * seen["frameMs"], seen
+    said = re.findall(r"on screen ([\d.]+) s after the edit", seen["status"])
+    assert f"{last['onScreenMs'] / 1000:.2f}" in said, seen
     # Item 7: a failed upload shows its error and puts the open volume's note back.
     failed = out["steps"]["failed_upload"]
     assert "voxels" in failed["before"] and failed["after"] == failed["before"], failed

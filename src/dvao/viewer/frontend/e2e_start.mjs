@@ -31,6 +31,10 @@ try {
     uploads: window.dvao.stats.aoUploads,
     age: document.getElementById("ao-age").textContent,
   }));
+  // "On screen … after the edit" is the time until a frame with that AO finished.
+  await page.waitForFunction(() => window.dvao.stats.lastAO.onScreenMs !== null, null, { timeout: 30_000 });
+  out.steps.on_screen = await page.evaluate(() => ({ last: window.dvao.stats.lastAO,
+    frameMs: window.dvao.state.frameMs, status: document.getElementById("ao-status").textContent }));
   if (artifacts) await page.screenshot({ path: join(artifacts, "start-ao-on.png") });
   // A failed upload: the error shows, and the volume note is the open volume's again.
   const note = await page.evaluate(() => document.getElementById("volume-info").textContent);

@@ -68,11 +68,13 @@ async function handleEvent(v: Viewer, e: api.AOEvent): Promise<void> {
     const latencyMs = now - (state.editAt.get(e.job) ?? now);
     stats.aoUploads++;
     stats.lastAO = { seq: e.seq, job: e.job, method: e.method, seconds: e.seconds ?? 0, latencyMs,
-      uploadMs: now - t0 };
+      uploadMs: now - t0, onScreenMs: null };
     const grid = e.grid ? ` on ${e.grid.join("×")}` : "";
     const next = e.final ? "" : e.preview ? " (preview grid; the AO grid's follows)" : " (ground truth follows)";
-    show(`${name} AO: ${(e.seconds ?? 0).toFixed(2)} s to compute${grid}, on screen ` +
-      `${(latencyMs / 1000).toFixed(2)} s after the edit` + next);
+    const computed = `${name} AO: ${(e.seconds ?? 0).toFixed(2)} s to compute${grid}`;
+    show(`${computed}, drawing…${next}`);
+    state.drawing = { job: e.job, method: e.method, editAt: state.editAt.get(e.job) ?? now, uploadedAt: now,
+      line: (s) => `${computed}, on screen ${s.toFixed(2)} s after the edit${next}` };
     state.shown = { method: e.method, job: e.job, at: now, seconds: e.seconds ?? 0, final: e.final };
     updateOverlay(v);
     requestRender(v);

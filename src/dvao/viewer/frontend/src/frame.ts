@@ -22,6 +22,18 @@ export function renderNow(v: Viewer): number {
 /** Frame time (from the renderer's fence) and the slow-frame note on the image. */
 export function onFrameTime(v: Viewer, ms: number): void {
   v.state.frameMs = ms;
+  const now = performance.now();
+  const d = v.state.drawing;
+  if (d && now - ms >= d.uploadedAt) { // the first frame submitted after the AO's upload is done
+    v.state.drawing = null;
+    const onScreen = now - d.editAt;
+    const last = v.stats.lastAO;
+    if (last && last.job === d.job && last.method === d.method) last.onScreenMs = onScreen;
+    if (v.state.statusJob === d.job) {
+      v.state.statusLines.set(d.method, d.line(onScreen / 1000));
+      $("ao-status").textContent = [...v.state.statusLines.values()].join("\n");
+    }
+  }
   $("frame-time").textContent = `${v.canvas.width}×${v.canvas.height} · ${ms < 1000 ? `${Math.round(ms)} ms` : seconds(ms / 1000)} per frame`;
   const note = slowFrameNote(ms, v.renderer.rendererName);
   $("slow-note").textContent = note;

@@ -22,11 +22,17 @@ export interface ViewerState {
   lastSubmit: number; // when the last AO request was sent (ms)
   statusLines: Map<string, string>; // the status line of each method of the newest job
   statusJob: number; // the job those lines are of
+  /** An AO uploaded but not yet in a finished frame: its status line is completed, with the time
+   * from the edit until that frame finished, by the first frame submitted after the upload. */
+  drawing: null | { job: number; method: string; editAt: number; uploadedAt: number; line: (onScreenS: number) => string };
 }
 
 export interface Stats {
   aoUploads: number; // AO textures uploaded since the page opened
-  lastAO: null | { seq: number; job: number; method: string; seconds: number; latencyMs: number; uploadMs: number };
+  /** ``latencyMs``: edit → AO texture uploaded; ``onScreenMs``: edit → the first frame with it
+   * finished on the GPU (null until then). */
+  lastAO: null | { seq: number; job: number; method: string; seconds: number; latencyMs: number; uploadMs: number;
+    onScreenMs: number | null };
   events: AOEvent[];
   frames: number;
 }
@@ -58,6 +64,7 @@ export function initialState(): ViewerState {
     lastSubmit: 0,
     statusLines: new Map(),
     statusJob: 0,
+    drawing: null,
   };
 }
 
