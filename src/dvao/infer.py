@@ -21,6 +21,7 @@ output: a TF edit that leaves the crop box unchanged re-runs only the TF extract
 from __future__ import annotations
 
 import functools
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -176,6 +177,13 @@ def predict_ao(
 # --- the AO denoiser ------------------------------------------------------------------------------
 
 
+HINT_NS = 0.76
+"""Estimated nanoseconds per ray sample of the hint (MC-16@1 at 256³ in 9.2 s; BENCHMARKS.md,
+"Learned AO at scale"): only the progress fractions use it."""
+NETWORK_NS = 800.0
+"""Estimated nanoseconds per voxel of the denoiser's float32 forward pass on the CPU (13.6 s at
+256³ there): only the progress fractions use it."""
+
 DEFAULT_BRICK = 256
 """Largest brick edge (voxels, halo included) of the learned AO's network; larger volumes run in
 bricks. In float32 on the CPU one piece takes about 220 bytes per voxel (BENCHMARKS.md, "Learned
@@ -299,9 +307,29 @@ class Denoiser:
         parts = bricks(shape, core, halo, align)
         slab = slab or slab_for(shape, spacing, settings)
         slabs = -(-shape[0] // slab)
+        # Progress in estimated milliseconds of work, so that it moves as the time does: a slab
+        # of the hint by its ray samples, a brick by its voxels, and within a brick each stage of
+        # the network by its share (:meth:`network`'s ``step``).
+        from dvao.ao import ray_geometry
+
+        samples = ray_geometry(shape, spacing, settings).samples
+        plane = shape[1] * shape[2]
+
+        def slab_ms(z0: int, z1: int) -> int:
+            return max(1, round((z1 - z0) * plane * settings.rays * samples * HINT_NS * 1e-6))
+
+        def brick_ms(b) -> int:
+            return max(1, round(math.prod(b.outer_shape) * NETWORK_NS * 1e-6))
+
+        total = sum(slab_ms(z, min(shape[0], z + slab)) for z in range(0, shape[0], slab))
         meter = ProgressMeter(
-            progress, slabs + len(parts), desc="learned AO (hint slabs, bricks)", unit="part"
+            progress,
+            total + sum(brick_ms(b) for b in parts),
+            desc="learned AO (hint, then network)",
+            unit="ms (est.)",
         )
+        if journal is not None:
+            meter.update(sum(slab_ms(*z) for z in journal.slabs))
         opaque = [bool(journal.opaque) if journal is not None else False]
         every = (slice(None), slice(None))
 
@@ -313,7 +341,7 @@ class Denoiser:
         def slab_stored(z0: int, z1: int) -> None:
             if slabs > 1:
                 release_freed_memory()
-            meter.update(1)
+            meter.update(slab_ms(z0, z1))
             if journal is not None:
                 journal.mark_slab(z0, z1, opaque[0])
 
@@ -338,16 +366,18 @@ class Denoiser:
                     out[z0 : z0 + slab] = hint[z0 : z0 + slab]
                 return out
             todo = [b for b in parts if journal is None or not journal.brick_done(b)]
-            meter.update(len(parts) - len(todo))
+            meter.update(sum(brick_ms(b) for b in parts if b not in todo))
+            credited = {}  # brick → the units its network stages reported
 
             def stored(b) -> None:
                 if len(parts) > 1:
                     release_freed_memory()
+                meter.update(brick_ms(b) - credited.pop(b.core, 0))
                 if journal is not None:
                     journal.mark_brick(b)
 
             def done(_done: int, _total: int) -> None:
-                meter.update(1)
+                pass  # progress is reported per stage and per stored brick
 
             def inputs(b) -> tuple:
                 opacity = lookup(lut, np.asarray(read(b.outer_slices), np.float32))
@@ -367,15 +397,28 @@ class Denoiser:
                 def run(b) -> np.ndarray:
                     if cancel is not None and cancel():
                         raise Cancelled("cancelled")
-                    return _finite(self.network(*inputs(b)), self.path)
+                    units, given = brick_ms(b), [0.0]
+
+                    def step(share: float) -> None:  # a stage of the network is done
+                        given[0] += share * units
+                        whole = int(given[0]) - credited.get(b.core, 0)
+                        if whole > 0:
+                            credited[b.core] = credited.get(b.core, 0) + whole
+                            meter.update(whole)
+
+                    return _finite(self.network(*inputs(b), step=step), self.path)
 
                 apply_in_bricks(run, todo, out, progress=done, stored=stored)
         finally:
             meter.close()
         return out
 
-    def network(self, opacity: np.ndarray, hint: np.ndarray) -> np.ndarray:
-        """The network alone on one box: float32 AO from its opacity and hint (same shape)."""
+    def network(self, opacity: np.ndarray, hint: np.ndarray, step=None) -> np.ndarray:
+        """The network alone on one box: float32 AO from its opacity and hint (same shape).
+
+        ``step(share)`` (optional) is called as each stage of the network finishes, with that
+        stage's share of the network's work (:meth:`stage_shares`; the shares sum to 1).
+        """
         import torch
 
         from dvao.nn.precision import autocast
@@ -387,9 +430,47 @@ class Denoiser:
             t = torch.from_numpy(np.ascontiguousarray(a, np.float32))[None, None]
             return t.to(dev).to(memory_format=fmt)
 
-        with torch.inference_mode(), autocast(dev, self.precision):
-            out = self.model(tensor(opacity), tensor(hint))
+        hooks = []
+        if step is not None:
+            for module, share in zip(self._stages(), self.stage_shares()):
+                hooks.append(module.register_forward_hook(lambda *_, s=share: step(s)))
+        try:
+            with torch.inference_mode(), autocast(dev, self.precision):
+                out = self.model(tensor(opacity), tensor(hint))
+        finally:
+            for h in hooks:
+                h.remove()
         return out[0, 0].float().cpu().numpy()
+
+    def _stages(self) -> list:
+        """The network's stages in order: its top-level modules, lists opened."""
+        import torch
+
+        out = []
+        for child in self.model.children():
+            out.extend(child if isinstance(child, torch.nn.ModuleList) else [child])
+        return out
+
+    @functools.cache  # noqa: B019 (one Denoiser per model, kept for the process)
+    def stage_shares(self) -> tuple[float, ...]:
+        """Each stage's share of the network's work: its output's size (voxels × channels) over
+        the sum, measured once on a small box (the shares do not depend on the box's size)."""
+        import torch
+
+        sizes, stages = [], self._stages()
+        hooks = [m.register_forward_hook(lambda _m, _i, o: sizes.append(o.numel())) for m in stages]
+        n = 4 * self.model.multiple
+        try:
+            with torch.inference_mode():
+                x = torch.zeros((1, 1, n, n, n), device=self.device)
+                self.model(x, torch.ones_like(x))
+        finally:
+            for h in hooks:
+                h.remove()
+        if len(sizes) != len(stages):  # a stage ran twice or not at all: one share for all
+            return tuple(1.0 / len(stages) for _ in stages)
+        total = float(sum(sizes))
+        return tuple(v / total for v in sizes)
 
 
 def _finite(ao: np.ndarray, path) -> np.ndarray:

@@ -116,14 +116,31 @@ def test_the_front_door_in_bricks_equals_one_piece():
     one = ambient_occlusion(volume, tf, "dvao", brick=256).ao
     heard = []
     three = ambient_occlusion(
-        volume, tf, "dvao", brick=80, progress=lambda d, t: heard.append(t)
+        volume, tf, "dvao", brick=80, progress=lambda d, t: heard.append((d, t))
     ).ao
     assert one.min() < 0.9  # the TF occludes: the network's correction is at work
     assert np.abs(three - one).max() <= 1e-3
-    assert 4 in heard  # the learned AO reports its parts: one hint slab and three bricks
+    (total,) = {t for _, t in heard}  # the learned AO reports its work: the hint, three bricks
+    assert heard[-1] == (total, total) and len({d for d, _ in heard}) >= 3 * 5
 
 
 @pytest.mark.parametrize("brick", [0, 8, 5000, 64.0, True])
 def test_a_bad_brick_edge_is_refused(brick):
     with pytest.raises(DvaoError, match="brick edge"):
         check_brick(brick)
+
+
+def test_progress_moves_through_the_network_not_only_between_parts():
+    """Issue 26, item 6 (the viewer's DVAO progress sat at 97 % for seconds): progress is
+    reported in estimated work, the hint's slabs and each stage of the network on each brick,
+    so it rises through the network's pass and ends at its total."""
+    z, y, x = np.mgrid[:64, :64, :64].astype(np.float32)
+    volume = normalize(Volume(np.sin(z / 7.0) * np.cos(y / 5.0) * np.sin(x / 6.0)))
+    tf = TransferFunction([(0.0, 0.0), (0.55, 0.0), (0.75, 0.6), (1.0, 0.9)], [])
+    heard = []
+    ambient_occlusion(volume, tf, "dvao", progress=lambda d, t: heard.append((d, t)))
+    done = [d for d, _ in heard]
+    (total,) = {t for _, t in heard}
+    assert done == sorted(done) and done[-1] == total
+    after_hint = sorted(set(done))[2:]  # 0, the hint's slab, then the network's stages
+    assert len(after_hint) >= 5, heard

@@ -115,8 +115,10 @@ def test_bricks_on_dask_report_each_brick(cluster):
         address=cluster,
         progress=lambda d, t: heard.append((d, t)),
     )
-    # one hint slab, then three bricks, each reported as it came back
-    assert [d for d, t in heard if t == 4][-4:] == [1, 2, 3, 4]
+    # the hint, then three bricks, each reported as it came back: four steps up to the total
+    (total,) = {t for _, t in heard}
+    steps = sorted({d for d, _ in heard})
+    assert steps[-1] == total and len(steps) == 5, heard  # 0, the hint, three bricks
 
 
 def test_the_dask_engine_is_for_the_learned_ao_and_needs_a_scheduler(monkeypatch):
