@@ -141,3 +141,25 @@ def test_a_zarr_output_replaces_a_zarr_store_but_no_other_folder(scan, tmp_path,
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and words in err[0], err
     assert (tmp_path / "mine.zarr" / "notes.txt").read_text() == "keep me"
+
+
+def test_the_command_killed_resumes_when_run_again(scan, in_memory, tmp_path, monkeypatch, capsys):
+    """``dvao ao … -o AO.zarr`` killed mid-run, then the same command: it continues from the
+    journal (its work folder is not refused as an output in the way)."""
+    out = tmp_path / "ao.zarr"
+    argv = ["ao", str(scan), "--tf", "ramp", "--method", "dvao", "--brick", "80", "-o", str(out)]
+    argv += ["--json"]  # one hint slab, then three bricks: killed before the second brick
+    monkeypatch.setattr(atomic_module, "os", KillAtCommit(4))
+    with pytest.raises(Killed):
+        main(argv)
+    monkeypatch.setattr(atomic_module, "os", os)
+    assert resume_folder(out).is_dir() and not out.exists()
+    capsys.readouterr()
+    assert main(argv) == 0, capsys.readouterr().err
+    record = json.loads(capsys.readouterr().out)
+    assert record["resumed_parts"] == 2  # the hint's slab and the first brick
+    ref = [a if a != str(out) else str(tmp_path / "ref.nrrd") for a in argv]
+    assert main(ref) == 0
+    np.testing.assert_allclose(
+        read_volume(out).data, read_volume(tmp_path / "ref.nrrd").data, rtol=0, atol=1e-6
+    )

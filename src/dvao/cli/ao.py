@@ -184,7 +184,10 @@ def run(args: argparse.Namespace) -> int:
     if is_zarr(args.output) and _in_bricks(method):
         from dvao.outofcore import resume_folder
 
-        check_outputs([*volume_output(args.output), resume_folder(args.output)], inputs)
+        # the work folder of a killed run is there to be continued: its journal is the output
+        check_outputs(
+            [*volume_output(args.output), resume_folder(args.output) / "journal.json"], inputs
+        )
         return _run_to_zarr(args, method, brick, backend)
     check_outputs(volume_output(args.output), inputs)
     volume = volume_from_args(args, args.volume)
