@@ -163,12 +163,9 @@ def run(args: argparse.Namespace) -> int:
     from dvao.infer import (
         DEFAULT_BRICK,
         DEFAULT_PRECISION,
-        Method,
         ambient_occlusion,
         check_brick,
-        check_work,
         resolve_model,
-        settings_for,
     )
 
     method = _method(args)
@@ -201,23 +198,8 @@ def run(args: argparse.Namespace) -> int:
             print(auto)
     tf = tf_for_volume(args.tf, volume)
     lut = tf.lookup_table()
-    # The work and memory checks see the ray marcher's settings (a learned method's hint is
-    # costed as 16-ray Monte Carlo, above every shipped hint).
-    marched = method if method.family != "dvao" else Method("mc", rays=16)
-    settings = settings_for(marched, args.step)
+    settings = _checked_settings(args, method, volume.shape, volume.spacing)
     geo = ray_geometry(volume.shape, volume.spacing, settings)
-    _, warning = check_work(
-        volume.shape,
-        volume.spacing,
-        settings,
-        allow_slow=args.allow_slow,
-        explicit_step=method.family != "dvao"
-        and (args.step is not None or method.step is not None),
-    )
-    if warning is not None:
-        import sys
-
-        print(f"dvao: warning: {warning}", file=sys.stderr)
     need = estimate_bytes(volume.shape, settings.rays, geo.samples)
     have = available_memory()
     if have is not None and need > have:
@@ -277,6 +259,28 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _checked_settings(args: argparse.Namespace, method, shape, spacing):
+    """The ray marcher's settings after the work check (its warning printed): a learned method's
+    hint is costed as 16-ray Monte Carlo, above every shipped hint."""
+    import sys
+
+    from dvao.infer import Method, check_work, settings_for
+
+    marched = method if method.family != "dvao" else Method("mc", rays=16)
+    settings = settings_for(marched, args.step)
+    _, warning = check_work(
+        shape,
+        spacing,
+        settings,
+        allow_slow=args.allow_slow,
+        explicit_step=method.family != "dvao"
+        and (args.step is not None or method.step is not None),
+    )
+    if warning is not None:
+        print(f"dvao: warning: {warning}", file=sys.stderr)
+    return settings
+
+
 def _in_bricks(method) -> bool:
     """Whether ``method`` writes a ``.zarr`` output slab by slab or brick by brick."""
     if method == "auto":
@@ -326,29 +330,16 @@ def _any_opaque(source, lut) -> bool:
 
 def _run_to_zarr(args: argparse.Namespace, method, brick: int, backend: str) -> int:
     """``dvao ao … -o OUT.zarr`` with Monte Carlo or the denoiser: :mod:`dvao.outofcore`."""
-    import sys
 
     from dvao.ao.monte_carlo import SLAB_BYTES
     from dvao.cli._common import print_json
     from dvao.cli._tf_args import tf_for_volume
     from dvao.errors import DvaoError
-    from dvao.infer import Method, check_work, settings_for
     from dvao.outofcore import NETWORK_BYTES_PER_VOXEL, ambient_occlusion_to_zarr
 
     source = _source(args)
     tf = tf_for_volume(args.tf, source)
-    marched = method if method.family != "dvao" else Method("mc", rays=16)
-    settings = settings_for(marched, args.step)
-    _, warning = check_work(
-        source.shape,
-        source.spacing,
-        settings,
-        allow_slow=args.allow_slow,
-        explicit_step=method.family != "dvao"
-        and (args.step is not None or method.step is not None),
-    )
-    if warning is not None:
-        print(f"dvao: warning: {warning}", file=sys.stderr)
+    _checked_settings(args, method, source.shape, source.spacing)
     need = SLAB_BYTES + (NETWORK_BYTES_PER_VOXEL * brick**3 if method.family == "dvao" else 0)
     have = available_memory()
     if have is not None and need > have:
