@@ -234,7 +234,8 @@ def ambient_occlusion_to_zarr(
     geometry = (shape, spacing, source.origin, source.direction)
     if (image / ".zattrs").exists():
         out = open_image_for_writing(image)
-    else:
+    else:  # new, or killed while it was being created: made afresh
+        shutil.rmtree(image, ignore_errors=True)
         out = create_image(image, *geometry, chunks=core if net is not None else (slab, 128, 128))
     read = _reader(source)
     t0 = time.perf_counter()
@@ -245,6 +246,7 @@ def ambient_occlusion_to_zarr(
         if (hint_path / ".zarray").exists():
             hint = zarr.open_array(str(hint_path), mode="r+")
         else:
+            shutil.rmtree(hint_path, ignore_errors=True)
             hint = zarr.create_array(
                 str(hint_path),
                 shape=shape,
