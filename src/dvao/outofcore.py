@@ -98,6 +98,17 @@ class Journal:
         }
         atomic_write_text(self.folder / JOURNAL, json.dumps(doc) + "\n")
 
+    def forget(self, *, slabs: bool = False, bricks: bool = False) -> None:
+        """Mark the slabs or bricks as not done (the array that held them was made afresh)."""
+        if not ((slabs and self.slabs) or (bricks and self.bricks)):
+            return  # nothing was done: nothing to write
+        if slabs:
+            self.slabs.clear()
+        if bricks:
+            self.bricks.clear()
+        self.resumed = len(self.slabs) + len(self.bricks)
+        self.save()
+
     def slab_done(self, z0: int, z1: int) -> bool:
         return (z0, z1) in self.slabs
 
@@ -234,9 +245,10 @@ def ambient_occlusion_to_zarr(
     geometry = (shape, spacing, source.origin, source.direction)
     if (image / ".zattrs").exists():
         out = open_image_for_writing(image)
-    else:  # new, or killed while it was being created: made afresh
+    else:  # new, or killed while it was being created: made afresh, and nothing in it is done
         shutil.rmtree(image, ignore_errors=True)
         out = create_image(image, *geometry, chunks=core if net is not None else (slab, 128, 128))
+        journal.forget(bricks=True, slabs=net is None)
     read = _reader(source)
     t0 = time.perf_counter()
     if net is not None:
@@ -247,6 +259,7 @@ def ambient_occlusion_to_zarr(
             hint = zarr.open_array(str(hint_path), mode="r+")
         else:
             shutil.rmtree(hint_path, ignore_errors=True)
+            journal.forget(slabs=True)  # the hint's slabs are in this array
             hint = zarr.create_array(
                 str(hint_path),
                 shape=shape,

@@ -163,3 +163,17 @@ def test_the_command_killed_resumes_when_run_again(scan, in_memory, tmp_path, mo
     np.testing.assert_allclose(
         read_volume(out).data, read_volume(tmp_path / "ref.nrrd").data, rtol=0, atol=1e-6
     )
+
+
+def test_a_half_made_image_is_made_afresh_on_resume(scan, in_memory, tmp_path, monkeypatch):
+    """An output image without its attributes (written last: its creation was killed) is made
+    afresh on the resume, and the parts the journal had in it are done again."""
+    out = tmp_path / "ao.zarr"
+    monkeypatch.setattr(atomic_module, "os", KillAtCommit(5))  # three slabs done
+    with pytest.raises(Killed):
+        ambient_occlusion_to_zarr(_chunked(scan), TF, parse_method("mc-8"), out, slab=16)
+    monkeypatch.setattr(atomic_module, "os", os)
+    (resume_folder(out) / "image" / ".zattrs").unlink()
+    record = ambient_occlusion_to_zarr(_chunked(scan), TF, parse_method("mc-8"), out, slab=16)
+    assert record["resumed_parts"] == 0  # the slabs were in the image made afresh
+    np.testing.assert_array_equal(read_volume(out).data, in_memory["mc-8"])
