@@ -217,7 +217,7 @@ def ambient_occlusion_to_zarr(
         path = resolve_model(method.model or "default")
         if model_kind(path) != "denoiser":
             raise DvaoError(
-                f"{path}: the paper's network works on one {128}³ grid, not in bricks; use a "
+                f"{path}: the paper's network works on one fixed grid, not in bricks; use a "
                 "denoiser model (the default) for AO at the scan's resolution"
             )
         if step is not None:
