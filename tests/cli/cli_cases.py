@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from pathlib import Path
 
 import numpy as np
 
-from fault_injection import KillAtCommit, Killed  # noqa: F401 (the fault tests' names)
+from dvao import atomic as atomic_module
+from fault_injection import KillAtCommit, Killed
 
 N = 16
 
@@ -131,3 +133,18 @@ def readable(path: Path) -> None:
 
 def final_files(folder: Path) -> list[Path]:
     return [p for p in folder.rglob("*") if p.is_file() and ".part-" not in str(p)]
+
+
+def run_killed(dvao, monkeypatch, argv, n) -> KillAtCommit | None:
+    """Run ``dvao ARGV`` dying before its n-th commit; ``None`` when it committed fewer files."""
+    killer = KillAtCommit(n)
+    monkeypatch.setattr(atomic_module, "os", killer)
+    try:
+        rc, _, err = dvao(*argv)
+    except Killed:
+        return killer
+    finally:
+        monkeypatch.setattr(atomic_module, "os", os)
+    assert rc == 0, err
+    assert killer.calls < n
+    return None

@@ -10,14 +10,12 @@ N = 1, 2, 3) leaves only whole files under final names, and the same command run
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_cases import KillAtCommit, Killed, final_files, readable, snapshot
+from cli_cases import final_files, readable, run_killed, snapshot
 
-from dvao import atomic as atomic_module
 from dvao.samples import SAMPLE_VOLUME
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -103,21 +101,6 @@ def _kill_cases(root: Path, items: Path) -> dict[str, list]:
     }
 
 
-def _run_killed(dvao, monkeypatch, argv, n) -> KillAtCommit | None:
-    """Run ``dvao ARGV`` dying before its n-th commit; ``None`` when it committed fewer files."""
-    killer = KillAtCommit(n)
-    monkeypatch.setattr(atomic_module, "os", killer)
-    try:
-        rc, _, err = dvao(*argv)
-    except Killed:
-        return killer
-    finally:
-        monkeypatch.setattr(atomic_module, "os", os)
-    assert rc == 0, err
-    assert killer.calls < n
-    return None
-
-
 @pytest.mark.parametrize("n", [1, 2, 3])
 @pytest.mark.parametrize(
     "command",
@@ -128,7 +111,7 @@ def test_a_killed_long_command_leaves_whole_files_and_its_rerun_succeeds(
 ):
     argv = _kill_cases(tmp_path, items)[command]
     (tmp_path / "out").mkdir()
-    if _run_killed(dvao, monkeypatch, argv, n) is None:
+    if run_killed(dvao, monkeypatch, argv, n) is None:
         return  # fewer than n commits: nothing to interrupt
     for path in final_files(tmp_path / "out"):
         readable(path)
@@ -150,7 +133,7 @@ def test_a_demo_killed_at_its_first_commit_keeps_the_earlier_outputs(tmp_path, d
     out = tmp_path / "demo"
     _demo_outputs(out)
     before = snapshot(out)
-    assert _run_killed(dvao, monkeypatch, ["demo", "--out", out], 1) is not None
+    assert run_killed(dvao, monkeypatch, ["demo", "--out", out], 1) is not None
     assert snapshot(out) == before
 
 
@@ -160,7 +143,7 @@ def test_a_killed_demo_leaves_whole_files_and_reruns(tmp_path, dvao, monkeypatch
     out = tmp_path / "demo"
     _demo_outputs(out)
     before = snapshot(out)
-    assert _run_killed(dvao, monkeypatch, ["demo", "--out", out], n) is not None
+    assert run_killed(dvao, monkeypatch, ["demo", "--out", out], n) is not None
     for path in final_files(out):
         if path.name not in before:
             readable(path)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_cases import KillAtCommit, Killed, final_files, make_dataset, readable
+from cli_cases import KillAtCommit, Killed, final_files, make_dataset, readable, run_killed
 
 from dvao import atomic as atomic_module
 from dvao.samples import SAMPLE_VOLUME
@@ -68,17 +68,8 @@ def test_a_kill_before_any_commit_leaves_only_whole_files_and_a_rerun_succeeds(
 ):
     argv = _commands(work)[command]
     (work / "out").mkdir(exist_ok=True)
-    killer = KillAtCommit(n)
-    monkeypatch.setattr(atomic_module, "os", killer)
-    try:
-        rc, _, err = dvao(*argv)
-    except Killed:
-        rc = None
-    monkeypatch.setattr(atomic_module, "os", os)
-    if rc is not None:  # the command committed fewer than n files: nothing to interrupt
-        assert rc == 0, err
-        assert killer.calls < n
-        return
+    if run_killed(dvao, monkeypatch, argv, n) is None:
+        return  # the command committed fewer than n files: nothing to interrupt
     for path in final_files(work / "out"):
         readable(path)
     rc, _, err = dvao(*argv)
