@@ -376,9 +376,6 @@ class Denoiser:
                 if journal is not None:
                     journal.mark_brick(b)
 
-            def done(_done: int, _total: int) -> None:
-                pass  # progress is reported per stage and per stored brick
-
             def inputs(b) -> tuple:
                 opacity = lookup(lut, np.asarray(read(b.outer_slices), np.float32))
                 return opacity, np.ascontiguousarray(hint[b.outer_slices], np.float32)
@@ -390,7 +387,7 @@ class Denoiser:
                     return (str(self.path), self.device, self.precision, *inputs(b))
 
                 run_bricks_on_dask(
-                    _denoise_brick, remote, todo, out, address, done, cancel, stored=stored
+                    _denoise_brick, remote, todo, out, address, None, cancel, stored=stored
                 )
             else:
 
@@ -408,7 +405,9 @@ class Denoiser:
 
                     return _finite(self.network(*inputs(b), step=step), self.path)
 
-                apply_in_bricks(run, todo, out, progress=done, stored=stored)
+                apply_in_bricks(
+                    run, todo, out, stored=stored
+                )  # progress: per stage and stored brick
         finally:
             meter.close()
         return out
