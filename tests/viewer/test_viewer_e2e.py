@@ -327,3 +327,160 @@ def test_the_page_starts_with_ao_on_in_headless_chromium():
     second = out["steps"]["second_error"]
     assert not second["hidden"] and "second.nrrd" in second["text"], second
     assert out["steps"]["dismissed"]["hidden"], out["steps"]
+
+
+def _ct_ball(n: int = 64):
+    """A ball of bone (+1000 HU) in a ball of water (0 HU) in air (−1000 HU), as read."""
+    from dvao.volume.volume import Volume
+
+    z, y, x = (np.mgrid[:n, :n, :n] - (n - 1) / 2) / n
+    r = np.sqrt(x * x + y * y + z * z)
+    data = np.where(r < 0.2, 1000.0, np.where(r < 0.4, 0.0, -1000.0)).astype(np.float32)
+    return Volume(data, spacing=(1.0, 1.0, 1.0))
+
+
+@pytest.mark.e2e
+def test_viewer_tools_that_slicer_and_volview_users_expect(tmp_path):
+    """Issue 26, items 5, 7 (layout, notes), 8, 9, 10 and 11 in the browser
+    (``frontend/e2e_tools.mjs``); the screenshots are checked by their pixels."""
+    why = _missing()
+    if why:
+        pytest.skip(why)
+    from dvao.render.image import read_png
+
+    presets = tmp_path / "presets.json"
+    presets.write_text(
+        json.dumps(
+            [
+                {"Name": "Cool", "ColorSpace": "RGB", "RGBPoints": [0, 0, 0, 1, 1, 1, 0, 0]},
+                {
+                    "Name": "Bone",
+                    "ColorSpace": "RGB",
+                    "AbsoluteRange": True,
+                    "OpacityPoints": [-1000, 0, 200, 0, 1000, 0.8],
+                    "RGBPoints": [-1000, 1, 1, 1, 1000, 1, 1, 1],
+                },
+                {"Name": "Soft", "ColorSpace": "RGB", "Points": [0, 0, 0.5, 0, 1, 0.5, 0.5, 0]},
+            ]
+        )
+    )
+    config = session.SessionConfig(max_ao=48, preview_ao=0, gt_rays=64, start_mode="none")
+    sess = session.Session(_ct_ball(), "ball.nrrd", config)
+    srv, _ = server.serve_in_thread(sess, server.ServerConfig(session=config))
+    try:
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        run = subprocess.run(
+            ["node", "e2e_tools.mjs", srv.url, str(ARTIFACTS), str(presets)],
+            cwd=FRONTEND,
+            capture_output=True,
+            text=True,
+            timeout=400,
+        )
+        (ARTIFACTS / "tools-log.txt").write_text(run.stderr)
+        assert run.returncode == 0, run.stderr[-3000:]
+        out = json.loads(run.stdout.strip().splitlines()[-1])
+        (ARTIFACTS / "tools.json").write_text(
+            json.dumps(
+                {**out, "steps": {k: v for k, v in out["steps"].items() if k != "canvas_pixels"}},
+                indent=2,
+            )
+        )
+    finally:
+        srv.shutdown()
+        srv.server_close()
+    assert out["errors"] == [], out["errors"]
+    steps = out["steps"]
+
+    # Item 7: each tab of the panel fits 1200 × 860; no note or label is cut off.
+    for tab, lay in steps["layout"].items():
+        assert lay["scroll"] <= lay["client"] and lay["bottom"] <= lay["height"], (tab, lay)
+        assert lay["clipped"] == [], (tab, lay)
+
+    # Item 5: the picker accepts Slicer's .xml; a preset list offers its presets by name.
+    assert ".xml" in steps["accept"].split(",")
+    assert steps["choices"]["label"] == "presets.json holds 3 presets:"
+    assert steps["choices"]["options"][1:] == [
+        ["Cool", "Cool (colours only)"],
+        ["Bone", "Bone"],
+        ["Soft", "Soft"],
+    ]
+    from dvao.viewer.protocol import tf_from_message
+
+    bone = tf_from_message(steps["bone"])  # in HU on the min-max window −1000 … 1000
+    assert float(bone.opacity(0.6)) == pytest.approx(0.0, abs=1e-6)  # 200 HU
+    assert float(bone.opacity(1.0)) == pytest.approx(0.8, abs=1e-6)
+    cool = steps["cool"]  # the colour map alone: Bone's opacity, Cool's colours
+    assert cool["opacity"] == steps["bone"]["opacity"]
+    assert cool["color"] == [[0.0, 0.0, 0.0, 1.0], [1.0, 1.0, 0.0, 0.0]]
+
+    # Item 10: the second point, typed in HU and opacity, and coloured red at its place.
+    sel = steps["selected"]
+    assert sel["label"] == f"Point 2 of {len(cool['opacity'])}" and sel["unit"] == "HU", sel
+    assert float(sel["x"]) == pytest.approx(-1000 + 2000 * cool["opacity"][1][0], abs=0.01)
+    x, a = steps["typed"]["opacity"][1]
+    assert (-1000 + 2000 * x, a) == (pytest.approx(300, abs=1e-6), pytest.approx(0.3))
+    at_x = [p for p in steps["coloured"]["color"] if abs(p[0] - x) < 1e-9]
+    assert at_x == [[x, 1.0, 0.0, 0.0]], steps["coloured"]["color"]
+    assert steps["undo1"] == steps["typed"]  # undo: the colour goes
+    assert steps["undo3"] == steps["before_edits"]  # two more: opacity, then position
+    assert (
+        steps["redo1"]["opacity"][1][0] == pytest.approx(x)
+        and steps["redo1"]["opacity"][1][1] != 0.3
+    )
+    assert steps["redo3"] == steps["coloured"]
+
+    # Item 10: R resets the camera, A turns AO off and on again, the strength has its number.
+    assert steps["reset"]["azimuth"] == 30 and steps["reset"]["zoom"] == 1.2
+    key = steps["ao_key"]
+    assert key["before"] == "none" and key["off"] == "auto" and key["on"] == "none", key
+    assert steps["strength"]["fromNumber"] == {"s": 0.4, "range": "0.4"}
+    assert steps["strength"]["fromRange"] == {"s": 0.7, "number": "0.7"}
+
+    # Item 8: CT presets for HU data; "CT bone" (W 1000, L 400) is −100 … 900 HU, the TF keeps
+    # its HU values (200 → 600 HU), the axis shows the window, and the picture hardly changes.
+    assert {"CT bone", "CT lung", "CT brain"} <= set(steps["window_presets"])
+    w = steps["window"]
+    assert w["after"]["window"] == [-100, 900] and w["after"]["norm"]["low"] == -100
+    assert (w["fields"]["level"], w["fields"]["width"]) == ("400", "1000")
+    before, after = tf_from_message(w["before"]["tf"]), tf_from_message(w["after"]["tf"])
+    for hu in (-100, 100, 200, 300, 400, 500, 600, 800, 900):
+        assert float(after.opacity((hu + 100) / 1000)) == pytest.approx(
+            float(before.opacity((hu + 1000) / 2000)), abs=2e-3
+        ), hu
+    labels = [float(t.replace("−", "-")) for t in w["axis"]]
+    assert min(labels) >= -100 and max(labels) <= 900 and len(labels) >= 3, w["axis"]
+    assert w["mean_pixel"] > 0.02 and w["mean_pixel_diff"] < 0.1 * w["mean_pixel"], w
+    assert "width > 0" in steps["bad_window"]["error"] and steps["bad_window"]["window"] == [
+        -100,
+        900,
+    ]
+
+    # Item 11: the AO grid and rays from the page; the ground truth then runs on that grid.
+    assert 32 in steps["grid_options"] and max(steps["grid_options"]) <= 64
+    info = steps["settings"]["info"]
+    assert info["ao_grid"] == 32 and max(info["ao_shape"]) == 32 and info["gt_rays"] == 64
+    assert "32×32×32" in steps["settings"]["note"]
+    assert any(
+        e["grid"] == [32, 32, 32] and e["method"] == "mc" for e in steps["settings"]["events"]
+    )
+
+    # Item 9: the PNG at the canvas size is the canvas's picture; at twice the size it is the
+    # same view, finer; the canvas is back at its size.
+    canvas = np.array(steps["canvas_pixels"], np.float64).reshape(160, 160, 4)[..., :3] / 255
+    small = read_png(steps["shot_160"]["path"])[..., :3].astype(np.float64)  # 0 … 1
+    large = read_png(steps["shot_320"]["path"])[..., :3].astype(np.float64)
+    assert small.shape == (160, 160, 3) and large.shape == (320, 320, 3)
+    assert steps["shot_160"]["name"] == "ball-160.png"
+    assert canvas.mean() > 0.005, canvas.mean()  # the bone ball, darkened by its AO
+    assert np.abs(small - canvas).max() <= 1 / 255
+    halved = large.reshape(160, 2, 160, 2, 3).mean(axis=(1, 3))
+    assert np.abs(halved - small).mean() < 0.25 * small.mean(), np.abs(halved - small).mean()
+    assert steps["canvas_after_shots"] == [160, 160]
+
+    # Item 9: a reload shows the TF and the camera that were there.
+    reload = steps["reload"]
+    assert (
+        reload["after"]["tf"] == reload["before"]["tf"] and reload["before"]["tf"]["name"] == "kept"
+    )
+    assert reload["after"]["camera"] == reload["before"]["camera"]
+    assert reload["before"]["camera"]["azimuth"] == 123

@@ -364,16 +364,43 @@ def test_idle_and_half_open_connections_are_closed():
         srv.server_close()
 
 
-def test_open_connections_are_bounded():
+def test_idle_sockets_never_lock_a_user_out():
+    """Issue 26, item 7: 66 idle sockets (more than the bound) do not make the server refuse a
+    new client: the longest-idle socket is closed to make room, the newest ones stay."""
+    srv = start(idle_timeout=30)
+    try:
+        held = [connect(srv) for _ in range(66)]
+        time.sleep(0.3)
+        status, _, body = get(srv, "/api/health")
+        assert status == 200 and json.loads(body) == {"status": "ok"}
+        assert closed_within(held[0], 2.0)  # the oldest idle sockets made room
+        newest = held[-1]
+        close = {"Connection": "close"}
+        newest.sendall(raw_request("GET", "/api/health", host_of(srv), headers=close))
+        assert statuses(read_all(newest, 2.0)) == [200]
+        for s in held:
+            s.close()
+    finally:
+        srv.shutdown()
+        srv.server_close()
+
+
+def test_open_connections_are_bounded_when_all_are_busy():
+    """Connections busy with a request (long-polls) are never closed for a newcomer: beyond the
+    bound a new one is answered 503."""
     srv = start(max_connections=4, idle_timeout=30)
     try:
         held = [connect(srv) for _ in range(4)]
-        time.sleep(0.2)
+        for s in held:
+            poll = "/api/ao/events?after=0&timeout=3"
+            s.sendall(raw_request("GET", poll, host_of(srv), headers={"Connection": "close"}))
+        time.sleep(0.5)
         with connect(srv) as extra:
             extra.sendall(raw_request("GET", "/api/health", host_of(srv)))
             data = read_all(extra, 3.0)
             assert statuses(data) in ([503], []), data
-        for s in held:
+        for s in held:  # the long-polls were answered in full
+            assert statuses(read_all(s, 6.0)) == [200]
             s.close()
         time.sleep(0.3)
         assert get(srv, "/api/health")[0] == 200

@@ -15,8 +15,8 @@ took, None before one) and ``fraction`` (the part of the work done, None while u
 compute function gets a ``progress(done, total)`` callable, which it hands to the front door
 (``dvao.infer.ambient_occlusion(..., progress=...)``): the AO kernels call it after each chunk
 of work (``dvao.ao._slabs``), so ``fraction = done / total`` from the first run on, kept below 1
-until the stage is done. (A learned method reports its Monte Carlo hint's progress; its network
-pass, after the hint, shows as time only.)
+until the stage is done. (A learned method reports its Monte Carlo hint's progress, then its
+network's, stage by stage.)
 """
 
 from __future__ import annotations

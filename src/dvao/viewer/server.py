@@ -23,8 +23,9 @@ Security (see docs/viewer.md, "Security"):
   against ``protocol.schema.json`` (too deep → 400); error messages are short and never show the
   server's temporary paths;
 * idle connections (no complete request head within ``idle_timeout``, also between keep-alive
-  requests and between body chunks) are closed, and at most ``max_connections`` are open at once
-  (503 beyond);
+  requests and between body chunks) are closed, and at most ``max_connections`` are open at once:
+  a new one beyond closes the connection idle longest, and only when every one is busy with a
+  request is it answered 503;
 * serves only the files of its own ``static/`` folder (by exact name, no directory listing) and
   the volume the user opened; every reply has ``Cache-Control: no-store``, ``nosniff`` and a CSP
   with ``frame-ancestors 'none'``.
@@ -59,6 +60,7 @@ from starlette.responses import Response
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from dvao.errors import DvaoError
+from dvao.tf.transfer_function import TransferFunction
 from dvao.viewer import protocol, session
 from dvao.viewer.protocol import ProtocolError
 
@@ -74,7 +76,8 @@ LONG_POLL_MAX = 30.0
 IDLE_TIMEOUT = 20.0
 """Seconds a connection may wait for a complete request head, or for the next body chunk."""
 MAX_CONNECTIONS = 64
-"""Open connections at most; more are answered 503 and closed."""
+"""Open connections at most: a new one beyond closes the longest-idle one, or is answered 503 and
+closed when all are busy."""
 SHUTDOWN_GRACE = 3.0
 """Seconds ``shutdown`` waits for running requests before cancelling them."""
 MAX_ERROR = 300
@@ -184,10 +187,11 @@ class _Protocol(H11Protocol):
     idle: float = IDLE_TIMEOUT
     max_connections: int = MAX_CONNECTIONS
     _idle_timer: asyncio.TimerHandle | None = None
+    _idle_since = 0.0  # when the connection last became idle (loop time)
     _refused = False
 
     def connection_made(self, transport) -> None:  # type: ignore[override]
-        if len(self.server_state.connections) >= self.max_connections:
+        if len(self.server_state.connections) >= self.max_connections and not self._evict_idle():
             self._refused = True
             self.transport = transport
             body = b'{"error": "too many open connections"}'
@@ -218,6 +222,23 @@ class _Protocol(H11Protocol):
     def _busy(self) -> bool:
         return self.cycle is not None and not self.cycle.response_complete
 
+    def _evict_idle(self) -> bool:
+        """Make room for a new connection by closing the one idle longest (no request in
+        progress: a keep-alive socket between requests, or one still sending its head), so that
+        idle sockets, also a client's own, never lock anybody out; False when every connection is
+        busy with a request (the new one is then refused)."""
+        idle = [
+            c
+            for c in self.server_state.connections
+            if isinstance(c, _Protocol) and not c._busy() and not c.transport.is_closing()
+        ]
+        if not idle:
+            return False
+        oldest = min(idle, key=lambda c: c._idle_since)
+        oldest._close_idle()
+        self.server_state.connections.discard(oldest)
+        return True
+
     def _cancel_idle(self) -> None:
         if self._idle_timer is not None:
             self._idle_timer.cancel()
@@ -227,12 +248,17 @@ class _Protocol(H11Protocol):
         if self._busy():
             self._cancel_idle()
         elif self._idle_timer is None and not self.transport.is_closing():
+            self._idle_since = self.loop.time()
             self._idle_timer = self.loop.call_later(self.idle, self._idle_expired)
 
     def _idle_expired(self) -> None:
         self._idle_timer = None
         if self._busy() or self.transport.is_closing():
             return
+        self._close_idle()
+
+    def _close_idle(self) -> None:
+        self._cancel_idle()
         try:
             self.conn.send(h11.ConnectionClosed())
         except h11.LocalProtocolError:
@@ -296,10 +322,13 @@ class ViewerServer:
         shown = f"[{host}]" if ":" in str(host) else host
         return f"http://{shown}:{port}/" + (f"?token={self.token}" if self.token else "")
 
-    def replace_session(self, new: session.Session) -> None:
+    def replace_session(self, new: session.Session, keep_initial_tf: bool = False) -> None:
+        """Serve ``new`` from now on; the ``--tf`` TF is dropped unless the volume stays the same
+        (``keep_initial_tf``: a settings change)."""
         with self.lock:
             old, self.session = self.session, new
-            self.initial_tf = None
+            if not keep_initial_tf:
+                self.initial_tf = None
         old.close()
 
     def serve_forever(self) -> None:
@@ -606,9 +635,8 @@ class Handler:
         return self.send_bytes(body, "application/octet-stream", headers=headers)
 
     def initial_tf(self, _=None) -> Response:
-        current = self.server.session
-        tf = self.server.initial_tf or current.first_tf()
-        return self.send_json(protocol.tf_to_message(current.normalized_tf(tf)))
+        tf = self.server.session.page_tf(self.server.initial_tf)
+        return self.send_json(protocol.tf_to_message(tf))
 
     def preset(self, name: str) -> Response:
         if name not in session.preset_names():
@@ -658,9 +686,30 @@ class Handler:
         return self.send_json(protocol.tf_to_message(current.normalized_tf(tf)))
 
     def tf_import(self, _=None) -> Response:
-        name = self.headers.get("X-Dvao-Filename") or ""
-        tf = session.read_tf_bytes(self.body or b"", name)
-        return self.send_json(protocol.tf_to_message(self.server.session.normalized_tf(tf)))
+        """A TF file: its TF; a preset list without ``X-Dvao-Preset``: the names to pick from
+        (``TFChoices``); a colour map only: its colours (``ColorMapMessage``)."""
+        filename = self.headers.get("X-Dvao-Filename") or ""
+        picked = self.headers.get("X-Dvao-Preset") or None
+        body = self.body or b""
+        entries = session.tf_file_presets(body, filename)
+        if picked is None and len(entries) > 1:
+            reply = {
+                "file": Path(filename).name[:200],
+                "choices": [{"name": e.name, "colors_only": e.colors_only} for e in entries],
+            }
+            return self.send_json(protocol.validate("TFChoices", reply))
+        entry = next((e for e in entries if e.name == picked), None)
+        if picked is None and len(entries) == 1:
+            entry = entries[0]
+        current = self.server.session
+        if entry is not None and entry.colors_only:
+            cmap = session.read_colors_bytes(body, filename, picked)
+            tf = TransferFunction([[0.0, 1.0]], cmap.points, data_range=cmap.data_range)
+            color = protocol.tf_to_message(current.normalized_tf(tf))["color"]
+            reply = {"name": cmap.name[:200], "colors_only": True, "color": color}
+            return self.send_json(protocol.validate("ColorMapMessage", reply))
+        tf = session.read_tf_bytes(body, filename, picked)
+        return self.send_json(protocol.tf_to_message(current.normalized_tf(tf)))
 
     def tf_export(self, _=None) -> Response:
         request = self.read_json("ExportRequest")
@@ -691,6 +740,21 @@ class Handler:
         self.server.replace_session(session.Session.open(target, self.server.config.session))
         return self.info()
 
+    def settings(self, _=None) -> Response:
+        request = self.read_json("SettingsRequest")
+        current = self.server.session
+        tf = protocol.tf_from_message(request["tf"]) if "tf" in request else None
+        window = request["window"] if "window" in request else "keep"
+        new = current.with_settings(
+            window=window if window in ("keep", None) else tuple(window),
+            max_ao=request.get("ao_grid"),
+            gt_rays=request.get("gt_rays"),
+            lao_preset=request.get("lao"),
+            tf=tf,
+        )
+        self.server.replace_session(new, keep_initial_tf=True)
+        return self.info()
+
     def volume_upload(self, _=None) -> Response:
         name = self.headers.get("X-Dvao-Filename") or ""
         new = session.Session.from_upload(self.body or b"", name, self.server.config.session)
@@ -710,6 +774,7 @@ ROUTES: dict[tuple[str, str], tuple[Callable, int | str | None]] = {
     ("POST", "/api/tf/import"): (Handler.tf_import, MAX_JSON),
     ("POST", "/api/tf/export"): (Handler.tf_export, MAX_JSON),
     ("POST", "/api/volume/open"): (Handler.volume_open, MAX_JSON),
+    ("POST", "/api/settings"): (Handler.settings, MAX_JSON),
     ("POST", "/api/volume/upload"): (Handler.volume_upload, "upload"),
 }
 """(method, path) → (handler, body limit: bytes, "upload" for ``max_upload``, None = no body)."""

@@ -17,6 +17,7 @@ runs on that coarser grid first (:data:`dvao.viewer.jobs.PREVIEW` stages), then 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 import tempfile
@@ -74,22 +75,37 @@ def fit_shape(shape: tuple[int, int, int], longest: int) -> tuple[int, int, int]
     return tuple(max(2, round(n * factor)) for n in shape)  # type: ignore[return-value]
 
 
-def load_volume(path: str | Path, window: tuple[float, float] | None = None) -> Volume:
-    """Read and normalise a volume file (:func:`dvao.volume.io.load_volume`)."""
-    from dvao.volume.io import load_volume as _load
-
-    return _load(path, window=window)
+AO_GRID_RANGE = (8, 1024)
+"""Least and largest AO grid (longest axis, voxels) that the page may ask for."""
+GT_RAYS_RANGE = (16, 4096)
+"""Least and most ground-truth rays that the page may ask for."""
 
 
 class Session:
-    """The open volume with everything derived from it; replaced whole when another volume opens."""
+    """The open volume with everything derived from it; replaced whole when another volume opens
+    or its settings (intensity window, AO grid, ground-truth rays, LAO preset) change.
 
-    def __init__(self, volume: Volume, name: str, config: SessionConfig = SessionConfig()) -> None:
+    ``volume`` may be the data as read (it is normalised with ``config.window`` and kept, so that
+    the window can change later) or already normalised (then the window is fixed). ``kept_tf`` is
+    a TF in data space (``data_range`` set) that the page carries over a settings change.
+    """
+
+    def __init__(
+        self,
+        volume: Volume,
+        name: str,
+        config: SessionConfig = SessionConfig(),
+        kept_tf: TransferFunction | None = None,
+    ) -> None:
+        self.source: Volume | None = None  # the data as read, when the window may change
         if "normalization" not in volume.meta:
+            self.source = volume
             volume = normalize(volume, config.window)
         self.volume = volume
         self.name = name
         self.config = config
+        self.kept_tf = kept_tf
+        self._value_range: tuple[float, float] | None = None
         display_shape = fit_shape(volume.shape, config.max_display)
         self.display = resize_trilinear(volume.data, display_shape)
         # The AO grid: the volume itself, or resampled (same box) when its longest axis is longer.
@@ -118,7 +134,9 @@ class Session:
         path = Path(path) if path is not None else SAMPLE
         if not path.exists():
             raise DvaoError(f"no such volume: {path}")
-        return cls(load_volume(path, config.window), path.name, config)
+        from dvao.volume.io import read_volume
+
+        return cls(read_volume(path), path.name, config)
 
     @classmethod
     def from_upload(
@@ -132,13 +150,68 @@ class Session:
         try:
             path = folder / f"upload{suffix}"
             path.write_bytes(body)
-            volume = load_volume(path, config.window)
+            from dvao.volume.io import read_volume
+
+            volume = read_volume(path)
         finally:
             shutil.rmtree(folder, ignore_errors=True)
         return cls(volume, Path(filename).name[:200], config)
 
     def close(self) -> None:
         self.jobs.close()
+
+    def with_settings(
+        self,
+        *,
+        window: tuple[float, float] | None | str = "keep",
+        max_ao: int | None = None,
+        gt_rays: int | None = None,
+        lao_preset: str | None = None,
+        tf: TransferFunction | None = None,
+    ) -> Session:
+        """This volume with other settings (None / ``"keep"``: unchanged; ``window=None``: the
+        volume's min–max). ``tf``, normalised on this session's window, is carried over in data
+        values: the next page TF (:meth:`page_tf`) is it on the new window."""
+        from dvao.ao import LAO_PRESETS
+
+        changes: dict[str, Any] = {}
+        if window != "keep":
+            if self.source is None:
+                raise DvaoError("this volume came normalised; its intensity window cannot change")
+            if window is not None:
+                low, high = (float(w) for w in window)
+                if not (math.isfinite(low) and math.isfinite(high) and high > low):
+                    raise DvaoError(f"the window must be low < high, got {low:g} … {high:g}")
+                window = (low, high)
+            changes["window"] = window
+        if max_ao is not None:
+            lo, hi = AO_GRID_RANGE
+            if not lo <= int(max_ao) <= hi:
+                raise DvaoError(f"the AO grid must be {lo} … {hi} voxels, got {max_ao}")
+            changes["max_ao"] = int(max_ao)
+        if gt_rays is not None:
+            lo, hi = GT_RAYS_RANGE
+            if not lo <= int(gt_rays) <= hi:
+                raise DvaoError(f"the ground truth needs {lo} … {hi} rays, got {gt_rays}")
+            changes["gt_rays"] = int(gt_rays)
+        if lao_preset is not None:
+            if lao_preset not in LAO_PRESETS:
+                raise DvaoError(
+                    f"no LAO preset {lao_preset!r}; one of {', '.join(sorted(LAO_PRESETS))}"
+                )
+            changes["lao_preset"] = lao_preset
+        config = dataclasses.replace(self.config, **changes)
+        kept = None
+        if tf is not None:
+            norm = self.volume.meta["normalization"]
+            kept = dataclasses.replace(tf, data_range=(float(norm["low"]), float(norm["high"])))
+        base = self.source if self.source is not None else self.volume
+        return Session(base, self.name, config, kept_tf=kept)
+
+    def page_tf(self, given: TransferFunction | None = None) -> TransferFunction:
+        """The TF a page opens with: the one carried over a settings change, else ``given``
+        (``--tf``), else :meth:`first_tf`; on this volume's normalisation."""
+        return self.normalized_tf(self.kept_tf or given or self.first_tf())
 
     # ------------------------------------------------------------------ TFs
     def normalized_tf(self, tf: TransferFunction) -> TransferFunction:
@@ -158,6 +231,7 @@ class Session:
         return self._first_tf
 
     def info(self) -> dict[str, Any]:
+        from dvao.ao import LAO_PRESETS
         from dvao.tf.first import looks_like_hu
 
         norm = self.volume.meta.get("normalization", {})
@@ -179,8 +253,24 @@ class Session:
             "auto": dict(zip(("method", "why"), self.auto_method())),
             "gt_rays": self.config.gt_rays,
             "lao": self.config.lao_preset,
+            "lao_presets": sorted(LAO_PRESETS),
+            "ao_grid": self.config.max_ao,
+            "window": list(self.config.window) if self.config.window else None,
+            "value_range": [float(v) for v in self.value_range()],
+            "can_window": self.source is not None,
             "start_mode": self.start_mode(),
         }
+
+    def value_range(self) -> tuple[float, float]:
+        """The data's own min and max (the full-range window)."""
+        if self._value_range is None:
+            if self.source is not None:
+                data = self.source.data
+                self._value_range = (float(np.min(data)), float(np.max(data)))
+            else:
+                norm = self.volume.meta["normalization"]
+                self._value_range = (float(norm["low"]), float(norm["high"]))
+        return self._value_range
 
     def start_mode(self) -> str:
         """The mode a page starts in: the configured one where it can run here, else ``auto``."""
@@ -294,16 +384,38 @@ def random_tf(intensity: np.ndarray, seed: int, variant: str = "paper") -> Trans
     return random_transfer_function(intensity, seed, variant=variant)
 
 
-def read_tf_bytes(body: bytes, filename: str) -> TransferFunction:
-    """Parse an uploaded TF file with :func:`dvao.tf.formats.loads_tf` (suffix chooses the format)."""
-    from dvao.tf.formats import format_for_path, loads_tf
-
+def _tf_source(filename: str) -> str:
+    """``tf`` plus the file's suffixes (which choose the format), refusing a name without one."""
     name = Path(filename).name
     suffix = "".join(Path(name).suffixes)[-16:]
     if not suffix or not all(c.isalnum() or c == "." for c in suffix):
         raise DvaoError(f"cannot tell the format of {filename!r}: name it with its extension")
-    source = f"tf{suffix}"
-    return loads_tf(body, format_for_path(source), source=source)
+    return f"tf{suffix}"
+
+
+def read_tf_bytes(body: bytes, filename: str, name: str | None = None) -> TransferFunction:
+    """Parse an uploaded TF file with :func:`dvao.tf.formats.loads_tf` (suffix chooses the format;
+    ``name`` picks a preset of a list)."""
+    from dvao.tf.formats import format_for_path, loads_tf
+
+    source = _tf_source(filename)
+    return loads_tf(body, format_for_path(source), source=source, name=name)
+
+
+def read_colors_bytes(body: bytes, filename: str, name: str | None = None):
+    """The colour map of an uploaded file (:func:`dvao.tf.formats.loads_colors`)."""
+    from dvao.tf.formats import format_for_path, loads_colors
+
+    source = _tf_source(filename)
+    return loads_colors(body, format_for_path(source), source=source, name=name)
+
+
+def tf_file_presets(body: bytes, filename: str):
+    """The presets of an uploaded preset list (:func:`dvao.tf.formats.preset_entries`)."""
+    from dvao.tf.formats import format_for_path, preset_entries
+
+    source = _tf_source(filename)
+    return preset_entries(body, format_for_path(source), source=source)
 
 
 def write_tf_bytes(tf: TransferFunction, fmt: str) -> tuple[bytes, str]:

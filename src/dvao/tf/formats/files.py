@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 from dvao.atomic import atomic_write_text
 from dvao.errors import DvaoError
 from dvao.serialize import json_default_or_str
-from dvao.tf.formats.common import MAX_BYTES, READ_FORMATS, WRITE_FORMATS, ColorMap
+from dvao.tf.formats.common import MAX_BYTES, READ_FORMATS, WRITE_FORMATS, ColorMap, parse_xml
 from dvao.tf.formats.inviwo import read_itf, write_itf
 from dvao.tf.formats.paraview import (
     colors_from_document,
@@ -94,16 +95,57 @@ def read_colors(
     """
     path, spec_name = split_tf_spec(path)
     fmt = format or format_for_path(path)
-    data = _read_bytes(path, fmt)
-    name = name or spec_name
-    if fmt in ("dvao", "paraview", "slicer-vp-json"):
-        doc = parse_json(_decode(data, path.name), path.name)
+    return loads_colors(_read_bytes(path, fmt), fmt, source=path.name, name=name or spec_name)
+
+
+def loads_colors(
+    data: bytes | str, format: str = "dvao", source: str = "colour map", name: str | None = None
+) -> ColorMap:
+    """:func:`read_colors` of a document held in memory."""
+    if format in ("dvao", "paraview", "slicer-vp-json"):
+        doc = parse_json(_decode(data, source), source)
         if not (isinstance(doc, dict) and "volumeProperties" in doc):
-            return colors_from_document(doc, path.name, name)
-    tf = loads_tf(data, fmt, source=path.name, name=name)
+            return colors_from_document(doc, source, name)
+    tf = loads_tf(data, format, source=source, name=name)
     if len(tf.color_points) == 0:
-        raise DvaoError(f"{path.name}: holds no colours")
+        raise DvaoError(f"{source}: holds no colours")
     return ColorMap(tf.color_points, tf.data_range, tf.name, dict(tf.meta))
+
+
+@dataclass(frozen=True)
+class PresetEntry:
+    """One preset of a preset list: its name, and whether it is a colour map only."""
+
+    name: str
+    colors_only: bool
+
+
+def preset_entries(
+    data: bytes | str, format: str, source: str = "preset list"
+) -> list[PresetEntry]:
+    """The named presets of a preset list (ParaView or VolView JSON, Slicer ``presets.xml``), in
+    the file's order, each name once (the first of a repeated name is the one picked); ``[]``
+    for a document that is not a list (one TF). A page offers these to pick from."""
+    text = _decode(data, source)
+    if format == "slicer-xml":
+        nodes = list(parse_xml(text, source).iter("VolumeProperty"))
+        named = [(n.get("name"), False) for n in nodes]
+    elif format in ("dvao", "paraview", "slicer-vp-json"):
+        doc = parse_json(text, source)
+        if not isinstance(doc, list):
+            return []
+        named = [
+            (p.get("Name"), "Points" not in p and "OpacityPoints" not in p)
+            for p in doc
+            if isinstance(p, dict)
+        ]
+    else:
+        return []
+    seen: dict[str, PresetEntry] = {}
+    for n, colors_only in named:
+        if isinstance(n, str) and n not in seen:
+            seen[n] = PresetEntry(n, colors_only)
+    return list(seen.values())
 
 
 def _read_bytes(path: Path, fmt: str) -> bytes:

@@ -147,12 +147,14 @@ try {
   const p4 = await pixels();
   await shot("05-ao-only");
   await page.uncheck("#ao-only");
+  await page.click("#tab-view"); // the rendering controls' tab
   await page.check("#clip");
   await page.fill("#clip-offset", "0.2");
   await page.dispatchEvent("#clip-offset", "input");
   const p5 = await pixels();
   await shot("06-clipped");
   await page.uncheck("#clip");
+  await page.click("#tab-tf");
   out.steps.views = { ao_only_change: meanDiff(p3, p4), clip_change: meanDiff(p3, p5) };
 
   // DVAO: answers with a model, or says that none is installed; the ground truth follows.

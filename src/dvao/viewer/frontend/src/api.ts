@@ -40,6 +40,11 @@ export interface Info {
   auto: { method: string; why: string };
   gt_rays: number;
   lao: string;
+  lao_presets: string[];
+  ao_grid: number; // the AO grid's longest axis asked for (never finer than the scan)
+  window: [number, number] | null; // the intensity window in data values; null: min-max
+  value_range: [number, number]; // the data's own min and max
+  can_window: boolean;
   start_mode: "none" | "auto" | "lao" | "dvao" | "mc"; // the AO mode the page starts in
   presets: string[];
   export_formats: string[];
@@ -53,7 +58,7 @@ export interface Info {
 export const INFO_KEYS = {
   name: true, shape: true, spacing: true, display_shape: true, ao_shape: true, ao_reduced: true,
   preview_shape: true, normalization: true, data_unit: true, methods: true, auto: true, gt_rays: true, lao: true,
-  start_mode: true, presets: true, export_formats: true, open_path: true, max_upload: true, first_tf: true,
+  lao_presets: true, ao_grid: true, window: true, value_range: true, can_window: true, start_mode: true, presets: true, export_formats: true, open_path: true, max_upload: true, first_tf: true,
 } satisfies Record<keyof Info, true>;
 
 const HEADERS = { "X-Dvao-Client": "1" };
@@ -97,10 +102,10 @@ export async function postJSON<T = any>(path: string, body: unknown): Promise<T>
   return (await check(r)).json();
 }
 
-export async function postFile(path: string, file: Blob, filename: string): Promise<Response> {
+export async function postFile(path: string, file: Blob, filename: string, extra: Record<string, string> = {}): Promise<Response> {
   const r = await send(path, {
     method: "POST",
-    headers: { ...HEADERS, "Content-Type": "application/octet-stream", "X-Dvao-Filename": filename },
+    headers: { ...HEADERS, "Content-Type": "application/octet-stream", "X-Dvao-Filename": filename, ...extra },
     body: file,
   });
   return check(r);
@@ -161,8 +166,32 @@ export async function randomTF(seed: number): Promise<TFMessage> {
   return postJSON("/api/tf/random", { seed });
 }
 
-export async function importTF(file: Blob, filename: string): Promise<TFMessage> {
-  return (await postFile("/api/tf/import", file, filename)).json();
+/** What importing a TF file gives: a TF; the presets of a list to pick one from (``preset`` then
+ * names it); or the colours of a colour map alone, for the page's opacity. */
+export type TFImport =
+  | { kind: "tf"; tf: TFMessage }
+  | { kind: "choices"; file: string; choices: { name: string; colors_only: boolean }[] }
+  | { kind: "colors"; name: string; color: TFMessage["color"] };
+
+export async function importTF(file: Blob, filename: string, preset?: string): Promise<TFImport> {
+  const extra: Record<string, string> = preset !== undefined ? { "X-Dvao-Preset": preset } : {};
+  const m = await (await postFile("/api/tf/import", file, filename, extra)).json();
+  if ("choices" in m) return { kind: "choices", ...validate<{ file: string; choices: { name: string; colors_only: boolean }[] }>("TFChoices", m) };
+  if ("colors_only" in m) return { kind: "colors", ...validate<{ name: string; color: TFMessage["color"] }>("ColorMapMessage", m) };
+  return { kind: "tf", tf: checkTF(m) };
+}
+
+/** POST /api/settings: the open volume with another window or AO settings; answers its Info. */
+export interface SettingsRequest {
+  window?: [number, number] | null;
+  ao_grid?: number;
+  gt_rays?: number;
+  lao?: string;
+  tf?: TFMessage;
+}
+
+export async function applySettings(request: SettingsRequest): Promise<Info> {
+  return validate<Info>("Info", await postJSON("/api/settings", validate("SettingsRequest", request)));
 }
 
 /** POST /api/tf/export: the TF written by the server in `format`, with the file name it gives. */

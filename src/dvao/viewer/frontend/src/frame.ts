@@ -2,9 +2,11 @@
 import { aoAgeText } from "./aotext";
 import { $ } from "./dom";
 import { seconds, slowFrameNote } from "./format";
+import { saveView } from "./persist";
 import type { Viewer } from "./state";
 
 export function requestRender(v: Viewer): void {
+  saveView(v); // the camera or the TF may have changed
   if (v.state.renderQueued) return;
   v.state.renderQueued = true;
   requestAnimationFrame(() => {

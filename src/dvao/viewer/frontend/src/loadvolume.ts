@@ -1,14 +1,18 @@
-// A volume arrives (at start, opened or uploaded): its textures, histogram, axes, texts and first TF.
+// A volume arrives (at start, opened, uploaded, or with other settings): its textures, histogram,
+// axes, texts, settings, and its TF and camera (those the page saved for it, else its first TF).
 import * as api from "./api";
 import { labelModes, showModeHelp } from "./controls/aomode";
+import { showSettings } from "./controls/settings";
 import { $ } from "./dom";
 import { round } from "./format";
 import type { Viewer } from "./state";
+import { savedView } from "./persist";
 import { setTF } from "./tfedits";
 import { worldBox } from "./volume";
 
 export async function loadVolume(v: Viewer, info: api.Info): Promise<void> {
   const { state, renderer, editor } = v;
+  state.viewRestored = false;
   state.info = info;
   state.box = worldBox(info.shape, info.spacing);
   $("volume-name").textContent = info.name;
@@ -25,11 +29,24 @@ export async function loadVolume(v: Viewer, info: api.Info): Promise<void> {
     ? `AO is computed on a reduced ${info.ao_shape.join("×")} grid (same box).`
     : `AO grid ${info.ao_shape.join("×")} (the volume's own).`) +
     (info.preview_shape ? ` Each edit shows a ${info.preview_shape.join("×")} preview first.` : "");
-  $("ao-grid").title = $("ao-grid").textContent ?? "";
+  showSettings(info);
   labelModes(info);
   const first = info.first_tf ? `Opened with ${info.first_tf}.` : "";
   $("tf-first").textContent = first;
-  $("tf-first").title = first;
   showModeHelp(state);
-  setTF(v, await api.initialTF());
+  const saved = savedView(v);
+  let tf = saved?.tf ?? null;
+  if (tf) {
+    try {
+      api.checkTF(tf);
+    } catch {
+      tf = null; // a saved TF that is no longer valid: the first TF instead
+    }
+  }
+  if (saved && tf) {
+    state.camera = saved.camera;
+    $("tf-first").textContent = "Showing the TF and camera this browser last had for this volume.";
+  }
+  state.viewRestored = true;
+  setTF(v, tf ?? (await api.initialTF()), true);
 }

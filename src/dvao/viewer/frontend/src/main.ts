@@ -4,11 +4,15 @@ import * as api from "./api";
 import { pollAO } from "./aoupdates";
 import { bindAOMode, startAO } from "./controls/aomode";
 import { bindMouse } from "./controls/mouse";
+import { bindPointEditor } from "./controls/point";
+import { bindSettings } from "./controls/settings";
+import { bindShortcuts } from "./controls/shortcuts";
 import { bindTFControls, fillTFMenus } from "./controls/tf";
 import { bindViewControls } from "./controls/view";
 import { bindVolumeControls } from "./controls/volume";
 import { $, showError } from "./dom";
 import { onFrameTime, updateOverlay } from "./frame";
+import { TFHistory } from "./history";
 import { exposeHooks } from "./hooks";
 import { loadVolume } from "./loadvolume";
 import { Renderer } from "./renderer";
@@ -26,7 +30,7 @@ async function start(state: ViewerState, stats: Stats, started: (v: Viewer) => v
   canvas.height = size;
   // The renderer is made here, so that a browser without WebGL2 sees the message.
   const renderer = new Renderer(canvas);
-  const v = { state, stats, canvas, renderer } as Viewer; // the editor follows
+  const v = { state, stats, canvas, renderer, history: new TFHistory() } as Viewer; // the editor follows
   renderer.onFrameTime = (ms) => onFrameTime(v, ms);
   const info = await api.getInfo();
   const before = (await api.aoEvents(0, 0)).last; // events up to here are earlier pages'
@@ -38,6 +42,9 @@ async function start(state: ViewerState, stats: Stats, started: (v: Viewer) => v
   bindTFControls(v);
   bindVolumeControls(v, info);
   bindMouse(v);
+  bindPointEditor(v);
+  bindSettings(v);
+  bindShortcuts(v);
   fillTFMenus(info);
   await loadVolume(v, info);
   startAO(v, info);

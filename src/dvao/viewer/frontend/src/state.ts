@@ -2,6 +2,7 @@
 import type { AOEvent, Info } from "./api";
 import { type CameraState, defaultCamera, type Vec3 } from "./camera";
 import { defaultSettings, type Renderer, type RenderSettings } from "./renderer";
+import type { TFHistory } from "./history";
 import type { TFEditor } from "./tfeditor";
 
 export interface ViewerState {
@@ -25,6 +26,10 @@ export interface ViewerState {
   /** An AO uploaded but not yet in a finished frame: its status line is completed, with the time
    * from the edit until that frame finished, by the first frame submitted after the upload. */
   drawing: null | { job: number; method: string; editAt: number; uploadedAt: number; line: (onScreenS: number) => string };
+  /** The last AO mode other than none (the A key turns AO back on in it). */
+  lastMode: string;
+  /** This volume's view (saved TF and camera, or its first TF) is set: from now on it is saved. */
+  viewRestored: boolean;
 }
 
 export interface Stats {
@@ -44,6 +49,9 @@ export interface Viewer {
   canvas: HTMLCanvasElement;
   renderer: Renderer;
   editor: TFEditor;
+  history: TFHistory;
+  /** Hears every TF change (the point editor's fields follow it). */
+  onPointChange?: () => void;
 }
 
 export function initialState(): ViewerState {
@@ -65,6 +73,8 @@ export function initialState(): ViewerState {
     statusLines: new Map(),
     statusJob: 0,
     drawing: null,
+    lastMode: "auto",
+    viewRestored: false,
   };
 }
 

@@ -32,6 +32,10 @@ export interface Axes {
 
 export class TFEditor {
   private dragging = -1;
+  /** The point last clicked or dragged (its values can be typed in), -1 for none. */
+  selected = -1;
+  /** Hears every change of the selection. */
+  onSelect: (i: number) => void = () => {};
   histogram: number[] = [];
   /** The data range and unit of the x axis; without one the axis shows the normalised 0 … 1. */
   dataAxis: DataAxis | null = null;
@@ -50,6 +54,11 @@ export class TFEditor {
       this.removeAt(e);
     });
     canvas.addEventListener("dblclick", (e) => this.removeAt(e));
+  }
+
+  select(i: number): void {
+    this.selected = i;
+    this.onSelect(i);
   }
 
   private get plotH(): number {
@@ -91,6 +100,7 @@ export class TFEditor {
     let i = this.hit(x, a);
     if (i < 0) i = this.model.add(x, a);
     this.dragging = i;
+    this.select(i);
     this.dragRect = this.canvas.getBoundingClientRect();
     this.draw();
     this.onChange(false);
@@ -115,6 +125,7 @@ export class TFEditor {
     const [x, a] = this.event(e);
     const i = this.hit(x, a);
     if (i >= 0 && this.model.remove(i)) {
+      this.select(-1);
       this.draw();
       this.onChange(true);
     }
@@ -157,11 +168,12 @@ export class TFEditor {
     for (const [x, a] of pts) c.lineTo(...this.toPixel(x, a));
     c.lineTo(...this.toPixel(1, pts[pts.length - 1][1]));
     c.stroke();
-    c.fillStyle = "#ffffff";
-    for (const [x, a] of pts) {
+    pts.forEach(([x, a], i) => {
       const [px, py] = this.toPixel(x, a);
-      c.fillRect(px - 3, py - 3, 6, 6);
-    }
+      c.fillStyle = i === this.selected ? "#f0c040" : "#ffffff";
+      const r = i === this.selected ? 4 : 3;
+      c.fillRect(px - r, py - r, 2 * r, 2 * r);
+    });
   }
 
   /** The ticks of both axes: as many as their labels leave room for. */

@@ -18,7 +18,8 @@ test("an /api/info answer passes the client's check; a missing or extra key does
     name: "sphere", shape: [20, 20, 20], spacing: [1, 1, 1], display_shape: [20, 20, 20], ao_shape: [20, 20, 20],
     ao_reduced: false, preview_shape: null, normalization: { rule: "minmax", low: 0, high: 0.9 }, data_unit: null,
     methods: { none: "ok", auto: "ok", lao: "ok", mc: "ok", dvao: "no model installed: none" },
-    auto: { method: "mc-32@1", why: "auto: mc-32@1 (…)" }, gt_rays: 512, lao: "lao-32", start_mode: "auto",
+    auto: { method: "mc-32@1", why: "auto: mc-32@1 (…)" }, gt_rays: 512, lao: "lao-32", lao_presets: ["lao-16", "lao-32"], ao_grid: 256,
+    window: null, value_range: [0, 255], can_window: true, start_mode: "auto",
     presets: ["ct-bone"], export_formats: ["itf", "json", "paraview"], open_path: false, max_upload: 536870912,
     first_tf: "a ramp",
   };

@@ -8,14 +8,19 @@ import type { Viewer, ViewerState } from "../state";
 
 export function bindAOMode(v: Viewer): void {
   const mode = $<HTMLSelectElement>("ao-mode");
-  mode.onchange = () => {
-    v.state.mode = mode.value;
-    showModeHelp(v.state);
-    updateOverlay(v);
-    void submitAO(v);
-  };
+  mode.onchange = () => setMode(v, mode.value);
   const refine = $<HTMLInputElement>("ao-refine");
   refine.onchange = () => (v.state.refine = refine.checked);
+}
+
+/** Switch the AO mode (the menu, the A key): new AO, or none. */
+export function setMode(v: Viewer, mode: string): void {
+  $<HTMLSelectElement>("ao-mode").value = mode;
+  v.state.mode = mode;
+  if (mode !== "none") v.state.lastMode = mode;
+  showModeHelp(v.state);
+  updateOverlay(v);
+  void submitAO(v);
 }
 
 /** The mode's explanation, and the refine box only where it means something. */
@@ -46,6 +51,7 @@ export function labelModes(info: Info): void {
 export function startAO(v: Viewer, info: Info): void {
   if (info.start_mode === "none") return;
   v.state.mode = info.start_mode;
+  v.state.lastMode = info.start_mode;
   $<HTMLSelectElement>("ao-mode").value = info.start_mode;
   showModeHelp(v.state);
   void submitAO(v);

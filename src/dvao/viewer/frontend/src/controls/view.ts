@@ -1,7 +1,9 @@
-// Render settings: AO strength, AO only, jitter, shading, clipping plane, step, camera reset.
+// Render settings: AO strength, AO only, jitter, shading, clipping plane, step, camera reset,
+// screenshots; and the panel's tabs.
 import { defaultCamera, type Vec3 } from "../camera";
-import { $ } from "../dom";
+import { $, showError } from "../dom";
 import { requestRender } from "../frame";
+import { download, screenshot } from "../screenshot";
 import type { Viewer } from "../state";
 
 export function bindViewControls(v: Viewer): void {
@@ -20,7 +22,18 @@ export function bindViewControls(v: Viewer): void {
       requestRender(v);
     };
   };
-  bindRange("ao-strength", (x) => (s.settings.aoStrength = x));
+  const strength = $<HTMLInputElement>("ao-strength");
+  const strengthValue = $<HTMLInputElement>("ao-strength-value");
+  bindRange("ao-strength", (x) => {
+    s.settings.aoStrength = x;
+    strengthValue.value = String(x);
+  });
+  strengthValue.onchange = () => {
+    const x = Math.min(1, Math.max(0, Number(strengthValue.value) || 0));
+    s.settings.aoStrength = x;
+    strength.value = strengthValue.value = String(x);
+    requestRender(v);
+  };
   bindCheck("ao-only", (x) => (s.settings.aoOnly = x));
   bindCheck("jitter", (x) => (s.settings.jitter = x));
   bindCheck("shading", (x) => (s.settings.shading = x));
@@ -40,8 +53,37 @@ export function bindViewControls(v: Viewer): void {
     s.settings.step = Number(step.value);
     requestRender(v);
   };
-  $("reset-camera").onclick = () => {
-    s.camera = defaultCamera();
-    requestRender(v);
-  };
+  $("reset-camera").onclick = () => resetCamera(v);
+  $("screenshot").onclick = () => void saveScreenshot(v);
+  bindTabs();
+}
+
+export function resetCamera(v: Viewer): void {
+  v.state.camera = defaultCamera();
+  requestRender(v);
+}
+
+/** Save the view as NAME-SIZE.png at the size in the screenshot field. */
+export async function saveScreenshot(v: Viewer): Promise<void> {
+  try {
+    const size = Number($<HTMLInputElement>("shot-size").value);
+    const stem = (v.state.info?.name ?? "view").replace(/\.[^.]*$/, "").replace(/[^A-Za-z0-9_-]/g, "_").slice(0, 60);
+    download(await screenshot(v, size), `${stem || "view"}-${Math.round(size)}.png`);
+  } catch (e) {
+    showError(e);
+  }
+}
+
+/** The panel's tabs: one shown at a time below the AO section. */
+function bindTabs(): void {
+  const tabs = Array.from(document.querySelectorAll<HTMLButtonElement>("#tabs [role=tab]"));
+  for (const tab of tabs) {
+    tab.onclick = () => {
+      for (const t of tabs) {
+        const on = t === tab;
+        t.setAttribute("aria-selected", String(on));
+        $(t.getAttribute("aria-controls")!).hidden = !on;
+      }
+    };
+  }
 }
