@@ -25,7 +25,16 @@ Layers (imports point downwards only; ``tests/test_layers.py`` checks it):
 from dvao._version import __version__
 from dvao.errors import DvaoError
 
-API = ("load_volume", "read_tf", "random_tf", "ambient_occlusion", "render_image", "save_png")
+API = (
+    "load_volume",
+    "read_tf",
+    "random_tf",
+    "ambient_occlusion",
+    "render_image",
+    "save_png",
+    "bake",
+    "to_pyvista",
+)
 """The notebook API (:mod:`dvao.api`); ``render_image``, since ``dvao.render`` is the package."""
 
 __all__ = ["DvaoError", "__version__", *API]

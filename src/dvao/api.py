@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from dvao.errors import DvaoError
 from dvao.infer import AOResult
 from dvao.infer import ambient_occlusion as _front_door
 from dvao.tf import TransferFunction
@@ -140,6 +141,40 @@ def render_image(
         settings=RenderSettings(width=size[0], height=size[1], **settings),
     )
     return np.asarray(image)
+
+
+def bake(
+    volume: Volume, tf: TransferFunction, ao: np.ndarray | None = None, strength: float = 1.0
+) -> np.ndarray:
+    """The baked volume ``[z, y, x, 4]`` uint8: RGB = TF colour × AO term, A = TF opacity
+    (:func:`dvao.render.bake.bake_rgba`); write it with
+    :func:`dvao.volume.components.write_components` (``.vti``, ``.nrrd``, ``.nii.gz``)."""
+    from dvao.render.bake import bake_rgba, to_uint8
+
+    volume = _volume(volume)
+    return to_uint8(bake_rgba(volume.data, _tf(tf, volume), ao, strength))
+
+
+def to_pyvista(
+    volume: Volume, tf: TransferFunction, ao: np.ndarray | None = None, strength: float = 1.0
+):
+    """A ``pyvista.ImageData`` holding the baked RGBA volume (:func:`bake`) as its ``rgba``
+    point data, with the volume's spacing, origin and direction (``pip install
+    'dvao[pyvista]'``). Render it with the colours as they are::
+
+        grid = dvao.to_pyvista(volume, tf, ao)
+        plotter.add_volume(grid, scalars="rgba", clim=(0, 255), shade=False,
+                           opacity_unit_distance=min(volume.spacing))
+
+    (``opacity_unit_distance``: a dvao TF opacity is the opacity of one smallest voxel.)"""
+    try:
+        import pyvista as pv
+    except ImportError:
+        raise DvaoError("to_pyvista needs PyVista: pip install 'dvao[pyvista]'") from None
+    from dvao.volume.components import vtk_image
+
+    volume = _volume(volume)
+    return pv.wrap(vtk_image(bake(volume, tf, ao, strength), volume, "rgba"))
 
 
 def save_png(image: np.ndarray, path: PathLike) -> None:

@@ -203,16 +203,38 @@ class Denoiser:
     """A loaded AO denoiser (:mod:`dvao.nn.denoiser`): few-ray Monte Carlo, then the network."""
 
     def __init__(
-        self, model: str | Path = "default", device: str = "cpu", precision: str = DEFAULT_PRECISION
+        self,
+        model: str | Path = "default",
+        device: str = "cpu",
+        precision: str = DEFAULT_PRECISION,
+        runtime: str = "torch",
     ):
         from dvao.models import load_denoiser
         from dvao.nn.inference import keep_freed_memory
-        from dvao.nn.precision import resolve_precision
+        from dvao.nn.onnx import ONNX_FILE, OnnxNetwork, check_onnx_matches, parse_runtime
+        from dvao.nn.precision import parse_precision, resolve_precision
 
         self.device = resolve_device(device)
+        self.runtime = parse_runtime(runtime)
+        self.onnx = None
+        if self.runtime == "onnxruntime":
+            if self.device != "cpu":
+                raise DvaoError("the onnxruntime runtime runs on the CPU; use --device cpu")
+            if parse_precision(precision) not in ("auto", "float32"):
+                raise DvaoError("the onnxruntime runtime runs float32; use --precision float32")
+            precision = "float32"
         precision = resolve_precision(precision, self.device)  # once: "auto" becomes concrete
         self.path = resolve_model(model)
         self.model, self.doc = load_denoiser(self.path, device=self.device)
+        if self.runtime == "onnxruntime":
+            graph = Path(self.path) / ONNX_FILE
+            if not graph.is_file():
+                raise DvaoError(
+                    f"{self.path} has no {ONNX_FILE}: make it with `dvao model export "
+                    f"{self.path} --onnx {graph}`"
+                )
+            check_onnx_matches(graph, Path(self.path) / "model.safetensors")
+            self.onnx = OnnxNetwork(graph)
         if precision != "float32":
             import torch
 
@@ -384,7 +406,7 @@ class Denoiser:
                 from dvao.data.distributed import run_bricks_on_dask
 
                 def remote(b) -> tuple:
-                    return (str(self.path), self.device, self.precision, *inputs(b))
+                    return (str(self.path), self.device, self.precision, self.runtime, *inputs(b))
 
                 run_bricks_on_dask(
                     _denoise_brick, remote, todo, out, address, None, cancel, stored=stored
@@ -418,6 +440,11 @@ class Denoiser:
         ``step(share)`` (optional) is called as each stage of the network finishes, with that
         stage's share of the network's work (:meth:`stage_shares`; the shares sum to 1).
         """
+        if self.onnx is not None:  # the exported graph under onnxruntime: one stage
+            out = self.onnx(opacity, hint)
+            if step is not None:
+                step(1.0)
+            return out
         import torch
 
         from dvao.nn.precision import autocast
@@ -479,14 +506,17 @@ def _finite(ao: np.ndarray, path) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=4)
-def _denoiser(model: str, device: str, precision: str) -> Denoiser:
-    return Denoiser(model, device, precision)
+def _denoiser(model: str, device: str, precision: str, runtime: str = "torch") -> Denoiser:
+    return Denoiser(model, device, precision, runtime)
 
 
-def _denoise_brick(model: str, device: str, precision: str, opacity, hint, inner) -> np.ndarray:
+def _denoise_brick(
+    model: str, device: str, precision: str, runtime: str, opacity, hint, inner
+) -> np.ndarray:
     """One brick on a Dask worker: the network on its outer box (the model stays loaded in the
     worker process), its core back."""
-    return _finite(_denoiser(model, device, precision).network(opacity, hint)[inner], model)
+    net = _denoiser(model, device, precision, runtime)
+    return _finite(net.network(opacity, hint)[inner], model)
 
 
 # --- one front door for every AO method ---------------------------------------------------------
@@ -679,6 +709,7 @@ def ambient_occlusion(
     engine: str = "local",
     address: str | None = None,
     allow_slow: bool = False,
+    runtime: str = "torch",
 ) -> AOResult:
     """AO of a normalised ``volume`` under a normalised-space ``tf`` by any method.
 
@@ -688,7 +719,9 @@ def ambient_occlusion(
     (voxels, halo included) of the denoiser's network (:meth:`Denoiser.__call__`): memory is
     one brick's, the result the same; ``allow_slow``: Monte Carlo and LAO above
     :data:`MAX_WORK` samples run instead of being refused (:func:`check_work`); ``engine="dask"`` runs those bricks on the Dask
-    scheduler at ``address`` (:meth:`Denoiser.__call__`).
+    scheduler at ``address`` (:meth:`Denoiser.__call__`). ``runtime``: where the denoiser's
+    network runs (:data:`dvao.nn.onnx.RUNTIMES`: PyTorch, or onnxruntime on the model's exported
+    ``model.onnx``, the same result to :data:`dvao.nn.onnx.EXPORT_TOLERANCE`).
 
     >>> import numpy as np
     >>> from dvao.volume import Volume, normalize
@@ -722,7 +755,7 @@ def ambient_occlusion(
 
         kind = model_kind(path)
         if kind == "denoiser":
-            net = _denoiser(str(path), device, precision)
+            net = _denoiser(str(path), device, precision, runtime)
             t0 = time.perf_counter()
             ao = net(
                 volume,
@@ -735,7 +768,10 @@ def ambient_occlusion(
             )
             seconds = time.perf_counter() - t0
             record.update(rays=net.hint_rays, model_config=net.model.config.to_dict())
+            record["runtime"] = net.runtime
         else:
+            if runtime != "torch":
+                raise DvaoError(f"the {runtime} runtime runs the AO denoiser; {path} is {kind}")
             if engine != "local":
                 raise DvaoError("the dask engine runs the denoiser's bricks; use it with dvao")
             pred = net = _predictor(str(path), device, precision)
@@ -749,6 +785,8 @@ def ambient_occlusion(
         return AOResult(ao, record)
     from dvao.ao import local_ambient_occlusion, monte_carlo_ao  # not needed by a learned method
 
+    if runtime != "torch":
+        raise DvaoError(f"the {runtime} runtime runs learned methods; {m.name} is not one")
     if engine != "local":
         raise DvaoError("the dask engine runs the learned AO's bricks; use it with dvao")
 

@@ -172,6 +172,7 @@ def ambient_occlusion_to_zarr(
     cancel=None,
     record: dict[str, Any] | None = None,
     slab: int | None = None,
+    runtime: str = "torch",
 ) -> dict[str, Any]:
     """AO of a normalised ``source`` under a normalised-space ``tf`` into the OME-Zarr image
     ``output`` (module docstring); returns the record written beside it.
@@ -179,7 +180,8 @@ def ambient_occlusion_to_zarr(
     ``source``: a normalised :class:`~dvao.volume.Volume`, or a
     :class:`~dvao.volume.zarr_store.ChunkedVolume` whose ``meta["normalization"]`` is set.
     ``record``: fields to add to the record (the input's name, the TF's). ``slab``: slices per
-    slab (default :func:`dvao.ao.monte_carlo.slab_for`).
+    slab (default :func:`dvao.ao.monte_carlo.slab_for`). ``runtime``: where the denoiser's
+    network runs (:func:`dvao.infer.ambient_occlusion`).
     """
     from dvao.ao.monte_carlo import monte_carlo_ao_in_slabs, slab_for
     from dvao.atomic import atomic_path, commit_folder, set_aside
@@ -222,16 +224,18 @@ def ambient_occlusion_to_zarr(
             )
         if step is not None:
             raise DvaoError("--step does not apply to a learned method")
-        net = _denoiser(str(path), device, precision or DEFAULT_PRECISION)
+        net = _denoiser(str(path), device, precision or DEFAULT_PRECISION, runtime)
         settings = settings_for(Method("mc", rays=net.hint_rays, step=net.hint_step))
         low, high = net.model.brick_halo
         core = brick_core_for(shape, max(low, high), brick**3, net.model.multiple)
         fingerprint_doc.update(
             model=_sha256_of_files(Path(path).rglob("*.safetensors")),
             precision=net.precision,
+            runtime=net.runtime,
             brick=brick,
         )
         rec.update(model=str(path), kind="denoiser", precision=net.precision, rays=net.hint_rays)
+        rec["runtime"] = net.runtime
         rec.update(model_config=net.model.config.to_dict(), brick=brick, engine=engine)
     else:
         settings = settings_for(method, step)

@@ -97,6 +97,10 @@ def _tf_show(w, out):
     return ["tf", "show", w / "tf.json", "--volume", w / "vol.nrrd", "-o", out]
 
 
+def _bake(w, out):
+    return ["bake", w / "vol.nrrd", "--tf", w / "tf.json", "--ao", w / "ao.nrrd", "-o", out]
+
+
 MODEL = ["model/model.safetensors", "model/config.json"]
 
 # command → (argv builder, inputs it reads, an extension its output accepts)
@@ -110,6 +114,9 @@ COMMANDS = {
     "tf random": (_tf_random, ["vol.nrrd"], ".json"),
     "tf convert": (_tf_convert, ["tf.json"], ".json"),
     "tf show": (_tf_show, ["vol.nrrd", "tf.json"], ".png"),
+    "bake": (_bake, ["vol.nrrd", "tf.json", "ao.nrrd"], ".nrrd"),
+    "bake .vti": (_bake, ["vol.nrrd", "tf.json", "ao.nrrd"], ".vti"),
+    "bake .nii.gz": (_bake, ["vol.nrrd", "tf.json", "ao.nrrd"], ".nii.gz"),
 }
 
 CASES = [

@@ -98,6 +98,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="Dask scheduler address, e.g. tcp://127.0.0.1:8786 (with --engine dask; default: "
         "a local cluster of two workers)",
     )
+    from dvao.nn.onnx import RUNTIME_HELP, RUNTIMES
+
+    p.add_argument(
+        "--runtime", choices=RUNTIMES, default="torch", help="learned methods: " + RUNTIME_HELP
+    )
     p.add_argument(
         "--brick",
         type=int,
@@ -232,6 +237,7 @@ def run(args: argparse.Namespace) -> int:
             brick=brick,
             engine=args.engine,
             address=args.address,
+            runtime=args.runtime,
         )
         ao, record = result.ao, dict(result.record)
     if auto is not None:
@@ -363,6 +369,7 @@ def _run_to_zarr(args: argparse.Namespace, method, brick: int, backend: str) -> 
         brick=brick,
         engine=args.engine,
         address=args.address,
+        runtime=args.runtime,
         progress=not args.no_progress and not args.json,
         record={
             "backend": backend,

@@ -34,6 +34,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     scale_arguments(s)
     s.set_defaults(func=_run_scale)
+    r = sub.add_parser(
+        "runtime",
+        help="the denoiser's network under PyTorch and under onnxruntime, warm medians",
+        description="The same inputs through PyTorch and through the exported model.onnx "
+        "under onnxruntime (CPU, float32), per grid; medians, spread, speed-up and the largest "
+        "difference (dvao.bench.runtime).",
+    )
+    from dvao.bench.runtime import add_arguments as runtime_arguments
+
+    runtime_arguments(r)
+    r.set_defaults(func=_run_runtime)
+
+
+def _run_runtime(args: argparse.Namespace) -> int:
+    from dvao.bench.runtime import run
+
+    return run(args)
 
 
 def _run_scale(args: argparse.Namespace) -> int:

@@ -32,6 +32,7 @@ COMMANDS = (
     "denoiser",
     "predict",
     "render",
+    "bake",
     "compare",
     "view",
     "bench",

@@ -19,7 +19,7 @@ from dvao.nn.precision import DEFAULT_PRECISION
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "model",
-        help="inspect DVAO network architectures (summary)",
+        help="inspect DVAO network architectures and models (summary, info), export to ONNX",
         description="Inspect DVAO network architectures and models.",
     )
     actions = parser.add_subparsers(dest="model_action", metavar="ACTION")
@@ -201,6 +201,7 @@ def run_summary(args: argparse.Namespace) -> int:
     return 0
 
 
+from dvao.cli.model_export import register_export  # noqa: E402  (``model export``, ONNX)
 from dvao.cli.model_info import register_info  # noqa: E402  (``model info``, dataset/training side)
 
-ACTIONS = (_register_summary, register_info)
+ACTIONS = (_register_summary, register_info, register_export)

@@ -1,0 +1,50 @@
+"""``dvao model export MODEL --onnx OUT.onnx``: a denoiser model as an ONNX graph
+(:mod:`dvao.nn.onnx`), checked against PyTorch before it is written."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register_export(actions: argparse._SubParsersAction) -> None:
+    from dvao.nn.onnx import EXPORT_TOLERANCE, OPSET
+
+    p = actions.add_parser(
+        "export",
+        help="export a denoiser model as an ONNX graph (onnxruntime, onnxruntime-web, TensorRT)",
+        description=f"Writes the denoiser's network (inputs opacity and hint, output ao, each "
+        f"[1, 1, Z, Y, X] float32 with Z, Y, X multiples of the network's multiple) as ONNX "
+        f"opset {OPSET}, with the SHA-256 of its weights in its metadata. The graph is run by "
+        f"onnxruntime against PyTorch before it is written (max |diff| <= {EXPORT_TOLERANCE:g}). "
+        "Saved as MODEL/model.onnx it serves `dvao ao --runtime onnxruntime`.",
+    )
+    p.add_argument("model", metavar="MODEL", help="default, denoiser, a model folder or run")
+    p.add_argument("--onnx", required=True, metavar="OUT", help="the .onnx file to write")
+    p.set_defaults(func=run_export)
+
+
+def run_export(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from dvao.cli._common import check_outputs
+    from dvao.errors import DvaoError
+    from dvao.infer import resolve_model
+    from dvao.models import load_denoiser, model_kind
+    from dvao.nn.onnx import export_denoiser, file_sha256
+
+    out = Path(args.onnx)
+    if out.suffix.lower() != ".onnx":
+        raise DvaoError(f"{out.name}: the ONNX graph is written as a .onnx file")
+    path = resolve_model(args.model)
+    kind = model_kind(path)
+    if kind != "denoiser":
+        raise DvaoError(
+            f"{path} is a {kind} model; the ONNX export covers the AO denoiser (its network "
+            "takes any grid; the paper's network is not exported yet)"
+        )
+    weights = Path(path) / "model.safetensors"
+    check_outputs([out], [], models=[weights])
+    model, _ = load_denoiser(path)
+    error = export_denoiser(model, out, file_sha256(weights))
+    print(f"wrote {out} (max |diff| against PyTorch {error:.1e})")
+    return 0
