@@ -96,6 +96,32 @@ def test_export_writes_a_checked_graph_and_a_stale_one_is_refused(tmp_path, dvao
     weights.write_bytes(bytes(data))
     with pytest.raises(DvaoError, match="other weights"):
         Denoiser(str(folder), runtime="onnxruntime")
-    rc, _, err = dvao_cli("model", "export", "paper", "--onnx", tmp_path / "paper.onnx")
-    assert rc != 0 and "denoiser" in err and len(err.strip().splitlines()) == 1
-    assert not (tmp_path / "paper.onnx").exists()
+    rc, _, err = dvao_cli("model", "export", folder, "--onnx", tmp_path / "graph.txt")
+    assert rc != 0 and ".onnx" in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_papers_network_exports_and_matches_pytorch_on_a_real_item(tmp_path, item, dvao_cli):
+    """The paper's deeper network (instance normalisation at every level) drifts further in
+    float32 than the denoiser: max 2.3e-4, mean 2.2e-5 on this item (4.9e-6 on the export's
+    random check)."""
+    import onnxruntime as ort
+    import torch
+
+    from dvao.models.folder import load_model
+    from dvao.tf import classify
+    from dvao.volume.resample import resize_trilinear
+
+    rc, out, err = dvao_cli("model", "export", "paper", "--onnx", tmp_path / "paper.onnx")
+    assert rc == 0, err
+    meta = onnx_metadata(tmp_path / "paper.onnx")
+    assert meta["dvao.kind"] == "paper" and meta["dvao.injection"] == "preclassified"
+    n = int(meta["dvao.size"])
+    volume, tf = item
+    opacity = classify(resize_trilinear(volume.data, (n, n, n)), tf)[None, None]
+    session = ort.InferenceSession(str(tmp_path / "paper.onnx"), providers=["CPUExecutionProvider"])
+    got = session.run(["ao"], {"opacity": opacity.astype(np.float32)})[0]
+    model = load_model(resolve_model("paper"))[0]
+    with torch.inference_mode():
+        ref = model(opacity=torch.from_numpy(opacity.astype(np.float32))).numpy()
+    assert got.shape == (1, 1, n, n, n) and np.abs(got - ref).max() <= 1e-3
+    assert np.abs(got - ref).mean() <= 1e-4  # 2.2e-5 measured

@@ -57,7 +57,10 @@ def run(args: argparse.Namespace) -> int:
         torch_row, ort_row = rows[-2], rows[-1]
         ratio = torch_row["median"] / ort_row["median"]
         ort_row.update(max_abs_diff=diff, speedup_over_torch=ratio)
-        print(f"{n}³ onnxruntime / torch: {ratio:.2f}× faster, max |diff| {diff:.1e}", flush=True)
+        print(
+            f"{n}³ onnxruntime takes {1 / ratio:.2f}× PyTorch's time, max |diff| {diff:.1e}",
+            flush=True,
+        )
     if args.json:
         write_json(
             args.json,

@@ -11,10 +11,11 @@ def register_export(actions: argparse._SubParsersAction) -> None:
 
     p = actions.add_parser(
         "export",
-        help="export a denoiser model as an ONNX graph (onnxruntime, onnxruntime-web, TensorRT)",
+        help="export a learned model's network as an ONNX graph (onnxruntime, TensorRT, …)",
         description=f"Writes the denoiser's network (inputs opacity and hint, output ao, each "
-        f"[1, 1, Z, Y, X] float32 with Z, Y, X multiples of the network's multiple) as ONNX "
-        f"opset {OPSET}, with the SHA-256 of its weights in its metadata. The graph is run by "
+        f"[1, 1, Z, Y, X] float32 with Z, Y, X multiples of the network's multiple), or the "
+        f"paper's network with the preclassified strategy (input opacity on its fixed grid), "
+        f"as ONNX opset {OPSET}, with the SHA-256 of its weights in its metadata. The graph is run by "
         f"onnxruntime against PyTorch before it is written (max |diff| <= {EXPORT_TOLERANCE:g}). "
         "Saved as MODEL/model.onnx it serves `dvao ao --runtime onnxruntime`.",
     )
@@ -30,21 +31,23 @@ def run_export(args: argparse.Namespace) -> int:
     from dvao.errors import DvaoError
     from dvao.infer import resolve_model
     from dvao.models import load_denoiser, model_kind
-    from dvao.nn.onnx import export_denoiser, file_sha256
+    from dvao.models.folder import load_model
+    from dvao.nn.onnx import export_denoiser, export_paper_network, file_sha256
 
     out = Path(args.onnx)
     if out.suffix.lower() != ".onnx":
         raise DvaoError(f"{out.name}: the ONNX graph is written as a .onnx file")
-    path = resolve_model(args.model)
-    kind = model_kind(path)
-    if kind != "denoiser":
-        raise DvaoError(
-            f"{path} is a {kind} model; the ONNX export covers the AO denoiser (its network "
-            "takes any grid; the paper's network is not exported yet)"
-        )
-    weights = Path(path) / "model.safetensors"
-    check_outputs([out], [], models=[weights])
-    model, _ = load_denoiser(path)
-    error = export_denoiser(model, out, file_sha256(weights))
+    path = Path(resolve_model(args.model))
+    # the graph may go into the model's folder (MODEL/model.onnx); its weights and config not
+    files = [path / "model.safetensors", path / "config.json"] if path.is_dir() else [path]
+    check_outputs([out], [], models=files)
+    if model_kind(path) == "denoiser":
+        model, _ = load_denoiser(path)
+        error = export_denoiser(model, out, file_sha256(path / "model.safetensors"))
+    else:
+        model, _, meta = load_model(path)
+        weights = Path(meta["path"])
+        weights = weights if weights.is_file() else path / "model.safetensors"
+        error = export_paper_network(model.eval(), out, file_sha256(weights))
     print(f"wrote {out} (max |diff| against PyTorch {error:.1e})")
     return 0

@@ -64,40 +64,27 @@ def file_sha256(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
-def export_denoiser(
-    model, path: str | os.PathLike, weights_sha256: str, opset: int = OPSET
-) -> float:
-    """Write ``model`` (an eval-mode :class:`~dvao.nn.denoiser.AODenoiser`) as an ONNX graph at
-    ``path`` (atomically). Before the rename the graph is checked (``onnx.checker``) and run by
-    onnxruntime against PyTorch on a ``2m × 3m × 4m`` box and on a ``m³`` box of random inputs;
-    returns the larger max |Δ|, which must be at most :data:`EXPORT_TOLERANCE`."""
-    import torch
+def _export(module, examples, names, dynamic, path, meta, boxes, reference) -> float:
+    """Export ``module`` (``module(*inputs) -> ao``) through ``torch.export`` to ``path``,
+    atomically; before the rename the graph is checked (``onnx.checker``) and run by onnxruntime
+    on random inputs of each shape in ``boxes`` against ``reference(*inputs)``. Returns the
+    largest |Δ|, which must be at most :data:`EXPORT_TOLERANCE`."""
+    import logging
+    import warnings
 
     from dvao.atomic import atomic_path
 
-    onnx, _ = _onnx()
-    m = int(model.multiple)
-    example = tuple(
-        torch.rand(1, 1, 2 * m, 3 * m, 4 * m, generator=torch.Generator().manual_seed(s))
-        for s in (0, 1)
-    )
-    dims = [torch.export.Dim(n, min=1, max=4096 // m) for n in ("z", "y", "x")]
-    axes = {2: m * dims[0], 3: m * dims[1], 4: m * dims[2]}
+    onnx, ort = _onnx()
     error = [0.0]
 
     def verify(tmp: Path) -> None:
-        graph = onnx.load(str(tmp))
-        onnx.checker.check_model(graph)
-        net = OnnxNetwork(tmp)
+        onnx.checker.check_model(onnx.load(str(tmp)))
+        session = ort.InferenceSession(str(tmp), providers=["CPUExecutionProvider"])
         rng = np.random.default_rng(0)
-        for shape in ((2 * m, 3 * m, 4 * m), (m, m, m)):
-            opacity = rng.random(shape, np.float32) ** 3
-            hint = rng.random(shape, np.float32)
-            with torch.inference_mode():
-                ref = model(
-                    torch.from_numpy(opacity)[None, None], torch.from_numpy(hint)[None, None]
-                )
-            error[0] = max(error[0], float(np.abs(net(opacity, hint) - ref[0, 0].numpy()).max()))
+        for shape in boxes:
+            inputs = [rng.random((1, 1, *shape), np.float32) ** 3 for _ in names]
+            got = session.run(["ao"], dict(zip(names, inputs)))[0]
+            error[0] = max(error[0], float(np.abs(got - reference(*inputs)).max()))
         if not error[0] <= EXPORT_TOLERANCE:
             raise DvaoError(
                 f"the exported graph differs from PyTorch by {error[0]:.2e} "
@@ -105,35 +92,112 @@ def export_denoiser(
             )
 
     with atomic_path(path, verify=verify) as tmp:
-        import logging
-        import warnings
-
         logging.getLogger("torch.onnx").setLevel(logging.ERROR)  # "torchvision is not installed"
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the exporter's notes on axis names
-            program = torch.onnx.export(
-                model,
-                example,
-                dynamo=True,
-                dynamic_shapes={"opacity": axes, "hint": axes},
-                input_names=["opacity", "hint"],
-                output_names=["ao"],
-                opset_version=opset,
-                verbose=False,
-            )
+            program = torch_onnx_export(module, examples, names, dynamic)
         graph = program.model_proto
-        meta = {
-            "dvao.kind": "denoiser",
-            "dvao.multiple": str(m),
-            "dvao.hint_rays": str(model.config.hint_rays),
-            "dvao.hint_step": str(model.config.hint_step),
-            "dvao.weights_sha256": weights_sha256,
-        }
         for key, value in meta.items():
             entry = graph.metadata_props.add()
-            entry.key, entry.value = key, value
+            entry.key, entry.value = key, str(value)
         onnx.save(graph, str(tmp))
     return error[0]
+
+
+def torch_onnx_export(module, examples, names, dynamic):
+    import torch
+
+    return torch.onnx.export(
+        module,
+        examples,
+        dynamo=True,
+        dynamic_shapes=dynamic,
+        input_names=list(names),
+        output_names=["ao"],
+        opset_version=OPSET,
+        verbose=False,
+    )
+
+
+def _torch_reference(module):
+    import torch
+
+    def run(*inputs: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            return module(*(torch.from_numpy(a) for a in inputs)).numpy()
+
+    return run
+
+
+def export_denoiser(model, path: str | os.PathLike, weights_sha256: str) -> float:
+    """Write ``model`` (an eval-mode :class:`~dvao.nn.denoiser.AODenoiser`) as an ONNX graph at
+    ``path`` (module docstring), checked against PyTorch on a ``2m × 3m × 4m`` and an ``m³`` box;
+    returns the largest |Δ|."""
+    import torch
+
+    m = int(model.multiple)
+    examples = tuple(torch.rand(1, 1, 2 * m, 3 * m, 4 * m) for _ in range(2))
+    dims = [torch.export.Dim(n, min=1, max=4096 // m) for n in ("z", "y", "x")]
+    axes = {2: m * dims[0], 3: m * dims[1], 4: m * dims[2]}
+    meta = {
+        "dvao.kind": "denoiser",
+        "dvao.multiple": m,
+        "dvao.hint_rays": model.config.hint_rays,
+        "dvao.hint_step": model.config.hint_step,
+        "dvao.weights_sha256": weights_sha256,
+    }
+    boxes = ((2 * m, 3 * m, 4 * m), (m, m, m))
+    return _export(
+        model,
+        examples,
+        ("opacity", "hint"),
+        {"opacity": axes, "hint": axes},
+        path,
+        meta,
+        boxes,
+        _torch_reference(model),
+    )
+
+
+def export_paper_network(model, path: str | os.PathLike, weights_sha256: str) -> float:
+    """Write the paper's network (an eval-mode :class:`~dvao.nn.unet.DVAO` with the
+    *preclassified* strategy) as an ONNX graph: input ``opacity`` ``[1, 1, N, N, N]`` on its
+    fixed grid ``N`` (``config.size``), output ``ao``; checked against PyTorch. Returns the
+    largest |Δ|. The other strategies take a TF input the graph does not hold yet: refused."""
+    import torch
+
+    if model.inputs != ("opacity",):
+        raise DvaoError(
+            f"the ONNX export covers the preclassified strategy; this network takes "
+            f"{', '.join(model.inputs)}"
+        )
+
+    class Graph(torch.nn.Module):  # the network without its input checks (data-dependent)
+        def __init__(self, net) -> None:
+            super().__init__()
+            self.net = net
+
+        def forward(self, opacity):
+            return self.net._decode(self.net._encode(opacity), {})
+
+    graph = Graph(model).eval()
+    n = int(model.config.size)
+    meta = {
+        "dvao.kind": "paper",
+        "dvao.size": n,
+        "dvao.injection": model.config.injection,
+        "dvao.weights_sha256": weights_sha256,
+    }
+    return _export(
+        graph,
+        (torch.rand(1, 1, n, n, n),),
+        ("opacity",),
+        None,
+        path,
+        meta,
+        ((n, n, n),),
+        _torch_reference(graph),
+    )
 
 
 def onnx_metadata(path: str | os.PathLike) -> dict[str, str]:
@@ -205,6 +269,7 @@ __all__ = [
     "OnnxNetwork",
     "check_onnx_matches",
     "export_denoiser",
+    "export_paper_network",
     "file_sha256",
     "onnx_metadata",
     "parse_runtime",
