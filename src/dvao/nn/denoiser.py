@@ -324,5 +324,30 @@ class AODenoiser(nn.Module):
         return (hint + delta.to(hint.dtype)).clamp(0.0, 1.0)
 
 
+def correction_ratio(ao, hint, rays: int, opacity) -> float:
+    """How far the network moved its hint, in units of the hint's own noise: the mean of
+    ``|AO − hint|`` over the mean Monte Carlo standard error of the hint,
+    ``sqrt(hint · (1 − hint) / rays)`` (a bound for an average of ``rays`` values in [0, 1];
+    at least half a ray's step), both over the TF's box (the voxels the TF makes visible, :func:`dvao.tf.opacity_bounding_box`).
+
+    About 1: the network corrected within the hint's noise, what it was trained to do. Much more:
+    it changed the hint beyond what its noise explains, which happens where the item is unlike
+    its training data. NaN for a transparent TF (nothing to correct). NumPy arrays in, a float
+    out."""
+    import numpy as np
+
+    from dvao.tf import opacity_bounding_box
+
+    box = opacity_bounding_box(np.asarray(opacity))
+    if box is None:
+        return float("nan")
+    sl = tuple(slice(lo, hi) for lo, hi in box)
+    a = np.asarray(ao[sl], np.float64)
+    h = np.asarray(hint[sl], np.float64)
+    # plus a floor of half a ray's step, 1 / (2 · rays), where the hint is 0 or 1
+    noise = np.sqrt((np.clip(h * (1.0 - h), 0.0, None) + 0.25 / rays) / rays).mean()
+    return float(np.abs(a - h).mean() / noise)
+
+
 def count_parameters(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters())

@@ -141,12 +141,13 @@ try {
   out.steps.grid_options = await page.evaluate(() => [...document.getElementById("set-ao-grid").options].map((o) => Number(o.value)));
   await page.selectOption("#set-ao-grid", "32");
   await page.selectOption("#set-gt-rays", "64");
-  await page.selectOption("#ao-mode", "mc");
-  const uploads = await page.evaluate(() => window.dvao.stats.aoUploads);
   await page.click("#settings-apply");
-  await page.waitForFunction((n) => window.dvao.stats.aoUploads > n && window.dvao.state.info.ao_grid === 32, uploads, { timeout: 120_000 });
+  await page.waitForFunction(() => window.dvao.state.info.ao_grid === 32 && window.dvao.state.viewRestored, null, { timeout: 60_000 });
+  await page.selectOption("#ao-mode", "mc"); // the ground truth of the new settings
+  await page.waitForFunction(() => window.dvao.stats.events.some((e) => e.state === "done" && e.method === "mc" &&
+    e.grid && e.grid.join("x") === "32x32x32"), null, { timeout: 120_000 });
   out.steps.settings = { info: await info(), note: await page.textContent("#ao-grid"),
-    events: await page.evaluate(() => window.dvao.stats.events.filter((e) => e.state === "done").slice(-2)) };
+    events: await page.evaluate(() => window.dvao.stats.events.filter((e) => e.state === "done" && e.method === "mc")) };
 
   // Item 9: PNG screenshots at the canvas's size and at twice it.
   await page.evaluate(() => window.dvao.setSettings({ jitter: false }));
