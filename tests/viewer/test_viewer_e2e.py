@@ -329,16 +329,6 @@ def test_the_page_starts_with_ao_on_in_headless_chromium():
     assert out["steps"]["dismissed"]["hidden"], out["steps"]
 
 
-def _ct_ball(n: int = 64):
-    """A ball of bone (+1000 HU) in a ball of water (0 HU) in air (−1000 HU), as read."""
-    from dvao.volume.volume import Volume
-
-    z, y, x = (np.mgrid[:n, :n, :n] - (n - 1) / 2) / n
-    r = np.sqrt(x * x + y * y + z * z)
-    data = np.where(r < 0.2, 1000.0, np.where(r < 0.4, 0.0, -1000.0)).astype(np.float32)
-    return Volume(data, spacing=(1.0, 1.0, 1.0))
-
-
 @pytest.mark.e2e
 def test_viewer_tools_that_slicer_and_volview_users_expect(tmp_path):
     """Issue 26, items 5, 7 (layout, notes), 8, 9, 10 and 11 in the browser
@@ -365,7 +355,9 @@ def test_viewer_tools_that_slicer_and_volview_users_expect(tmp_path):
         )
     )
     config = session.SessionConfig(max_ao=48, preview_ao=0, gt_rays=64, start_mode="none")
-    sess = session.Session(_ct_ball(), "ball.nrrd", config)
+    from tests.viewer.test_viewer_settings import ct_like
+
+    sess = session.Session(ct_like(64, spacing=(1.0, 1.0, 1.0)), "ball.nrrd", config)
     srv, _ = server.serve_in_thread(sess, server.ServerConfig(session=config))
     try:
         ARTIFACTS.mkdir(parents=True, exist_ok=True)

@@ -17,12 +17,12 @@ from dvao.volume.volume import Volume
 TF_FILES = Path(__file__).resolve().parents[3] / "shared" / "tf-files"
 
 
-def ct_like(n: int = 24) -> Volume:
+def ct_like(n: int = 24, spacing=(2.0, 1.0, 1.0)) -> Volume:
     """A ball of bone (+1000 HU) in water (0) in air (−1000): HU data, as read (not normalised)."""
     z, y, x = (np.mgrid[:n, :n, :n] - (n - 1) / 2) / n
     r = np.sqrt(x * x + y * y + z * z)
     data = np.where(r < 0.2, 1000.0, np.where(r < 0.4, 0.0, -1000.0)).astype(np.float32)
-    return Volume(data, spacing=(2.0, 1.0, 1.0))
+    return Volume(data, spacing=spacing)
 
 
 @pytest.fixture
