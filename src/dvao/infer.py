@@ -645,9 +645,9 @@ def settings_for(method: Method, step: float | None = None):
 
 
 GT_128_WORK = 128**3 * 512 * 45
-"""Samples of the 128³ ground truth (512 rays × 45 steps), about 15 s on two cores."""
+"""Samples of the 128³ ground truth (512 rays × 45 steps), the unit of work in messages."""
 MAX_WORK = 1e13
-"""More samples than this (≈ 200× the 128³ ground truth, about an hour on two cores) are refused
+"""More samples than this (≈ 200× the 128³ ground truth) are refused
 unless the caller allows slow work (``allow_slow``, ``--allow-slow``)."""
 
 
@@ -678,15 +678,12 @@ def check_work(
     if work > MAX_WORK and not allow_slow:
         raise DvaoError(
             f"{work:.3g} samples ({list(shape)} voxels × {settings.rays} rays × "
-            f"{geo.samples} steps) is {work / GT_128_WORK:.0f}× the 128³ ground truth (about 15 s "
-            "on two cores); use a larger step or fewer rays, or allow slow work (--allow-slow)"
+            f"{geo.samples} steps) is {work / GT_128_WORK:.0f}× the work of the 128³ ground "
+            "truth; use a larger step or fewer rays, or allow slow work (--allow-slow)"
         )
     warning = None
     if work > 10 * GT_128_WORK:
-        warning = (
-            f"{work:.3g} samples, {work / GT_128_WORK:.0f}× the work of the 128³ ground truth "
-            "(about 15 s on two cores)"
-        )
+        warning = f"{work:.3g} samples, {work / GT_128_WORK:.0f}× the work of the 128³ ground truth"
     return work, warning
 
 

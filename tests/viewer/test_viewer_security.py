@@ -395,10 +395,9 @@ def test_open_connections_are_bounded_when_all_are_busy():
             poll = "/api/ao/events?after=0&timeout=3"
             s.sendall(raw_request("GET", poll, host_of(srv), headers={"Connection": "close"}))
         time.sleep(0.5)
-        with connect(srv) as extra:
-            extra.sendall(raw_request("GET", "/api/health", host_of(srv)))
+        with connect(srv) as extra:  # answered at once, before it sends anything (no reset)
             data = read_all(extra, 3.0)
-            assert statuses(data) in ([503], []), data
+            assert statuses(data) == [503] and b"too many open connections" in data, data
         for s in held:  # the long-polls were answered in full
             assert statuses(read_all(s, 6.0)) == [200]
             s.close()

@@ -84,7 +84,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--allow-slow",
         action="store_true",
-        help=f"run even when the work exceeds {MAX_WORK:.0e} samples (about an hour on two cores)",
+        help=f"run even when the work exceeds {MAX_WORK:.0e} samples (200× the 128³ ground truth)",
     )
     p.add_argument(
         "--engine",

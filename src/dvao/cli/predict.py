@@ -16,7 +16,7 @@ def register(subparsers) -> None:
         "predict",
         help="predict an AO volume with a trained DVAO model",
         description="Learned AO on the input's grid: exactly `dvao ao --method dvao --model MODEL`. "
-        "The default model (the AO denoiser) corrects 8-ray Monte Carlo on the volume's own grid; "
+        "The default model (the AO denoiser) corrects 16-ray Monte Carlo (mc-16@1) on the volume's own grid; "
         "the paper's network (--model paper) crops to the TF's non-transparent box, resizes to its "
         "grid, predicts and resizes back (AO = 1 outside the box). The output is written like "
         "`dvao ao` output. In bf16 (what --precision auto picks on a CPU with AMX or a GPU with "

@@ -61,9 +61,9 @@ class TrainConfig:
     max_minutes: float | None = None
     """Wall-clock budget: stop cleanly (validate, checkpoint) after this many minutes."""
     init: str | None = None
-    """A model (shipped name, model folder or run) whose weights a new run starts from: how a
-    later session continues training from a committed exported model, never from an uncommitted
-    checkpoint. Its architecture must equal the run's; a resumed run ignores it."""
+    """A model (shipped name, model folder or run) whose weights a new run starts from, so that
+    training continues from an exported model rather than from a checkpoint. Its architecture
+    must equal the run's; a resumed run ignores it."""
 
     def __post_init__(self) -> None:
         self.precision = parse_precision(self.precision)

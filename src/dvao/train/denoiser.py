@@ -318,7 +318,7 @@ def train_denoiser(
     """Train to ``settings.steps`` (or ``max_minutes``); returns the run's summary.
 
     ``init``: a model folder (e.g. the committed ``src/dvao/models/denoiser``) whose weights a new
-    run starts from — how a later session continues training without an uncommitted checkpoint.
+    run starts from, so that training continues from an exported model rather than a checkpoint.
     Its architecture must equal ``settings.model``.
     """
     from dvao.models import save_denoiser
