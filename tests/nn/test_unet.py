@@ -219,3 +219,23 @@ def test_inference_leaves_inputs_and_skips_intact():
     torch.testing.assert_close(a, b, atol=0, rtol=0)
     model.train()
     torch.testing.assert_close(model(**x).detach(), a, atol=1e-6, rtol=0)
+
+
+def test_the_preclassified_network_cannot_see_the_opacitys_scale():
+    """The paper's network normalises each channel per volume right after its first convolution
+    (instance normalisation), so a global factor on every opacity cancels (docs/reproduction.md,
+    "Why the level comes last"): for any weights the output barely moves, while the true AO
+    darkens with the factor."""
+    from dvao.nn import DVAO, ModelConfig
+
+    torch.manual_seed(0)
+    net = DVAO(ModelConfig(injection="preclassified", filters=4, max_filters=16, size=16)).eval()
+    opacity = sample_inputs(16)["opacity"] * 0.5
+    with torch.inference_mode():
+        base = net(opacity=opacity)
+        for k in (0.5, 1.5):
+            other = net(opacity=opacity * k)
+            assert (other - base).abs().mean() < 1e-3  # the normalisation epsilon only: ~1e-4
+        # an offset is not a scale: the borders' zero padding makes it visible
+        shifted = net(opacity=(opacity + 0.3).clamp(0, 1))
+    assert (shifted - base).abs().mean() > 10 * (other - base).abs().mean()
