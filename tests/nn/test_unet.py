@@ -239,3 +239,22 @@ def test_the_preclassified_network_cannot_see_the_opacitys_scale():
         # an offset is not a scale: the borders' zero padding makes it visible
         shifted = net(opacity=(opacity + 0.3).clamp(0, 1))
     assert (shifted - base).abs().mean() > 10 * (other - base).abs().mean()
+
+
+def test_the_mean_only_first_norm_sees_the_opacitys_scale():
+    """The ``first_norm="mean"`` variant keeps the scale through the first nonlinearity: a global
+    factor on the opacity changes its output (and its weights are the paper network's names)."""
+    from dvao.nn import DVAO, ModelConfig
+
+    torch.manual_seed(0)
+    config = ModelConfig(injection="preclassified", filters=4, max_filters=16, size=16)
+    variant = ModelConfig(**{**config.to_dict(), "first_norm": "mean"})
+    assert ModelConfig.from_dict(variant.to_dict()) == variant
+    paper, net = DVAO(config).eval(), DVAO(variant).eval()
+    assert net.state_dict().keys() == paper.state_dict().keys()
+    opacity = sample_inputs(16)["opacity"] * 0.5
+    with torch.inference_mode():
+        base = net(opacity=opacity)
+        assert (net(opacity=opacity * 1.5) - base).abs().mean() > 1e-3
+    with pytest.raises(DvaoError, match="first_norm"):
+        ModelConfig(first_norm="group")

@@ -10,7 +10,7 @@ import argparse
 # The network's options default to None here and take dvao.nn.ModelConfig's defaults in run()
 # (importing dvao.nn loads torch, which the CLI's start does not); the training options read theirs
 # from dvao.train.TrainConfig (light).
-_MODEL_OPTIONS = ("injection", "filters", "max_filters", "downsample", "block_order")
+_MODEL_OPTIONS = ("injection", "filters", "max_filters", "downsample", "block_order", "first_norm")
 
 
 def register(subparsers) -> None:
@@ -39,6 +39,13 @@ def register(subparsers) -> None:
     )
     p.add_argument("--downsample", choices=("trilinear", "nearest"), default=None)
     p.add_argument("--block-order", choices=("paper", "authors"), default=None)
+    p.add_argument(
+        "--first-norm",
+        choices=("instance", "mean"),
+        default=None,
+        help="the first block's first normalisation: instance (paper) or mean (a variant that "
+        "keeps the opacity's scale; docs/reproduction.md)",
+    )
     p.add_argument("--steps", type=int, default=d.steps, metavar="N", help="stop after N steps")
     p.add_argument("--epochs", type=int, default=d.epochs, metavar="E", help="stop after E epochs")
     p.add_argument(

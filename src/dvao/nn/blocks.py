@@ -57,15 +57,26 @@ def _per_channel(p: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
 
 
 class InstanceNorm(nn.Module):
-    """Instance normalisation with a learned per-channel affine part (γ, β), in float32."""
+    """Instance normalisation with a learned per-channel affine part (γ, β), in float32.
 
-    def __init__(self, channels: int) -> None:
+    ``scale=False``: the mean is removed but the scale kept, ``γ · (x − μ) + β`` (the
+    ``first_norm="mean"`` variant of :class:`dvao.nn.ModelConfig`)."""
+
+    def __init__(self, channels: int, scale: bool = True) -> None:
         super().__init__()
         self.weight = nn.Parameter(torch.ones(channels))
         self.bias = nn.Parameter(torch.zeros(channels))
+        self.scale = scale
 
     def forward(self, x: torch.Tensor, descriptor: torch.Tensor | None = None) -> torch.Tensor:
-        return instance_norm(x, self.weight, self.bias)
+        if self.scale:
+            return instance_norm(x, self.weight, self.bias)
+        with torch.autocast(x.device.type, enabled=False):
+            mean = x.float().mean(dim=tuple(range(2, x.ndim)), keepdim=True)
+            centred = x.float() - mean
+            return (
+                centred * _per_channel(self.weight[None], x) + _per_channel(self.bias[None], x)
+            ).to(x.dtype)
 
 
 class AdaptiveInstanceNorm(nn.Module):
@@ -116,6 +127,7 @@ class ConvBlock(nn.Module):
         order: str = "paper",
         pointwise: bool = False,
         descriptor_size: int | None = None,
+        first_norm: str = "instance",
     ) -> None:
         super().__init__()
         if order not in ("paper", "authors"):
@@ -130,7 +142,8 @@ class ConvBlock(nn.Module):
         if pointwise:
             self.norm1 = self.norm2 = None
         elif descriptor_size is None:
-            self.norm1, self.norm2 = (InstanceNorm(c) for c in norm_in)
+            self.norm1 = InstanceNorm(norm_in[0], scale=first_norm == "instance")
+            self.norm2 = InstanceNorm(norm_in[1])
         else:
             self.norm1, self.norm2 = (AdaptiveInstanceNorm(c, descriptor_size) for c in norm_in)
 

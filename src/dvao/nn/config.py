@@ -10,6 +10,9 @@ from dvao.errors import DvaoError
 
 RESAMPLING = ("trilinear", "nearest")
 BLOCK_ORDERS = ("paper", "authors")
+FIRST_NORMS = ("instance", "mean")
+"""The first normalisation of the first encoder block: the paper's instance norm, or a variant
+that only removes the mean (docs/reproduction.md, "Why the level comes last")."""
 
 
 @dataclass(frozen=True)
@@ -60,6 +63,10 @@ class ModelConfig:
     """Length of the TF descriptor produced by the TF extractors (paper 64)."""
     tf_texels: int = 4096
     """Resolution of the TF texture read by the 1D-CNN extractor (paper 4096)."""
+    first_norm: str = "instance"
+    """The first normalisation after the first convolution: "instance" (paper; divides out each
+    channel's scale, so the network cannot see a global factor on the opacity) or "mean" (a
+    variant: subtracts the mean only, so that factor reaches the first nonlinearity)."""
 
     def __post_init__(self) -> None:
         if self.injection not in INJECTIONS:
@@ -85,6 +92,10 @@ class ModelConfig:
         if self.block_order not in BLOCK_ORDERS:
             raise DvaoError(
                 f"model config: block_order must be one of {BLOCK_ORDERS}, got {self.block_order!r}"
+            )
+        if self.first_norm not in FIRST_NORMS:
+            raise DvaoError(
+                f"model config: first_norm must be one of {FIRST_NORMS}, got {self.first_norm!r}"
             )
         if self.tf_texels % 8 or self.tf_texels < 128:
             raise DvaoError(

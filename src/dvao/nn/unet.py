@@ -50,7 +50,10 @@ class DVAO(nn.Module):
         self.encoder = nn.ModuleList()
         c_in = 1
         for level, c in enumerate(filters):
-            self.encoder.append(ConvBlock(c_in, c, order, pointwise=level == last))
+            first = config.first_norm if level == 0 else "instance"
+            self.encoder.append(
+                ConvBlock(c_in, c, order, pointwise=level == last, first_norm=first)
+            )
             c_in = c
 
         # 3. Decoder: one ConvBlock per level, 2³ … N³ (stored finest first, run coarsest first).
