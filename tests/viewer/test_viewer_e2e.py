@@ -336,27 +336,13 @@ def test_viewer_tools_that_slicer_and_volview_users_expect(tmp_path):
     why = _missing()
     if why:
         pytest.skip(why)
+    from tests.viewer.test_viewer_settings import PRESETS, ct_like
+
     from dvao.render.image import read_png
 
     presets = tmp_path / "presets.json"
-    presets.write_text(
-        json.dumps(
-            [
-                {"Name": "Cool", "ColorSpace": "RGB", "RGBPoints": [0, 0, 0, 1, 1, 1, 0, 0]},
-                {
-                    "Name": "Bone",
-                    "ColorSpace": "RGB",
-                    "AbsoluteRange": True,
-                    "OpacityPoints": [-1000, 0, 200, 0, 1000, 0.8],
-                    "RGBPoints": [-1000, 1, 1, 1, 1000, 1, 1, 1],
-                },
-                {"Name": "Soft", "ColorSpace": "RGB", "Points": [0, 0, 0.5, 0, 1, 0.5, 0.5, 0]},
-            ]
-        )
-    )
+    presets.write_text(json.dumps(PRESETS))  # Cool (colours only), Ramp, Bone, Ramp again
     config = session.SessionConfig(max_ao=48, preview_ao=0, gt_rays=64, start_mode="none")
-    from tests.viewer.test_viewer_settings import ct_like
-
     sess = session.Session(ct_like(64, spacing=(1.0, 1.0, 1.0)), "ball.nrrd", config)
     srv, _ = server.serve_in_thread(sess, server.ServerConfig(session=config))
     try:
@@ -393,8 +379,8 @@ def test_viewer_tools_that_slicer_and_volview_users_expect(tmp_path):
     assert steps["choices"]["label"] == "presets.json holds 3 presets:"
     assert steps["choices"]["options"][1:] == [
         ["Cool", "Cool (colours only)"],
+        ["Ramp", "Ramp"],
         ["Bone", "Bone"],
-        ["Soft", "Soft"],
     ]
     from dvao.viewer.protocol import tf_from_message
 
