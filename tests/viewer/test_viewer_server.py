@@ -220,7 +220,6 @@ def test_presets_are_listed_and_served(served):
 
 @pytest.mark.parametrize("fmt", ["json", "itf", "paraview"])
 def test_export_then_import_round_trips(served, fmt):
-    pytest.importorskip("dvao.tf.formats")
     _, c = served
     status, headers, body = c.request("POST", "/api/tf/export", {"tf": TF, "format": fmt})
     assert status == 200, body
@@ -237,7 +236,6 @@ def test_export_then_import_round_trips(served, fmt):
 
 
 def test_import_garbage_is_400(served):
-    pytest.importorskip("dvao.tf.formats")
     _, c = served
     status, reply = c.json(
         "POST", "/api/tf/import", b"<not a tf", headers={"X-Dvao-Filename": "x.itf"}
