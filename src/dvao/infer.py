@@ -162,18 +162,6 @@ def _predictor(model: str, device: str, precision: str) -> Predictor:
     return Predictor(model, device, precision)
 
 
-def predict_ao(
-    volume: Volume,
-    tf: TransferFunction,
-    model: str | Path = "default",
-    device: str = "cpu",
-    precision: str = DEFAULT_PRECISION,
-) -> np.ndarray:
-    """Learned AO (float32, volume's grid, 1 = unoccluded) by any model kind; models stay loaded."""
-    method = Method("dvao", model=str(model))
-    return ambient_occlusion(volume, tf, method, device=device, precision=precision).ao
-
-
 # --- the AO denoiser ------------------------------------------------------------------------------
 
 

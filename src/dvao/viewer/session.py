@@ -58,7 +58,8 @@ class SessionConfig:
     window: tuple[float, float] | None = None
     """Intensity window ``(low, high)`` in data values; None = min-max."""
     model: str = "default"
-    """DVAO model for ``dvao.infer.predict_ao``: ``"default"`` or a model folder, run or file."""
+    """The DVAO mode's model (``dvao:MODEL`` of :func:`dvao.infer.ambient_occlusion`): ``"default"``
+    or a model folder, run or file."""
     precision: str = DEFAULT_PRECISION
     """Learned-AO precision (:data:`dvao.nn.precision.PRECISIONS`); ``auto``, the one default of
     every learned method, is bf16 on a CPU with AMX or a GPU with bf16 and float32 elsewhere."""
