@@ -1,5 +1,5 @@
-"""Does the denoiser's correction ratio (``dvao.nn.denoiser.correction_ratio``) rank its bad
-items first? Over the pinned validation set at one grid: per item the ratio, the learned AO's
+"""Does the denoiser's correction ratio (``dvao.nn.denoiser.correction_ratio``, from the
+learned AO and its hint ``mc-16@1``) rank its bad items first? Over the pinned validation set at one grid: per item the ratio, the learned AO's
 SSIM-2D, its hint's (MC-16@1) and MC-64's, against the cached 512-ray ground truth
 (``dvao bench quality``'s items, scores and cache); then Spearman's ρ between the ratio and
 (a) the SSIM-2D loss ``1 − SSIM-2D``, (b) the shortfall against the hint, (c) against MC-64.
@@ -23,6 +23,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from dvao.bench.quality import _grid_volume, ground_truth, items_from_set, score
     from dvao.infer import ambient_occlusion
+    from dvao.nn.denoiser import correction_ratio
     from dvao.tf import lookup
     from dvao.volume.io import load_volume
 
@@ -40,15 +41,16 @@ def main(argv: list[str] | None = None) -> int:
         for tf_name, tf in tfs:
             gt, _ = ground_truth(volume, tf, args.cache)
             opacity = lookup(tf.lookup_table(), volume.data)
-            learned = ambient_occlusion(volume, tf, "dvao", precision="float32")
+            learned = ambient_occlusion(volume, tf, "dvao", precision="float32").ao
+            hint = ambient_occlusion(volume, tf, "mc-16@1").ao  # the denoiser's hint, bit for bit
             row = {
                 "volume": name,
                 "tf": tf_name,
-                "correction_ratio": learned.record["correction_ratio"],
-                "dvao": score(learned.ao, gt, opacity)["ssim2d"],
+                "correction_ratio": correction_ratio(learned, hint, 16, opacity),
+                "dvao": score(learned, gt, opacity)["ssim2d"],
+                "mc-16@1": score(hint, gt, opacity)["ssim2d"],
             }
-            for method in ("mc-16@1", "mc-64"):
-                row[method] = score(ambient_occlusion(volume, tf, method).ao, gt, opacity)["ssim2d"]
+            row["mc-64"] = score(ambient_occlusion(volume, tf, "mc-64").ao, gt, opacity)["ssim2d"]
             rows.append(row)
             print(
                 f"{name:>10s} {tf_name:>10s} ratio {row['correction_ratio']:6.2f}  dvao "

@@ -235,7 +235,6 @@ class Denoiser:
         self.precision = precision
         self.hint_rays = self.model.config.hint_rays
         self.hint_step = self.model.config.hint_step
-        self.last_correction = float("nan")  # of the last in-memory run (__call__)
 
     def __call__(
         self,
@@ -248,17 +247,11 @@ class Denoiser:
         address: str | None = None,
     ) -> np.ndarray:
         """AO on ``volume``'s grid (normalised volume, normalised-space TF): :meth:`run` with the
-        volume, the hint and the output in memory. Afterwards :attr:`last_correction` holds the
-        run's :func:`dvao.nn.denoiser.correction_ratio` (how far the network moved its hint, in
-        units of the hint's noise: a confidence signal, high where the item is out of the
-        network's depth)."""
-        from dvao.nn.denoiser import correction_ratio
-        from dvao.tf import lookup
-
+        volume, the hint and the output in memory."""
         data = volume.data
         out = np.empty(volume.shape, np.float32)
         hint = np.empty(volume.shape, np.float32)
-        self.run(
+        return self.run(
             lambda slices: data[slices],
             volume.shape,
             volume.spacing,
@@ -271,9 +264,6 @@ class Denoiser:
             engine=engine,
             address=address,
         )
-        opacity = lookup(tf.lookup_table(TEXELS), data)
-        self.last_correction = correction_ratio(out, hint, self.hint_rays, opacity)
-        return out
 
     def run(
         self,
@@ -763,7 +753,7 @@ def ambient_occlusion(
             )
             seconds = time.perf_counter() - t0
             record.update(rays=net.hint_rays, model_config=net.model.config.to_dict())
-            record.update(runtime=net.runtime, correction_ratio=net.last_correction)
+            record["runtime"] = net.runtime
         else:
             if runtime != "torch":
                 raise DvaoError(f"the {runtime} runtime runs the AO denoiser; {path} is {kind}")

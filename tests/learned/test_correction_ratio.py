@@ -1,4 +1,4 @@
-"""``dvao.nn.denoiser.correction_ratio``: known values, and the front door's record."""
+"""``dvao.nn.denoiser.correction_ratio``: known values, and the hint it is computed from."""
 
 from __future__ import annotations
 
@@ -29,14 +29,19 @@ def test_known_values():
     assert math.isnan(correction_ratio(hint, hint, rays, np.zeros((8, 8, 8))))
 
 
-def test_the_front_door_records_it():
+def test_mc_16_at_1_is_the_denoisers_hint_bit_for_bit():
+    """The script computes the ratio from ``mc-16@1``: it must be the hint the network saw."""
     import dvao
-
-    volume = dvao.load_volume(dvao.samples.SAMPLE_VOLUME)
+    from dvao.infer import _denoiser, ambient_occlusion, resolve_model
     from dvao.volume import Volume
     from dvao.volume.resample import resize_trilinear
     from dvao.volume.volume import normalize
 
-    small = normalize(Volume(resize_trilinear(volume.data, (32, 32, 32))))
-    r = dvao.ambient_occlusion(small, dvao.read_tf("ramp", small), "dvao")
-    assert 0 < r.record["correction_ratio"] < 10
+    sample = dvao.load_volume(dvao.samples.SAMPLE_VOLUME)
+    v = normalize(Volume(resize_trilinear(sample.data, (40, 40, 40))))
+    tf = dvao.read_tf("ramp", v)
+    net = _denoiser(str(resolve_model("default")), "cpu", "float32")
+    assert (net.hint_rays, net.hint_step) == (16, 1.0)
+    out, hint = np.empty(v.shape, np.float32), np.empty(v.shape, np.float32)
+    net.run(lambda s: v.data[s], v.shape, v.spacing, tf, out, hint)
+    np.testing.assert_array_equal(hint, ambient_occlusion(v, tf, "mc-16@1").ao)

@@ -172,8 +172,6 @@ def run_item(
                 "rays": records[name].get("rays"),
                 "model": records[name].get("model"),
                 "precision": records[name].get("precision"),
-                # the denoiser's confidence signal (dvao.nn.denoiser.correction_ratio)
-                "correction_ratio": records[name].get("correction_ratio"),
             }
         )
         log(

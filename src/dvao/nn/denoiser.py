@@ -330,10 +330,10 @@ def correction_ratio(ao, hint, rays: int, opacity) -> float:
     ``sqrt(hint · (1 − hint) / rays)`` (a bound for an average of ``rays`` values in [0, 1];
     at least half a ray's step), both over the TF's box (the voxels the TF makes visible, :func:`dvao.tf.opacity_bounding_box`).
 
-    About 1: the network corrected within the hint's noise, what it was trained to do. Much more:
-    it changed the hint beyond what its noise explains, which happens where the item is unlike
-    its training data. NaN for a transparent TF (nothing to correct). NumPy arrays in, a float
-    out."""
+    A diagnostic, not a confidence: on the pinned validation set it does not rank the items the
+    network gets wrong (docs/learned-ao.md §6.2, ``scripts/denoiser_confidence.py``, which
+    computes it from the learned AO and ``mc-16@1``, the denoiser's hint bit for bit). NaN for a
+    transparent TF (nothing to correct). NumPy arrays in, a float out."""
     import numpy as np
 
     from dvao.tf import opacity_bounding_box
