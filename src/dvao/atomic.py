@@ -13,6 +13,7 @@ writer is gone (its PID no longer runs) on the next run, never those of a writer
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import re
 import shutil
@@ -276,3 +277,13 @@ def remove_stale_temporaries(
                 p.unlink()
             removed += 1
     return removed
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """The SHA-256 of a file's bytes (hex), read in 1 MiB blocks: the fingerprint of an input
+    volume or of a model's weights."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

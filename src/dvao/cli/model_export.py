@@ -27,12 +27,13 @@ def register_export(actions: argparse._SubParsersAction) -> None:
 def run_export(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from dvao.atomic import file_sha256
     from dvao.cli._common import check_outputs
     from dvao.errors import DvaoError
     from dvao.infer import resolve_model
     from dvao.models import load_denoiser, model_kind
     from dvao.models.folder import load_model
-    from dvao.nn.onnx import export_denoiser, export_paper_network, file_sha256
+    from dvao.nn.onnx import export_denoiser, export_paper_network
 
     out = Path(args.onnx)
     if out.suffix.lower() != ".onnx":

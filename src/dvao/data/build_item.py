@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from dvao._version import __version__
+from dvao.atomic import file_sha256
 from dvao.data.item import Item
 from dvao.errors import DvaoError
 
@@ -155,19 +156,11 @@ def source_sha256(path: str | Path) -> str:
             raise DvaoError(f"{path}: empty folder")
         for p in files:
             h.update(p.name.encode() + b"\0")
-            h.update(_file_digest(p))
+            h.update(bytes.fromhex(file_sha256(p)))
         return h.hexdigest()
     if not path.is_file():
         raise DvaoError(f"{path}: no such file or folder")
-    return _file_digest(path).hex()
-
-
-def _file_digest(path: Path) -> bytes:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.digest()
+    return file_sha256(path)
 
 
 def item_seed(dataset_seed: int, volume_sha256: str, k: int) -> int:

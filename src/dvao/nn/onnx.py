@@ -1,5 +1,6 @@
-"""The AO denoiser as an ONNX graph, for runtimes other than PyTorch (onnxruntime on the CPU,
-onnxruntime-web, TensorRT), and onnxruntime as an inference runtime of dvao.
+"""The learned models' networks as ONNX graphs, for runtimes other than PyTorch (onnxruntime on
+the CPU, onnxruntime-web, TensorRT), and onnxruntime as an inference runtime of the denoiser.
+(The paper's preclassified network: :func:`export_paper_network`.)
 
 *The graph.* ``torch.onnx.export`` (the ``torch.export`` path, opset :data:`OPSET`) of
 :class:`dvao.nn.denoiser.AODenoiser`: inputs ``opacity`` and ``hint``, outputs ``ao``, each
@@ -18,12 +19,12 @@ is refused (:func:`check_onnx_matches`).
 
 from __future__ import annotations
 
-import hashlib
 import os
 from pathlib import Path
 
 import numpy as np
 
+from dvao.atomic import file_sha256
 from dvao.errors import DvaoError
 
 OPSET = 18
@@ -54,14 +55,6 @@ def _onnx():
     except ImportError:
         raise DvaoError("ONNX needs onnx and onnxruntime: pip install 'dvao[onnx]'") from None
     return onnx, onnxruntime
-
-
-def file_sha256(path: str | os.PathLike) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _export(module, examples, names, dynamic, path, meta, boxes, reference) -> float:
@@ -95,7 +88,7 @@ def _export(module, examples, names, dynamic, path, meta, boxes, reference) -> f
         logging.getLogger("torch.onnx").setLevel(logging.ERROR)  # "torchvision is not installed"
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the exporter's notes on axis names
-            program = torch_onnx_export(module, examples, names, dynamic)
+            program = _torch_onnx_export(module, examples, names, dynamic)
         graph = program.model_proto
         for key, value in meta.items():
             entry = graph.metadata_props.add()
@@ -104,7 +97,7 @@ def _export(module, examples, names, dynamic, path, meta, boxes, reference) -> f
     return error[0]
 
 
-def torch_onnx_export(module, examples, names, dynamic):
+def _torch_onnx_export(module, examples, names, dynamic):
     import torch
 
     return torch.onnx.export(
@@ -270,7 +263,6 @@ __all__ = [
     "check_onnx_matches",
     "export_denoiser",
     "export_paper_network",
-    "file_sha256",
     "onnx_metadata",
     "parse_runtime",
 ]
