@@ -34,7 +34,6 @@ Security (see docs/viewer.md, "Security"):
 from __future__ import annotations
 
 import asyncio
-import dataclasses
 import hmac
 import ipaddress
 import json
@@ -713,10 +712,7 @@ class Handler:
 
     def tf_export(self, _=None) -> Response:
         request = self.read_json("ExportRequest")
-        tf = protocol.tf_from_message(request["tf"])
-        norm = self.server.session.volume.meta.get("normalization") or {}
-        if norm.get("high", 0) > norm.get("low", 0):  # lets data-space formats export data values
-            tf = dataclasses.replace(tf, data_range=(float(norm["low"]), float(norm["high"])))
+        tf = self.server.session.in_data_values(protocol.tf_from_message(request["tf"]))
         body, filename = session.write_tf_bytes(tf, request["format"])
         return self.send_bytes(
             body,

@@ -176,15 +176,10 @@ class Session:
         from dvao.ao import LAO_PRESETS
 
         changes: dict[str, Any] = {}
-        if window != "keep":
+        if window != "keep":  # its values are checked by normalize, in the new session
             if self.source is None:
                 raise DvaoError("this volume came normalised; its intensity window cannot change")
-            if window is not None:
-                low, high = (float(w) for w in window)
-                if not (math.isfinite(low) and math.isfinite(high) and high > low):
-                    raise DvaoError(f"the window must be low < high, got {low:g} … {high:g}")
-                window = (low, high)
-            changes["window"] = window
+            changes["window"] = None if window is None else tuple(float(w) for w in window)
         if max_ao is not None:
             lo, hi = AO_GRID_RANGE
             if not lo <= int(max_ao) <= hi:
@@ -202,10 +197,7 @@ class Session:
                 )
             changes["lao_preset"] = lao_preset
         config = dataclasses.replace(self.config, **changes)
-        kept = None
-        if tf is not None:
-            norm = self.volume.meta["normalization"]
-            kept = dataclasses.replace(tf, data_range=(float(norm["low"]), float(norm["high"])))
+        kept = self.in_data_values(tf) if tf is not None else None
         base = self.source if self.source is not None else self.volume
         return Session(base, self.name, config, kept_tf=kept)
 
@@ -215,6 +207,15 @@ class Session:
         return self.normalized_tf(self.kept_tf or given or self.first_tf())
 
     # ------------------------------------------------------------------ TFs
+    def in_data_values(self, tf: TransferFunction) -> TransferFunction:
+        """A TF on this volume's normalisation, said in data values (``data_range`` = the
+        normalisation's low … high), so that another window or a data-space file format can
+        re-express it; unchanged for a constant volume (no range to say it in)."""
+        norm = self.volume.meta.get("normalization") or {}
+        if not norm.get("high", 0) > norm.get("low", 0):
+            return tf
+        return dataclasses.replace(tf, data_range=(float(norm["low"]), float(norm["high"])))
+
     def normalized_tf(self, tf: TransferFunction) -> TransferFunction:
         """A TF in data space (``data_range`` set) re-expressed on this volume's normalisation."""
         from dvao.tf.space import tf_on_volume
@@ -267,7 +268,9 @@ class Session:
         if self._value_range is None:
             if self.source is not None:
                 data = self.source.data
-                self._value_range = (float(np.min(data)), float(np.max(data)))
+                known = self.source.meta.get("value_range")  # the readers record it
+                low, high = known if known else (np.min(data), np.max(data))
+                self._value_range = (float(low), float(high))
             else:
                 norm = self.volume.meta["normalization"]
                 self._value_range = (float(norm["low"]), float(norm["high"]))
