@@ -697,9 +697,8 @@ class Handler:
                 "choices": [{"name": e.name, "colors_only": e.colors_only} for e in entries],
             }
             return self.send_json(protocol.validate("TFChoices", reply))
-        entry = next((e for e in entries if e.name == picked), None)
-        if picked is None and len(entries) == 1:
-            entry = entries[0]
+        entry = entries[0] if picked is None and entries else None  # a list of one
+        entry = next((e for e in entries if e.name == picked), entry)
         current = self.server.session
         if entry is not None and entry.colors_only:
             cmap = session.read_colors_bytes(body, filename, picked)
@@ -740,9 +739,8 @@ class Handler:
         request = self.read_json("SettingsRequest")
         current = self.server.session
         tf = protocol.tf_from_message(request["tf"]) if "tf" in request else None
-        window = request["window"] if "window" in request else "keep"
         new = current.with_settings(
-            window=window if window in ("keep", None) else tuple(window),
+            window=request.get("window", "keep"),
             max_ao=request.get("ao_grid"),
             gt_rays=request.get("gt_rays"),
             lao_preset=request.get("lao"),

@@ -21,6 +21,7 @@ import dataclasses
 import math
 import shutil
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -164,7 +165,7 @@ class Session:
     def with_settings(
         self,
         *,
-        window: tuple[float, float] | None | str = "keep",
+        window: Sequence[float] | None | str = "keep",
         max_ao: int | None = None,
         gt_rays: int | None = None,
         lao_preset: str | None = None,
