@@ -1,10 +1,9 @@
-// A TF edit (editor, colour map, preset, import, undo…): new lookup table, a frame, new AO, and
-// (for a finished edit) a step of the undo history and the page's saved view.
+// A TF edit (editor, colour map, preset, import, undo…): new lookup table, a frame (which saves
+// the page's view, frame.ts), new AO, and for a finished edit a step of the undo history.
 import * as api from "./api";
 import { scheduleAO } from "./aoupdates";
 import { $ } from "./dom";
 import { requestRender, updateOverlay } from "./frame";
-import { saveView } from "./persist";
 import type { Viewer } from "./state";
 import { lookupTable, type TFMessage, TFModel } from "./tfmodel";
 
@@ -16,7 +15,6 @@ export function onTFChange(v: Viewer, final: boolean, record = true): void {
   if (final) {
     if (record) v.history.record(v.editor.model.toMessage());
     showHistory(v);
-    saveView(v);
   }
   v.onPointChange?.();
 }
