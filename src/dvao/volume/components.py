@@ -152,10 +152,9 @@ def _write_vti(data: np.ndarray, like: Volume, path: Path, name: str) -> None:
 def _write_nrrd(data: np.ndarray, like: Volume, path: Path) -> None:
     import SimpleITK as sitk
 
-    image = sitk.GetImageFromArray(data, isVector=True)
-    image.SetSpacing(tuple(float(s) for s in reversed(like.spacing)))
-    image.SetOrigin(tuple(like.origin))
-    image.SetDirection(tuple(like.direction))
+    from dvao.volume.itk_formats import itk_image
+
+    image = itk_image(like, data)  # the scalar writer's geometry, as a vector image
 
     def verify(tmp: Path) -> None:
         try:

@@ -412,9 +412,12 @@ def _captured_stderr():
             os.close(saved)
 
 
-def _to_image(volume: Volume):
+def itk_image(volume: Volume, data=None):
+    """A SimpleITK image of ``data`` (default ``volume.data``; ``[z, y, x, C]`` for a vector image)
+    with ``volume``'s spacing, origin and direction."""
     sitk = _sitk()
-    image = sitk.GetImageFromArray(volume.data)
+    data = volume.data if data is None else data
+    image = sitk.GetImageFromArray(data, isVector=data.ndim == 4)
     image.SetSpacing(tuple(float(s) for s in reversed(volume.spacing)))
     image.SetOrigin(tuple(volume.origin))
     try:
@@ -436,7 +439,7 @@ def write_itk(volume: Volume, path: str | os.PathLike) -> None:
     sitk = _sitk()
     path = Path(path)
     name = path.name.lower()
-    image = _to_image(volume)
+    image = itk_image(volume)
     compress = not name.endswith(".nii")
 
     def verify(written: Path) -> None:
@@ -476,4 +479,4 @@ def _verify_written(written: Path, volume: Volume, path: Path, itk_messages: str
         raise DvaoError(f"cannot write {path}: {why} (disk full?)")
 
 
-__all__ = ["read_itk", "write_itk"]
+__all__ = ["itk_image", "read_itk", "write_itk"]
