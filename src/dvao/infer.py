@@ -235,6 +235,7 @@ class Denoiser:
         self.precision = precision
         self.hint_rays = self.model.config.hint_rays
         self.hint_step = self.model.config.hint_step
+        self.hint_coarsen = self.model.config.hint_coarsen
 
     def __call__(
         self,
@@ -250,7 +251,7 @@ class Denoiser:
         volume, the hint and the output in memory."""
         data = volume.data
         out = np.empty(volume.shape, np.float32)
-        hint = np.empty(volume.shape, np.float32)
+        hint = np.empty(volume.shape, np.float32) if self.hint_coarsen == 1 else None
         return self.run(
             lambda slices: data[slices],
             volume.shape,
@@ -287,7 +288,10 @@ class Denoiser:
         ``read(slices)`` gives the normalised intensities of a box; ``out`` and ``hint`` take
         slice assignment (NumPy arrays, memory maps, zarr arrays). The hint is marched slab by
         slab (:func:`dvao.ao.monte_carlo_ao_in_slabs`: each slab reads the rays' reach beyond
-        it, and the values are the whole grid's); the network runs on bricks of at most
+        it, and the values are the whole grid's); a model whose hint is marched on a coarser
+        grid (``hint_coarsen``, :mod:`dvao.ao.coarse`) holds only that grid, reads the volume
+        slab by slab to average its opacity, and reads the hint of each brick back from it
+        (``hint`` is then unused and may be None; a resumed run marches it again); the network runs on bricks of at most
         ``brick``³ voxels, halo included (:mod:`dvao.volume.bricks`), whose halo holds the
         network's whole reach (:attr:`dvao.nn.denoiser.AODenoiser.brick_halo`), so the result is
         the one-piece result and memory is one slab's or one brick's. ``engine="dask"`` sends
@@ -309,8 +313,11 @@ class Denoiser:
 
         if engine not in ("local", "dask"):
             raise DvaoError(f"unknown engine {engine!r}; use local or dask")
+        from dvao.ao.coarse import coarse_settings, coarse_shape, march_coarse, upsample
+
         lut = tf.lookup_table(TEXELS)
         settings = GROUND_TRUTH.replace(rays=self.hint_rays, step=self.hint_step)
+        factor = self.hint_coarsen
         low, high = self.model.brick_halo
         halo, align = max(low, high), self.model.multiple
         core = brick_core_for(shape, halo, check_brick(brick) ** 3, align)
@@ -331,7 +338,13 @@ class Denoiser:
         def brick_ms(b) -> int:
             return max(1, round(math.prod(b.outer_shape) * NETWORK_NS * 1e-6))
 
-        total = sum(slab_ms(z, min(shape[0], z + slab)) for z in range(0, shape[0], slab))
+        if factor == 1:
+            total = sum(slab_ms(z, min(shape[0], z + slab)) for z in range(0, shape[0], slab))
+        else:  # the coarse grid's voxels and its rays' samples, in the fine grid's units
+            small, marched = coarse_shape(shape, factor), coarse_settings(settings, factor)
+            fine_unit = min(spacing)
+            n = ray_geometry(small, tuple(s * factor for s in spacing), marched, fine_unit)
+            total = max(1, round(math.prod(small) * settings.rays * n.samples * HINT_NS * 1e-6))
         meter = ProgressMeter(
             progress,
             total + sum(brick_ms(b) for b in parts),
@@ -355,25 +368,40 @@ class Denoiser:
             if journal is not None:
                 journal.mark_slab(z0, z1, opaque[0])
 
+        coarse = None
         try:
-            monte_carlo_ao_in_slabs(
-                read_slab,
-                shape,
-                lut,
-                spacing,
-                settings,
-                hint,
-                slab=slab,
-                skip=journal.slab_done if journal is not None else None,
-                done=slab_stored,
-                cancel=cancel,
-                device=self.device,
-            )
+            if factor == 1:
+                monte_carlo_ao_in_slabs(
+                    read_slab,
+                    shape,
+                    lut,
+                    spacing,
+                    settings,
+                    hint,
+                    slab=slab,
+                    skip=journal.slab_done if journal is not None else None,
+                    done=slab_stored,
+                    cancel=cancel,
+                    device=self.device,
+                )
+            else:
+                coarse = march_coarse(
+                    lambda z0, z1: read_slab(z0, z1),
+                    shape,
+                    lut,
+                    spacing,
+                    settings,
+                    factor,
+                    device=self.device,
+                    cancel=cancel,
+                )
+                release_freed_memory()
+                meter.update(total)
             if journal is not None:
                 opaque[0] = opaque[0] or bool(journal.opaque)
             if not opaque[0]:  # nothing occludes: the hint is exact (AO = 1)
                 for z0 in range(0, shape[0], slab):
-                    out[z0 : z0 + slab] = hint[z0 : z0 + slab]
+                    out[z0 : z0 + slab] = 1.0 if coarse is not None else hint[z0 : z0 + slab]
                 return out
             todo = [b for b in parts if journal is None or not journal.brick_done(b)]
             meter.update(sum(brick_ms(b) for b in parts if b not in todo))
@@ -388,6 +416,8 @@ class Denoiser:
 
             def inputs(b) -> tuple:
                 opacity = lookup(lut, np.asarray(read(b.outer_slices), np.float32))
+                if coarse is not None:
+                    return opacity, upsample(coarse, factor, shape, b.outer_slices)
                 return opacity, np.ascontiguousarray(hint[b.outer_slices], np.float32)
 
             if engine == "dask":

@@ -9,9 +9,10 @@ OME-Zarr image on the input's grid:
 - **Monte Carlo** marches slabs of slices, each reading the rays' reach beyond it
   (:func:`dvao.ao.monte_carlo_ao_in_slabs`); the output's chunks are one slab deep, so a slab
   writes whole chunks of its own.
-- **The learned AO** marches its few-ray hint the same way into a temporary zarr array, then runs
-  the network brick by brick (:meth:`dvao.infer.Denoiser.run`); the output's chunks are the
-  bricks' cores.
+- **The learned AO** marches its few-ray hint the same way into a temporary zarr array (or, for
+  a model whose hint is marched on a coarser grid, holds that grid in memory: ``1/f³`` of the
+  volume), then runs the network brick by brick (:meth:`dvao.infer.Denoiser.run`); the output's
+  chunks are the bricks' cores.
 
 Memory is one slab's (with its reach) or one brick's (with its halo), whatever the volume's size.
 The work happens in a folder beside the output, ``.OUT.zarr.resume``, with a journal of finished
@@ -259,7 +260,9 @@ def ambient_occlusion_to_zarr(
         import zarr
 
         hint_path = folder / "hint"
-        if (hint_path / ".zarray").exists():
+        if net.hint_coarsen > 1:  # the coarse hint is held in memory and marched again on resume
+            hint = None
+        elif (hint_path / ".zarray").exists():
             hint = zarr.open_array(str(hint_path), mode="r+")
         else:
             shutil.rmtree(hint_path, ignore_errors=True)

@@ -96,17 +96,21 @@ def slab_for(
     spacing: tuple[float, float, float],
     settings: AOSettings,
     budget: int = SLAB_BYTES,
+    *,
+    unit: float | None = None,
+    diagonal: float | None = None,
 ) -> int:
     """Slices per slab whose march (with its reach) fits ``budget`` bytes: the whole depth when
-    the whole volume does, else the largest power-of-two fraction of it, at least 8."""
+    the whole volume does, else the largest power-of-two fraction of it, at least 8. ``unit``
+    and ``diagonal``: as for :func:`monte_carlo_ao`."""
     from dvao.ao.numba_backend import estimate_bytes
     from dvao.ao.settings import ray_geometry
 
-    samples = ray_geometry(shape, spacing, settings).samples
+    samples = ray_geometry(shape, spacing, settings, unit, diagonal).samples
     depth = int(shape[0])
     if estimate_bytes(shape, settings.rays, samples) <= budget:
         return depth
-    reach = ray_reach(shape, spacing, settings)[0]
+    reach = ray_reach(shape, spacing, settings, unit=unit, diagonal=diagonal)[0]
     slab = depth
     while slab > 8:
         slab = max(8, slab // 2)
@@ -134,6 +138,8 @@ def monte_carlo_ao_in_slabs(
     done: Callable[[int, int], None] | None = None,
     cancel: Callable[[], bool] | None = None,
     device: str = "cpu",
+    unit: float | None = None,
+    diagonal: float | None = None,
 ) -> None:
     """Monte Carlo AO of a volume too large to hold whole, ``slab`` slices at a time.
 
@@ -142,13 +148,15 @@ def monte_carlo_ao_in_slabs(
     stores them in ``out[z0:z1]`` (a NumPy array, a memory map, a zarr array): the values the
     whole volume gives, with ray lengths and units of the whole volume. Memory is one slab's with
     its reach. ``skip(z0, z1)`` (optional) tells that a slab is already in ``out`` (a resumed
-    run); ``done(z0, z1)`` is called after each slab is stored.
+    run); ``done(z0, z1)`` is called after each slab is stored. ``unit`` and ``diagonal``
+    (default: this grid's): as for :func:`monte_carlo_ao`.
     """
     if slab < 1:
         raise DvaoError(f"a slab needs at least one slice, got {slab}")
     depth = int(shape[0])
-    unit = min(spacing)
-    diagonal = math.sqrt(sum((n * s) ** 2 for n, s in zip(shape, spacing)))
+    unit = min(spacing) if unit is None else unit
+    if diagonal is None:
+        diagonal = math.sqrt(sum((n * s) ** 2 for n, s in zip(shape, spacing)))
     reach = ray_reach(shape, spacing, settings, unit=unit, diagonal=diagonal)[0]
     for z0 in range(0, depth, slab):
         z1 = min(depth, z0 + slab)

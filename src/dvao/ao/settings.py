@@ -123,7 +123,7 @@ def ray_geometry(
     else:
         if not (math.isfinite(float(diagonal)) and diagonal > 0):
             raise DvaoError(f"diagonal must be a positive length in mm, got {diagonal}")
-        diag = float(diagonal) / unit
+        diag = float(diagonal) / (min(float(v) for v in spacing) if unit is None else unit)
     n = math.ceil(settings.ray_length_factor * diag / settings.step)
     if n < 1:
         n = 1

@@ -52,6 +52,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument(
         "--hint-step", type=float, default=0.5, help="ray-marching step of the hint (default 0.5)"
     )
+    train.add_argument(
+        "--hint-coarsen",
+        type=int,
+        default=1,
+        choices=(1, 2, 4),
+        help="march the hint on a grid this many times coarser (default 1: the item's own)",
+    )
     train.add_argument("--filters", type=int, nargs="+", default=[8, 16, 32, 64])
     train.add_argument("--unshuffle", type=int, default=1)
     train.add_argument("--norm", action="store_true", help="GroupNorm after each convolution")
@@ -111,6 +118,7 @@ def run_train(args: argparse.Namespace) -> int:
     model = DenoiserConfig(
         hint_rays=args.hint_rays,
         hint_step=args.hint_step,
+        hint_coarsen=args.hint_coarsen,
         filters=tuple(args.filters),
         unshuffle=args.unshuffle,
         norm=args.norm,

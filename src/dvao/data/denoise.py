@@ -12,6 +12,7 @@ One item = one ``.safetensors`` file (atomic), tensors float16 ``[Z, Y, X]``:
 ``opacity``     ``lut(intensity)``: the TF's opacity at each voxel (reference step)
 ``hint_K``      Monte Carlo AO with K Fibonacci rays (K in 4, 8, 16), same settings otherwise
 ``hint_K_stepS`` the same with K rays at step S (16 and 32 at step 1, 24 at 1.5; :func:`hint_key`)
+``hint_K_stepS_c2`` the same marched on the grid twice as coarse (16 and 32 rays at step 1)
 ``ao``          ground truth: 512 rays (``dvao.ao.GROUND_TRUTH``)
 =============== ====================================================================
 
@@ -39,8 +40,10 @@ from dvao.errors import DvaoError
 from dvao.serialize import json_default
 
 META_KEY = "dvao_denoise_item"
-HINTS = ((4, 0.5), (8, 0.5), (16, 0.5), (16, 1.0), (32, 1.0), (24, 1.5))
-"""``(rays, step)`` of the few-ray hints an item holds (:func:`dvao.nn.denoiser.hint_key`)."""
+HINTS = ((4, 0.5), (8, 0.5), (16, 0.5), (16, 1.0), (32, 1.0), (24, 1.5), (16, 1.0, 2), (32, 1.0, 2))
+"""``(rays, step[, coarsen])`` of the few-ray hints an item holds
+(:func:`dvao.nn.denoiser.hint_key`; ``coarsen``: marched on a grid that many times coarser,
+:mod:`dvao.ao.coarse`)."""
 HINT_RAYS = (4, 8, 16)
 """Ray counts of the hints at the ground truth's step (the first items' set)."""
 
@@ -133,16 +136,19 @@ def build_item(volume, sha256: str, source: str, k: int, grid: int, seed: int) -
 
 
 def compute_hints(v, lut, hints, timings: dict | None = None) -> dict[str, np.ndarray]:
-    """Monte Carlo hints ``{hint_key: AO}`` of a resampled volume ``v`` for ``(rays, step)``s."""
-    from dvao.ao import GROUND_TRUTH, monte_carlo_ao
+    """Monte Carlo hints ``{hint_key: AO}`` of a resampled volume ``v`` for ``(rays, step[,
+    coarsen])``s: what the denoiser computes at inference for the same settings."""
+    from dvao.ao import GROUND_TRUTH
+    from dvao.ao.coarse import monte_carlo_ao_coarse
     from dvao.nn.denoiser import hint_key
 
     out = {}
-    for rays, step in hints:
-        key = hint_key(rays, step)
+    for rays, step, *coarsen in hints:
+        factor = coarsen[0] if coarsen else 1
+        key = hint_key(rays, step, factor)
         t0 = time.perf_counter()
-        out[key] = monte_carlo_ao(
-            v.data, lut, v.spacing, GROUND_TRUTH.replace(rays=rays, step=step)
+        out[key] = monte_carlo_ao_coarse(
+            v.data, lut, v.spacing, GROUND_TRUTH.replace(rays=rays, step=step), factor
         )
         if timings is not None:
             timings[key] = time.perf_counter() - t0

@@ -12,6 +12,9 @@ paper's ref. [4]). Two consequences:
   of the grid, no normalisation over the whole volume, no global pooling), so one model runs on
   any shape; inputs are padded to a multiple of :meth:`AODenoiser.multiple` and cropped back.
 
+The hint may also be marched on a grid 2 or 4 times coarser and read back trilinearly
+(``hint_coarsen``, :mod:`dvao.ao.coarse`), which makes it 16 or 256 times cheaper at scale.
+
 Cost is kept low for CPUs: the full-resolution volume is folded into ``r³`` channels at ``1/r`` of
 the resolution (pixel unshuffle; ``r = 2``), so every convolution runs at half resolution or
 coarser, and unfolded again at the end. The last convolution is initialised to zero, so an
@@ -33,15 +36,17 @@ KIND = "denoiser"
 """The ``kind`` of a model folder holding an :class:`AODenoiser`."""
 
 
-def hint_key(rays: int, step: float = 0.5) -> str:
-    """The item array of a hint: ``hint_8`` (step 0.5, the ground truth's), ``hint_16_step1``.
+def hint_key(rays: int, step: float = 0.5, coarsen: int = 1) -> str:
+    """The item array of a hint: ``hint_8`` (step 0.5, the ground truth's), ``hint_16_step1``,
+    ``hint_32_step1_c2`` (marched on the grid twice as coarse, :mod:`dvao.ao.coarse`).
 
-    >>> hint_key(8), hint_key(16, 1.0), hint_key(32, 0.75)
-    ('hint_8', 'hint_16_step1', 'hint_32_step0p75')
+    >>> hint_key(8), hint_key(16, 1.0), hint_key(32, 0.75), hint_key(32, 1.0, 2)
+    ('hint_8', 'hint_16_step1', 'hint_32_step0p75', 'hint_32_step1_c2')
     """
-    if float(step) == 0.5:
-        return f"hint_{int(rays)}"
-    return f"hint_{int(rays)}_step{float(step):g}".replace(".", "p")
+    key = f"hint_{int(rays)}"
+    if float(step) != 0.5:
+        key += f"_step{float(step):g}".replace(".", "p")
+    return key + (f"_c{int(coarsen)}" if coarsen != 1 else "")
 
 
 @dataclass(frozen=True)
@@ -54,6 +59,9 @@ class DenoiserConfig:
     """Ray-marching step of that estimate (AO units; the ground truth's is 0.5). A step of 1 with
     twice the rays costs what 0.5 costs and is the better estimate: its error is a smooth bias,
     which the network corrects, where fewer rays leave noise (``scripts/hint_step_study.py``)."""
+    hint_coarsen: int = 1
+    """The hint is marched on a grid this many times coarser along each axis (1, 2 or 4) and read
+    back trilinearly (:mod:`dvao.ao.coarse`): ``f⁴`` times cheaper; its step is in coarse voxels."""
     filters: tuple[int, ...] = (8, 16, 32, 64)
     """Channels per level; level 0 runs at ``1/unshuffle`` of the grid, each next level at half."""
     unshuffle: int = 1
@@ -81,6 +89,8 @@ class DenoiserConfig:
         ):
             raise DvaoError(f"hint_step must be a number in 0.05…8, got {self.hint_step!r}")
         object.__setattr__(self, "hint_step", float(self.hint_step))
+        if isinstance(self.hint_coarsen, bool) or self.hint_coarsen not in (1, 2, 4):
+            raise DvaoError(f"hint_coarsen must be 1, 2 or 4, got {self.hint_coarsen!r}")
         filters = tuple(self.filters)
         if not 1 <= len(filters) <= 6 or not all(
             isinstance(f, int) and 1 <= f <= 512 for f in filters

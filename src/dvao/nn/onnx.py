@@ -12,7 +12,7 @@ other shapes itself in PyTorch, and the graph leaves that padding to its caller
 backend refuses ``ConvTranspose`` in 3-D (its WASM backend runs it).
 
 *Metadata* (``metadata_props``): ``dvao.kind`` (``denoiser``), ``dvao.multiple``,
-``dvao.hint_rays``, ``dvao.hint_step`` and ``dvao.weights_sha256``, the SHA-256 of the
+``dvao.hint_rays``, ``dvao.hint_step``, ``dvao.hint_coarsen`` and ``dvao.weights_sha256``, the SHA-256 of the
 ``model.safetensors`` it was exported from, so that a graph that no longer matches its weights
 is refused (:func:`check_onnx_matches`).
 """
@@ -137,6 +137,7 @@ def export_denoiser(model, path: str | os.PathLike, weights_sha256: str) -> floa
         "dvao.multiple": m,
         "dvao.hint_rays": model.config.hint_rays,
         "dvao.hint_step": model.config.hint_step,
+        "dvao.hint_coarsen": model.config.hint_coarsen,
         "dvao.weights_sha256": weights_sha256,
     }
     boxes = ((2 * m, 3 * m, 4 * m), (m, m, m))

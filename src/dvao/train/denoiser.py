@@ -92,7 +92,9 @@ TRAIN_BYTES_PER_VOXEL = 600
 200³ patches grew to 18 GB)."""
 
 
-def load_items(folder: str | Path, hint_rays: int, hint_step: float = 0.5) -> list[dict[str, Any]]:
+def load_items(
+    folder: str | Path, hint_rays: int, hint_step: float = 0.5, hint_coarsen: int = 1
+) -> list[dict[str, Any]]:
     """Items of a folder as float16 arrays ``opacity``, ``hint``, ``ao`` (+ ``meta``)."""
     from dvao.data.denoise import read_item
     from dvao.data.item import item_files
@@ -106,7 +108,7 @@ def load_items(folder: str | Path, hint_rays: int, hint_step: float = 0.5) -> li
         it = read_item(f)
         check_training_sources([(f.name, it["meta"].get("sha256", ""))])
         a = it["arrays"]
-        key = hint_key(hint_rays, hint_step)
+        key = hint_key(hint_rays, hint_step, hint_coarsen)
         if key not in a:
             raise DvaoError(f"{f}: no {key} (the item has {sorted(a)})")
         items.append(
@@ -343,8 +345,9 @@ def train_denoiser(
     fmt = torch.channels_last_3d if use_channels_last(precision) else torch.contiguous_format
     model = AODenoiser(config).to(memory_format=fmt)
     opt = torch.optim.Adam(model.parameters(), lr=settings.lr)
-    items = load_items(train_dir, config.hint_rays, config.hint_step)
-    tune = load_items(tune_dir, config.hint_rays, config.hint_step)
+    hint = (config.hint_rays, config.hint_step, config.hint_coarsen)
+    items = load_items(train_dir, *hint)
+    tune = load_items(tune_dir, *hint)
     check_patch(settings, items)
     if init is not None:
         from dvao.models import model_kind, resolve_model
@@ -358,10 +361,13 @@ def train_denoiser(
         from dvao.models import load_denoiser
 
         start, doc = load_denoiser(init_folder)
-        # The hint's rays and step are inputs' settings, not weights: a model may start a run
-        # on another hint (the layout must match).
+        # The hint's rays, step and grid are inputs' settings, not weights: a model may start
+        # a run on another hint (the layout must match).
         same_hint = dataclasses.replace(
-            start.config, hint_rays=config.hint_rays, hint_step=config.hint_step
+            start.config,
+            hint_rays=config.hint_rays,
+            hint_step=config.hint_step,
+            hint_coarsen=config.hint_coarsen,
         )
         if same_hint != config:
             raise DvaoError(

@@ -1,0 +1,215 @@
+"""Monte Carlo AO marched on a coarser grid and read back on the volume's own: a cheap hint at scale.
+
+A learned AO that corrects a few-ray Monte Carlo estimate (:mod:`dvao.nn.denoiser`) does not need
+that estimate at full resolution: its error is what the network removes. On a grid ``f`` times
+coarser along each axis the march costs about ``f⁴`` times less (``f³`` fewer voxels, and the same
+ray length in ``f`` times fewer steps), so at 256³ with ``f = 2`` the hint costs a sixteenth.
+
+The coarse estimate keeps the ground truth's world (``docs/ao.md``, "Other resolutions"):
+
+- **Intensity averaged, classified at each sample.** Each ``f³`` block of voxels becomes its mean
+  intensity (:func:`block_mean`), and the rays classify the interpolated intensity through the TF
+  as the ground truth does. (Averaging the opacity instead keeps a thin wall's share of a block
+  but makes bulky structures darker: on training items, mean-opacity hints were 0.03–0.07 too
+  dark where this one is within 0.01–0.03; ``docs/scale.md``.)
+- **The fine grid's units.** The rays use the fine grid's AO unit and diagonal (the same reach in
+  millimetres), a step ``f`` times the asked one in those units, opacity-corrected
+  (:func:`dvao.ao.settings.corrected_lut`: one step per coarse voxel), and a first sample
+  ``f − 1`` units further out: a coarse voxel's interpolation reaches ``f`` times as far, so at the
+  ground truth's 1.5 units a surface voxel would read its own block (self-occlusion).
+- **Read back trilinearly** (:func:`upsample`): fine voxel ``i`` at coarse index
+  ``(i + 0.5)/f − 0.5`` along each axis, clamped to the coarse grid, interpolated z, then y,
+  then x. Each fine voxel's value depends only on its index and the coarse grid, so any box of it
+  (a brick with its halo) gives the same numbers as the whole grid, bit for bit.
+
+The hint is an estimate for a network to correct, not an AO of its own: thin structures (fibres,
+vessels one voxel wide) vanish in the average, and it is what the network learns to put back.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from dvao.ao.settings import AOSettings
+from dvao.errors import DvaoError
+
+FACTORS = (1, 2, 4)
+"""Coarsening factors a hint may use (1 = the volume's own grid)."""
+
+
+def check_factor(factor: int) -> int:
+    """``factor`` when it is one of :data:`FACTORS`, else a one-line :class:`DvaoError`."""
+    if isinstance(factor, bool) or factor not in FACTORS:
+        raise DvaoError(f"the hint's coarsening factor must be one of {FACTORS}, got {factor!r}")
+    return int(factor)
+
+
+def coarse_shape(shape: tuple[int, int, int], factor: int) -> tuple[int, int, int]:
+    """The coarse grid of ``shape``: ``ceil(n / factor)`` per axis.
+
+    >>> coarse_shape((256, 255, 3), 2)
+    (128, 128, 2)
+    """
+    return tuple(-(-int(n) // factor) for n in shape)
+
+
+def block_mean(a: np.ndarray, factor: int) -> np.ndarray:
+    """float32 mean of each ``factor³`` block of ``a`` (a block cut by the far faces: the mean of
+    the voxels it holds).
+
+    >>> float(block_mean(np.arange(8, dtype=np.float32).reshape(2, 2, 2), 2)[0, 0, 0])
+    3.5
+    """
+    a = np.asarray(a, np.float32)
+    if factor == 1:
+        return a.copy()
+    true = a.shape
+    shape = coarse_shape(true, factor)
+    full = tuple(n * factor for n in shape)
+    if full != true:
+        padded = np.zeros(full, np.float32)
+        padded[: true[0], : true[1], : true[2]] = a
+        a = padded
+    z, y, x = shape
+    sums = a.reshape(z, factor, y, factor, x, factor).sum(axis=(1, 3, 5), dtype=np.float32)
+    n = [
+        np.minimum(factor, t - factor * np.arange(m)).astype(np.float32)
+        for t, m in zip(true, shape)
+    ]
+    return sums / (n[0][:, None, None] * n[1][None, :, None] * n[2][None, None, :])
+
+
+def _axis_weights(start: int, stop: int, factor: int, coarse: int):
+    """Lower coarse index, upper coarse index and upper weight of fine voxels ``start…stop−1``."""
+    pos = (np.arange(start, stop, dtype=np.float64) + 0.5) / factor - 0.5
+    pos = np.clip(pos, 0.0, coarse - 1)
+    lo = np.minimum(np.floor(pos).astype(np.int64), max(coarse - 2, 0))
+    hi = np.minimum(lo + 1, coarse - 1)
+    return lo, hi, (pos - lo).astype(np.float32)
+
+
+def upsample(
+    coarse: np.ndarray,
+    factor: int,
+    shape: tuple[int, int, int],
+    box: tuple[slice, slice, slice] | None = None,
+) -> np.ndarray:
+    """Trilinear reading of ``coarse`` (the :func:`coarse_shape` of ``shape``) on the fine grid
+    ``shape``, or on its ``box`` (slices with steps of 1): float32, the same values for a voxel
+    whatever box holds it."""
+    if coarse.shape != coarse_shape(shape, factor):
+        raise DvaoError(
+            f"a coarse grid {coarse.shape} does not belong to {tuple(shape)} at factor {factor}"
+        )
+    box = box or tuple(slice(0, n) for n in shape)
+    ranges = [s.indices(n)[:2] for s, n in zip(box, shape)]
+    if factor == 1:
+        return np.array(coarse[tuple(slice(a, b) for a, b in ranges)], np.float32)
+    out = np.asarray(coarse, np.float32)
+    for axis, (a, b) in enumerate(ranges):
+        lo, hi, w = _axis_weights(a, b, factor, coarse.shape[axis])
+        view = [None, None, None]
+        view[axis] = slice(None)
+        w = w[tuple(view)]
+        out = np.take(out, lo, axis=axis) * (np.float32(1) - w) + np.take(out, hi, axis=axis) * w
+    return out
+
+
+def coarse_settings(settings: AOSettings, factor: int) -> AOSettings:
+    """``settings`` marched ``factor`` times coarser: a step ``factor`` times longer and the first
+    sample ``factor − 1`` units further out (in the fine grid's AO units; module docstring)."""
+    return settings.replace(step=settings.step * factor, offset=settings.offset + factor - 1)
+
+
+def march_coarse(
+    read: Callable[[int, int], np.ndarray],
+    shape: tuple[int, int, int],
+    lut: np.ndarray,
+    spacing: tuple[float, float, float],
+    settings: AOSettings,
+    factor: int,
+    *,
+    device: str = "cpu",
+    cancel: Callable[[], bool] | None = None,
+    slab_slices: int = 64,
+) -> np.ndarray:
+    """Monte Carlo AO of a volume on the grid ``factor`` times coarser (module docstring).
+
+    Args:
+        read: ``read(z0, z1)`` gives the normalised float32 intensities of fine slices
+            ``z0 ≤ z < z1`` (all rows and columns); it is read ``slab_slices`` at a time (rounded
+            to a multiple of ``factor``), so the fine volume never has to be held whole.
+        shape, spacing: the fine grid.
+        lut: the opacity lookup table (as for :func:`dvao.ao.monte_carlo_ao`).
+        settings: the estimate's rays and step (in the fine grid's units).
+        factor: one of :data:`FACTORS`.
+
+    Returns:
+        float32 AO on :func:`coarse_shape` ``(shape, factor)``; :func:`upsample` reads it on the
+        fine grid.
+    """
+    from dvao.ao.monte_carlo import monte_carlo_ao_in_slabs, slab_for
+
+    factor = check_factor(factor)
+    small = coarse_shape(shape, factor)
+    intensity = np.empty(small, np.float32)
+    step = max(factor, slab_slices // factor * factor)
+    for z0 in range(0, shape[0], step):
+        z1 = min(shape[0], z0 + step)
+        part = np.asarray(read(z0, z1), np.float32)
+        if part.shape != (z1 - z0, *shape[1:]):
+            raise DvaoError(f"the volume reader gave shape {part.shape} for slices {z0}…{z1}")
+        intensity[z0 // factor : -(-z1 // factor)] = block_mean(part, factor)
+    grid = tuple(float(s) * factor for s in spacing)
+    unit = float(min(spacing))
+    diagonal = math.sqrt(sum((n * s) ** 2 for n, s in zip(shape, spacing)))
+    marched = coarse_settings(settings, factor)
+    out = np.empty(small, np.float32)
+    monte_carlo_ao_in_slabs(
+        lambda z0, z1: intensity[z0:z1],
+        small,
+        lut,
+        grid,
+        marched,
+        out,
+        slab=slab_for(small, grid, marched, unit=unit, diagonal=diagonal),
+        unit=unit,
+        diagonal=diagonal,
+        cancel=cancel,
+        device=device,
+    )
+    return out
+
+
+def monte_carlo_ao_coarse(
+    intensity: np.ndarray,
+    lut: np.ndarray,
+    spacing: tuple[float, float, float],
+    settings: AOSettings,
+    factor: int,
+    *,
+    device: str = "cpu",
+    cancel: Callable[[], bool] | None = None,
+) -> np.ndarray:
+    """Monte Carlo AO of an in-memory volume marched ``factor`` times coarser (:func:`march_coarse`)
+    and read back on its own grid (:func:`upsample`); ``factor = 1`` is
+    :func:`dvao.ao.monte_carlo_ao` itself."""
+    from dvao.ao.monte_carlo import monte_carlo_ao
+
+    if check_factor(factor) == 1:
+        return monte_carlo_ao(intensity, lut, spacing, settings, device=device, cancel=cancel)
+    data = np.asarray(intensity, np.float32)
+    coarse = march_coarse(
+        lambda z0, z1: data[z0:z1],
+        data.shape,
+        lut,
+        spacing,
+        settings,
+        factor,
+        device=device,
+        cancel=cancel,
+    )
+    return upsample(coarse, factor, data.shape)
