@@ -223,7 +223,10 @@ class Denoiser:
                 )
             check_onnx_matches(graph, Path(self.path) / "model.safetensors")
             self.onnx = OnnxNetwork(graph)
-        if precision != "float32":
+        from dvao.nn.inference import use_channels_last
+
+        self.channels_last = use_channels_last(precision, self.device, "denoiser")
+        if self.channels_last:
             import torch
 
             self.model = self.model.to(memory_format=torch.channels_last_3d)
@@ -468,7 +471,7 @@ class Denoiser:
         from dvao.nn.precision import autocast
 
         dev = torch.device(self.device)
-        fmt = torch.contiguous_format if self.precision == "float32" else torch.channels_last_3d
+        fmt = torch.channels_last_3d if self.channels_last else torch.contiguous_format
 
         def tensor(a: np.ndarray) -> torch.Tensor:
             t = torch.from_numpy(np.ascontiguousarray(a, np.float32))[None, None]

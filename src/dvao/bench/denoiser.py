@@ -1,14 +1,19 @@
-"""Time AO-denoiser layouts: the network alone on a ``grid³`` input, bf16, channels-last.
+"""Time AO-denoiser layouts: the network alone on a ``grid³`` input, in a precision and memory
+format.
 
-    python -m dvao.bench.denoiser [--grid 128] [--repeats 5] [--json OUT]
+    python -m dvao.bench.denoiser [--grid 128] [--repeats 5] [--precision bf16|float32]
+        [--memory-format channels-last|plain|both] [--only LAYOUT ...] [--json OUT]
 
-One warm-up call, then ``repeats`` timed calls of each layout (:mod:`dvao.bench._method`),
-interleaved by round so that drift of the machine's speed hits every layout alike.
+Layouts of the shipped model's filters start from its weights (what they fit), the others from
+a fresh initialisation. One warm-up call, then ``repeats`` timed calls of each layout and memory format
+(:mod:`dvao.bench._method`), interleaved by round so that drift of the machine's speed hits
+every row alike.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import statistics
 import time
 
@@ -26,7 +31,9 @@ LAYOUTS = {
     ),
     "fast-8/16/32": DenoiserConfig(filters=(8, 16, 32)),
     "fast-8/16/32/64 (shipped)": DenoiserConfig(),
+    "fast-8/16/32/64, light top": DenoiserConfig(light_top=True),
 }
+FORMATS = {"channels-last": torch.channels_last_3d, "plain": torch.contiguous_format}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -37,6 +44,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--grid", type=int, default=128)
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--precision", choices=("bf16", "float32"), default="bf16")
+    p.add_argument("--memory-format", choices=(*FORMATS, "both"), default="channels-last")
+    p.add_argument("--only", nargs="+", metavar="LAYOUT", choices=list(LAYOUTS), default=None)
     p.add_argument("--json", default=None)
     p.add_argument(
         "--profile",
@@ -47,20 +57,38 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     torch.set_num_threads(a.threads)
     keep_freed_memory()
-    cl = torch.channels_last_3d
-    x = torch.rand(1, 1, a.grid, a.grid, a.grid).to(memory_format=cl)
-    models = {k: AODenoiser(c).eval().to(memory_format=cl) for k, c in LAYOUTS.items()}
+    formats = list(FORMATS) if a.memory_format == "both" else [a.memory_format]
+    layouts = {k: LAYOUTS[k] for k in (a.only or LAYOUTS)}
+    from dvao.models import default_model_dir, load_denoiser
+
+    shipped, _ = load_denoiser(default_model_dir())
+    torch.manual_seed(0)
+    models, inputs = {}, {}
+    for name, config in layouts.items():
+        net = AODenoiser(config).eval()
+        if config.arch == "fast" and config.filters == shipped.config.filters:
+            # the shipped weights where they fit (a network's speed depends on its weights'
+            # values: GELU of the trained activations costs more than of a fresh network's)
+            net.load_state_dict(shipped.state_dict(), strict=False)
+        for fmt in formats:  # the same weights in each memory format
+            models[f"{name}, {fmt}"] = copy.deepcopy(net).to(memory_format=FORMATS[fmt])
+            inputs[f"{name}, {fmt}"] = torch.rand(1, 1, a.grid, a.grid, a.grid).to(
+                memory_format=FORMATS[fmt]
+            )
     times: dict[str, list[float]] = {k: [] for k in models}
-    with torch.inference_mode(), autocast("cpu", "bf16"):
-        for m in models.values():
-            m(x, x)
+    with torch.inference_mode(), autocast("cpu", a.precision):
+        for k, m in models.items():
+            m(inputs[k], inputs[k])
         for _ in range(a.repeats):
             for k, m in models.items():
+                x = inputs[k]
                 t0 = time.perf_counter()
                 m(x, x)
                 times[k].append(time.perf_counter() - t0)
     if a.profile:
-        profile(models[a.profile], x)
+        profile(AODenoiser(LAYOUTS[a.profile]).eval().to(memory_format=FORMATS[formats[0]]),
+                torch.rand(1, 1, a.grid, a.grid, a.grid).to(memory_format=FORMATS[formats[0]]),
+                a.precision)  # fmt: skip
     rows = {
         k: {
             "median": statistics.median(t),
@@ -70,21 +98,23 @@ def main(argv: list[str] | None = None) -> int:
         }
         for k, t in times.items()
     }
-    print(f"| layout ({a.grid}³, bf16, {a.threads} threads) | median s | min | max | parameters |")
+    print(f"| layout, memory format ({a.grid}³, {a.precision}, {a.threads} threads) "
+          "| median s | min | max | parameters |")  # fmt: skip
     print("|---|---|---|---|---|")
     for k, r in rows.items():
         print(
             f"| {k} | {r['median']:.3f} | {r['min']:.3f} | {r['max']:.3f} | {r['parameters']:,} |"
         )
     if a.json:
-        write_json(a.json, {"benchmark": "denoiser", "grid": a.grid, "machine": machine_info(),
-                            "layouts": rows})  # fmt: skip
+        write_json(a.json, {"benchmark": "denoiser", "grid": a.grid, "precision": a.precision,
+                            "threads": a.threads, "repeats": a.repeats,
+                            "machine": machine_info(), "layouts": rows})  # fmt: skip
     return 0
 
 
-def profile(model: AODenoiser, x: torch.Tensor) -> None:
+def profile(model: AODenoiser, x: torch.Tensor, precision: str = "bf16") -> None:
     """Print the self-CPU time per operator of one warm call and the convolutions' share."""
-    with torch.inference_mode(), autocast("cpu", "bf16"):
+    with torch.inference_mode(), autocast("cpu", precision):
         model(x, x)
         with torch.profiler.profile() as prof:
             model(x, x)

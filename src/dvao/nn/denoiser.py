@@ -148,6 +148,15 @@ def shuffle3d(x: torch.Tensor, r: int) -> torch.Tensor:
     return x.reshape(b, co, d * r, h * r, w * r)
 
 
+def pointwise(conv: nn.Conv3d, x: torch.Tensor) -> torch.Tensor:
+    """A 1×1×1 convolution; on a channels-last input as a matrix product over its channels (the
+    same weights; 7× faster than the convolution on a CPU with 8 channels in and 1 out)."""
+    if x.shape[1] > 1 and x.is_contiguous(memory_format=torch.channels_last_3d):
+        w = conv.weight.flatten(1)
+        return F.linear(x.permute(0, 2, 3, 4, 1), w, conv.bias).permute(0, 4, 1, 2, 3)
+    return conv(x)
+
+
 def _conv_act(c: int, act: type[nn.Module]) -> list[nn.Module]:
     return [nn.Conv3d(c, c, 3, padding=1), act()]
 
@@ -234,7 +243,7 @@ class AODenoiser(nn.Module):
         y = skips[-1]
         for i in reversed(range(len(self.ups))):
             y = self.refine[i](self.ups[i](y) + skips[i])
-        return self.head(y)
+        return pointwise(self.head, y)
 
     def input_support(self, lo: int, hi: int) -> tuple[int, int]:
         """The voxels ``[lo', hi')`` along one axis that the outputs ``[lo, hi)`` can depend on.
@@ -328,7 +337,7 @@ class AODenoiser(nn.Module):
         for i in reversed(range(len(self.decoders))):
             up = F.interpolate(x, scale_factor=2, mode="trilinear", align_corners=False)
             x = self.decoders[i](torch.cat([up, skips[i]], 1))
-        delta = self.head(x)
+        delta = pointwise(self.head, x)
         delta = shuffle3d(delta, r) if r > 1 else delta
         delta = delta[:, :, : shape[0], : shape[1], : shape[2]]
         return (hint + delta.to(hint.dtype)).clamp(0.0, 1.0)

@@ -44,9 +44,15 @@ def release_freed_memory() -> None:
         ctypes.CDLL("libc.so.6").malloc_trim(0)
 
 
-def use_channels_last(dtype: str) -> bool:
-    """Whether the channels-last 3D layout is the faster one for this precision (CPU and CUDA)."""
-    return dtype in ("bf16", "fp16")
+def use_channels_last(dtype: str, device: str | torch.device = "cpu", kind: str = "paper") -> bool:
+    """Whether the channels-last 3D layout is the faster one for this precision, device and model
+    kind (``paper`` or ``denoiser``): bf16 and fp16 everywhere; float32 for the AO denoiser on the
+    CPU (its full-resolution convolutions run 2–4× faster so, the network about 1.5× and a
+    training step about 2×: ``python -m dvao.bench.denoiser --precision float32``,
+    BENCHMARKS.md "Network")."""
+    if dtype in ("bf16", "fp16"):
+        return True
+    return kind == "denoiser" and torch.device(device).type == "cpu"
 
 
 def prepare_model(model: DVAO, device: str | torch.device = "cpu", dtype: str = "float32") -> DVAO:

@@ -341,8 +341,10 @@ def train_denoiser(
     torch.set_num_threads(settings.threads)
     torch.manual_seed(settings.seed)
     config = DenoiserConfig.from_dict(settings.model)
-    # bf16 runs fastest channels-last, float32 in the plain layout (dvao.nn.inference).
-    fmt = torch.channels_last_3d if use_channels_last(precision) else torch.contiguous_format
+    # channels-last on the CPU in every precision (dvao.nn.inference: 2.1× faster float32
+    # training steps than the plain layout on an AVX2 CPU)
+    cl = use_channels_last(precision, "cpu", "denoiser")
+    fmt = torch.channels_last_3d if cl else torch.contiguous_format
     model = AODenoiser(config).to(memory_format=fmt)
     opt = torch.optim.Adam(model.parameters(), lr=settings.lr)
     hint = (config.hint_rays, config.hint_step, config.hint_coarsen)
