@@ -7,11 +7,12 @@ ray length in ``f`` times fewer steps), so at 256³ with ``f = 2`` the hint cost
 
 The coarse estimate keeps the ground truth's world (``docs/ao.md``, "Other resolutions"):
 
-- **Intensity averaged, classified at each sample.** Each ``f³`` block of voxels becomes its mean
-  intensity (:func:`block_mean`), and the rays classify the interpolated intensity through the TF
-  as the ground truth does. (Averaging the opacity instead keeps a thin wall's share of a block
-  but makes bulky structures darker: on training items, mean-opacity hints were 0.03–0.07 too
-  dark where this one is within 0.01–0.03; ``docs/scale.md``.)
+- **Averaged, then classified.** Each ``f³`` block of voxels becomes the opacity of its mean
+  intensity, ``lut(mean(intensity))``, and the rays interpolate that coarse opacity (an identity
+  table). Of four ways measured on training items (``scripts/coarse_hint_study.py``,
+  ``docs/scale.md``), this one was nearest the ground truth: classifying first and averaging the
+  opacity made the hint darker, classifying the interpolated coarse intensity at each sample made
+  it brighter, and their blend was in between but further off.
 - **The fine grid's units.** The rays use the fine grid's AO unit and diagonal (the same reach in
   millimetres), a step ``f`` times the asked one in those units, opacity-corrected
   (:func:`dvao.ao.settings.corrected_lut`: one step per coarse voxel), and a first sample
@@ -38,6 +39,9 @@ from dvao.errors import DvaoError
 
 FACTORS = (1, 2, 4)
 """Coarsening factors a hint may use (1 = the volume's own grid)."""
+
+IDENTITY = np.linspace(0.0, 1.0, 4096, dtype=np.float32)
+"""The table through which the coarse opacity is marched (texel ``t`` reads ``t / 4095``)."""
 
 
 def check_factor(factor: int) -> int:
@@ -152,26 +156,27 @@ def march_coarse(
         fine grid.
     """
     from dvao.ao.monte_carlo import monte_carlo_ao_in_slabs, slab_for
+    from dvao.tf import lookup
 
     factor = check_factor(factor)
     small = coarse_shape(shape, factor)
-    intensity = np.empty(small, np.float32)
+    opacity = np.empty(small, np.float32)
     step = max(factor, slab_slices // factor * factor)
     for z0 in range(0, shape[0], step):
         z1 = min(shape[0], z0 + step)
         part = np.asarray(read(z0, z1), np.float32)
         if part.shape != (z1 - z0, *shape[1:]):
             raise DvaoError(f"the volume reader gave shape {part.shape} for slices {z0}…{z1}")
-        intensity[z0 // factor : -(-z1 // factor)] = block_mean(part, factor)
+        opacity[z0 // factor : -(-z1 // factor)] = lookup(lut, block_mean(part, factor))
     grid = tuple(float(s) * factor for s in spacing)
     unit = float(min(spacing))
     diagonal = math.sqrt(sum((n * s) ** 2 for n, s in zip(shape, spacing)))
     marched = coarse_settings(settings, factor)
     out = np.empty(small, np.float32)
     monte_carlo_ao_in_slabs(
-        lambda z0, z1: intensity[z0:z1],
+        lambda z0, z1: opacity[z0:z1],
         small,
-        lut,
+        IDENTITY,
         grid,
         marched,
         out,
