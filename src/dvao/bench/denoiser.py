@@ -32,6 +32,11 @@ LAYOUTS = {
     "fast-8/16/32": DenoiserConfig(filters=(8, 16, 32)),
     "fast-8/16/32/64 (shipped)": DenoiserConfig(),
     "fast-8/16/32/64, light top": DenoiserConfig(light_top=True),
+    "fast-unshuffle2-16/32/64": DenoiserConfig(unshuffle=2, filters=(16, 32, 64)),
+    "fast-unshuffle2-16/32/64, light top": DenoiserConfig(
+        unshuffle=2, filters=(16, 32, 64), light_top=True
+    ),
+    "fast-unshuffle2-8/16/32/64": DenoiserConfig(unshuffle=2),
 }
 FORMATS = {"channels-last": torch.channels_last_3d, "plain": torch.contiguous_format}
 
@@ -66,7 +71,8 @@ def main(argv: list[str] | None = None) -> int:
     models, inputs = {}, {}
     for name, config in layouts.items():
         net = AODenoiser(config).eval()
-        if config.arch == "fast" and config.filters == shipped.config.filters:
+        same = (config.arch, config.filters, config.unshuffle)
+        if same == (shipped.config.arch, shipped.config.filters, shipped.config.unshuffle):
             # the shipped weights where they fit (a network's speed depends on its weights'
             # values: GELU of the trained activations costs more than of a fresh network's)
             net.load_state_dict(shipped.state_dict(), strict=False)
