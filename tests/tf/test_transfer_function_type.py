@@ -88,3 +88,22 @@ def test_interpolation_matches_numpy_without_steps_and_is_exact_at_steps():
     assert step.opacity(0.5) == 0.9  # right-continuous
     assert step.opacity(0.25) == pytest.approx(0.3, abs=1e-15)
     assert step.opacity(np.nextafter(0.5, 0)) == pytest.approx(0.4, abs=1e-12)
+
+
+def test_the_fast_lookup_gives_the_numpy_passes_bits():
+    """Large float32 inputs go through a numba kernel; it must equal the NumPy reading (clamp,
+    scale by R − 1, truncate, interpolate, all in float32) bit for bit, out of range included."""
+    from dvao.tf.transfer_function import FAST_LOOKUP
+
+    rng = np.random.default_rng(0)
+    lut = rng.random(4096).astype(np.float32)
+    x = (rng.random(17 * (FAST_LOOKUP // 16)).astype(np.float32) * 1.2 - 0.1).reshape(-1, 17)
+    x.flat[:5] = [0.0, 1.0, 0.5, 1 / 4095, np.nextafter(np.float32(1), np.float32(0))]
+    pos = np.clip(x, 0.0, 1.0) * np.float32(4095)
+    i0 = np.minimum(pos.astype(np.int64), 4094)
+    frac = pos - i0.astype(np.float32)
+    want = (lut[i0] * (1 - frac) + lut[i0 + 1] * frac).astype(np.float32)
+    got = lookup(lut, x)
+    assert got.shape == x.shape and got.dtype == np.float32
+    assert np.array_equal(got, want)
+    assert np.array_equal(lookup(lut, x[:10]), want[:10])  # the NumPy path, small inputs

@@ -167,9 +167,25 @@ def _interp_steps(v: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return y[i0] + t * (y[i1] - y[i0])
 
 
+FAST_LOOKUP = 1 << 16
+"""Inputs of at least this many float32 values with a float32 table are read by a parallel
+numba kernel (the same float32 operations in the same order, so the same bits; about 10× faster
+than the NumPy passes on a 256³ volume); smaller ones by NumPy, without a compilation."""
+
+
 def lookup(lut: np.ndarray, intensity: np.ndarray) -> np.ndarray:
     """Read a lookup table at normalised intensities with linear interpolation, clamped."""
     n = len(lut)
+    if (
+        n >= 2
+        and isinstance(intensity, np.ndarray)
+        and intensity.dtype == np.float32
+        and intensity.size >= FAST_LOOKUP
+        and lut.dtype == np.float32
+    ):
+        from dvao.tf._lookup import lookup_float32
+
+        return lookup_float32(np.ascontiguousarray(lut), intensity)
     pos = np.clip(np.asarray(intensity, dtype=np.float32), 0.0, 1.0) * np.float32(n - 1)
     i0 = np.minimum(pos.astype(np.int64), n - 2)
     frac = pos - i0.astype(np.float32)
