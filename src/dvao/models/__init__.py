@@ -3,6 +3,8 @@
 Each shipped model is a folder beside this file (weights, ``config.json``, ``MODEL_CARD.md``):
 
 - ``denoiser/``: the default learned AO (:mod:`dvao.nn.denoiser`; what ``--method dvao`` runs);
+- ``denoiser-c2/``: the same network on a 32-ray hint marched on a grid twice as coarse
+  (:mod:`dvao.ao.coarse`; ``--method dvao:denoiser-c2``), for scans whose hint would dominate;
 - ``denoiser-mc8/``: the previous default, the same network on an 8-ray hint at the ground
   truth's step (``--method dvao:denoiser-mc8``; kept for the ablation on the validation set);
 - ``paper/``: the paper's DVAO network (Preclassified U-Net, 64³ crops; ``--method dvao:paper``).
@@ -27,7 +29,7 @@ CONFIG_FILE = "config.json"
 DEFAULT_MODEL = "denoiser"
 """The shipped model that ``default`` names."""
 
-SHIPPED = ("denoiser", "denoiser-mc8", "paper")
+SHIPPED = ("denoiser", "denoiser-c2", "denoiser-mc8", "paper")
 
 
 def shipped_model_dir(name: str) -> Path:
