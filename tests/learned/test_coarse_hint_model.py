@@ -102,3 +102,12 @@ def test_a_bad_coarsening_is_refused():
     with pytest.raises(DvaoError, match="hint_coarsen"):
         DenoiserConfig(hint_coarsen=3)
     assert DenoiserConfig.from_dict({"hint_rays": 16}).hint_coarsen == 1  # older model folders
+
+
+def test_model_info_names_the_coarse_hint(capsys):
+    from dvao.cli.main import main
+
+    assert main(["model", "info", "denoiser-c2"]) == 0
+    assert "MC-32@1 hint on a 2× coarser grid" in capsys.readouterr().out
+    assert main(["model", "info", "default"]) == 0
+    assert "MC-16@1 hint + fast network" in capsys.readouterr().out

@@ -77,10 +77,10 @@ def _denoiser_info(args: argparse.Namespace) -> int:
         return 0
     c = info["config"]
     print(info["path"])
-    hint = f"MC-{c['hint_rays']}@{c['hint_step']:g}"
+    hint = f"MC-{c['hint_rays']}@{c['hint_step']:g} hint"
     if c.get("hint_coarsen", 1) > 1:
         hint += f" on a {c['hint_coarsen']}× coarser grid"
-    print(f"  AO denoiser: {hint} hint + {c['arch']} network {c['filters']}, any grid")
+    print(f"  AO denoiser: {hint} + {c['arch']} network {c['filters']}, any grid")
     print(f"  parameters : {info['parameters']:,} (float32, {info['file_mb']:.1f} MB file)")
     t = info["tune"] or {}
     if t:
