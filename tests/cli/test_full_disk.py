@@ -58,8 +58,8 @@ def test_every_writing_command_on_a_full_disk_fails_in_one_line_and_keeps_the_ol
 
 
 def test_training_and_item_builds_on_a_full_disk_fail_in_one_line(work, dvao, full_disk):
-    """dvao train, denoiser items and denoiser train, their folders on a full disk: one line,
-    exit 2, and no file under a final name that does not read back."""
+    """dvao train, denoiser items, denoiser train and denoiser export, their folders on a full
+    disk: one line, exit 2, and no file under a final name that does not read back."""
     from cli_cases import make_dataset
 
     from dvao.data.denoise import GridPlan, build_items, read_item
@@ -67,6 +67,9 @@ def test_training_and_item_builds_on_a_full_disk_fail_in_one_line(work, dvao, fu
 
     data = make_dataset(work / "ds")
     build_items([SAMPLE_VOLUME], work / "items", (GridPlan(24, 24, 1),), log=lambda *a: None)
+    trained = ["denoiser", "train", work / "items", work / "items", work / "run-ok"]
+    trained += ["--steps", "2", "--patch", "16", "--eval-every", "1", "--threads", "1"]
+    assert dvao(*trained, "--hint-rays", "16", "--hint-step", "1")[0] == 0
     full_disk.fill(leave=0)
     runs = {
         "train": ["train", "--data", data, "--out", full_disk.path / "run", "--steps", "2"],
@@ -74,6 +77,7 @@ def test_training_and_item_builds_on_a_full_disk_fail_in_one_line(work, dvao, fu
         "denoiser train": ["denoiser", "train", work / "items", work / "items"]
         + [full_disk.path / "drun", "--steps", "2", "--patch", "16", "--eval-every", "1"]
         + ["--hint-rays", "16", "--hint-step", "1", "--threads", "1"],
+        "denoiser export": ["denoiser", "export", work / "run-ok", full_disk.path / "model"],
     }
     for name, argv in runs.items():
         rc, _, err = dvao(*argv)
@@ -81,3 +85,4 @@ def test_training_and_item_builds_on_a_full_disk_fail_in_one_line(work, dvao, fu
         assert_one_line_error(rc, err)
     for item in (full_disk.path / "items").glob("*.safetensors"):
         read_item(item)  # nothing broken under a final name
+    assert not (full_disk.path / "model").exists()  # the model folder is renamed in only whole

@@ -334,3 +334,40 @@ def test_items_built_before_a_hint_was_added_get_it(volumes, items, tmp_path):
     lut = tf_from_document(meta["tf"]).lookup_table()
     fresh = monte_carlo_ao(v.data, lut, v.spacing, GROUND_TRUTH.replace(rays=16, step=1.0))
     np.testing.assert_allclose(back["hint_16_step1"], fresh, atol=5e-4)  # float16 storage
+
+
+def test_a_run_exports_as_a_model_folder_that_keeps_its_card(items, tmp_path, capsys):
+    from dvao.cli.main import main
+    from dvao.models import resolve_model
+
+    run = tmp_path / "run"
+    train_denoiser(items / "train", items / "tune", run, _settings(), log=print)
+    out = tmp_path / "models" / "mine"
+    out.mkdir(parents=True)
+    (out / "MODEL_CARD.md").write_text("# hand-written\n")
+    (out / "model.onnx").write_bytes(b"stale")
+    assert main(["denoiser", "export", str(run), str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == [
+        "MODEL_CARD.md",
+        "config.json",
+        "curves.csv",
+        "curves.png",
+        "model.safetensors",
+    ]
+    assert (out / "MODEL_CARD.md").read_text() == "# hand-written\n"
+    got, want = (
+        load_denoiser(out)[0].state_dict(),
+        load_denoiser(resolve_model(run))[0].state_dict(),
+    )
+    for k, v in want.items():
+        torch.testing.assert_close(got[k], v, rtol=0, atol=0)
+    rows = (out / "curves.csv").read_text().splitlines()
+    assert rows[0].startswith("step,minutes,loss") and len(rows) == 1 + 2  # evaluations at 3, 6
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]  # no temporaries
+    capsys.readouterr()
+    for bad, match in ((run, "join the input"), (tmp_path, "replace or join the run")):
+        assert main(["denoiser", "export", str(run), str(bad)]) == 2
+        assert match in capsys.readouterr().err
+    assert main(["denoiser", "export", str(items), str(tmp_path / "x")]) == 2
+    assert "not a denoiser run" in capsys.readouterr().err
+    assert run.is_dir() and (run / "best" / "model.safetensors").is_file()

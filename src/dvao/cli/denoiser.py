@@ -79,6 +79,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--max-minutes", type=float, default=None)
     train.set_defaults(func=run_train)
 
+    export = sub.add_parser(
+        "export",
+        help="write a run's best weights as a model folder (with its training curves)",
+        description="Write RUN/best as the model folder OUT: weights, config, curves.csv and "
+        "curves.png from the run's history; an existing OUT's MODEL_CARD.md is kept. Atomic: "
+        "OUT is replaced only once the new folder loads and holds the run's weights.",
+    )
+    export.add_argument("run", help="a `dvao denoiser train` run folder")
+    export.add_argument("out", help="the model folder to write (e.g. src/dvao/models/NAME)")
+    export.set_defaults(func=run_export)
+
 
 def run_items(args: argparse.Namespace) -> int:
     import os
@@ -138,4 +149,14 @@ def run_train(args: argparse.Namespace) -> int:
         args.train, args.tune, args.run, settings, args.resume, args.max_minutes, init=args.init
     )
     print(json.dumps(out["best"]))
+    return 0
+
+
+def run_export(args: argparse.Namespace) -> int:
+    from dvao.cli._common import check_output_folder
+    from dvao.train.denoiser import export_run
+
+    check_output_folder(args.out, [args.run])  # never on or inside the run it reads
+    out = export_run(args.run, args.out)
+    print(f"exported {args.run}/best to {out}")
     return 0
