@@ -292,10 +292,10 @@ class Denoiser:
         slice assignment (NumPy arrays, memory maps, zarr arrays). The hint is marched slab by
         slab (:func:`dvao.ao.monte_carlo_ao_in_slabs`: each slab reads the rays' reach beyond
         it, and the values are the whole grid's); a model whose hint is marched on a coarser
-        grid (``hint_coarsen``, :mod:`dvao.ao.coarse`) holds only that grid, reads the volume
-        slab by slab to average its opacity, and reads the hint of each brick back from it
-        (``hint`` is then unused and may be None; a resumed run marches it again); the network runs on bricks of at most
-        ``brick``³ voxels, halo included (:mod:`dvao.volume.bricks`), whose halo holds the
+        grid (``hint_coarsen``, :mod:`dvao.ao.coarse`) reads the volume slab by slab to average
+        it, holds only the coarse grid and reads each brick's hint back from it (``hint`` is
+        then unused and may be None; a resumed run marches it again); the network runs on
+        bricks of at most ``brick``³ voxels, halo included (:mod:`dvao.volume.bricks`), whose halo holds the
         network's whole reach (:attr:`dvao.nn.denoiser.AODenoiser.brick_halo`), so the result is
         the one-piece result and memory is one slab's or one brick's. ``engine="dask"`` sends
         the bricks to the Dask scheduler at ``address`` (a local cluster when None;
@@ -389,7 +389,7 @@ class Denoiser:
                 )
             else:
                 coarse = march_coarse(
-                    lambda z0, z1: read_slab(z0, z1),
+                    read_slab,
                     shape,
                     lut,
                     spacing,

@@ -1,9 +1,11 @@
-"""Monte Carlo AO marched on a coarser grid and read back on the volume's own: a cheap hint at scale.
+"""Monte Carlo AO marched on a coarser grid and read back on the volume's own: a hint at scale.
 
-A learned AO that corrects a few-ray Monte Carlo estimate (:mod:`dvao.nn.denoiser`) does not need
-that estimate at full resolution: its error is what the network removes. On a grid ``f`` times
-coarser along each axis the march costs about ``f⁴`` times less (``f³`` fewer voxels, and the same
-ray length in ``f`` times fewer steps), so at 256³ with ``f = 2`` the hint costs a sixteenth.
+A learned AO that corrects a few-ray Monte Carlo estimate (:mod:`dvao.nn.denoiser`) does not
+need that estimate at full resolution: its error is what the network removes. On a grid ``f``
+times coarser along each axis the march takes ``f⁴`` times fewer samples (``f³`` fewer voxels,
+the same ray length in ``f`` times fewer steps); measured at ``f = 2`` on a mostly empty scan it
+runs 1.6–2.8× faster, because the full-resolution march skips more empty tiles
+(``docs/scale.md``), and it holds ``f³`` times less memory.
 
 The coarse estimate keeps the ground truth's world (``docs/ao.md``, "Other resolutions"):
 
@@ -16,8 +18,8 @@ The coarse estimate keeps the ground truth's world (``docs/ao.md``, "Other resol
 - **The fine grid's units.** The rays use the fine grid's AO unit and diagonal (the same reach in
   millimetres), a step ``f`` times the asked one in those units, opacity-corrected
   (:func:`dvao.ao.settings.corrected_lut`: one step per coarse voxel), and a first sample
-  ``f − 1`` units further out: a coarse voxel's interpolation reaches ``f`` times as far, so at the
-  ground truth's 1.5 units a surface voxel would read its own block (self-occlusion).
+  ``f − 1`` units further out: a coarse voxel's interpolation reaches ``f`` times as far, so at
+  the ground truth's 1.5 units a surface voxel would read its own block (self-occlusion).
 - **Read back trilinearly** (:func:`upsample`): fine voxel ``i`` at coarse index
   ``(i + 0.5)/f − 0.5`` along each axis, clamped to the coarse grid, interpolated z, then y,
   then x. Each fine voxel's value depends only on its index and the coarse grid, so any box of it
@@ -87,7 +89,7 @@ def block_mean(a: np.ndarray, factor: int) -> np.ndarray:
 
 
 def _axis_weights(start: int, stop: int, factor: int, coarse: int):
-    """Lower coarse index, upper coarse index and upper weight of fine voxels ``start…stop−1``."""
+    """Lower and upper coarse index and upper weight of the fine voxels ``start…stop−1``."""
     pos = (np.arange(start, stop, dtype=np.float64) + 0.5) / factor - 0.5
     pos = np.clip(pos, 0.0, coarse - 1)
     lo = np.minimum(np.floor(pos).astype(np.int64), max(coarse - 2, 0))

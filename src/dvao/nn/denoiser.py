@@ -13,7 +13,8 @@ paper's ref. [4]). Two consequences:
   any shape; inputs are padded to a multiple of :meth:`AODenoiser.multiple` and cropped back.
 
 The hint may also be marched on a grid 2 or 4 times coarser and read back trilinearly
-(``hint_coarsen``, :mod:`dvao.ao.coarse`), which makes it 16 or 256 times cheaper at scale.
+(``hint_coarsen``, :mod:`dvao.ao.coarse`): 16 or 256 times fewer samples, and only the coarse
+grid held.
 
 Cost is kept low for CPUs: the full-resolution volume is folded into ``r³`` channels at ``1/r`` of
 the resolution (pixel unshuffle; ``r = 2``), so every convolution runs at half resolution or
@@ -61,7 +62,8 @@ class DenoiserConfig:
     which the network corrects, where fewer rays leave noise (``scripts/hint_step_study.py``)."""
     hint_coarsen: int = 1
     """The hint is marched on a grid this many times coarser along each axis (1, 2 or 4) and read
-    back trilinearly (:mod:`dvao.ao.coarse`): ``f⁴`` times cheaper; its step is in coarse voxels."""
+    back trilinearly (:mod:`dvao.ao.coarse`): ``f⁴`` times fewer samples; ``hint_step`` is then
+    in coarse voxels."""
     filters: tuple[int, ...] = (8, 16, 32, 64)
     """Channels per level; level 0 runs at ``1/unshuffle`` of the grid, each next level at half."""
     unshuffle: int = 1
