@@ -1,6 +1,5 @@
 """Text files are UTF-8 whatever the process locale: reading a legacy .vtk through VTK's C
-library can switch LC_CTYPE to C mid-run, and a JSON with a "³" must still load (issue 27,
-item 12)."""
+library can switch LC_CTYPE to C mid-run, and a JSON with a "³" must still load."""
 
 from __future__ import annotations
 

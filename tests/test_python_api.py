@@ -59,7 +59,7 @@ def test_read_tf_re_expresses_data_units_on_the_volume():
 
 
 def test_the_api_takes_what_a_notebook_holds_or_says_what_to_pass():
-    """Issue 27, item 14: an ndarray volume and a preset name work; anything else is a TypeError
+    """An ndarray volume and a preset name work; anything else is a TypeError
     that names what to pass (it was an AttributeError on 'meta')."""
     import numpy as np
     import pytest

@@ -1,5 +1,5 @@
 """A bad command line is one line on stderr with exit 2, as every other dvao error (argparse
-prints its whole usage block by default) (issue 27, item 13)."""
+prints its whole usage block by default)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,4 @@
-"""Bad values are refused in one line with exit 2 before any work or any write (issue 27,
-items 10 and 12)."""
+"""Bad values are refused in one line with exit 2 before any work or any write."""
 
 from __future__ import annotations
 
@@ -118,7 +117,7 @@ def test_a_bad_value_is_one_line_before_any_work(tmp_path, capsys, argv, words):
 def test_dataset_build_on_a_full_disk_fails_in_one_line_and_leaves_no_broken_item(
     full_disk, capsys
 ):
-    """Issue 27, item 12: a full disk was a SafetensorError with status 1."""
+    """A dataset build on a full disk ends in one line and exit 2 (not a SafetensorError)."""
     out = full_disk.path / "ds"
     args = ["dataset", "build", str(SAMPLE_VOLUME), "--out", str(out), "--size", "32"]
     full_disk.fill(leave=30_000)  # an item of 32³ float16 volumes is ~200 KB

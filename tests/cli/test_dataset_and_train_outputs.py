@@ -1,6 +1,5 @@
-"""Issue 16 for ``dataset build`` and ``train``: outputs never land on inputs (item 1), output
-and file errors are one line and exit 2 (item 7), nothing to build is an error (item 8), and a
-fresh run's log starts afresh (item 12)."""
+"""``dataset build`` and ``train``: outputs never land on inputs, output and file errors are one
+line and exit 2, nothing to build is an error, and a fresh run's log starts afresh."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Issue 16, items 7 and 9: environment errors and warnings end in one line and exit 2.
+"""Environment errors and warnings end in one line and exit 2.
 
 Run as a real ``dvao`` process where the failure is in the process's own output streams.
 """

@@ -1,5 +1,5 @@
 """The writing commands that run long (``denoiser items``, ``denoiser train``, ``bench scale``,
-``reproduce dataset``, ``reproduce table1``, ``demo``) under the two faults of issue 27, at a tiny
+``reproduce dataset``, ``reproduce table1``, ``demo``) under two faults, at a tiny
 scale: a full disk (a small tmpfs, :func:`full_disk`) fails in one line and leaves what an earlier
 run wrote as it was; a kill right before the N-th file commit (``dvao.atomic``'s ``os.replace``,
 N = 1, 2, 3) leaves only whole files under final names, and the same command run again succeeds.

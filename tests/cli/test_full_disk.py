@@ -42,7 +42,7 @@ def _commands():
 def test_every_writing_command_on_a_full_disk_fails_in_one_line_and_keeps_the_old_output(
     work, dvao, full_disk, command
 ):
-    """Issue 27: each command of the output-protection catalogue, its output on a full disk."""
+    """Each command of the output-protection catalogue, its output on a full disk."""
     build, _, ext = _commands()[command]
     out = full_disk.path / f"out{ext}"
     rc, _, err = dvao(*build(work, out))

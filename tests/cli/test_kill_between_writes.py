@@ -1,4 +1,4 @@
-"""A kill between any two writes of a command (issue 27): the process stops right before its
+"""A kill between any two writes of a command: the process stops right before its
 N-th file commit (every file dvao writes is committed by one rename in ``dvao.atomic``), for N =
 1, 2, 3; then every file under a final name must read back whole, and the command run again must
 succeed and give what an uninterrupted run gives."""

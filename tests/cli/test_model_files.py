@@ -1,4 +1,4 @@
-"""Issue 16, items 5 and 6: bad model and checkpoint files are one line and exit 2; NaN weights
+"""Bad model and checkpoint files are one line and exit 2; NaN weights
 and non-finite AO are refused; ``train --resume`` falls back to the older checkpoint it keeps."""
 
 from __future__ import annotations

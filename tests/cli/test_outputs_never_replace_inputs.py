@@ -1,4 +1,4 @@
-"""Issue 16, items 1, 2, 11 and the "Done when" property: no command writes over one of its inputs.
+"""No command writes over one of its inputs.
 
 Every command is run with each of its outputs pointed at each of its inputs — by the same name, by
 a symbolic link and by a hard link (with an extension the output accepts), and at a file inside
@@ -197,7 +197,7 @@ def test_a_detached_headers_data_file_is_protected(work, dvao):
     assert snapshot(work) == before
 
 
-# -- item 2: the OUT.json record -------------------------------------------------------------------
+# -- the OUT.json record -------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("command", ["ao", "predict"])
@@ -230,7 +230,7 @@ def test_other_existing_files_are_still_replaced(work, dvao):
     assert '"method": "mc-4"' in (work / "old.nrrd.json").read_text()
 
 
-# -- item 11 (and 7): every output is checked before any work --------------------------------------
+# -- every output is checked before any work --------------------------------------
 
 AO_LIKE = ["ao", "predict", "compare -o", "render"]
 

@@ -1,4 +1,4 @@
-"""Issue 16, item 10: outputs honour the umask, and temporaries that a killed write left behind
+"""Outputs honour the umask, and temporaries that a killed write left behind
 are removed by the next run — only those whose writer is gone, never a running writer's."""
 
 from __future__ import annotations

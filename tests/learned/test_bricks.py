@@ -131,9 +131,9 @@ def test_a_bad_brick_edge_is_refused(brick):
 
 
 def test_progress_moves_through_the_network_not_only_between_parts():
-    """Issue 26, item 6 (the viewer's DVAO progress sat at 97 % for seconds): progress is
-    reported in estimated work, the hint's slabs and each stage of the network on each brick,
-    so it rises through the network's pass and ends at its total."""
+    """Progress is reported in estimated work, the hint's slabs and each stage of the network on
+    each brick, so it rises through the network's pass (the viewer's bar does not wait at 97 %)
+    and ends at its total."""
     z, y, x = np.mgrid[:64, :64, :64].astype(np.float32)
     volume = normalize(Volume(np.sin(z / 7.0) * np.cos(y / 5.0) * np.sin(x / 6.0)))
     tf = TransferFunction([(0.0, 0.0), (0.55, 0.0), (0.75, 0.6), (1.0, 0.9)], [])

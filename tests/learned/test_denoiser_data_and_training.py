@@ -99,7 +99,7 @@ def test_training_resumes_bit_for_bit(items, tmp_path):
 def test_a_kill_between_the_checkpoints_two_files_resumes_from_the_pair_before(
     items, tmp_path, monkeypatch
 ):
-    """Issue 27, item 4: the weights of step 6 are written, the process dies before last.json
+    """The weights of step 6 are written, the process dies before last.json
     says so; the resume starts from the complete step-3 pair and ends where a straight run does."""
     from dvao.train import denoiser as trainer
 

@@ -1,5 +1,4 @@
-"""`dvao denoiser train` refuses every bad setting in one line with exit 2 before any work
-(issue 27, items 6 and 11)."""
+"""`dvao denoiser train` refuses every bad setting in one line with exit 2 before any work."""
 
 from __future__ import annotations
 
@@ -64,8 +63,8 @@ def test_a_patch_larger_than_every_item_is_refused_before_training(tmp_path, cap
 
 
 def test_init_takes_a_shipped_name_and_a_run_folder_is_a_model(tmp_path, capsys):
-    """Issue 27, item 11: --init denoiser said 'no model.safetensors'; dvao:RUN of a denoiser
-    run failed on unknown config fields (RUN/best worked)."""
+    """``--init denoiser`` (a shipped name) starts from that model, and ``dvao:RUN`` of a
+    denoiser run folder reads its best model, as ``RUN/best`` does."""
     from dvao.data.denoise import GridPlan, build_items
     from dvao.infer import ambient_occlusion
     from dvao.models import resolve_model, shipped_model_dir

@@ -216,7 +216,7 @@ def test_a_benchmark_of_a_few_methods_merges_into_the_front_method_by_method(tmp
 
 
 def test_the_front_door_refuses_hours_of_work_unless_allowed_and_warns_before_minutes():
-    """Issue 27, item 9: the Python API has the CLI's work guard (one check, dvao.infer)."""
+    """The Python API has the CLI's work guard (one check, dvao.infer)."""
     from dvao.infer import MAX_WORK, check_work, settings_for
 
     rng = np.random.default_rng(0)

@@ -168,7 +168,7 @@ def test_plain_paraview_preset_uses_its_own_range():
         }
     ]
     tf = loads_tf(json.dumps(doc))
-    # ParaView rescales Points and RGBPoints each by its own range (issue 16, item 20).
+    # ParaView rescales Points and RGBPoints each by its own range.
     assert tf.data_range is None and tf.meta["paraview_range"] == [100.0, 300.0]
     assert tf.meta["paraview_color_range"] == [100.0, 500.0]
     assert tf.meta["paraview_color_space"] == "Diverging"

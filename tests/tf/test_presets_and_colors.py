@@ -1,4 +1,4 @@
-"""Issue 16 items on TF files: ParaView preset lists (trailing commas, ``FILE:NAME``, colour-only
+"""TF files as the tools write them: ParaView preset lists (trailing commas, ``FILE:NAME``, colour-only
 and ``IndexedColors`` presets, colour spaces), VolView ``OpacityPoints``, ``.itf`` export of
 absolute TFs, Slicer gradient opacity and ``presets.xml``, per-function ParaView ranges, bounded
 expansion of non-linear segments and refused ±1e308 positions."""
@@ -47,9 +47,6 @@ def one_line_warnings(err: str) -> list[str]:
     lines = err.splitlines()
     assert all(line.startswith("dvao: warning: ") for line in lines), err
     return lines
-
-
-# ---------------------------------------------------------------- item 16
 
 
 def test_trailing_commas_are_accepted_as_paraview_does(color_file):
@@ -139,9 +136,6 @@ def test_tf_convert_colors_option(tmp_path, color_file):
     assert main(["tf", "convert", str(src), str(out), "--colors", "missing.json:x"]) == 2
 
 
-# ---------------------------------------------------------------- item 17
-
-
 VOLVIEW = [
     {
         "Name": "CT-Test",
@@ -162,9 +156,6 @@ def test_volview_opacity_points_in_data_space():
     assert ct.opacity((40 + 1024) / 4095) == pytest.approx(0.0)
 
 
-# ---------------------------------------------------------------- item 18
-
-
 def test_itf_export_of_an_absolute_tf_keeps_its_data_values(tmp_path):
     # Soft tissue at 40 HU: opacity 0 there, rising to 0.8 at 240 HU.
     tf = loads_tf(json.dumps(VOLVIEW))
@@ -181,9 +172,6 @@ def test_itf_export_of_an_absolute_tf_keeps_its_data_values(tmp_path):
     assert back.to_normalized(-1024.0, 3071.0).opacity((40 + 1024) / 4095) == pytest.approx(0.0)
     # A relative TF stays relative (type 0).
     assert '<type content="0" />' in dumps_tf(TransferFunction([[0, 0], [1, 1]]), "itf")
-
-
-# ---------------------------------------------------------------- item 19
 
 
 VP = """1
@@ -234,9 +222,6 @@ def test_slicer_presets_xml_by_name(tmp_path, capsys):
         read_tf(f"{path}:C")
 
 
-# ---------------------------------------------------------------- item 4
-
-
 def test_many_non_linear_segments_are_refused_before_expanding():
     n = 4000  # 4000 sharp segments would expand to about a million points
     x = np.arange(n + 1, dtype=float)
@@ -252,9 +237,6 @@ def test_many_non_linear_segments_are_refused_before_expanding():
     few = np.column_stack([x[:301], y[:301], np.full(301, 0.5), np.full(301, 0.8)]).ravel()
     tf = loads_tf(json.dumps({"Points": few.tolist()}))
     assert len(tf.opacity_points) == 301 + 300 * 255
-
-
-# ---------------------------------------------------------------- item 9
 
 
 @pytest.mark.parametrize(

@@ -105,7 +105,7 @@ def test_viewer_end_to_end_in_headless_chromium():
         assert out["errors"] == [], out["errors"]
         steps = out["steps"]
 
-        # First use (issue "Viewer", items 4 and 8): no open-path row without --open-root (its
+        # First use: no open-path row without --open-root (its
         # `hidden` used to lose against `.row {display: flex}`), data values rounded, and the
         # export menu in its own labelled row instead of the Import row.
         first = steps["first_use"]
@@ -145,7 +145,7 @@ def test_viewer_end_to_end_in_headless_chromium():
         )
         assert steps["views"]["ao_only_change"] > 0.5 and steps["views"]["clip_change"] > 0.5
         assert "DVAO" in steps["dvao"]["status"]
-        # Item 10: with the server gone, the page says that, not "Failed to fetch".
+        # With the server gone, the page says that, not "Failed to fetch".
         assert "server has stopped" in steps["server_gone"]["error"], steps["server_gone"]
 
         # The browser's image against dvao.render with the same AO (the server's result).
@@ -201,7 +201,8 @@ def test_viewer_end_to_end_in_headless_chromium():
 
 @pytest.mark.e2e
 def test_viewer_first_use_in_headless_chromium():
-    """Issue 14 items 5, 6, 7 in the browser (``frontend/e2e_first_use.mjs``)."""
+    """First use in the browser (``frontend/e2e_first_use.mjs``): the editor under a drag, the
+    modes explained, AO progress."""
     why = _missing()
     if why:
         pytest.skip(why)
@@ -211,12 +212,12 @@ def test_viewer_first_use_in_headless_chromium():
     assert out["errors"] == [], out["errors"]
     steps = out["steps"]
 
-    # Item 6: each mode is explained; "replace by ground truth" is explained and only enabled
+    # Each mode is explained; "replace by ground truth" is explained and only enabled
     # where it means something; the image names the AO on screen and its age.
     initial = steps["initial"]
     assert "No ambient occlusion" in initial["help"] and initial["refine_disabled"]
     assert initial["age"] == "AO: off"
-    assert "brightest 10%" in initial["first_tf"]  # item 9: the page says how the TF was chosen
+    assert "brightest 10%" in initial["first_tf"]  # The page says how the TF was chosen
     mc = steps["mc_panel"]
     assert "Monte Carlo" in mc["help"] and "512 rays" in mc["help"] and mc["refine_disabled"]
     assert "nothing to replace" in mc["refine_help"]
@@ -238,7 +239,7 @@ def test_viewer_first_use_in_headless_chromium():
     assert any("for an earlier TF, updating…" in a for a in ages), ages
     assert steps["after_drag"]["panel"]["age"].startswith("AO: ground truth")
 
-    # Item 7: AO progress (the second ground-truth run knows its part done and the last run's
+    # AO progress (the second ground-truth run knows its part done and the last run's
     # time), frame time on the image, and a note when a frame takes seconds.
     events = age["events"]
     progress = [e for e in events if e["state"] == "progress"]
@@ -258,7 +259,7 @@ def test_viewer_first_use_in_headless_chromium():
         assert big["note_hidden"], big
     assert steps["small"]["note_hidden"] == (steps["small"]["frame_ms"] < 1000)
 
-    # Item 5: the editor stays put while a point is dragged, status lines change and an error
+    # The editor stays put while a point is dragged, status lines change and an error
     # appears; the point follows the mouse, and a 1-px sideways move leaves its opacity.
     drag = steps["drag"]
     samples = drag["samples"]
@@ -277,7 +278,7 @@ def test_viewer_first_use_in_headless_chromium():
 
 @pytest.mark.e2e
 def test_a_reload_shows_no_earlier_pages_ao_in_headless_chromium():
-    """Issue 26, item 2: after a reload the page (started with AO off, ``--ao-mode none``) shows
+    """After a reload the page (started with AO off, ``--ao-mode none``) shows
     none of the AO of the jobs before it, also of one that finishes after the reload
     (``frontend/e2e_reload.mjs``)."""
     why = _missing()
@@ -297,7 +298,7 @@ def test_a_reload_shows_no_earlier_pages_ao_in_headless_chromium():
 
 @pytest.mark.e2e
 def test_the_page_starts_with_ao_on_in_headless_chromium():
-    """Issue 26, item 4: in the default start mode (auto) the first TF's AO is computed and shown
+    """In the default start mode (auto) the first TF's AO is computed and shown
     without a click, and the menu and the image say which (``frontend/e2e_start.mjs``)."""
     why = _missing()
     if why:
@@ -312,18 +313,18 @@ def test_the_page_starts_with_ao_on_in_headless_chromium():
     assert shown["uploads"] >= 1 and shown["shown"] is not None, shown
     assert shown["age"].startswith("AO: ") and shown["age"] != "AO: off", shown
     assert any(e["state"] == "done" and e["method"] != "none" for e in events), events
-    # Item 6: "on screen" is the time until the first frame with the AO finished, after its
+    # "on screen" is the time until the first frame with the AO finished, after its
     # upload (by at least part of a frame), and the status line says that time.
     seen = out["steps"]["on_screen"]
     last = seen["last"]
     assert last["onScreenMs"] >= last["latencyMs"] + 0.3 * seen["frameMs"], seen
     said = re.findall(r"on screen ([\d.]+) s after the edit", seen["status"])
     assert f"{last['onScreenMs'] / 1000:.2f}" in said, seen
-    # Item 7: a failed upload shows its error and puts the open volume's note back.
+    # A failed upload shows its error and puts the open volume's note back.
     failed = out["steps"]["failed_upload"]
     assert "voxels" in failed["before"] and failed["after"] == failed["before"], failed
     assert failed["error"], failed
-    # Item 7: a newer error is not hidden by an older one's timer, and a click dismisses it.
+    # A newer error is not hidden by an older one's timer, and a click dismisses it.
     second = out["steps"]["second_error"]
     assert not second["hidden"] and "second.nrrd" in second["text"], second
     assert out["steps"]["dismissed"]["hidden"], out["steps"]
@@ -331,7 +332,8 @@ def test_the_page_starts_with_ao_on_in_headless_chromium():
 
 @pytest.mark.e2e
 def test_viewer_tools_that_slicer_and_volview_users_expect(tmp_path):
-    """Issue 26, items 5, 7 (layout, notes), 8, 9, 10 and 11 in the browser
+    """Preset lists, the panel's layout and notes, window/level, screenshots and saved views,
+    points by value, shortcuts and AO settings, in the browser
     (``frontend/e2e_tools.mjs``); the screenshots are checked by their pixels."""
     why = _missing()
     if why:
@@ -369,12 +371,12 @@ def test_viewer_tools_that_slicer_and_volview_users_expect(tmp_path):
     assert out["errors"] == [], out["errors"]
     steps = out["steps"]
 
-    # Item 7: each tab of the panel fits 1200 × 860; no note or label is cut off.
+    # Each tab of the panel fits 1200 × 860; no note or label is cut off.
     for tab, lay in steps["layout"].items():
         assert lay["scroll"] <= lay["client"] and lay["bottom"] <= lay["height"], (tab, lay)
         assert lay["clipped"] == [], (tab, lay)
 
-    # Item 5: the picker accepts Slicer's .xml; a preset list offers its presets by name.
+    # The picker accepts Slicer's .xml; a preset list offers its presets by name.
     assert ".xml" in steps["accept"].split(",")
     assert steps["choices"]["label"] == "presets.json holds 3 presets:"
     assert steps["choices"]["options"][1:] == [
@@ -391,7 +393,7 @@ def test_viewer_tools_that_slicer_and_volview_users_expect(tmp_path):
     assert cool["opacity"] == steps["bone"]["opacity"]
     assert cool["color"] == [[0.0, 0.0, 0.0, 1.0], [1.0, 1.0, 0.0, 0.0]]
 
-    # Item 10: the second point, typed in HU and opacity, and coloured red at its place.
+    # The second point, typed in HU and opacity, and coloured red at its place.
     sel = steps["selected"]
     assert sel["label"] == f"Point 2 of {len(cool['opacity'])}" and sel["unit"] == "HU", sel
     assert float(sel["x"]) == pytest.approx(-1000 + 2000 * cool["opacity"][1][0], abs=0.01)
@@ -407,14 +409,14 @@ def test_viewer_tools_that_slicer_and_volview_users_expect(tmp_path):
     )
     assert steps["redo3"] == steps["coloured"]
 
-    # Item 10: R resets the camera, A turns AO off and on again, the strength has its number.
+    # R resets the camera, A turns AO off and on again, the strength has its number.
     assert steps["reset"]["azimuth"] == 30 and steps["reset"]["zoom"] == 1.2
     key = steps["ao_key"]
     assert key["before"] == "none" and key["off"] == "auto" and key["on"] == "none", key
     assert steps["strength"]["fromNumber"] == {"s": 0.4, "range": "0.4"}
     assert steps["strength"]["fromRange"] == {"s": 0.7, "number": "0.7"}
 
-    # Item 8: CT presets for HU data; "CT bone" (W 1000, L 400) is −100 … 900 HU, the TF keeps
+    # CT presets for HU data; "CT bone" (W 1000, L 400) is −100 … 900 HU, the TF keeps
     # its HU values (200 → 600 HU), the axis shows the window, and the picture hardly changes.
     assert {"CT bone", "CT lung", "CT brain"} <= set(steps["window_presets"])
     w = steps["window"]
@@ -433,7 +435,7 @@ def test_viewer_tools_that_slicer_and_volview_users_expect(tmp_path):
         900,
     ]
 
-    # Item 11: the AO grid and rays from the page; the ground truth then runs on that grid.
+    # The AO grid and rays from the page; the ground truth then runs on that grid.
     assert 32 in steps["grid_options"] and max(steps["grid_options"]) <= 64
     info = steps["settings"]["info"]
     assert info["ao_grid"] == 32 and max(info["ao_shape"]) == 32 and info["gt_rays"] == 64
@@ -442,7 +444,7 @@ def test_viewer_tools_that_slicer_and_volview_users_expect(tmp_path):
         e["grid"] == [32, 32, 32] and e["method"] == "mc" for e in steps["settings"]["events"]
     )
 
-    # Item 9: the PNG at the canvas size is the canvas's picture; at twice the size it is the
+    # The PNG at the canvas size is the canvas's picture; at twice the size it is the
     # same view, finer; the canvas is back at its size.
     canvas = np.array(steps["canvas_pixels"], np.float64).reshape(160, 160, 4)[..., :3] / 255
     small = read_png(steps["shot_160"]["path"])[..., :3].astype(np.float64)  # 0 … 1
@@ -455,7 +457,7 @@ def test_viewer_tools_that_slicer_and_volview_users_expect(tmp_path):
     assert np.abs(halved - small).mean() < 0.25 * small.mean(), np.abs(halved - small).mean()
     assert steps["canvas_after_shots"] == [160, 160]
 
-    # Item 9: a reload shows the TF and the camera that were there.
+    # A reload shows the TF and the camera that were there.
     reload = steps["reload"]
     assert (
         reload["after"]["tf"] == reload["before"]["tf"] and reload["before"]["tf"]["name"] == "kept"

@@ -1,4 +1,4 @@
-"""Issue 14 item 9: a volume opened without a TF shows structure in its first frame.
+"""A volume opened without a TF shows structure in its first frame.
 
 The first TF is the server's (``GET /api/tf/initial``, chosen by :func:`dvao.tf.first.first_tf`).
 The first frame is measured with ``dvao.render`` — the renderer the browser's ray caster is checked

@@ -1,6 +1,6 @@
 """The viewer server against an attacker and a careless network: request smuggling over
 keep-alive, cross-origin state changes, DNS rebinding, the token off loopback, idle and half-open
-connections, and error replies that say too much (issue 14, Security)."""
+connections, and error replies that say too much."""
 
 from __future__ import annotations
 
@@ -136,7 +136,7 @@ def get(s, path, headers=None, host=None, verb="GET"):
     return int(lines[0].split()[1]), hdrs, body
 
 
-# ------------------------------------------------------------------ item 1: smuggling
+# ------------------------------------------------------------------ smuggling
 def smuggled_ao(host: str) -> bytes:
     body = json.dumps({"tf": TF, "method": "lao"}).encode()
     return raw_request(
@@ -201,7 +201,7 @@ def test_keep_alive_still_serves_several_requests_on_one_connection(srv):
         assert statuses(data) == [200, 200]
 
 
-# --------------------------------------------------------------- item 1: same origin only
+# --------------------------------------------------------------- same origin only
 def cross_origin_cases(s) -> dict[str, dict[str, str]]:
     port = s.server_address[1]
     return {
@@ -247,7 +247,7 @@ def test_state_changing_requests_from_the_servers_own_origin_pass(srv):
     assert status == 200
 
 
-# ------------------------------------------------------------ item 2: off loopback, IPv6
+# ------------------------------------------------------------ off loopback, IPv6
 def test_off_loopback_every_api_call_needs_the_per_start_token():
     srv = start(host="0.0.0.0")
     other = start(host="0.0.0.0")
@@ -332,7 +332,7 @@ def test_ipv6_loopback():
         srv.server_close()
 
 
-# --------------------------------------------------------------------- item 3: the rest
+# --------------------------------------------------------------------- the rest
 def test_idle_and_half_open_connections_are_closed():
     srv = start(idle_timeout=0.5)
     try:
@@ -365,7 +365,7 @@ def test_idle_and_half_open_connections_are_closed():
 
 
 def test_idle_sockets_never_lock_a_user_out():
-    """Issue 26, item 7: 66 idle sockets (more than the bound) do not make the server refuse a
+    """66 idle sockets (more than the bound) do not make the server refuse a
     new client: the longest-idle socket is closed to make room, the newest ones stay."""
     srv = start(idle_timeout=30)
     try:

@@ -1,5 +1,4 @@
-"""Issue 26, items 5, 8 and 11 over the HTTP API: the intensity window and the AO settings changed
-from the page (``POST /api/settings``), and files holding many presets (``POST /api/tf/import``
+"""Over the HTTP API: the intensity window and the AO settings changed from the page (``POST /api/settings``), and files holding many presets (``POST /api/tf/import``
 answers their names to pick from; a colour map alone answers its colours)."""
 
 from __future__ import annotations

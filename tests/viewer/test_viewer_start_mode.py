@@ -1,4 +1,4 @@
-"""The AO mode a page starts in (issue 26, item 4): ``--ao-mode``, default auto, in /api/info,
+"""The AO mode a page starts in: ``--ao-mode``, default auto, in /api/info,
 falling back to auto where the asked mode cannot run."""
 
 from __future__ import annotations

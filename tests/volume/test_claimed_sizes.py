@@ -1,4 +1,4 @@
-"""Issue 16 items 3, 13, 15: headers claiming more voxels than the file's bytes can hold are
+"""Headers claiming more voxels than the file's bytes can hold are
 refused before any voxel is read (NIfTI, NRRD, VTI, legacy VTK); one-line messages that name the
 file; legacy VTK STRUCTURED_POINTS files read through SimpleITK."""
 
@@ -115,7 +115,7 @@ def test_files_that_hold_their_voxels_still_read(tmp_path):
         np.testing.assert_array_equal(read_volume(tmp_path / name).data, data)
 
 
-# ---------------------------------------------------------------- item 13: messages
+# ---------------------------------------------------------------- messages
 
 
 def test_vti_claiming_1200_cubed_with_3_values_is_corrupt_not_out_of_memory(tmp_path):
@@ -175,7 +175,7 @@ def test_empty_nrrd_is_one_clear_line(tmp_path):
         assert text.startswith("m.nrrd: not a readable NRRD file (the header is incomplete")
 
 
-# ---------------------------------------------------------------- item 15: legacy VTK
+# ---------------------------------------------------------------- legacy VTK
 
 
 def test_legacy_vtk_structured_points_binary_and_ascii(tmp_path):

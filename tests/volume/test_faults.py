@@ -60,8 +60,8 @@ def _npy_header(path, shape):
 
 @pytest.mark.parametrize("kind", ["npy", "npz", "mhd", "mhd-compressed"])
 def test_a_truncated_file_is_refused_before_its_volume_is_allocated(tmp_path, kind):
-    """Issue 27, item 9: headers claiming 1200³ float32 (6.9 GB) over 1 KB of data allocated the
-    whole volume before refusing (or, for a compressed MetaImage, returned it)."""
+    """Headers claiming 1200³ float32 (6.9 GB) over 1 KB of data are refused before the volume
+    is allocated (a compressed MetaImage too, which is not returned)."""
     import resource
     import zipfile
 

@@ -105,7 +105,7 @@ def _umask():
 
 
 def test_a_volume_larger_than_memory_is_refused_before_the_copy(monkeypatch):
-    """Issue 27, item 9: a 2048³ view of one voxel was a MemoryError (32 GiB as float32)."""
+    """A 2048³ view of one voxel (32 GiB as float32) is made without a MemoryError."""
     import numpy as np
     import pytest
 

@@ -79,7 +79,7 @@ try {
   await doneFor("mc", j);
   log("lao then ground truth");
 
-  // Item 5: drag a point for ~2 s while AO status lines change and an error appears mid-drag;
+  // Drag a point for ~2 s while AO status lines change and an error appears mid-drag;
   // the editor must not move, and the point must follow the mouse.
   const editor = await page.$("#tf-editor");
   const rect = () => page.evaluate(() => { const r = document.getElementById("tf-editor").getBoundingClientRect(); return [r.left, r.top]; });

@@ -1,4 +1,4 @@
-// What users of 3D Slicer, ParaView and VolView expect (issue 26, items 5, 7, 8–11), in the page:
+// What users of 3D Slicer, ParaView and VolView expect, in the page:
 // the panel at 1200 × 860 without scrolling and without cut-off text; a preset list picked from;
 // the intensity window with CT presets; AO settings; PNG screenshots; the TF and camera kept over
 // a reload; TF points by value; undo and redo; keyboard shortcuts; the AO strength as a number.
@@ -23,7 +23,7 @@ try {
   const tf = () => page.evaluate(() => window.dvao.tf());
   const info = () => page.evaluate(() => window.dvao.state.info);
 
-  // Item 7: every tab of the panel fits 1200 × 860 and no text is cut off.
+  // Every tab of the panel fits 1200 × 860 and no text is cut off.
   const layout = {};
   for (const tab of ["tf", "view", "volume", "settings"]) {
     await page.click(`#tab-${tab}`);
@@ -41,7 +41,7 @@ try {
   out.steps.layout = layout;
   await page.click("#tab-tf");
 
-  // Item 5: a file holding many presets offers them; a colour map alone recolours the opacity.
+  // A file holding many presets offers them; a colour map alone recolours the opacity.
   out.steps.accept = await page.getAttribute("#tf-import", "accept");
   await page.setInputFiles("#tf-import", presetList);
   await page.waitForFunction(() => !document.getElementById("tf-choice-row").hidden, null, { timeout: 20_000 });
@@ -56,7 +56,7 @@ try {
   await page.waitForFunction(() => window.dvao.tf().color.length === 2 && window.dvao.tf().color[0][1] === 0, null, { timeout: 20_000 });
   out.steps.cool = await tf();
 
-  // Item 10: a point by value (data units), its opacity and its colour; undo and redo.
+  // A point by value (data units), its opacity and its colour; undo and redo.
   const pt = await page.evaluate(() => window.dvao.editorPixel(...window.dvao.tf().opacity[1]));
   const box = await page.locator("#tf-editor").boundingBox();
   const canvasW = await page.evaluate(() => document.getElementById("tf-editor").width);
@@ -86,7 +86,7 @@ try {
   await page.keyboard.press("Control+y");
   out.steps.redo3 = await tf();
 
-  // Item 10: shortcuts for the camera and AO; the AO strength as a number.
+  // Shortcuts for the camera and AO; the AO strength as a number.
   await page.evaluate(() => window.dvao.setCamera({ azimuth: 77, zoom: 1.7 }));
   await page.keyboard.press("r");
   out.steps.reset = await page.evaluate(() => window.dvao.state.camera);
@@ -104,7 +104,7 @@ try {
     number: document.getElementById("ao-strength-value").value })) };
   await page.evaluate(() => window.dvao.setSettings({ aoStrength: 1 }));
 
-  // Item 8: the intensity window; the TF keeps its data values, so the picture stays.
+  // The intensity window; the TF keeps its data values, so the picture stays.
   await page.evaluate(() => window.dvao.setSettings({ jitter: false }));
   await page.keyboard.press("a"); // AO off: the picture is the TF's alone
   // Opacity from 200 HU to 600 HU (x 0.6 … 0.8 of the min-max window −1000 … 1000).
@@ -136,7 +136,7 @@ try {
   out.steps.bad_window = { error: await page.textContent("#error"), window: (await info()).window };
   await page.click("#error");
 
-  // Item 11: the AO grid and the ground truth's rays from the page; the next AO is on that grid.
+  // The AO grid and the ground truth's rays from the page; the next AO is on that grid.
   await page.click("#tab-settings");
   out.steps.grid_options = await page.evaluate(() => [...document.getElementById("set-ao-grid").options].map((o) => Number(o.value)));
   await page.selectOption("#set-ao-grid", "32");
@@ -149,7 +149,7 @@ try {
   out.steps.settings = { info: await info(), note: await page.textContent("#ao-grid"),
     events: await page.evaluate(() => window.dvao.stats.events.filter((e) => e.state === "done" && e.method === "mc")) };
 
-  // Item 9: PNG screenshots at the canvas's size and at twice it.
+  // PNG screenshots at the canvas's size and at twice it.
   await page.evaluate(() => window.dvao.setSettings({ jitter: false }));
   await page.click("#tab-view");
   await page.waitForTimeout(300);
@@ -163,7 +163,7 @@ try {
   }
   out.steps.canvas_after_shots = await page.evaluate(() => [document.getElementById("canvas").width, document.getElementById("canvas").height]);
 
-  // Item 9: the TF and camera are kept over a reload.
+  // The TF and camera are kept over a reload.
   await page.evaluate(() => window.dvao.setCamera({ azimuth: 123, elevation: -15, zoom: 1.9 }));
   const keptTF = { name: "kept", opacity: [[0, 0], [0.4, 0], [0.7, 0.55], [1, 0.9]], color: [[0, 1, 0.5, 0.2], [1, 1, 1, 1]] };
   await page.evaluate((t) => window.dvao.setTF(t), keptTF);
