@@ -34,20 +34,15 @@ import sys
 import time
 from typing import Any
 
+from dvao.paper import PAPER_GPU, PAPER_INFERENCE_MIB, PAPER_TABLE1_MS, PAPER_TABLE2
+
 PAPER = {
-    "gpu": "NVIDIA RTX 2070, fp16 mixed precision, 128³",
-    "inference_ms_by_filters": {"8": 261, "16": 411, "24": 572},
-    "inference_ms_by_injection_f16": {
-        "preclassified": 411,
-        "global-concat": 348,
-        "adain-texture": 347,
-        "latent-concat-texture": 346,
-        "adain-points": 329,
-        "latent-concat-points": 340,
-    },
-    "inference_mib": 1322,
+    "gpu": PAPER_GPU,
+    "inference_ms_by_filters": {str(f): ms for f, (_, _, ms) in PAPER_TABLE2.items()},
+    "inference_ms_by_injection_f16": dict(PAPER_TABLE1_MS),
+    "inference_mib": PAPER_INFERENCE_MIB,
 }
-"""The paper's numbers (Tables 1–3) for comparison; Table 1's column order is read from its text."""
+"""The paper's timings and memory (Tables 1 and 2, :mod:`dvao.paper`) for comparison."""
 
 
 def machine() -> dict[str, Any]:
