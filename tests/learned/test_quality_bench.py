@@ -84,9 +84,9 @@ def test_the_pinned_set_on_its_smallest_volume(shared_data, tmp_path):
 
 
 def test_the_pinned_set_refuses_a_changed_file(shared_data, tmp_path):
-    from dvao.bench.quality import REPO_SET
+    from dvao.data.pinned import VALIDATION_FILE
 
-    doc = json.loads(REPO_SET.read_text())
+    doc = json.loads(VALIDATION_FILE.read_text())
     doc["volumes"][0]["sha256"] = "0" * 64
     bad = tmp_path / "set.json"
     bad.write_text(json.dumps(doc))

@@ -18,7 +18,6 @@ method against the 512-ray ground truth on the same 128³ grid (the paper's Tabl
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
@@ -27,13 +26,10 @@ from typing import Any
 import numpy as np
 
 from dvao.bench._method import machine_info, measure, write_json
+from dvao.data.pinned import DATA_ROOT
 from dvao.samples import SAMPLE_VOLUME
 
-SHARED = Path(
-    os.environ.get(
-        "DVAO_SHARED_DATA", Path(__file__).resolve().parents[3].parent / "shared" / "data"
-    )
-)
+SHARED = DATA_ROOT
 SAMPLE = SAMPLE_VOLUME
 REAL = {  # name: (path under shared/data, window or None)
     "lidc2-chest-ct": ("lidc2-chest-ct/LIDC2.mha", None),

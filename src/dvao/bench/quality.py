@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dvao.data.pinned import DATA_ROOT, VALIDATION_FILE
 from dvao.errors import DvaoError
 
 DEFAULT_METHODS = (
@@ -50,7 +51,6 @@ DEFAULT_METHODS = (
     "dvao:denoiser-mc8",
     "dvao:paper",
 )
-REPO_SET = Path(__file__).resolve().parents[3] / "docs" / "benchmarks" / "validation.json"
 
 
 def family(method: str) -> str:
@@ -430,8 +430,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--front", metavar="FILE", help="merge per-grid means into FILE (what --method auto reads)"
     )
-    p.add_argument("--set", default=str(REPO_SET), help="the pinned validation set (JSON)")
-    p.add_argument("--data", default="../shared/data", help="folder the set's paths are under")
+    p.add_argument("--set", default=str(VALIDATION_FILE), help="the pinned validation set (JSON)")
+    p.add_argument("--data", default=str(DATA_ROOT), help="folder the set's paths are under")
     p.add_argument("--only", nargs="+", metavar="NAME", help="only these volumes of the set")
     p.add_argument("--max-tfs", type=int, default=None, help="at most this many TFs per volume")
     p.add_argument(
