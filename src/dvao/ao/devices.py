@@ -30,6 +30,14 @@ def device_kind(device: str) -> str:
     raise DvaoError(f"unknown device {device!r}; use cpu, cuda, cuda:N or torch-cpu")
 
 
+def training_device(device: str) -> str:
+    """``device`` when a training run may name it: ``cpu`` or ``cuda`` (a run's processes take
+    their GPU by rank, so a run names no ``cuda:N``; :func:`device_kind` decides the names)."""
+    if device in ("cpu", "cuda"):
+        return device
+    raise DvaoError(f"a training run's device must be 'cpu' or 'cuda', got {device!r}")
+
+
 def check_device(device: str) -> str:
     """``device`` when it is a device name (:func:`device_kind`) that this machine has: for a CUDA
     name, PyTorch must see a GPU (and, for ``cuda:N``, at least N + 1 of them)."""

@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+from dvao.ao.devices import training_device
 from dvao.errors import DvaoError
 from dvao.nn.precision import DEFAULT_PRECISION, parse_precision
 
@@ -86,8 +87,7 @@ class TrainConfig:
                 raise DvaoError(f"train config: {name} must be a positive integer, got {v!r}")
         if not 0 < self.lookahead_alpha <= 1:
             raise DvaoError(f"lookahead alpha must be in (0, 1], got {self.lookahead_alpha}")
-        if self.device not in ("cpu", "cuda"):
-            raise DvaoError(f"device must be 'cpu' or 'cuda', got {self.device!r}")
+        training_device(self.device)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from dvao._version import __version__
+from dvao.ao.devices import training_device
 from dvao.atomic import atomic_write_text
 from dvao.data.pinned import VALIDATION_FILE, check_training_sources, pinned_set
 from dvao.errors import DvaoError
@@ -168,8 +169,7 @@ class Study:
         for loss in self.losses:
             if loss not in LOSSES:
                 raise DvaoError(f"unknown loss {loss!r}; choose from {', '.join(LOSSES)}")
-        if self.device not in ("cpu", "cuda"):
-            raise DvaoError(f"device must be 'cpu' or 'cuda', got {self.device!r}")
+        training_device(self.device)
         object.__setattr__(self, "precision", parse_precision(self.precision))
         if self.precision == "fp16" and self.device != "cuda":
             raise DvaoError("fp16 needs CUDA; on the CPU use auto, float32 or bf16")
