@@ -55,6 +55,16 @@ def wait_final(jobs: AOJobs, job: int, timeout: float = 10.0):
     raise AssertionError(f"job {job} never finished: {seen}")
 
 
+def wait_state(jobs: AOJobs, job: int, state: str, timeout: float = 10.0) -> None:
+    """Return once ``job`` has reported ``state`` (an event, not a guess at how long it takes)."""
+    after, deadline = 0, time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        events, after = jobs.events(after, timeout=0.5)
+        if any(e["job"] == job and e["state"] == state for e in events):
+            return
+    raise AssertionError(f"job {job} never reported {state!r}")
+
+
 def test_stages():
     assert stages_for("none", True) == []
     assert stages_for("dvao", True) == ["dvao", "mc"]
@@ -82,7 +92,7 @@ def test_a_second_edit_cancels_the_running_job_quickly():
     jobs = AOJobs(compute)
     try:
         first = jobs.submit(tf_with(0.1), "mc")
-        time.sleep(0.2)  # the first job is running now
+        wait_state(jobs, first, "running")
         t0 = time.monotonic()
         second = jobs.submit(tf_with(0.9), "mc")
         events = wait_final(jobs, first)
