@@ -10,7 +10,16 @@ from pathlib import Path
 SRC = Path(__file__).resolve().parents[1] / "src"
 
 LAYERS = {
-    "base": ("errors", "atomic", "serialize", "resources", "samples", "_version", "timing"),
+    "base": (
+        "errors",
+        "atomic",
+        "serialize",
+        "resources",
+        "samples",
+        "_version",
+        "timing",
+        "paper",
+    ),
     "compute": ("volume", "tf", "ao", "nn", "metrics", "render"),
     "orchestration": ("models", "data", "train", "infer", "outofcore", "compare"),
     "edges": ("cli", "viewer", "bench", "api"),
