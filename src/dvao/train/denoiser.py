@@ -468,7 +468,7 @@ def export_run(run: str | Path, out: str | Path) -> Path:
     best = run / "best"
     if not (best / WEIGHTS_FILE).is_file() or not (run / "last.json").is_file():
         raise DvaoError(f"{run}: not a denoiser run with a best model (no best/ or last.json)")
-    load_denoiser(best)  # refuses a broken or foreign folder before anything is written
+    config = load_denoiser(best)[0].config  # refuses a broken or foreign folder first
     try:
         history = json.loads((run / "last.json").read_text(encoding="utf-8"))["history"]
     except (OSError, ValueError, KeyError, TypeError) as exc:
@@ -490,7 +490,7 @@ def export_run(run: str | Path, out: str | Path) -> Path:
             w.writerow(CURVE_KEYS)
             for h in history:
                 w.writerow([h.get(k, "") for k in CURVE_KEYS])
-        _plot_curves(history, load_denoiser(best)[0].config, tmp / "curves.png")
+        _plot_curves(history, config, tmp / "curves.png")
         if card_text is not None:
             (tmp / "MODEL_CARD.md").write_text(card_text, encoding="utf-8")
     return out
