@@ -213,16 +213,15 @@ def ambient_occlusion_to_zarr(
     rec.update(shape=list(shape), grid=int(max(shape)), spacing=list(spacing))
     net = None
     if method.family == "dvao":
-        from dvao.infer import _denoiser, resolve_model
-        from dvao.models import model_kind
+        from dvao.infer.denoiser import _denoiser
+        from dvao.models import DENOISER, require_kind
         from dvao.nn.precision import DEFAULT_PRECISION
 
-        path = resolve_model(method.model or "default")
-        if model_kind(path) != "denoiser":
-            raise DvaoError(
-                f"{path}: the paper's network works on one fixed grid, not in bricks; use a "
-                "denoiser model (the default) for AO at the scan's resolution"
-            )
+        path = require_kind(
+            method.model or "default",
+            DENOISER,
+            "AO at the scan's resolution in bricks (the paper's network works on one fixed grid)",
+        )
         if step is not None:
             raise DvaoError("--step does not apply to a learned method")
         net = _denoiser(str(path), device, precision or DEFAULT_PRECISION, runtime)

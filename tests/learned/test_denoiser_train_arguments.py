@@ -80,7 +80,7 @@ def test_init_takes_a_shipped_name_and_a_run_folder_is_a_model(tmp_path, capsys)
     capsys.readouterr()
     rc = main([*args, str(tmp_path / "run2"), "--init", "paper", *common, *model])
     err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1 and "not an AO-denoiser model" in err[0], err
+    assert rc == 2 and len(err) == 1 and "needs an AO-denoiser model" in err[0], err
     assert not (tmp_path / "run2").exists()
     assert resolve_model(tmp_path / "run") == tmp_path / "run" / "best"
     assert resolve_model("denoiser") == shipped_model_dir("denoiser")

@@ -156,14 +156,14 @@ def test_missing_volume_from_a_subprocess(tmp_path):
 
 
 def test_ao_method_lao_renders_with_the_computed_ao(files):
-    import dvao.ao
+    from dvao.infer import ambient_occlusion
     from dvao.volume.io import load_volume
 
     tmp, _ = files
     assert main(_args(tmp, "--ao-method", "lao", "--no-shading")) == 0
     with_lao = read_png(tmp / "out.png")
     volume = load_volume(tmp / "vol.nrrd")
-    ao = dvao.ao.ambient_occlusion(volume, TF, method="lao")
+    ao = ambient_occlusion(volume, TF, "lao").ao
     want = render(
         volume.data,
         volume.spacing,

@@ -72,8 +72,8 @@ def test_boundary_lao_is_the_ground_truth_with_fewer_rays(synthetic_data, traine
             diagonal=gt["diagonal_mm"],
         )
         want = ao_metrics(ao, b["ao"][0, 0].numpy())
-        assert row["lao-16/boundary"]["mse"] == pytest.approx(want["mse"], rel=1e-6, abs=1e-12)
+        assert row["lao-boundary-16"]["mse"] == pytest.approx(want["mse"], rel=1e-6, abs=1e-12)
         # spread light is never darker than the light at the ray's end
-        assert row["lao-16"]["mse"] != row["lao-16/boundary"]["mse"]
+        assert row["lao-16"]["mse"] != row["lao-boundary-16"]["mse"]
     with pytest.raises(DvaoError):
         evaluate(trained, synthetic_data, lao=("lao-16/sideways",), precision="float32")

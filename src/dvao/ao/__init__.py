@@ -3,19 +3,16 @@
 from dvao.ao._slabs import Cancelled
 from dvao.ao.directions import fibonacci_directions, random_directions, ray_directions
 from dvao.ao.lao import LAO_PRESETS, local_ambient_occlusion
-from dvao.ao.methods import AO_METHODS, ambient_occlusion
 from dvao.ao.monte_carlo import monte_carlo_ao, monte_carlo_ao_in_slabs, ray_reach
 from dvao.ao.reference import plain_monte_carlo_ao
 from dvao.ao.settings import GROUND_TRUTH, AOSettings, RayGeometry, ray_geometry
 
 __all__ = [
-    "AO_METHODS",
     "GROUND_TRUTH",
     "LAO_PRESETS",
     "AOSettings",
     "Cancelled",
     "RayGeometry",
-    "ambient_occlusion",
     "fibonacci_directions",
     "local_ambient_occlusion",
     "monte_carlo_ao",

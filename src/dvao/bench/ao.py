@@ -190,7 +190,8 @@ def bench_lao(gt_bone, repeats: int, seed: int, n: int, real: bool) -> dict:
 
                 # LAO proper (spread) is timed with repeats; boundary light once, for quality.
                 timing = measure(run, repeats=repeats if light == "spread" else 1, warmup=0)
-                rows[f"{preset}/{light}"] = {
+                name = preset if light == "spread" else f"lao-boundary-{st.rays}"
+                rows[name] = {  # the method names of dvao.infer.parse_method
                     "timing": timing.to_dict(),
                     **_quality(holder["ao"], gt),
                 }

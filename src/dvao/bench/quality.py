@@ -55,11 +55,13 @@ DEFAULT_METHODS = (
 
 def family(method: str) -> str:
     """The curve a method belongs to in the plot: mc, mc+filter, lao, or the model."""
-    if method.startswith("dvao"):
-        return method
-    base = method.split("-")[0]
-    at = "@" + method.split("@")[1].split("+")[0] if "@" in method else ""
-    return base + at + ("+filter" if method.endswith("+filter") else "")
+    from dvao.infer import parse_method
+
+    m = parse_method(method)
+    if m.family == "dvao":
+        return m.name
+    at = f"@{m.step:g}" if m.step is not None else ""
+    return m.family + at + ("+filter" if m.filter else "")
 
 
 def _grid_volume(volume, grid):

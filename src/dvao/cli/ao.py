@@ -138,8 +138,8 @@ def _method(args: argparse.Namespace):
             raise DvaoError(
                 f"unknown preset {args.preset!r}; choose one of {', '.join(LAO_PRESETS)}"
             )
-        name = name.split("-")[0] + ("-boundary" if "boundary" in name else "")
-        name += "-" + args.preset.split("-")[1]
+        light = "lao-boundary" if name.startswith("lao-boundary") else "lao"
+        name = f"{light}-{LAO_PRESETS[args.preset].rays}"
     method = parse_method(name, args.rays)
     if args.model is not None:
         if method.family != "dvao":
@@ -294,10 +294,9 @@ def _in_bricks(method) -> bool:
     if method.family == "mc":
         return not method.filter
     if method.family == "dvao":
-        from dvao.infer import resolve_model
-        from dvao.models import model_kind
+        from dvao.models import DENOISER, model_kind, resolve_model
 
-        return model_kind(resolve_model(method.model or "default")) == "denoiser"
+        return model_kind(resolve_model(method.model or "default")) == DENOISER
     return False
 
 

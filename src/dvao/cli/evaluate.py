@@ -49,14 +49,14 @@ def run(args: argparse.Namespace) -> int:
     check_dataset_files(args.data)
     if args.threads:
         torch.set_num_threads(args.threads)
-    from dvao.models import model_kind, resolve_model
+    from dvao.models import PAPER, require_kind
 
-    model = resolve_model("paper" if args.model == "default" else args.model)
-    if model_kind(model) == "denoiser":
-        raise DvaoError(
-            f"{model}: an AO denoiser; `dvao evaluate` scores the paper's networks on `dvao "
-            "dataset build` items — score a denoiser with `dvao bench quality`"
-        )
+    model = require_kind(
+        "paper" if args.model == "default" else args.model,
+        PAPER,
+        "`dvao evaluate` (it scores the paper's networks on `dvao dataset build` items; score a "
+        "denoiser with `dvao bench quality`)",
+    )
     result = evaluate(
         model,
         args.data,

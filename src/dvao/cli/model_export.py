@@ -30,9 +30,7 @@ def run_export(args: argparse.Namespace) -> int:
     from dvao.atomic import file_sha256
     from dvao.cli._common import check_outputs
     from dvao.errors import DvaoError
-    from dvao.infer import resolve_model
-    from dvao.models import load_denoiser, model_kind
-    from dvao.models.folder import load_model
+    from dvao.models import DENOISER, load, resolve_model
     from dvao.nn.onnx import export_denoiser, export_paper_network
 
     out = Path(args.onnx)
@@ -42,13 +40,11 @@ def run_export(args: argparse.Namespace) -> int:
     # the graph may go into the model's folder (MODEL/model.onnx); its weights and config not
     files = [path / "model.safetensors", path / "config.json"] if path.is_dir() else [path]
     check_outputs([out], [], models=files)
-    if model_kind(path) == "denoiser":
-        model, _ = load_denoiser(path)
-        error = export_denoiser(model, out, file_sha256(path / "model.safetensors"))
+    loaded = load(path)
+    if loaded.kind == DENOISER:
+        error = export_denoiser(loaded.network, out, file_sha256(path / "model.safetensors"))
     else:
-        model, _, meta = load_model(path)
-        weights = Path(meta["path"])
-        weights = weights if weights.is_file() else path / "model.safetensors"
-        error = export_paper_network(model.eval(), out, file_sha256(weights))
+        weights = loaded.path if loaded.path.is_file() else path / "model.safetensors"
+        error = export_paper_network(loaded.network.eval(), out, file_sha256(weights))
     print(f"wrote {out} (max |diff| against PyTorch {error:.1e})")
     return 0

@@ -27,11 +27,11 @@ def register_info(actions: argparse._SubParsersAction) -> None:
 
 def run_info(args: argparse.Namespace) -> int:
     from dvao.cli._common import print_json
-    from dvao.models import model_kind, resolve_model
+    from dvao.models import DENOISER, model_kind, resolve_model
     from dvao.models.folder import model_info
 
     args.model = resolve_model("default" if args.model is None else args.model)
-    if model_kind(args.model) == "denoiser":
+    if model_kind(args.model) == DENOISER:
         return _denoiser_info(args)
     info = model_info(args.model)
     if args.json:

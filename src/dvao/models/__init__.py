@@ -10,21 +10,20 @@ Each shipped model is a folder beside this file (weights, ``config.json``, ``MOD
 - ``paper/``: the paper's DVAO network (Preclassified U-Net, 64³ crops; ``--method dvao:paper``).
 
 A model is named by one of these names, ``default``, or a path (model folder, training run or
-``.safetensors`` file): :func:`resolve_model`. AO-denoiser folders are written and read here
-(:func:`save_denoiser`, :func:`load_denoiser`); folders of the paper's network by
+``.safetensors`` file): :func:`resolve_model`. :func:`load` loads either kind (:data:`KINDS`:
+the AO denoiser or the paper's network); AO-denoiser folders are written and read here
+(:func:`save_denoiser`, :func:`load_denoiser`), folders of the paper's network by
 :mod:`dvao.models.folder` (``save_model_dir``, ``load_model``, ``model_info``).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from dvao.errors import DvaoError
-
-WEIGHTS_FILE = "model.safetensors"
-"""A model folder's weights (safetensors)."""
-CONFIG_FILE = "config.json"
-"""A model folder's config (JSON); a training run folder's config has the same name."""
+from dvao.models.files import CONFIG_FILE, WEIGHTS_FILE
 
 DEFAULT_MODEL = "denoiser"
 """The shipped model that ``default`` names."""
@@ -71,8 +70,15 @@ MAX_WEIGHTS_BYTES = 256 << 20
 """Refuse model files larger than this (the shipped ones are a few MB)."""
 
 
+DENOISER = "denoiser"
+"""The kind of an AO-denoiser folder (:mod:`dvao.nn.denoiser`)."""
+PAPER = "paper"
+"""The kind of a folder of the paper's network (:mod:`dvao.nn.unet`)."""
+KINDS = (DENOISER, PAPER)
+
+
 def model_kind(path: str | Path) -> str:
-    """``"denoiser"`` for an AO-denoiser folder, else ``"dvao"`` (the paper's network)."""
+    """:data:`DENOISER` for an AO-denoiser folder, else :data:`PAPER` (the paper's network)."""
     import json
 
     cfg = Path(path) / CONFIG_FILE
@@ -81,9 +87,52 @@ def model_kind(path: str | Path) -> str:
             doc = json.loads(cfg.read_text(encoding="utf-8"))
         except (json.JSONDecodeError, UnicodeDecodeError, OSError) as exc:
             raise DvaoError(f"{cfg}: not a readable model config ({exc})") from None
-        if isinstance(doc, dict) and doc.get("kind") == "denoiser":
-            return "denoiser"
-    return "dvao"
+        if isinstance(doc, dict) and doc.get("kind") == DENOISER:
+            return DENOISER
+    return PAPER
+
+
+_KIND_WORDS = {DENOISER: "an AO-denoiser model", PAPER: "a model of the paper's network"}
+
+
+def require_kind(model: str | Path, kind: str, use: str) -> Path:
+    """The folder of ``model`` (:func:`resolve_model`) when it is of ``kind``; else a one-line
+    :class:`DvaoError` saying what it is and that ``use`` needs the other kind."""
+    path = resolve_model(model)
+    found = model_kind(path)
+    if found != kind:
+        raise DvaoError(f"{model}: {_KIND_WORDS[found]}; {use} needs {_KIND_WORDS[kind]}")
+    return path
+
+
+@dataclass(frozen=True)
+class LoadedModel:
+    """A model folder's network, loaded (:func:`load`)."""
+
+    kind: str
+    """:data:`DENOISER` or :data:`PAPER`."""
+    network: Any
+    """The ``torch.nn.Module``, float32, eval mode, on the device it was loaded to."""
+    config: Any
+    """Its architecture: :class:`dvao.nn.denoiser.DenoiserConfig` or :class:`dvao.nn.ModelConfig`."""
+    doc: dict
+    """The folder's ``config.json`` (training facts, scores)."""
+    path: Path
+    """The folder (or, for the paper's network, the weights file) it came from."""
+
+
+def load(model: str | Path, device: str = "cpu") -> LoadedModel:
+    """Load a model of either kind: a shipped name (``default``, ``denoiser``, ``paper``...), a
+    model folder, a training run (its best weights) or a ``.safetensors`` file of the paper's
+    network. Weights come from safetensors only and are checked against the config."""
+    path = resolve_model(model)
+    if model_kind(path) == DENOISER:
+        network, doc = load_denoiser(path, device=device)
+        return LoadedModel(DENOISER, network, network.config, doc, path)
+    from dvao.models.folder import load_model
+
+    network, config, meta = load_model(path, device=device)
+    return LoadedModel(PAPER, network, config, meta, Path(meta["path"]))
 
 
 def save_denoiser(folder: str | Path, model, doc: dict) -> Path:

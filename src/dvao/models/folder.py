@@ -19,7 +19,7 @@ import torch
 
 from dvao.atomic import atomic_write_bytes, atomic_write_text
 from dvao.errors import DvaoError
-from dvao.models import CONFIG_FILE, WEIGHTS_FILE
+from dvao.models.files import CONFIG_FILE, WEIGHTS_FILE
 
 CONFIG_META_KEY = "dvao_model_config"
 """The safetensors metadata key that holds the model config (JSON)."""

@@ -352,11 +352,10 @@ def train_denoiser(
     tune = load_items(tune_dir, *hint)
     check_patch(settings, items)
     if init is not None:
-        from dvao.models import model_kind, resolve_model
+        from dvao.models import DENOISER, require_kind
 
-        init_folder = resolve_model(init)  # a shipped name, a model folder or a run
-        if model_kind(init_folder) != "denoiser":
-            raise DvaoError(f"{init}: not an AO-denoiser model (it is the paper's network)")
+        # a shipped name, a model folder or a run
+        init_folder = require_kind(init, DENOISER, "dvao denoiser train --init")
     run.mkdir(parents=True, exist_ok=True)  # only once the items and the model are known
     step, rng, history, best = 0, np.random.default_rng(settings.seed), [], None
     if init is not None and not (resume and (run / "last.json").exists()):

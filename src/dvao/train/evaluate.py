@@ -2,7 +2,7 @@
 
 For each item: the model's prediction (timed: forward pass only, after one warm-up item) and
 SSIM-2D, SSIM-3D and MSE against the item's ground truth; then LAO with 16 and 32 rays, with
-Hernell's spread light and with the light at the ray's end (``/boundary``), computed on
+Hernell's spread light and with the light at the ray's end (``lao-boundary-K``), computed on
 the item's own grid with the world-space rules of its ground truth (the item's spacing, the original
 volume's unit and diagonal, the ground truth's step, offset and reach; only the ray count and the
 light model differ), scored the same way.
@@ -13,7 +13,6 @@ recorded beside it and matches the dataset; otherwise the split by volume with s
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from pathlib import Path
 from typing import Any
@@ -26,8 +25,8 @@ from dvao.data.manifest import read_manifest
 from dvao.errors import DvaoError
 from dvao.nn.precision import DEFAULT_PRECISION, autocast, resolve_precision
 
-LAO_METHODS = ("lao-16", "lao-32", "lao-16/boundary", "lao-32/boundary")
-"""``lao-K``: Hernell's spread light; ``lao-K/boundary``: light at the ray's end (the ground truth's
+LAO_METHODS = ("lao-16", "lao-32", "lao-boundary-16", "lao-boundary-32")
+"""``lao-K``: Hernell's spread light; ``lao-boundary-K``: light at the ray's end (the ground truth's
 model with K rays, the variant whose numbers track the paper's Table 3, docs/ao.md)."""
 
 
@@ -53,24 +52,20 @@ def evaluation_items(
 def lao_on_item(
     meta: dict[str, Any], intensity: np.ndarray, lut: np.ndarray, method: str
 ) -> np.ndarray:
-    """LAO (``lao-16``, ``lao-32/boundary``, ...) with the item's ground-truth world-space rules."""
-    from dvao.ao import LAO_PRESETS, AOSettings, local_ambient_occlusion
+    """LAO (``lao-16``, ``lao-boundary-32``, any name of :func:`dvao.infer.parse_method` but a
+    learned one) with the item's ground-truth world-space rules."""
+    from dvao.ao import AOSettings
+    from dvao.infer.methods import march_method, parse_method
 
     gt = meta["gt"]
-    name, _, light = method.partition("/")
-    if name not in LAO_PRESETS or light not in ("", "spread", "boundary"):
-        raise DvaoError(f"unknown LAO method {method!r}; use e.g. lao-32 or lao-32/boundary")
-    preset = LAO_PRESETS[name]
+    m = parse_method(method)
     base = AOSettings(**gt["settings"]) if isinstance(gt.get("settings"), dict) else AOSettings()
-    settings = dataclasses.replace(
-        base, rays=preset.rays, directions=preset.directions, seed=preset.seed
-    )
-    return local_ambient_occlusion(
+    return march_method(
+        m,
         intensity,
         lut,
         tuple(meta["spacing"]),
-        settings,
-        light=light or "spread",
+        base,
         unit=gt["unit_mm"],
         diagonal=gt["diagonal_mm"],
     )

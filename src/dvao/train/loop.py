@@ -350,14 +350,10 @@ def _build_run(
 
 def _init_weights(model_config, init: str) -> dict[str, torch.Tensor]:
     """The weights of the exported model ``init``, refused unless its architecture is the run's."""
-    from dvao.models import model_kind, resolve_model
+    from dvao.models import PAPER, require_kind
     from dvao.models.folder import load_model
 
-    path = resolve_model(init)
-    if model_kind(path) != "dvao":
-        raise DvaoError(
-            f"{init}: an AO-denoiser model cannot start a DVAO run (dvao denoiser train)"
-        )
+    path = require_kind(init, PAPER, "dvao train --init (the paper's network)")
     start, start_config, _ = load_model(path)
     if start_config != model_config:
         raise DvaoError(

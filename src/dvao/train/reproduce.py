@@ -753,9 +753,10 @@ def table3(
     """
     import torch
 
-    from dvao.ao import AOSettings, local_ambient_occlusion, monte_carlo_ao
+    from dvao.ao import AOSettings
     from dvao.data.build_item import BuildConfig, VolumeSource, build_item
     from dvao.data.manifest import read_manifest
+    from dvao.infer.methods import march_method, parse_method
     from dvao.metrics import ao_metrics
     from dvao.models.folder import load_model
     from dvao.volume.io import load_volume
@@ -797,16 +798,11 @@ def table3(
     def run_method(method: str, item) -> np.ndarray:
         gt = item.meta["gt"]
         settings = AOSettings.from_dict(gt["settings"])
-        kind, _, k = method.partition("-")
-        settings = settings.replace(rays=int(k))
         args = (item.intensity, item.tf_texture, tuple(gt["spacing"]), settings)
         # On CUDA, LAO and Monte Carlo run there too (the paper timed its CUDA LAO); the ground
         # truth of the items is the CPU kernel's, so the exact-equality check holds on the CPU.
         kw = {"unit": gt["unit_mm"], "diagonal": gt["diagonal_mm"], "device": study.device}
-        if kind == "lao":
-            ao = local_ambient_occlusion(*args, light="spread", **kw)
-        else:
-            ao = monte_carlo_ao(*args, **kw)
+        ao = march_method(parse_method(method), *args, **kw)
         return np.clip(ao, 0.0, 1.0).astype(np.float32)  # as the builder stores its ground truth
 
     def run_dvao(model, item) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""scripts/renovation_check.py: the helpers that need no second tree (comparison, ratios)."""
+"""scripts/identity_check.py: the helpers that need no second tree (comparison, ratios)."""
 
 import importlib.util
 import sys
@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-_PATH = Path(__file__).resolve().parents[1] / "scripts" / "renovation_check.py"
-_spec = importlib.util.spec_from_file_location("renovation_check", _PATH)
+_PATH = Path(__file__).resolve().parents[1] / "scripts" / "identity_check.py"
+_spec = importlib.util.spec_from_file_location("identity_check", _PATH)
 rc = importlib.util.module_from_spec(_spec)
-sys.modules.setdefault("renovation_check", rc)  # dataclasses look their module up there
+sys.modules.setdefault("identity_check", rc)  # dataclasses look their module up there
 _spec.loader.exec_module(rc)
 
 
@@ -55,3 +55,29 @@ def test_random_volume_is_seeded_float32_in_unit_range():
     assert a.dtype == np.float32 and a.shape == (16, 16, 16)
     assert np.array_equal(a, b) and a.min() == 0.0 and a.max() == 1.0
     assert not np.array_equal(a, rc.random_volume(16, seed=1))
+
+
+def test_json_outputs_compare_without_their_timings(tmp_path):
+    a, b, c = tmp_path / "a.json", tmp_path / "b.json", tmp_path / "c.json"
+    a.write_text('{"records": [{"ssim2d": 0.9, "seconds": 1.0}], "machine": {"cpu": "x"}}')
+    b.write_text('{"machine": {"cpu": "y"}, "records": [{"seconds": 2.5, "ssim2d": 0.9}]}')
+    c.write_text('{"records": [{"ssim2d": 0.90000001, "seconds": 1.0}]}')
+    assert rc.compare_arrays(rc.load_output(a), rc.load_output(b))["identical"]
+    assert not rc.compare_arrays(rc.load_output(a), rc.load_output(c))["identical"]
+    assert rc.strip_timing({"warm_seconds": [1], "n": {"median_seconds": 2, "mse": 3}}) == {
+        "n": {"mse": 3}
+    }
+
+
+def test_every_case_writes_into_the_work_folder(tmp_path):
+    cases = rc.identity_cases(tmp_path / "inputs", tmp_path)
+    names = [c.name for c in cases]
+    assert len(names) == len(set(names))
+    assert {"bone/ao-dvao-denoiser", "bone/predict-paper-bf16", "random48/bench-quality"} <= set(
+        names
+    )
+    for case in cases:
+        out = tmp_path / "new" / (case.name + case.suffix)
+        args = case.args_for(out)
+        flag = "--json" if case.suffix == ".json" else "-o"
+        assert args[args.index(flag) + 1] == str(out)

@@ -1,13 +1,11 @@
-"""Renovation check: same outputs and same speed for two source trees, through the CLI only.
+"""Identity check: same outputs and same speed for two source trees, through the CLI only.
 
-Issue 13 ("Done when") asks that the AO and prediction outputs of a fixed set of inputs are
-bit-identical before and after the renovation, and that the benchmark ratios stay within ±10 % in
-one interleaved run. This script checks both for any two checkouts of this repository (``--old``
-and ``--new``), running each as ``python -m dvao.cli.main COMMAND ...`` with that tree's ``src/``
-first on ``PYTHONPATH`` (``dvao.cli.main`` runs as a module in every commit; ``dvao.cli``
-itself only since the renovation). Only the command-line interface is used, so the script does
-not depend on where a module lives in either tree. Both trees run with the interpreter given by
-``--python`` (default: the one running this script) and the same thread counts.
+A refactoring must leave every output as it was. This script checks that for any two checkouts
+of this repository (``--old`` and ``--new``): it runs each as ``python -m dvao.cli.main COMMAND
+...`` with that tree's ``src/`` first on ``PYTHONPATH``, so only the command-line interface is
+used and the script does not depend on where a module lives in either tree. Both trees run with
+the interpreter given by ``--python`` (default: the one running this script) and the same thread
+counts.
 
 Identity part (always). The script writes a fixed set of inputs once into ``WORK/inputs``:
 
@@ -16,36 +14,38 @@ Identity part (always). The script writes a fixed set of inputs once into ``WORK
   ``dvao tf random --seed 7 --format paraview``;
 * ``bone.tif`` and ``bone_tf.json``: the packaged sample (``src/dvao/samples``) copied from the
   old tree (the script notes whether the new tree ships the same bytes);
-* ``paper-model/``: a copy of the paper's network folder from the old tree (``models/paper``,
-  or ``models/default`` in commits that shipped it under that name), given to ``dvao predict`` of
-  both trees as an explicit path, so that both load identical weights.
+* ``models/NAME``: copies of the old tree's shipped model folders (``paper``, ``denoiser``,
+  ``denoiser-c2``), given to both trees as explicit paths, so that both load identical weights.
 
-For each input it computes, with each tree, the 512-ray Monte Carlo ground truth
-(``ao --method mc``), Monte Carlo with 16 and 64 rays (``--rays``), LAO-16 and LAO-32 with spread
-and with boundary light (``--method lao|lao-boundary --preset lao-16|lao-32``), ``dvao predict``
-with the paper model in bf16 and in float32 (both named, as the default differs between trees),
-and a DVR image without AO and with the old tree's ground-truth AO (``dvao render --ao FILE``).
-Outputs are compared as arrays
-(``np.array_equal`` and the sha256 of dtype, shape and bytes); a table is printed and
+For each input it computes, with each tree, ``dvao ao`` by every method family (the 512-ray
+ground truth, Monte Carlo with 16 and 64 rays, at step 1, with the guided filter, LAO with spread
+and with boundary light, the learned AO of both denoisers and of the paper's network), ``dvao
+predict`` with the paper's network in bf16 and float32 and with the denoiser, a DVR image without
+AO and with the old tree's ground-truth AO (``dvao render --ao FILE``), and on the random volume
+``dvao bench quality`` (its quality figures; seconds differ by nature). Arrays are compared
+exactly (``np.array_equal`` and the sha256 of dtype, shape and bytes); a table is printed and
 ``WORK/identity.json`` written. Exit status 1 if any output differs or a command fails.
 
-Timing part (``--timing``). A few representative commands (MC-64, LAO-32, predict with the paper
-model, one render) run old and new interleaved, A B A B ..., one warm-up run of each, then
-``--pairs`` pairs (default 7). Each run is timed as the wall time of ``subprocess.run`` with
+Timing part (``--timing``). A few representative commands (MC-64, LAO-32, the learned AO, one
+render) run old and new interleaved, A B A B ..., one warm-up run of each, then ``--pairs``
+pairs (default 7). Each run is timed as the wall time of ``subprocess.run`` with
 ``time.perf_counter`` (interpreter start, imports and numba cache loads included). Per command
 the report gives the median of the per-pair ratios new/old and their min and max, and passes if
 the median lies within ±10 % (``--tolerance``). ``WORK/timing.json`` records the machine (CPU
 model, cores, load averages before and after), both commit hashes and the command lines. Run it on
 a quiet machine; its exit status is 1 if any command fails the tolerance.
 
+Training part (``--train-data DATASET``): both trees train the paper's network 30 steps on the
+same items and their logs must be equal, bit for bit.
+
 Usage (from the repository root; the old tree as a git worktree outside the repository)::
 
-    git worktree add --detach /tmp/dvao-old bdb266c
+    git worktree add --detach /tmp/dvao-old OLD_COMMIT
     git worktree add --detach /tmp/dvao-new HEAD
-    nice -n 5 .venv/bin/python scripts/renovation_check.py \\
-        --old /tmp/dvao-old --new /tmp/dvao-new --work /tmp/dvao-renovation
-    .venv/bin/python scripts/renovation_check.py --old /tmp/dvao-old --new /tmp/dvao-new \\
-        --work /tmp/dvao-renovation --timing --skip-identity --pairs 7
+    nice -n 5 .venv/bin/python scripts/identity_check.py \\
+        --old /tmp/dvao-old --new /tmp/dvao-new --work /tmp/dvao-identity
+    .venv/bin/python scripts/identity_check.py --old /tmp/dvao-old --new /tmp/dvao-new \\
+        --work /tmp/dvao-identity --timing --skip-identity --pairs 7
 
 ``--new .`` works too, but then the new side is the working tree with whatever is not yet
 committed in ``src/`` (the JSON counts those files, and the script warns); a worktree of a commit
@@ -73,8 +73,7 @@ from pathlib import Path
 import numpy as np
 
 CLI_MODULE = "dvao.cli.main"
-"""The module both trees run: ``python -m dvao.cli.main`` (``dvao.cli`` has no ``__main__`` in
-commits before the renovation)."""
+"""The module both trees run: ``python -m dvao.cli.main``."""
 
 SEED = 20261215
 """Seed of the random input volume."""
@@ -84,27 +83,49 @@ TF_SEED = 7
 
 RENDER_SIZE = ("256", "256")
 
+MODELS = ("paper", "denoiser", "denoiser-c2")
+"""Shipped model folders copied from the old tree and given to both trees by path."""
+
 AO_METHODS: dict[str, list[str]] = {
     "ao-gt-mc512": ["--method", "mc"],
-    "ao-mc16": ["--method", "mc", "--rays", "16"],
-    "ao-mc64": ["--method", "mc", "--rays", "64"],
-    "ao-lao16-spread": ["--method", "lao", "--preset", "lao-16"],
-    "ao-lao32-spread": ["--method", "lao", "--preset", "lao-32"],
-    "ao-lao16-boundary": ["--method", "lao-boundary", "--preset", "lao-16"],
-    "ao-lao32-boundary": ["--method", "lao-boundary", "--preset", "lao-32"],
+    "ao-mc16": ["--method", "mc-16"],
+    "ao-mc64": ["--method", "mc-64"],
+    "ao-mc16-step1": ["--method", "mc-16@1"],
+    "ao-mc8-filter": ["--method", "mc-8+filter"],
+    "ao-lao16-spread": ["--method", "lao-16"],
+    "ao-lao32-spread": ["--method", "lao-32"],
+    "ao-lao16-boundary": ["--method", "lao-boundary-16"],
+    "ao-lao32-boundary": ["--method", "lao", "--preset", "lao-32"],
 }
-"""``dvao ao`` flags that both trees accept (old: ``--method {mc,lao,lao-boundary}``,
-``--preset``, ``--rays``; new: the same flags, parsed into ``mc-N``/``lao-N``/``lao-boundary-N``)."""
+"""``dvao ao`` method flags, Monte Carlo and LAO."""
 
-PREDICT_PRECISIONS = ("bf16", "float32")
+LEARNED_AO: dict[str, tuple[str, list[str]]] = {
+    "ao-dvao-denoiser": ("denoiser", ["--precision", "float32"]),
+    "ao-dvao-denoiser-c2": ("denoiser-c2", ["--precision", "float32"]),
+    "ao-dvao-denoiser-bricks": ("denoiser", ["--precision", "float32", "--brick", "80"]),
+    "ao-dvao-paper": ("paper", ["--precision", "float32"]),
+}
+"""``dvao ao --method dvao:PATH`` with a copied model folder and these flags."""
 
-MODEL_FOLDERS = ("paper", "default")
-"""Where a tree keeps the paper's network: ``models/paper`` (since the AO front door) or
-``models/default`` (before, when it was the shipped default)."""
+PREDICT_CASES: dict[str, tuple[str, str]] = {
+    "predict-paper-bf16": ("paper", "bf16"),
+    "predict-paper-float32": ("paper", "float32"),
+    "predict-denoiser-float32": ("denoiser", "float32"),
+}
+"""``dvao predict --model PATH --precision P``."""
+
+BENCH_METHODS = ("mc-16", "mc-16@1+filter", "lao-16")
+"""Methods of the ``dvao bench quality`` case (plus the copied denoiser by path)."""
+
+TIMING_KEYS = (
+    "seconds", "machine", "created", "started", "finished", "date", "loadavg", "command", "path",
+    "cache",
+)  # fmt: skip
+"""Keys of a JSON output whose values differ by nature (any key containing one of these)."""
 
 
 # ----------------------------------------------------------------------------------------------
-# Helpers without subprocesses (tested in tests/test_renovation_check.py)
+# Helpers without subprocesses (tested in tests/test_identity_check.py)
 
 
 def array_digest(a: np.ndarray) -> str:
@@ -269,7 +290,23 @@ def _tail(text: str, n: int = 400) -> str:
     return text[-n:]
 
 
+def strip_timing(doc):
+    """A JSON document without the values that differ between runs by nature (wall times, the
+    machine, dates, paths of the work folder): keys containing one of :data:`TIMING_KEYS`."""
+    if isinstance(doc, dict):
+        return {
+            k: strip_timing(v)
+            for k, v in doc.items()
+            if not any(t in str(k).lower() for t in TIMING_KEYS)
+        }
+    if isinstance(doc, list):
+        return [strip_timing(v) for v in doc]
+    return doc
+
+
 def load_output(path: Path) -> np.ndarray:
+    """An output as an array: ``.npy`` as stored, ``.png`` as pixels, ``.json`` as the UTF-8
+    bytes of its canonical form (sorted keys) without :func:`strip_timing`'s values."""
     if path.suffix == ".npy":
         return np.load(path, allow_pickle=False)
     if path.suffix == ".png":
@@ -277,6 +314,10 @@ def load_output(path: Path) -> np.ndarray:
 
         with Image.open(path) as im:
             return np.asarray(im)
+    if path.suffix == ".json":
+        doc = strip_timing(json.loads(path.read_text(encoding="utf-8")))
+        text = json.dumps(doc, sort_keys=True, allow_nan=True)
+        return np.frombuffer(text.encode(), np.uint8)
     raise ValueError(f"no reader for {path}")
 
 
@@ -284,12 +325,11 @@ def file_sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def find_model(tree: Tree) -> Path:
-    for name in MODEL_FOLDERS:
-        p = tree.root / "src" / "dvao" / "models" / name
-        if (p / "model.safetensors").is_file() and (p / "config.json").is_file():
-            return p
-    raise SystemExit(f"{tree.label} tree: no paper model under src/dvao/models/{MODEL_FOLDERS}")
+def find_model(tree: Tree, name: str) -> Path:
+    p = tree.root / "src" / "dvao" / "models" / name
+    if not ((p / "model.safetensors").is_file() and (p / "config.json").is_file()):
+        raise SystemExit(f"{tree.label} tree: no model folder src/dvao/models/{name}")
+    return p
 
 
 def prepare_inputs(old: Tree, new: Tree, work: Path, timeout: float) -> dict:
@@ -332,15 +372,14 @@ def prepare_inputs(old: Tree, new: Tree, work: Path, timeout: float) -> dict:
         notes[f"sample {src_name} same bytes in both trees"] = other.is_file() and file_sha256(
             other
         ) == file_sha256(dst)
-    model = inputs / "paper-model"
-    old_model = find_model(old)
-    if not model.exists():
-        shutil.copytree(old_model, model)
-    new_model = find_model(new)
-    notes["paper model copied from"] = str(old_model)
-    notes["paper model weights same bytes in both trees"] = file_sha256(
-        new_model / "model.safetensors"
-    ) == file_sha256(model / "model.safetensors")
+    for name in MODELS:
+        model = inputs / "models" / name
+        old_model, new_model = find_model(old, name), find_model(new, name)
+        if not model.exists():
+            shutil.copytree(old_model, model)
+        notes[f"model {name} weights same bytes in both trees"] = file_sha256(
+            new_model / "model.safetensors"
+        ) == file_sha256(model / "model.safetensors")
     files = {
         p.relative_to(inputs).as_posix(): file_sha256(p)
         for p in sorted(inputs.rglob("*"))
@@ -357,48 +396,63 @@ class Case:
 
 
 def identity_cases(inputs: Path, work: Path) -> list[Case]:
-    model = inputs / "paper-model"
+    models = inputs / "models"
     vols = {
         "random48": (inputs / "random48.npy", inputs / "tf-random.json"),
         "bone": (inputs / "bone.tif", inputs / "bone_tf.json"),
     }
     cases = []
     for vname, (vol, tf) in vols.items():
+        base = [str(vol), "--tf", str(tf)]
         for mname, flags in AO_METHODS.items():
             cases.append(
                 Case(
                     f"{vname}/{mname}",
-                    lambda out, vol=vol, tf=tf, flags=flags: [
+                    lambda out, base=base, flags=flags: [
                         "ao",
-                        str(vol),
-                        "--tf",
-                        str(tf),
+                        *base,
                         *flags,
                         "--no-progress",
                         "-o",
                         str(out),
-                    ],
+                    ],  # fmt: skip
                 )
             )
-        for prec in PREDICT_PRECISIONS:
+        for mname, (model, flags) in LEARNED_AO.items():
+            method = f"dvao:{models / model}"
             cases.append(
                 Case(
-                    f"{vname}/predict-paper-{prec}",
-                    lambda out, vol=vol, tf=tf, prec=prec: [
+                    f"{vname}/{mname}",
+                    lambda out, base=base, method=method, flags=flags: [
+                        "ao",
+                        *base,
+                        "--method",
+                        method,
+                        *flags,
+                        "--no-progress",
+                        "-o",
+                        str(out),
+                    ],  # fmt: skip
+                )
+            )
+        for cname, (model, prec) in PREDICT_CASES.items():
+            path = str(models / model)
+            cases.append(
+                Case(
+                    f"{vname}/{cname}",
+                    lambda out, base=base, path=path, prec=prec: [
                         "predict",
-                        str(vol),
-                        "--tf",
-                        str(tf),
+                        *base,
                         "--model",
-                        str(model),
+                        path,
                         "--precision",
                         prec,
                         "-o",
                         str(out),
-                    ],
+                    ],  # fmt: skip
                 )
             )
-        render = ["render", str(vol), "--tf", str(tf), "--size", *RENDER_SIZE]
+        render = ["render", *base, "--size", *RENDER_SIZE]
         cases.append(
             Case(
                 f"{vname}/render-no-ao",
@@ -416,6 +470,32 @@ def identity_cases(inputs: Path, work: Path) -> list[Case]:
                 ".png",
             )
         )
+    vol, tf = vols["random48"]
+    methods = [*BENCH_METHODS, f"dvao:{models / 'denoiser'}"]
+    cases.append(
+        Case(
+            "random48/bench-quality",
+            lambda out: [
+                "bench",
+                "quality",
+                str(vol),
+                "--tf",
+                str(tf),
+                "--grid",
+                "48",
+                "--methods",
+                *methods,
+                "--repeats",
+                "1",
+                "--precision",
+                "float32",
+                "--quiet",
+                "--json",
+                str(out),
+            ],  # fmt: skip
+            ".json",
+        )
+    )
     return cases
 
 
@@ -461,42 +541,29 @@ def timing_commands(inputs: Path, work: Path, volume: str) -> dict[str, object]:
         "random48": (inputs / "random48.npy", inputs / "tf-random.json"),
     }
     vol, tf = vols[volume]
-    model = inputs / "paper-model"
-    base = [str(vol), "--tf", str(tf)]
+    denoiser = f"dvao:{inputs / 'models' / 'denoiser'}"
+    base = [str(vol), "--tf", str(tf), "--no-progress"]
     return {
-        "ao-mc64": lambda out: [
+        "ao-mc64": lambda out: ["ao", *base, "--method", "mc-64", "-o", str(out)],
+        "ao-lao32-spread": lambda out: ["ao", *base, "--method", "lao-32", "-o", str(out)],
+        "ao-dvao-denoiser": lambda out: [
             "ao",
             *base,
             "--method",
-            "mc",
-            "--rays",
-            "64",
-            "--no-progress",
-            "-o",
-            str(out),
-        ],  # fmt: skip
-        "ao-lao32-spread": lambda out: [
-            "ao",
-            *base,
-            "--method",
-            "lao",
-            "--preset",
-            "lao-32",
-            "--no-progress",
-            "-o",
-            str(out),
-        ],  # fmt: skip
-        "predict-paper-bf16": lambda out: [
-            "predict",
-            *base,
-            "--model",
-            str(model),
+            denoiser,
             "--precision",
-            "bf16",
+            "float32",
             "-o",
             str(out),
         ],  # fmt: skip
-        "render-no-ao-512": lambda out: ["render", *base, "-o", str(out.with_suffix(".png"))],
+        "render-no-ao-512": lambda out: [
+            "render",
+            str(vol),
+            "--tf",
+            str(tf),
+            "-o",
+            str(out.with_suffix(".png")),
+        ],  # fmt: skip
     }
 
 
@@ -590,14 +657,8 @@ def timing_table(results: dict) -> str:
 TRAIN_ARGS = [
     "--injection", "preclassified", "--loss", "dssim2d+mse", "--filters", "8", "--steps", "30",
     "--val-every", "15", "--val-items", "4", "--threads", "1", "--seed", "0", "--no-progress",
+    "--precision", "float32",
 ]  # fmt: skip
-
-
-def bf16_flag(tree: Tree) -> list[str]:
-    """bf16 training in the tree's own words: ``--precision bf16``, or ``--amp bf16`` in trees
-    from before the precision vocabulary (``dvao.nn.precision``)."""
-    cli = (tree.root / "src" / "dvao" / "cli" / "train.py").read_text()
-    return ["--precision", "bf16"] if '"--precision"' in cli else ["--amp", "bf16"]
 
 
 def run_training(old: Tree, new: Tree, data: Path, work: Path, timeout: float) -> dict:
@@ -607,7 +668,7 @@ def run_training(old: Tree, new: Tree, data: Path, work: Path, timeout: float) -
     for tree in (old, new):
         out = work / f"train-{tree.label}"
         shutil.rmtree(out, ignore_errors=True)
-        args = ["train", "--data", str(data), "--out", str(out), *TRAIN_ARGS, *bf16_flag(tree)]
+        args = ["train", "--data", str(data), "--out", str(out), *TRAIN_ARGS]
         r = tree.run(args, work, timeout)
         if r.returncode != 0:
             raise SystemExit(f"{tree.label} tree: dvao train failed: {_tail(r.stderr)}")
@@ -619,7 +680,7 @@ def run_training(old: Tree, new: Tree, data: Path, work: Path, timeout: float) -
     a, b = logs["old"], logs["new"]
     return {
         "data": str(data),
-        "args": [*TRAIN_ARGS, *bf16_flag(new)],
+        "args": TRAIN_ARGS,
         "entries": [len(a), len(b)],
         "identical": a == b,
         "losses": [e["loss"] for e in b if "loss" in e],
@@ -629,8 +690,8 @@ def run_training(old: Tree, new: Tree, data: Path, work: Path, timeout: float) -
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--old", required=True, type=Path, help="checkout before the renovation")
-    p.add_argument("--new", required=True, type=Path, help="checkout after the renovation")
+    p.add_argument("--old", required=True, type=Path, help="checkout before the change")
+    p.add_argument("--new", required=True, type=Path, help="checkout after the change")
     p.add_argument("--work", required=True, type=Path, help="folder for inputs, outputs, JSON")
     p.add_argument("--python", default=sys.executable, help="interpreter for both trees")
     p.add_argument(

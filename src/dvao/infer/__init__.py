@@ -1,0 +1,194 @@
+"""Orchestration of AO: one front door for every method (:func:`ambient_occlusion`), and the
+learned models behind it.
+
+- :mod:`dvao.infer.methods`: the method names (:func:`parse_method`) and what they mean;
+- :mod:`dvao.infer.paper`: the paper's network (:class:`Predictor`);
+- :mod:`dvao.infer.denoiser`: the AO denoiser (:class:`Denoiser`);
+- :mod:`dvao.infer.auto`: ``--method auto`` from the committed benchmark (:func:`choose_method`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dvao.errors import DvaoError
+from dvao.infer.auto import AUTO_MIN_SSIM, FRONT_FILE, choose_method
+from dvao.infer.denoiser import DEFAULT_BRICK, Denoiser, _denoiser, check_brick
+from dvao.infer.methods import (
+    MAX_WORK,
+    METHOD_HELP,
+    Method,
+    check_work,
+    march_method,
+    parse_method,
+    resolve_device,
+    settings_for,
+)
+from dvao.infer.paper import Prediction, Predictor, _predictor
+from dvao.models import resolve_model
+from dvao.nn.precision import DEFAULT_PRECISION, PRECISIONS
+from dvao.tf import TEXELS, TransferFunction
+from dvao.volume import Volume, normalization_of
+
+__all__ = [
+    "AOResult",
+    "AUTO_MIN_SSIM",
+    "DEFAULT_BRICK",
+    "DEFAULT_PRECISION",
+    "FRONT_FILE",
+    "MAX_WORK",
+    "METHOD_HELP",
+    "PRECISIONS",
+    "Denoiser",
+    "Method",
+    "Prediction",
+    "Predictor",
+    "ambient_occlusion",
+    "check_brick",
+    "check_work",
+    "choose_method",
+    "march_method",
+    "parse_method",
+    "resolve_device",
+    "resolve_model",
+    "settings_for",
+]
+
+
+@dataclass
+class AOResult:
+    """An AO volume on the input's grid with the record of how it was made."""
+
+    ao: np.ndarray
+    """float32 ``[z, y, x]`` in ``[0, 1]``, 1 = unoccluded."""
+    record: dict[str, Any]
+    """``method``, ``rays``, ``device``, ``shape``, ``grid``, ``seconds`` (all compute from the
+    loaded volume and TF to the AO on the volume's grid; no file I/O, no model loading),
+    ``settings`` and, for learned methods, ``model`` and ``precision``."""
+
+
+def ambient_occlusion(
+    volume: Volume,
+    tf: TransferFunction,
+    method: str | Method = "mc",
+    *,
+    rays: int | None = None,
+    step: float | None = None,
+    device: str = "cpu",
+    precision: str = DEFAULT_PRECISION,
+    progress=False,
+    cancel=None,
+    unit: float | None = None,
+    diagonal: float | None = None,
+    brick: int = DEFAULT_BRICK,
+    engine: str = "local",
+    address: str | None = None,
+    allow_slow: bool = False,
+    runtime: str = "torch",
+) -> AOResult:
+    """AO of a normalised ``volume`` under a normalised-space ``tf`` by any method.
+
+    ``unit`` and ``diagonal`` (mm) let Monte Carlo and LAO on a reduced grid keep the world
+    units of the volume it was reduced from (:func:`dvao.ao.ray_geometry`); learned methods
+    always work on the grid they are given, as a scan in its own right. ``brick``: the largest brick edge
+    (voxels, halo included) of the denoiser's network (:meth:`Denoiser.__call__`): memory is
+    one brick's, the result the same; ``allow_slow``: Monte Carlo and LAO above
+    :data:`MAX_WORK` samples run instead of being refused (:func:`check_work`); ``engine="dask"`` runs those bricks on the Dask
+    scheduler at ``address`` (:meth:`Denoiser.__call__`). ``runtime``: where the denoiser's
+    network runs (:data:`dvao.nn.onnx.RUNTIMES`: PyTorch, or onnxruntime on the model's exported
+    ``model.onnx``, the same result to :data:`dvao.nn.onnx.EXPORT_TOLERANCE`).
+
+    >>> import numpy as np
+    >>> from dvao.volume import Volume, normalize
+    >>> from dvao.tf import preset
+    >>> v = normalize(Volume(np.random.default_rng(0).random((16, 16, 16), np.float32)))
+    >>> r = ambient_occlusion(v, preset("ramp"), "mc-8")
+    >>> r.ao.shape, r.record["method"], r.record["rays"]
+    ((16, 16, 16), 'mc-8', 8)
+    """
+    chosen = None
+    if method == "auto":
+        method, chosen = choose_method(volume.shape)
+    m = parse_method(method, rays) if not isinstance(method, Method) else method
+    normalization_of(volume)
+    record: dict[str, Any] = {
+        "method": m.name,
+        "rays": m.rays,
+        "device": device,
+        "shape": list(volume.shape),
+        "grid": int(max(volume.shape)),
+    }
+    if chosen is not None:
+        record["auto"] = chosen
+    if engine not in ("local", "dask"):
+        raise DvaoError(f"unknown engine {engine!r}; use local or dask")
+    if m.family == "dvao":
+        if step is not None:
+            raise DvaoError("--step does not apply to a learned method")
+        path = resolve_model(m.model or "default")
+        from dvao.models import DENOISER, model_kind
+
+        kind = model_kind(path)
+        if kind == DENOISER:
+            net = _denoiser(str(path), device, precision, runtime)
+            t0 = time.perf_counter()
+            ao = net(
+                volume,
+                tf,
+                progress=progress,
+                cancel=cancel,
+                brick=brick,
+                engine=engine,
+                address=address,
+            )
+            seconds = time.perf_counter() - t0
+            record.update(rays=net.hint_rays, model_config=net.model.config.to_dict())
+            record["runtime"] = net.runtime
+        else:
+            if runtime != "torch":
+                raise DvaoError(f"the {runtime} runtime runs the AO denoiser; {path} is {kind}")
+            if engine != "local":
+                raise DvaoError("the dask engine runs the denoiser's bricks; use it with dvao")
+            pred = net = _predictor(str(path), device, precision)
+            t0 = time.perf_counter()
+            p = pred.predict(volume, tf)
+            seconds = time.perf_counter() - t0
+            ao = p.ao
+            record.update(grid=pred.size, network_seconds=p.seconds, box=p.box)
+            record.update(model_config=pred.config.to_dict(), injection=pred.config.injection)
+        record.update(model=str(path), kind=kind, precision=net.precision, seconds=seconds)
+        return AOResult(ao, record)
+    if runtime != "torch":
+        raise DvaoError(f"the {runtime} runtime runs learned methods; {m.name} is not one")
+    if engine != "local":
+        raise DvaoError("the dask engine runs the learned AO's bricks; use it with dvao")
+
+    settings = settings_for(m, step)
+    _, warning = check_work(
+        volume.shape,
+        volume.spacing,
+        settings,
+        unit=unit,
+        diagonal=diagonal,
+        allow_slow=allow_slow,
+        explicit_step=step is not None or m.step is not None,
+    )
+    if warning is not None:
+        import warnings
+
+        warnings.warn(warning, stacklevel=2)
+    t0 = time.perf_counter()
+    lut = tf.lookup_table(TEXELS)
+    kw = dict(device=device, progress=progress, cancel=cancel, unit=unit, diagonal=diagonal)
+    ao = march_method(m, volume.data, lut, volume.spacing, settings, **kw)
+    if m.filter:
+        from dvao.ao.filter import fitted_parameters
+
+        radius, eps = fitted_parameters(m.rays)
+        record["filter"] = {"kind": "guided", "radius": radius, "eps": eps, "guide": "opacity"}
+    record.update(seconds=time.perf_counter() - t0, settings=settings.to_dict())
+    return AOResult(ao, record)
