@@ -30,8 +30,8 @@ train)
     --max-minutes "${MINUTES:-100}" --no-progress --json
   ;;
 export)
-  # The same export and scoring as every paper-network model so far (scripts/export_default_model.sh).
-  OUT=${2:-src/dvao/models/paper} exec scripts/export_default_model.sh "$DATA" "$RUN"
+  # The same export and scoring as every paper-network model so far (scripts/export_paper_model.sh).
+  OUT=${2:-src/dvao/models/paper} exec scripts/export_paper_model.sh "$DATA" "$RUN"
   ;;
 *)
   echo "usage: $0 dataset|train|export [OUT]" >&2

@@ -11,7 +11,7 @@ The coarse estimate keeps the ground truth's world (``docs/ao.md``, "Other resol
 
 - **Averaged, then classified.** Each ``f³`` block of voxels becomes the opacity of its mean
   intensity, ``lut(mean(intensity))``, and the rays interpolate that coarse opacity (an identity
-  table). Of four ways measured on training items (``scripts/coarse_hint_study.py``,
+  table). Of four ways measured on training items (``docs/research/coarse_hint_study.py``,
   ``docs/scale.md``), this one was nearest the ground truth: classifying first and averaging the
   opacity made the hint darker, classifying the interpolated coarse intensity at each sample made
   it brighter, and their blend was in between but further off.

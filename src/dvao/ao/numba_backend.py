@@ -56,7 +56,8 @@ _CACHE = not os.environ.get("DVAO_NO_AVX512")
 """Numba's cache does not see the build choice of :mod:`dvao.ao._simd`; the override compiles afresh."""
 
 SLAB_SAMPLES = 1e9
-"""Nominal samples per chunk of row groups (~0.1–0.4 s on two cores), so ``cancel`` is checked often."""
+"""Nominal samples per chunk of row groups (a fraction of a second at the kernel's rate,
+BENCHMARKS.md), so ``cancel`` is checked often."""
 GROUPS_PER_CHUNK = 256
 """At most this many row groups per chunk: bounds the per-group work buffers (~48·X bytes each)."""
 

@@ -1,6 +1,6 @@
 """Benchmarks of the AO engine: ground-truth speed, plain-vs-fast ratio, LAO quality, convergence.
 
-Run (heavy: minutes on two cores)::
+Run (heavy: several minutes)::
 
     flock /tmp/dvao-heavy.lock python -m dvao.bench.ao --json bench-ao.json --plot docs/convergence.png
 

@@ -272,7 +272,7 @@ def build_items(
                 write_item(out / name, item)
                 written += 1
                 log(f"{name}: grid {grid} {item['meta']['shape']} {time.perf_counter() - t0:.1f} s")
-            # Items of this volume built before HINTS grew (by any plan) get the hints they lack.
+            # Items of this volume that lack a hint of HINTS (built by any plan) get it.
             for path in before:
                 if not path.name.startswith(f"{src.name.split('.')[0]}-{sha[:10]}-"):
                     continue

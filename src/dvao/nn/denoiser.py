@@ -59,7 +59,7 @@ class DenoiserConfig:
     hint_step: float = 0.5
     """Ray-marching step of that estimate (AO units; the ground truth's is 0.5). A step of 1 with
     twice the rays costs what 0.5 costs and is the better estimate: its error is a smooth bias,
-    which the network corrects, where fewer rays leave noise (``scripts/hint_step_study.py``)."""
+    which the network corrects, where fewer rays leave noise (``docs/research/hint_step_study.py``)."""
     hint_coarsen: int = 1
     """The hint is marched on a grid this many times coarser along each axis (1, 2 or 4) and read
     back trilinearly (:mod:`dvao.ao.coarse`): ``f⁴`` times fewer samples; ``hint_step`` is then
@@ -352,7 +352,7 @@ def correction_ratio(ao, hint, rays: int, opacity) -> float:
     at least half a ray's step), both over the TF's box (the voxels the TF makes visible, :func:`dvao.tf.opacity_bounding_box`).
 
     A diagnostic, not a confidence: on the pinned validation set it does not rank the items the
-    network gets wrong (docs/learned-ao.md §6.2, ``scripts/denoiser_confidence.py``, which
+    network gets wrong (docs/learned-ao.md §6.2, ``docs/research/denoiser_confidence.py``, which
     computes it from the learned AO and ``mc-16@1``, the denoiser's hint bit for bit). NaN for a
     transparent TF (nothing to correct). NumPy arrays in, a float out."""
     import numpy as np

@@ -9,7 +9,7 @@ built-in sample at the model's grid and a few TFs, per k: the network's mean AO,
 truth's (Monte Carlo, ``--rays``) and the AO denoiser's (which is told a Monte Carlo hint and so
 sees the level).
 
-    python scripts/level_invariance.py [--model paper] [--rays 64] [--json OUT.json]
+    python docs/research/level_invariance.py [--model paper] [--rays 64] [--json OUT.json]
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Pictures of the learned AO's best and worst validation items (for docs/learned-ao.md).
 
-    .venv/bin/python scripts/learned_ao_cases.py docs/benchmarks/quality.json ../shared/data 128 \
+    .venv/bin/python docs/research/learned_ao_cases.py docs/benchmarks/quality.json ../shared/data 128 \
         docs/learned-ao-cases.png
 
 Picks, among the benchmark's `dvao` records at the grid, the items with the lowest and highest
@@ -33,7 +33,7 @@ bench, data, grid, out = (
     sys.argv[3],
     sys.argv[4],
 )
-vset = json.loads((Path(__file__).parents[1] / "docs/benchmarks/validation.json").read_text())
+vset = json.loads((Path(__file__).parents[2] / "docs/benchmarks/validation.json").read_text())
 tfs = {(v["name"], t["name"]): (v["path"], t["tf"]) for v in vset["volumes"] for t in v["tfs"]}
 recs = sorted(
     (r for r in bench["records"] if r["method"] == "dvao" and str(r["grid"]) == grid),

@@ -5,7 +5,7 @@ Carlo AO with ``rays`` Fibonacci rays at step ``step`` (voxels; the ground truth
 opacity corrected for the step) and score it against the item's 512-ray ground truth. Prints one
 line per setting: mean SSIM-2D, mean MSE, median seconds (one warm call per item).
 
-    python scripts/hint_step_study.py data-build/denoise/tune --settings 8:0.5 16:1 32:2
+    python docs/research/hint_step_study.py data-build/denoise/tune --settings 8:0.5 16:1 32:2
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """How the paper's network (the shipped `dvao:paper`) fails: error against AO reach in its grid's
 voxels and against crop anisotropy, on the pinned validation set at one grid.
 
-    .venv/bin/python scripts/diagnose_paper_model.py docs/benchmarks/quality.json ../shared/data 128
+    .venv/bin/python docs/research/diagnose_paper_model.py docs/benchmarks/quality.json ../shared/data 128
 
 For every (volume, TF) record of `dvao:paper` in the benchmark JSON: the crop box the network
 sees (the TF's non-transparent box), resized to 64³; the AO reach (10 % of the grid's diagonal)
@@ -26,7 +26,7 @@ from dvao.volume import load_volume
 from dvao.volume.grid import resample_to_grid
 
 bench, data, grid = json.loads(Path(sys.argv[1]).read_text()), Path(sys.argv[2]), sys.argv[3]
-vset = json.loads((Path(__file__).parents[1] / "docs/benchmarks/validation.json").read_text())
+vset = json.loads((Path(__file__).parents[2] / "docs/benchmarks/validation.json").read_text())
 tfs = {(v["name"], t["name"]): (v["path"], t["tf"]) for v in vset["volumes"] for t in v["tfs"]}
 rows = []
 for r in bench["records"]:

@@ -3,7 +3,7 @@
 # behind every shipped `paper` model; `scripts/train_paper_model.sh export` calls it with
 # OUT=src/dvao/models/paper). OUT defaults to a folder of the run, so that a rerun does not
 # replace the shipped model.
-#     scripts/export_default_model.sh [DATA] [RUN]
+#     scripts/export_paper_model.sh [DATA] [RUN]
 # 1. best validation weights → float16 OUT (+ config.json, curves.csv/png);
 # 2. dvao evaluate on the recorded validation items: model, LAO-16 and LAO-32, each with spread and
 #    with boundary light (one torch and one numba thread, so that the times compare);

@@ -4,7 +4,7 @@ SSIM-2D, its hint's (MC-16@1) and MC-64's, against the cached 512-ray ground tru
 (``dvao bench quality``'s items, scores and cache); then Spearman's ρ between the ratio and
 (a) the SSIM-2D loss ``1 − SSIM-2D``, (b) the shortfall against the hint, (c) against MC-64.
 
-    python scripts/denoiser_confidence.py --data ../shared/data --grid 128 \\
+    python docs/research/denoiser_confidence.py --data ../shared/data --grid 128 \\
         --cache data-build/gt-cache --json docs/benchmarks/denoiser-confidence.json
 """
 

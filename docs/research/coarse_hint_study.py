@@ -1,7 +1,7 @@
 """How a hint marched on a 2× coarser grid differs from the ground truth, for four ways of making
 the coarse grid and a first-sample offset (the design choices of ``dvao.ao.coarse``).
 
-    python scripts/coarse_hint_study.py data-build/denoise/train \\
+    python docs/research/coarse_hint_study.py data-build/denoise/train \\
         --match bone_ fibers_ LIDC2 heptane T1- stent carotid --offsets 1.5 2.5 \\
         --json docs/benchmarks/coarse-hint-study.json
 

@@ -1,7 +1,7 @@
 """Would the paper's network follow the AO level if it were told the opacity's level? A probe on
 the shipped model's own features.
 
-The paper network's features are blind to the opacity's scale (``scripts/level_invariance.py``).
+The paper network's features are blind to the opacity's scale (``docs/research/level_invariance.py``).
 This keeps the whole trained network and refits only its head, the 1×1×1 convolution before the
 sigmoid, on the training items of its own split: (a) the head as trained, (b) the head refitted
 on the same features, (c) the head refitted with two more inputs per volume, the mean opacity and
@@ -10,7 +10,7 @@ correlation of the predicted mean AO on the true one (``scripts/reproduction_bri
 measure) and the MSE. (b) against (a) is what refitting alone gives; (c) against (b) is what the
 level gives.
 
-    python scripts/level_head_probe.py runs/paper64 [--model paper] [--json OUT.json]
+    python docs/research/level_head_probe.py runs/paper64 [--model paper] [--json OUT.json]
 """
 
 from __future__ import annotations
