@@ -14,6 +14,8 @@ import pytest
 
 from dvao.data.item import read_item
 from dvao.errors import DvaoError
+from dvao.nn.config import INJECTIONS
+from dvao.paper import PAPER_TABLE1
 from dvao.train import reproduce as r
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -102,7 +104,7 @@ def done(tmp_path_factory):
 def test_kendall_tau_of_identical_and_reversed_rankings():
     assert r.kendall_tau([1, 2, 3, 4], [10, 20, 30, 40]) == pytest.approx(1.0)
     assert r.kendall_tau([1, 2, 3, 4], [4, 3, 2, 1]) == pytest.approx(-1.0)
-    paper = [r.PAPER_TABLE1["dssim2d+mse"][s][0] for s in r.INJECTIONS]
+    paper = [PAPER_TABLE1["dssim2d+mse"][s][0] for s in INJECTIONS]
     assert r.kendall_tau(paper, paper) == pytest.approx(1.0)
     with pytest.raises(DvaoError):
         r.kendall_tau([1], [1])
@@ -110,7 +112,7 @@ def test_kendall_tau_of_identical_and_reversed_rankings():
 
 def test_rank_agreement_per_seed_against_the_paper():
     loss = "dssim2d"
-    paper = {s: v[0] for s, v in r.PAPER_TABLE1[loss].items()}
+    paper = {s: v[0] for s, v in PAPER_TABLE1[loss].items()}
     ordered = sorted(paper, key=paper.get)
     cells = {
         loss: {

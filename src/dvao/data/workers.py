@@ -15,8 +15,14 @@ _CACHE: dict[str, Any] = {}
 
 def set_worker_threads(threads: int) -> None:
     """Limit numba and torch threads in a worker process (call before heavy work starts)."""
+    import sys
+
     threads = max(1, int(threads))
-    os.environ["NUMBA_NUM_THREADS"] = str(threads)
+    if "numba" not in sys.modules:
+        # Sizes the pool when numba starts. Once numba is imported the variable must stay as it
+        # is: numba re-reads it before each compilation and refuses a change after its threads
+        # have started; set_num_threads below does the limiting then.
+        os.environ["NUMBA_NUM_THREADS"] = str(threads)
     os.environ["OMP_NUM_THREADS"] = str(threads)
     try:
         import numba
