@@ -40,7 +40,13 @@ recs = sorted(
     key=lambda r: r["ssim2d"],
 )
 picks = [("worst", recs[0]), ("second worst", recs[1]), ("best", recs[-1])]
-cols = ["ground truth (512 rays)", "MC-16@1 (the hint)", "learned (dvao)", "MC-64", "|dvao − GT| × 5"]
+cols = [
+    "ground truth (512 rays)",
+    "MC-16@1 (the hint)",
+    "learned (dvao)",
+    "MC-64",
+    "|dvao − GT| × 5",
+]
 fig, axes = plt.subplots(len(picks), len(cols), figsize=(3 * len(cols), 3.1 * len(picks)))
 for row, (what, r) in zip(axes, picks):
     path, doc = tfs[(r["volume"], r["tf"])]
