@@ -8,7 +8,8 @@ truth on the same grid, in the default precision (auto: bf16 on a CPU with AMX, 
 elsewhere). Measured when the models were shipped: default 0.988 (its MC-16@1 hint 0.931),
 denoiser-mc8 0.982 (its MC-8 hint 0.885), denoiser-c2 0.972 (its coarse MC-32@1 hint 0.938; a
 model for large grids, whose 24³ hint at this grid is its hardest case); the floors leave room for thread counts and bf16
-rounding but sit far above the hints.
+rounding but sit far above the hints. The paper's network (no hint) scores 0.924 there, above
+8-ray Monte Carlo (0.885) and LAO-16 (0.767); its floor keeps it above both.
 """
 
 from __future__ import annotations
@@ -71,3 +72,12 @@ def test_the_default_model_is_the_mc16_step1_denoiser():
     rec = ambient_occlusion(v, read_tf(SAMPLE_TF), "dvao").record
     assert rec["kind"] == "denoiser" and rec["rays"] == 16
     assert rec["model_config"]["hint_step"] == 1.0
+
+
+@pytest.mark.isa
+def test_the_paper_network_stays_above_few_ray_baselines(demo):
+    v, tf, gt = demo
+    learned = ao_metrics(ambient_occlusion(v, tf, "dvao:paper").ao, gt)
+    mc8 = ao_metrics(ambient_occlusion(v, tf, "mc-8").ao, gt)
+    assert learned["ssim2d"] >= 0.90, learned
+    assert learned["ssim2d"] >= mc8["ssim2d"] + 0.02, (learned, mc8)
