@@ -257,13 +257,9 @@ def events_until(c: Client, job: int, timeout: float = 60.0):
 
 def _library_ao(sess, method: str, tf):
     """The AO the library computes for the session's AO grid (the reference for the server's)."""
-    import dvao.ao as engine
+    from dvao.infer import ambient_occlusion
 
-    if method == "lao":
-        return engine.ambient_occlusion(
-            sess.ao_volume, tf, method="lao", settings=engine.LAO_PRESETS["lao-32"]
-        )
-    return engine.ambient_occlusion(sess.ao_volume, tf, method="mc")
+    return ambient_occlusion(sess.ao_volume, tf, "lao-32" if method == "lao" else "mc").ao
 
 
 def _fast_method(c: Client) -> str:
