@@ -103,21 +103,7 @@ def plain_monte_carlo_ao(
 
     Same arguments and result as :func:`dvao.ao.monte_carlo_ao`.
     """
-    intensity, lut = check_inputs(intensity, lut)
-    geo = ray_geometry(intensity.shape, spacing, settings, unit, diagonal)
-    dirs = np.ascontiguousarray(ray_directions(settings), dtype=np.float64)
-    return _plain_kernel(
-        intensity,
-        corrected_lut(lut, settings),
-        dirs,
-        np.array(geo.world_spacing),
-        np.array(geo.box),
-        geo.offset,
-        geo.step,
-        geo.samples,
-        float(settings.early_stop),
-        False,
-    )
+    return _plain(intensity, lut, spacing, settings, False, unit, diagonal)
 
 
 def plain_local_ambient_occlusion(
@@ -131,6 +117,10 @@ def plain_local_ambient_occlusion(
     diagonal: float | None = None,
 ) -> np.ndarray:
     """LAO one ray at a time: ray value = mean of the M transmittances (spread) or the last one."""
+    return _plain(intensity, lut, spacing, settings, light == "spread", unit, diagonal)
+
+
+def _plain(intensity, lut, spacing, settings, spread, unit, diagonal) -> np.ndarray:
     intensity, lut = check_inputs(intensity, lut)
     geo = ray_geometry(intensity.shape, spacing, settings, unit, diagonal)
     dirs = np.ascontiguousarray(ray_directions(settings), dtype=np.float64)
@@ -144,5 +134,5 @@ def plain_local_ambient_occlusion(
         geo.step,
         geo.samples,
         float(settings.early_stop),
-        light == "spread",
+        spread,
     )
