@@ -38,6 +38,19 @@ def srv():
     s.server_close()
 
 
+def connections(s: server.ViewerServer) -> list:
+    """The server's open connections (uvicorn's protocol objects)."""
+    return list(s._uvicorn.server_state.connections)
+
+
+def wait_until(condition, seconds: float = 10.0) -> None:
+    """Return as soon as ``condition()`` holds; fail after ``seconds``."""
+    deadline = time.monotonic() + seconds
+    while not condition():
+        assert time.monotonic() < deadline, "the server never reached the awaited state"
+        time.sleep(0.01)
+
+
 def host_of(s: server.ViewerServer) -> str:
     host, port = s.server_address[:2]
     return f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
@@ -370,7 +383,7 @@ def test_idle_sockets_never_lock_a_user_out():
     srv = start(idle_timeout=30)
     try:
         held = [connect(srv) for _ in range(66)]
-        time.sleep(0.3)
+        wait_until(lambda: len(connections(srv)) >= 64)  # the bound: the rest made room already
         status, _, body = get(srv, "/api/health")
         assert status == 200 and json.loads(body) == {"status": "ok"}
         assert closed_within(held[0], 2.0)  # the oldest idle sockets made room
@@ -394,14 +407,14 @@ def test_open_connections_are_bounded_when_all_are_busy():
         for s in held:
             poll = "/api/ao/events?after=0&timeout=3"
             s.sendall(raw_request("GET", poll, host_of(srv), headers={"Connection": "close"}))
-        time.sleep(0.5)
+        wait_until(lambda: len(connections(srv)) == 4 and all(c._busy() for c in connections(srv)))
         with connect(srv) as extra:  # answered at once, before it sends anything (no reset)
             data = read_all(extra, 3.0)
             assert statuses(data) == [503] and b"too many open connections" in data, data
         for s in held:  # the long-polls were answered in full
             assert statuses(read_all(s, 6.0)) == [200]
             s.close()
-        time.sleep(0.3)
+        wait_until(lambda: len(connections(srv)) < 4)
         assert get(srv, "/api/health")[0] == 200
     finally:
         srv.shutdown()

@@ -306,7 +306,6 @@ def test_a_new_edit_cancels_a_running_ground_truth(tmp_path):
             _, reply = c.json("GET", "/api/ao/events?after=0&timeout=1")
             if any(e["job"] == first["job"] and e["state"] == "running" for e in reply["events"]):
                 break
-        time.sleep(0.3)
         t0 = time.monotonic()
         c.json("POST", "/api/ao", {"tf": TF, "method": "none"})
         events = events_until(c, first["job"])
