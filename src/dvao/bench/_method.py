@@ -40,14 +40,9 @@ def measure(
 
 
 def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
+    from dvao.nn.precision import cpu_facts
+
+    return cpu_facts()["cpu_model"] or platform.processor() or platform.machine()
 
 
 def machine_info() -> dict[str, Any]:

@@ -82,7 +82,7 @@ def run(volumes: list[str], size: int, rays: int, tfs: int, seed: int) -> list[d
 
 
 def main(argv=None) -> int:
-    from dvao.bench.train import machine
+    from dvao.bench._method import machine_info
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("volumes", nargs="+", help="volume paths; append :LO,HI for a window")
@@ -97,7 +97,7 @@ def main(argv=None) -> int:
     rows = run(args.volumes, args.size, args.rays, args.tfs, args.seed)
     doc = {
         "benchmark": "dataset-resolution-shortcut",
-        "machine": machine(),
+        "machine": machine_info(),
         "numba_threads": numba.get_num_threads(),
         "command": "python -m dvao.bench.dataset "
         + " ".join(argv if argv is not None else sys.argv[1:]),

@@ -46,24 +46,13 @@ PAPER = {
 
 
 def machine() -> dict[str, Any]:
-    """The shared machine record (:func:`dvao.bench._method.machine_info`) plus oneDNN and AMX."""
+    """The shared machine record (:func:`dvao.bench._method.machine_info`) plus whether torch
+    has oneDNN."""
     import torch
 
     from dvao.bench._method import machine_info
 
-    info = machine_info()
-    flags = ""
-    try:
-        with open("/proc/cpuinfo") as f:
-            flags = next((line for line in f if line.startswith("flags")), "")
-    except OSError:
-        pass
-    info.update(
-        onednn=torch.backends.mkldnn.is_available(),
-        amx_bf16="amx_bf16" in flags,
-        avx512_bf16="avx512_bf16" in flags,
-    )
-    return info
+    return {**machine_info(), "onednn": torch.backends.mkldnn.is_available()}
 
 
 def _measure(fn, device: str, warmup: int, repeats: int) -> dict[str, Any]:

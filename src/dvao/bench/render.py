@@ -21,40 +21,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import resource
 import statistics
 import time
 
+from dvao.bench._method import machine_info
 from dvao.samples import SAMPLE_VOLUME
 
 SAMPLE = SAMPLE_VOLUME
-
-
-def machine() -> dict:
-    import numba
-    import torch
-
-    cpu = platform.processor()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(
-                (ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu
-            )
-    except OSError:
-        pass
-    info = {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "torch_threads": torch.get_num_threads(),
-        "torch": torch.__version__,
-        "numba": numba.__version__,
-        "python": platform.python_version(),
-    }
-    if torch.cuda.is_available():
-        info["gpu"] = torch.cuda.get_device_name(0)
-    return info
 
 
 def transfer_functions() -> dict:
@@ -212,7 +186,7 @@ def main(argv=None) -> int:
         "device": args.device,
         "camera": camera.to_dict(),
         "settings": configs[0][1][4].to_dict(),
-        "machine": machine(),
+        "machine": machine_info(),
         "results": results,
         "ratios": ratios,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,

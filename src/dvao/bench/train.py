@@ -12,34 +12,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import statistics
 import time
 
-from dvao.nn.precision import PRECISIONS, cpu_facts
-
-
-def machine() -> dict:
-    import numba
-    import torch
-
-    cpu = platform.processor()
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "torch": torch.__version__,
-        "numba": numba.__version__,
-        "python": platform.python_version(),
-        **cpu_facts(),
-    }
+from dvao.bench._method import machine_info
+from dvao.nn.precision import PRECISIONS
 
 
 def time_steps(
@@ -112,7 +89,7 @@ def main(argv=None) -> int:
                 results.append(r)
     doc = {
         "benchmark": "train-step",
-        "machine": machine(),
+        "machine": machine_info(),
         "command": "python -m dvao.bench.train "
         + " ".join(argv if argv is not None else __import__("sys").argv[1:]),
         "results": results,

@@ -33,15 +33,10 @@ import subprocess
 import time
 from pathlib import Path
 
+from dvao.bench._method import machine_info
 from dvao.nn.precision import DEFAULT_PRECISION, PRECISION_HELP, PRECISIONS, resolve_precision
 
 FRONTEND = Path(__file__).resolve().parents[1] / "viewer" / "frontend"
-
-
-def machine() -> dict:
-    from dvao.bench.render import machine as _machine
-
-    return _machine()
 
 
 def summary(values: list[float]) -> dict:
@@ -125,7 +120,7 @@ def run(
 
     base = tf_to_message(session.default_tf())
     results: dict = {
-        "machine": machine(),
+        "machine": machine_info(),
         "repeats": repeats,
         "model": model,
         "dvao_precision": precision,
