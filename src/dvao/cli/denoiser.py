@@ -154,9 +154,9 @@ def run_train(args: argparse.Namespace) -> int:
 
 def run_export(args: argparse.Namespace) -> int:
     from dvao.cli._common import check_output_folder
-    from dvao.train.denoiser import export_run
+    from dvao.train.export import export_denoiser_run
 
     check_output_folder(args.out, [args.run])  # never on or inside the run it reads
-    out = export_run(args.run, args.out)
+    out = export_denoiser_run(args.run, args.out)
     print(f"exported {args.run}/best to {out}")
     return 0

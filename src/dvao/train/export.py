@@ -1,4 +1,6 @@
-"""Export a training run as a shippable model folder (half-precision weights, config, curves)."""
+"""Export a training run as a shippable model folder: a run of the paper's network
+(:func:`export_model`: half-precision weights, config, curves) or of the AO denoiser
+(:func:`export_denoiser_run`: its best weights, config, curves)."""
 
 from __future__ import annotations
 
@@ -6,7 +8,7 @@ import csv
 import io
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 
@@ -15,6 +17,9 @@ from dvao.errors import DvaoError
 from dvao.models import CONFIG_FILE, WEIGHTS_FILE
 from dvao.models.folder import load_model, save_model_dir
 from dvao.train.loop import LOG_FILE
+
+if TYPE_CHECKING:
+    from dvao.nn.denoiser import DenoiserConfig
 
 
 def read_log(run: str | Path) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
@@ -169,3 +174,82 @@ def add_evaluation(model_dir: str | Path, evaluation: dict[str, Any]) -> None:
         "threads": evaluation["threads"],
     }
     atomic_write_text(path, json.dumps(doc, indent=2) + "\n")
+
+
+CURVE_KEYS = ("step", "minutes", "loss", "lr", "ssim2d", "ssim3d", "mse", "hint_ssim2d", "hint_mse")
+"""The columns of an exported model's ``curves.csv`` (one row per tune-split evaluation)."""
+
+
+def export_denoiser_run(run: str | Path, out: str | Path) -> Path:
+    """Write a denoiser run's best weights as a model folder ``out``: ``model.safetensors`` and
+    ``config.json`` of ``RUN/best``, ``curves.csv`` and ``curves.png`` from ``RUN/last.json``'s
+    history, and the ``MODEL_CARD.md`` an existing ``out`` holds (it is written by hand; a
+    ``model.onnx`` of older weights is not kept). The folder is made beside ``out``, checked
+    (it loads, and its weights are the run's bit for bit), then renamed into place: a failure
+    leaves ``out`` as it was."""
+    import csv
+    import json
+    import shutil
+
+    from dvao.atomic import atomic_folder, file_sha256
+    from dvao.models import CONFIG_FILE, WEIGHTS_FILE, load_denoiser
+
+    run, out = Path(run), Path(out)
+    r, o = run.resolve(), out.resolve()
+    if r == o or o in r.parents or r in o.parents:
+        raise DvaoError(
+            f"{out}: the model folder would replace or join the run {run}; pick another"
+        )
+    best = run / "best"
+    if not (best / WEIGHTS_FILE).is_file() or not (run / "last.json").is_file():
+        raise DvaoError(f"{run}: not a denoiser run with a best model (no best/ or last.json)")
+    config = load_denoiser(best)[0].config  # refuses a broken or foreign folder first
+    try:
+        history = json.loads((run / "last.json").read_text(encoding="utf-8"))["history"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise DvaoError(f"{run / 'last.json'}: not a readable training record ({exc})") from None
+    card = out / "MODEL_CARD.md"
+    card_text = card.read_text(encoding="utf-8") if card.is_file() else None
+    sha = file_sha256(best / WEIGHTS_FILE)
+
+    def verify(tmp: Path) -> None:
+        load_denoiser(tmp)
+        if file_sha256(tmp / WEIGHTS_FILE) != sha:
+            raise DvaoError(f"{out}: the copied weights differ from {best / WEIGHTS_FILE}")
+
+    with atomic_folder(out, verify) as tmp:
+        for name in (WEIGHTS_FILE, CONFIG_FILE):
+            shutil.copyfile(best / name, tmp / name)
+        with open(tmp / "curves.csv", "w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f)
+            w.writerow(CURVE_KEYS)
+            for h in history:
+                w.writerow([h.get(k, "") for k in CURVE_KEYS])
+        _plot_denoiser_curves(history, config, tmp / "curves.png")
+        if card_text is not None:
+            (tmp / "MODEL_CARD.md").write_text(card_text, encoding="utf-8")
+    return out
+
+
+def _plot_denoiser_curves(history: list[dict], config: DenoiserConfig, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    hint = f"MC-{config.hint_rays}" + (f"@{config.hint_step:g}" if config.hint_step != 0.5 else "")
+    if config.hint_coarsen > 1:
+        hint += f", {config.hint_coarsen}× coarser"
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.4))
+    steps = [h["step"] for h in history]
+    a.plot(steps, [h["loss"] for h in history])
+    a.set_xlabel("step")
+    a.set_ylabel("training loss (DSSIM-2D + 10·MSE)")
+    b.plot(steps, [h["ssim2d"] for h in history], label="model")
+    b.plot(steps, [h["hint_ssim2d"] for h in history], "--", label=f"its {hint} hint")
+    b.set_xlabel("step")
+    b.set_ylabel("tune-split SSIM-2D")
+    b.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -10,7 +10,7 @@ import re
 import time
 import traceback
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from starlette.concurrency import run_in_threadpool
 from starlette.requests import Request
@@ -24,9 +24,6 @@ from dvao.viewer.protocol import ProtocolError
 from dvao.viewer.security import COMMON_HEADERS, clean_message
 from dvao.viewer.transport import DRAIN_LIMIT, Body, Disconnected
 
-if TYPE_CHECKING:
-    from dvao.viewer.server import ViewerServer
-
 STATIC = Path(__file__).with_name("static")
 MAX_JSON = 1 << 20
 """Largest JSON request body (1 MiB)."""
@@ -37,7 +34,7 @@ _STATIC_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 class App:
     """The ASGI application: checks, routing, bodies, errors."""
 
-    def __init__(self, server: ViewerServer) -> None:
+    def __init__(self, server: Any) -> None:  # a dvao.viewer.server.ViewerServer
         self.server = server
 
     async def __call__(self, scope, receive, send) -> None:
@@ -112,7 +109,7 @@ def error_reply(status: int, message: str, request: Request | None = None) -> Re
 class Handler:
     """One request's view of the server for the route functions (run on a worker thread)."""
 
-    def __init__(self, server: ViewerServer, request: Request, body: bytes | None) -> None:
+    def __init__(self, server: Any, request: Request, body: bytes | None) -> None:
         self.server = server
         self.request = request
         self.headers = request.headers
