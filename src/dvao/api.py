@@ -107,8 +107,9 @@ def ambient_occlusion(
     volume: Volume, tf: TransferFunction, method: str = "dvao", **options
 ) -> AOResult:
     """AO by any method name (``mc``, ``mc-N``, ``mc-N+filter``, ``lao-N``, ``dvao[:MODEL]``,
-    ``auto``): :func:`dvao.infer.ambient_occlusion`, here with the learned default first.
-    ``volume`` may be a 3-D NumPy array and ``tf`` a TF file or preset name."""
+    ``auto``; default the learned AO): :func:`dvao.infer.ambient_occlusion`, the one front door,
+    with its options; here ``volume`` may also be a 3-D NumPy array and ``tf`` a TF file or
+    preset name."""
     volume = _volume(volume)
     return _front_door(volume, _tf(tf, volume), method, **options)
 

@@ -74,7 +74,7 @@ class AOResult:
 def ambient_occlusion(
     volume: Volume,
     tf: TransferFunction,
-    method: str | Method = "mc",
+    method: str | Method = "dvao",
     *,
     rays: int | None = None,
     step: float | None = None,
