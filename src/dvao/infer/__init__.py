@@ -90,7 +90,8 @@ def ambient_occlusion(
     allow_slow: bool = False,
     runtime: str = "torch",
 ) -> AOResult:
-    """AO of a normalised ``volume`` under a normalised-space ``tf`` by any method.
+    """AO of a normalised ``volume`` under a normalised-space ``tf`` by any method (default: the
+    learned AO, :data:`dvao.models.DEFAULT_MODEL`).
 
     ``unit`` and ``diagonal`` (mm) let Monte Carlo and LAO on a reduced grid keep the world
     units of the volume it was reduced from (:func:`dvao.ao.ray_geometry`); learned methods
