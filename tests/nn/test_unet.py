@@ -226,10 +226,10 @@ def test_the_preclassified_network_cannot_see_the_opacitys_scale():
     (instance normalisation), so a global factor on every opacity cancels (docs/reproduction.md,
     "Why the level comes last"): for any weights the output barely moves, while the true AO
     darkens with the factor."""
-    from dvao.nn import DVAO, ModelConfig
+    from dvao.nn import DVAONet, ModelConfig
 
     torch.manual_seed(0)
-    net = DVAO(ModelConfig(injection="preclassified", filters=4, max_filters=16, size=16)).eval()
+    net = DVAONet(ModelConfig(injection="preclassified", filters=4, max_filters=16, size=16)).eval()
     opacity = sample_inputs(16)["opacity"] * 0.5
     with torch.inference_mode():
         base = net(opacity=opacity)
@@ -244,13 +244,13 @@ def test_the_preclassified_network_cannot_see_the_opacitys_scale():
 def test_the_mean_only_first_norm_sees_the_opacitys_scale():
     """The ``first_norm="mean"`` variant keeps the scale through the first nonlinearity: a global
     factor on the opacity changes its output (and its weights are the paper network's names)."""
-    from dvao.nn import DVAO, ModelConfig
+    from dvao.nn import DVAONet, ModelConfig
 
     torch.manual_seed(0)
     config = ModelConfig(injection="preclassified", filters=4, max_filters=16, size=16)
     variant = ModelConfig(**{**config.to_dict(), "first_norm": "mean"})
     assert ModelConfig.from_dict(variant.to_dict()) == variant
-    paper, net = DVAO(config).eval(), DVAO(variant).eval()
+    paper, net = DVAONet(config).eval(), DVAONet(variant).eval()
     assert net.state_dict().keys() == paper.state_dict().keys()
     opacity = sample_inputs(16)["opacity"] * 0.5
     with torch.inference_mode():

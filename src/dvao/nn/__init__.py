@@ -1,7 +1,7 @@
 """dvao.nn: the DVAO network (paper Sect. 3.2–3.4).
 
 - :class:`ModelConfig`, :func:`build_model`, :func:`count_parameters`
-- :class:`DVAO` (the U-Net of Fig. 2) with :meth:`DVAO.encode` / :meth:`DVAO.decode`
+- :class:`DVAONet` (the U-Net of Fig. 2) with :meth:`DVAONet.encode` / :meth:`DVAONet.decode`
 - the injection strategies of Fig. 6 (:data:`STRATEGIES`, their names :data:`INJECTIONS`;
   :mod:`dvao.nn.injection`)
 - the TF extractors of Fig. 3 (:mod:`dvao.nn.extractors`)
@@ -20,7 +20,7 @@ _NAMES = {
     "STRATEGIES": "dvao.nn.config",
     "ModelConfig": "dvao.nn.config",
     "Encoding": "dvao.nn.injection",
-    "DVAO": "dvao.nn.unet",
+    "DVAONet": "dvao.nn.unet",
     "build_model": "dvao.nn.unet",
     "count_parameters": "dvao.nn.unet",
 }

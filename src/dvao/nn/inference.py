@@ -19,7 +19,7 @@ import ctypes
 
 import torch
 
-from dvao.nn.unet import DVAO
+from dvao.nn.unet import DVAONet
 
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 
@@ -55,7 +55,9 @@ def use_channels_last(dtype: str, device: str | torch.device = "cpu", kind: str 
     return kind == "denoiser" and torch.device(device).type == "cpu"
 
 
-def prepare_model(model: DVAO, device: str | torch.device = "cpu", dtype: str = "float32") -> DVAO:
+def prepare_model(
+    model: DVAONet, device: str | torch.device = "cpu", dtype: str = "float32"
+) -> DVAONet:
     """The model in eval mode on ``device``, in the faster memory layout for ``dtype``.
 
     The weights stay float32 (mixed precision casts them per layer, as in training).

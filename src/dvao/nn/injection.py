@@ -11,7 +11,7 @@ A strategy decides three things about the common U-Net (:mod:`dvao.nn.unet`):
   (:attr:`Injection.descriptor_size`).
 
 Everything a strategy adds happens after the encoder, so for every strategy but *preclassified* a
-TF change re-runs only the TF extractor and the decoder (:meth:`dvao.nn.unet.DVAO.decode`).
+TF change re-runs only the TF extractor and the decoder (:meth:`dvao.nn.unet.DVAONet.decode`).
 
 Inputs, by name: ``intensity`` and ``opacity`` ``[B, 1, N, N, N]``; ``tf_texture`` ``[B, R]``;
 ``tf_points`` ``[B, P, 2]`` with ``tf_points_mask`` ``[B, P]`` (True = a real point).
@@ -59,7 +59,7 @@ class Injection(nn.Module):
 
     @property
     def decode_inputs(self) -> tuple[str, ...]:
-        """The inputs :meth:`inject` (and so :meth:`DVAO.decode`) needs."""
+        """The inputs :meth:`inject` (and so :meth:`DVAONet.decode`) needs."""
         return tuple(n for n in self.inputs if n != self.encoder_input)
 
     def inject(

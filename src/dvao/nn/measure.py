@@ -24,11 +24,11 @@ from collections.abc import Callable
 
 import torch
 
-from dvao.nn.unet import DVAO
+from dvao.nn.unet import DVAONet
 
 
 def synthetic_inputs(
-    model: DVAO, batch: int = 1, seed: int = 0, device: str | torch.device = "cpu"
+    model: DVAONet, batch: int = 1, seed: int = 0, device: str | torch.device = "cpu"
 ) -> dict[str, torch.Tensor]:
     """Random inputs of the right shapes for ``model`` (the time does not depend on values)."""
     cfg = model.config

@@ -154,7 +154,7 @@ def export_denoiser(model, path: str | os.PathLike, weights_sha256: str) -> floa
 
 
 def export_paper_network(model, path: str | os.PathLike, weights_sha256: str) -> float:
-    """Write the paper's network (an eval-mode :class:`~dvao.nn.unet.DVAO` with the
+    """Write the paper's network (an eval-mode :class:`~dvao.nn.unet.DVAONet` with the
     *preclassified* strategy) as an ONNX graph: input ``opacity`` ``[1, 1, N, N, N]`` on its
     fixed grid ``N`` (``config.size``), output ``ao``; checked against PyTorch. Returns the
     largest |Δ|. The other strategies take a TF input the graph does not hold yet: refused."""

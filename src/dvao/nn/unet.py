@@ -31,7 +31,7 @@ from dvao.nn.injection import Encoding, Injection, build_injection
 VOLUME_INPUTS = ("intensity", "opacity")
 
 
-class DVAO(nn.Module):
+class DVAONet(nn.Module):
     """The DVAO network for one :class:`ModelConfig`.
 
     Call it with keyword inputs (``model(opacity=...)``, ``model(intensity=..., tf_texture=...)``);
@@ -133,7 +133,7 @@ def check_inputs(
     needed: tuple[str, ...],
     batch: int | None = None,
 ) -> None:
-    """Check the keyword inputs of a :class:`DVAO` for ``config`` (once, at its public entry):
+    """Check the keyword inputs of a :class:`DVAONet` for ``config`` (once, at its public entry):
     exactly the ``needed`` names, each a finite floating-point tensor of its shape, one batch size
     (``batch``, when given, too)."""
     missing = [n for n in needed if inputs.get(n) is None]
@@ -184,9 +184,9 @@ def check_inputs(
         raise DvaoError(f"inputs disagree on the batch size: {sorted(sizes)}")
 
 
-def build_model(config: ModelConfig) -> DVAO:
+def build_model(config: ModelConfig) -> DVAONet:
     """A freshly initialised DVAO network for ``config``."""
-    return DVAO(config)
+    return DVAONet(config)
 
 
 def count_parameters(model: nn.Module) -> int:
