@@ -102,7 +102,7 @@ AO_METHODS: dict[str, list[str]] = {
 LEARNED_AO: dict[str, tuple[str, list[str]]] = {
     "ao-dvao-denoiser": ("denoiser", ["--precision", "float32"]),
     "ao-dvao-denoiser-c2": ("denoiser-c2", ["--precision", "float32"]),
-    "ao-dvao-denoiser-bricks": ("denoiser", ["--precision", "float32", "--brick", "80"]),
+    "ao-dvao-denoiser-bricks": ("denoiser", ["--precision", "float32", "--brick", "96"]),
     "ao-dvao-paper": ("paper", ["--precision", "float32"]),
 }
 """``dvao ao --method dvao:PATH`` with a copied model folder and these flags."""

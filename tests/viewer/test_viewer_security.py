@@ -465,7 +465,12 @@ def test_headers_head_and_options(srv):
     assert not any(k.startswith("access-control-") for k in headers)  # no CORS, ever
     assert get(srv, "/api/nothing", verb="OPTIONS")[0] == 404
     status, headers, _ = get(srv, "/api/ao")  # GET on a POST route
-    assert status == 405 and "POST" in headers["allow"]
+    assert status == 405 and headers["allow"] == "POST, OPTIONS"
+    assert headers["allow"] == get(srv, "/api/ao", verb="OPTIONS")[1]["allow"]
+    for path in ("/api/health", "/api/presets/bone", "/api/ao/volume/1", "/static/style.css"):
+        status, headers, _ = get(srv, path, verb="OPTIONS")
+        assert status == 204 and headers["allow"] == "GET, HEAD, OPTIONS", path
+    assert get(srv, "/static/a/b.css", verb="OPTIONS")[0] == 404  # one path segment only
 
 
 # ------------------------------------------- framing: Content-Length with Transfer-Encoding
