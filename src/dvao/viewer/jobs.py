@@ -30,6 +30,7 @@ import numpy as np
 
 from dvao.errors import DvaoError
 from dvao.tf.transfer_function import TransferFunction
+from dvao.viewer.protocol import REFINABLE_MODES
 
 Compute = Callable[
     [str, TransferFunction, Callable[[], bool], Callable[[int, int], None]], np.ndarray
@@ -73,7 +74,7 @@ def stages_for(method: str, refine: bool, preview: bool = False) -> list[str]:
     runs on the preview grid (``MODE/preview``), then on the AO grid, each replacing the last."""
     if method == "none":
         return []
-    stages = [method, "mc"] if method in ("auto", "dvao", "lao") and refine else [method]
+    stages = [method, "mc"] if method in REFINABLE_MODES and refine else [method]
     return [method + PREVIEW, *stages] if preview else stages
 
 

@@ -22,6 +22,11 @@ SCHEMA_PATH = Path(__file__).with_name("protocol.schema.json")
 AO_MODES = ("none", "auto", "lao", "dvao", "mc")
 """The viewer's AO modes (the page's menu, the schema's ``start_mode``): off, the quality
 benchmark's pick, LAO, the learned AO, the ground truth."""
+REFINABLE_MODES = ("auto", "dvao", "lao")
+"""Modes whose answer a job may refine with the ground truth (``mc``) after it."""
+REFINED_BY_DEFAULT = ("auto", "dvao")
+"""Modes that an ``AORequest`` without ``refine`` refines (the learned AO and what ``auto`` picks,
+whose error is the one the ground truth then removes)."""
 HISTOGRAM_BINS = 256
 """Bins of the intensity histogram drawn under the TF editor (normalised intensity [0, 1])."""
 

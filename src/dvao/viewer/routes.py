@@ -192,7 +192,7 @@ class Handler:
     def ao_submit(self, _=None) -> Response:
         request = self.read_json("AORequest")
         tf = protocol.tf_from_message(request["tf"])
-        refine = request.get("refine", request["method"] in ("auto", "dvao"))
+        refine = request.get("refine", request["method"] in protocol.REFINED_BY_DEFAULT)
         job = self.server.session.jobs.submit(tf, request["method"], refine)
         return self.send_json({"job": job})
 
