@@ -43,7 +43,9 @@ def test_init_refuses_another_architecture_and_a_denoiser(synthetic_data, tmp_pa
     other = ModelConfig(filters=2, max_filters=8, size=16)
     with pytest.raises(DvaoError, match="differs from the run's"):
         train(other, cfg(synthetic_data, init=str(first)), tmp_path / "b", progress=False)
-    with pytest.raises(DvaoError, match="an AO-denoiser model; dvao train --init .* needs a model of the paper"):
+    with pytest.raises(
+        DvaoError, match="an AO-denoiser model; dvao train --init .* needs a model of the paper"
+    ):
         train(TINY, cfg(synthetic_data, init="denoiser"), tmp_path / "c", progress=False)
     with pytest.raises(DvaoError, match="no such model"):
         train(
