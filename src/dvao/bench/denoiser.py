@@ -37,6 +37,7 @@ LAYOUTS = {
         unshuffle=2, filters=(16, 32, 64), light_top=True
     ),
     "fast-unshuffle2-8/16/32/64": DenoiserConfig(unshuffle=2),
+    "fast-unshuffle4-32/64/64": DenoiserConfig(unshuffle=4, filters=(32, 64, 64)),
 }
 FORMATS = {"channels-last": torch.channels_last_3d, "plain": torch.contiguous_format}
 
