@@ -31,6 +31,18 @@ def case(tmp_path_factory):
     return d
 
 
+def test_predict_with_a_transparent_tf_says_the_ao_is_one(case, capsys):
+    write_tf(TransferFunction([[0.0, 0.0], [1.0, 0.0]]), case / "clear.json")
+    out = case / "clear-ao.npy"
+    args = ["predict", str(case / "vol.nrrd"), "--tf", str(case / "clear.json")]
+    rc = main([*args, "--model", str(case / "model"), "-o", str(out), "--json"])
+    assert rc == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["kind"] == "paper" and report["crop_box"] is None
+    assert "every voxel transparent" in report["note"]
+    assert (np.load(out) == 1.0).all()
+
+
 def test_predict_writes_the_prediction_on_the_input_grid(case, capsys):
     out = case / "ao.nii.gz"
     rc = main(

@@ -57,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
     """The same computation as ``dvao ao --method dvao --model MODEL`` (one front door)."""
     from dvao.cli._common import check_outputs, volume_output, write_ao_output
     from dvao.infer import Method, ambient_occlusion, resolve_model
+    from dvao.models import PAPER
 
     t0 = time.perf_counter()
     check_outputs(volume_output(args.output), [args.volume, args.tf], models=[args.model])
@@ -78,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     if "box" in report:
         report["crop_box"] = [list(b) for b in box] if box else None
         del report["box"]
-    if rec.get("kind") == "dvao" and box is None:
+    if rec.get("kind") == PAPER and box is None:
         report["note"] = "the TF makes every voxel transparent: AO is 1 everywhere"
     write_ao_output(
         volume, result.ao, args.output, {**report, "input": str(args.volume), "tf": str(args.tf)}

@@ -8,7 +8,7 @@ export const METHOD_HELP: Record<string, string> = {
   none: "No ambient occlusion: the TF's colours with Phong shading only.",
   auto: "The fastest method that the committed quality benchmark puts at SSIM-2D ≥ 0.95 on this AO grid; the menu names it.",
   lao: "LAO, Local Ambient Occlusion (Hernell et al. 2010): a few short rays per voxel that also spread light. Fast, but only an approximation of the ground truth.",
-  dvao: "DVAO, Deep Volumetric AO: a small 3D network that corrects 8-ray Monte Carlo. Fast and close to the ground truth.",
+  dvao: "DVAO, Deep Volumetric AO: a small 3D network that corrects a few-ray Monte Carlo estimate. Fast and close to the ground truth.",
   mc: "Ground truth: Monte Carlo ray marching, {rays} rays per voxel (the paper's definition of AO). Exact, and the slowest.",
 };
 export const REFINE_HELP = "After auto, LAO or DVAO, the ground truth is computed behind it and replaces it when done " +
