@@ -82,3 +82,5 @@ def test_one_loader_for_both_kinds():
     assert require_kind("paper", PAPER, "x") == shipped_model_dir("paper")
     with pytest.raises(DvaoError, match="a model of the paper's network; training needs an AO"):
         require_kind("paper", DENOISER, "training")
+    with pytest.raises(DvaoError, match="an AO-denoiser model; the predictor needs a model of"):
+        load("default", kind=PAPER, use="the predictor")

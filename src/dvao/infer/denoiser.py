@@ -48,7 +48,7 @@ class Denoiser:
         precision: str = DEFAULT_PRECISION,
         runtime: str = "torch",
     ):
-        from dvao.models import load_denoiser
+        from dvao.models import DENOISER, load
         from dvao.nn.inference import keep_freed_memory
         from dvao.nn.onnx import ONNX_FILE, OnnxNetwork, check_onnx_matches, parse_runtime
         from dvao.nn.precision import parse_precision, resolve_precision
@@ -64,7 +64,8 @@ class Denoiser:
             precision = "float32"
         precision = resolve_precision(precision, self.device)  # once: "auto" becomes concrete
         self.path = resolve_model(model)
-        self.model, self.doc = load_denoiser(self.path, device=self.device)
+        loaded = load(self.path, self.device, DENOISER, "the learned AO's denoiser path")
+        self.model, self.doc = loaded.network, loaded.doc
         if self.runtime == "onnxruntime":
             graph = Path(self.path) / ONNX_FILE
             if not graph.is_file():

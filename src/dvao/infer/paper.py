@@ -57,14 +57,15 @@ class Predictor:
     def __init__(
         self, model: str | Path = "paper", device: str = "cpu", precision: str = DEFAULT_PRECISION
     ):
-        from dvao.models.folder import load_model
+        from dvao.models import PAPER, load
         from dvao.nn.inference import prepare_model
         from dvao.nn.precision import resolve_precision
 
         self.device = resolve_device(device)
         precision = resolve_precision(precision, self.device)  # once: "auto" becomes concrete
         self.path = resolve_model(model)
-        model_, self.config, self.meta = load_model(self.path, device=self.device)
+        loaded = load(self.path, self.device, PAPER, "the paper's network predictor")
+        model_, self.config, self.meta = loaded.network, loaded.config, loaded.doc
         # Mixed precision as in training (normalisation stays float32); the memory layout follows.
         self.model = prepare_model(model_, self.device, precision)
         self.precision = precision

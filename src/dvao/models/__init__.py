@@ -121,13 +121,17 @@ class LoadedModel:
     """The folder (or, for the paper's network, the weights file) it came from."""
 
 
-def load(model: str | Path, device: str = "cpu") -> LoadedModel:
+def load(
+    model: str | Path, device: Any = "cpu", kind: str | None = None, use: str = "this"
+) -> LoadedModel:
     """Load a model of either kind: a shipped name (``default``, ``denoiser``, ``paper``...), a
     model folder, a training run (its best weights) or a ``.safetensors`` file of the paper's
-    network. Weights come from safetensors only and are checked against the config."""
-    path = resolve_model(model)
+    network. Weights come from safetensors only and are checked against the config. With
+    ``kind``, a model of the other kind is refused in one line saying that ``use`` needs
+    ``kind`` (:func:`require_kind`)."""
+    path = require_kind(model, kind, use) if kind is not None else resolve_model(model)
     if model_kind(path) == DENOISER:
-        network, doc = load_denoiser(path, device=device)
+        network, doc = load_denoiser(path, device=str(device))
         return LoadedModel(DENOISER, network, network.config, doc, path)
     from dvao.models.folder import load_model
 

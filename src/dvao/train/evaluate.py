@@ -84,11 +84,12 @@ def evaluate(
     """Scores of the model (in ``precision``, resolved for the CPU) and of each LAO variant over
     the chosen items (means and per item)."""
     from dvao.metrics import ao_metrics
-    from dvao.models.folder import load_model
+    from dvao.models import PAPER, load
 
     precision = resolve_precision(precision, "cpu")
 
-    model, config, meta = load_model(model_path)
+    loaded = load(model_path, kind=PAPER, use="dvao evaluate")
+    model, config, meta = loaded.network, loaded.config, loaded.doc
     manifest = read_manifest(data_dir)
     names, source = evaluation_items(meta, manifest, split)
     if limit:

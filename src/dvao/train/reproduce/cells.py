@@ -157,10 +157,10 @@ def score_model(
     from dvao.data.dataset import AODataset, collate
     from dvao.data.manifest import read_manifest
     from dvao.metrics import ao_metrics
-    from dvao.models.folder import load_model
+    from dvao.models import PAPER, load
 
     dev = torch.device(device)
-    model, config, _ = load_model(model_dir, device=dev)
+    model = load(model_dir, dev, PAPER, "a reproduction cell").network
     manifest = read_manifest(test_dir)
     names = [it["name"] for it in manifest["items"]]
     source = {it["name"]: it["source_sha256"] for it in manifest["items"]}

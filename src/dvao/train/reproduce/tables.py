@@ -182,7 +182,7 @@ def table3(
     from dvao.data.manifest import read_manifest
     from dvao.infer.methods import march_method, parse_method
     from dvao.metrics import ao_metrics
-    from dvao.models.folder import load_model
+    from dvao.models import PAPER, load
     from dvao.volume.io import load_volume
 
     record = _begin(study, progress)
@@ -205,7 +205,7 @@ def table3(
     if done is not None and _current(done.get("settings")) == settings:
         return {**done, "settings": settings}  # measured already: a rerun writes nothing
     dev = torch.device(study.device)
-    models = [load_model(Path(c["run"]) / "best", device=dev)[0] for c in cells]
+    models = [load(Path(c["run"]) / "best", dev, PAPER, "Table 3").network for c in cells]
     manifest = read_manifest(study.test_dir)
     build = json.loads((study.test_dir / "build.json").read_text(encoding="utf-8"))["config"]
     config = BuildConfig(**build)
