@@ -39,16 +39,16 @@ def measure(
     return timing_measure(fn, repeats=repeats, warmup=warmup, sync=sync)[0]
 
 
-def _cpu_model() -> str:
-    from dvao.nn.precision import cpu_facts
-
-    return cpu_facts()["cpu_model"] or platform.processor() or platform.machine()
-
-
 def machine_info() -> dict[str, Any]:
     """CPU model, cores, memory, GPU (if any) and library versions."""
+    try:  # the CPU and what decides the learned methods' arithmetic (dvao.nn.precision)
+        from dvao.nn.precision import cpu_facts
+
+        facts = cpu_facts()
+    except Exception:
+        facts = {}
     info: dict[str, Any] = {
-        "cpu": _cpu_model(),
+        "cpu": facts.get("cpu_model") or platform.processor() or platform.machine(),
         "cores": os.cpu_count(),
         "cores_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
         "platform": platform.platform(),
@@ -77,14 +77,9 @@ def machine_info() -> dict[str, Any]:
         info["gpu"] = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
     except Exception:
         info["gpu"] = None
-    try:  # what decides the learned methods' arithmetic (dvao.nn.precision)
-        from dvao.nn.precision import cpu_facts
-
-        facts = cpu_facts()
+    if facts:
         info.update({k: facts[k] for k in ("isa_flags", "cpu_capability", "onednn_max_cpu_isa")})
         info["precision_auto_cpu"] = facts["auto_cpu"]
-    except Exception:
-        pass
     return info
 
 

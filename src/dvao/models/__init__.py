@@ -98,11 +98,16 @@ _KIND_WORDS = {DENOISER: "an AO-denoiser model", PAPER: "a model of the paper's 
 def require_kind(model: str | Path, kind: str, use: str) -> Path:
     """The folder of ``model`` (:func:`resolve_model`) when it is of ``kind``; else a one-line
     :class:`DvaoError` saying what it is and that ``use`` needs the other kind."""
+    return _resolved_kind(model, kind, use)[0]
+
+
+def _resolved_kind(model: str | Path, kind: str | None, use: str) -> tuple[Path, str]:
+    """``(folder, kind)`` of ``model``, its config read once; refused unless of ``kind`` (if given)."""
     path = resolve_model(model)
     found = model_kind(path)
-    if found != kind:
+    if kind is not None and found != kind:
         raise DvaoError(f"{model}: {_KIND_WORDS[found]}; {use} needs {_KIND_WORDS[kind]}")
-    return path
+    return path, found
 
 
 @dataclass(frozen=True)
@@ -129,8 +134,8 @@ def load(
     network. Weights come from safetensors only and are checked against the config. With
     ``kind``, a model of the other kind is refused in one line saying that ``use`` needs
     ``kind`` (:func:`require_kind`)."""
-    path = require_kind(model, kind, use) if kind is not None else resolve_model(model)
-    if model_kind(path) == DENOISER:
+    path, found = _resolved_kind(model, kind, use)
+    if found == DENOISER:
         network, doc = load_denoiser(path, device=str(device))
         return LoadedModel(DENOISER, network, network.config, doc, path)
     from dvao.models.folder import load_model
