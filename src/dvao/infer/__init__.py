@@ -23,6 +23,7 @@ from dvao.infer.methods import (
     METHOD_HELP,
     Method,
     check_work,
+    filter_of,
     march_method,
     parse_method,
     resolve_device,
@@ -187,9 +188,6 @@ def ambient_occlusion(
     kw = dict(device=device, progress=progress, cancel=cancel, unit=unit, diagonal=diagonal)
     ao = march_method(m, volume.data, lut, volume.spacing, settings, **kw)
     if m.filter:
-        from dvao.ao.filter import fitted_parameters
-
-        radius, eps = fitted_parameters(m.rays)
-        record["filter"] = {"kind": "guided", "radius": radius, "eps": eps, "guide": "opacity"}
+        record["filter"] = filter_of(m)
     record.update(seconds=time.perf_counter() - t0, settings=settings.to_dict())
     return AOResult(ao, record)

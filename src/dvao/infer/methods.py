@@ -211,10 +211,22 @@ def march_method(
         ao = local_ambient_occlusion(intensity, lut, spacing, settings, light="spread", **kw)
     else:
         raise DvaoError(f"{method.name} is a learned method: run it through ambient_occlusion")
-    if method.filter:
-        from dvao.ao.filter import fitted_parameters, guided_filter
+    applied = filter_of(method)
+    if applied is not None:
+        from dvao.ao.filter import guided_filter
         from dvao.tf import lookup
 
-        radius, eps = fitted_parameters(method.rays)
-        ao = guided_filter(ao, lookup(lut, intensity), radius, eps)
+        ao = guided_filter(ao, lookup(lut, intensity), applied["radius"], applied["eps"])
     return ao
+
+
+def filter_of(method: Method) -> dict | None:
+    """The filter a ``+filter`` method applies after its march, as its record says it (None for a
+    method without one): the guided filter with the fitted radius and ε for its ray count,
+    guided by the opacity."""
+    if not method.filter:
+        return None
+    from dvao.ao.filter import fitted_parameters
+
+    radius, eps = fitted_parameters(method.rays)
+    return {"kind": "guided", "radius": radius, "eps": eps, "guide": "opacity"}

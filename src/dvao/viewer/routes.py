@@ -145,11 +145,12 @@ class Handler:
         if kind.startswith("text/") or kind.endswith("javascript"):
             kind += "; charset=utf-8"
         response = self.send_bytes(file.read_bytes(), kind)
-        if path == "/" and self.server.token and self.server.guard.token_ok(self.request):
+        guard = self.server.guard
+        if path == "/" and guard.token and guard.token_ok(self.request):
             # Opened with ?token=…: the page's own API calls then carry it as a cookie, which
             # no other site's requests carry (SameSite=Strict) and no script can read (HttpOnly).
             response.set_cookie(
-                self.server.cookie, self.server.token, httponly=True, samesite="strict", path="/"
+                guard.cookie, guard.token, httponly=True, samesite="strict", path="/"
             )
         return response
 

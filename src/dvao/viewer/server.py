@@ -67,13 +67,15 @@ class ViewerServer:
         self.initial_tf = initial_tf
         self.lock = threading.Lock()
         self.static_files = {p.name: p for p in STATIC.glob("*") if p.is_file()}
-        self.loopback = is_loopback(config.host)
-        self.token = config.token or (None if self.loopback else secrets.token_urlsafe(24))
-        self.allow_hosts = frozenset(h.lower().rstrip(".") for h in config.allow_hosts)
         self.socket = listen(config.host, config.port)
         self.server_address = self.socket.getsockname()[:2]
-        self.cookie = f"dvao-token-{self.server_address[1]}"
-        self.guard = Guard(self.loopback, self.token, self.allow_hosts, self.cookie)
+        loopback = is_loopback(config.host)
+        self.guard = Guard(
+            loopback,
+            config.token or (None if loopback else secrets.token_urlsafe(24)),
+            frozenset(h.lower().rstrip(".") for h in config.allow_hosts),
+            f"dvao-token-{self.server_address[1]}",
+        )
         self.stopping = threading.Event()
         self._stopped = threading.Event()
         self._stopped.set()
@@ -99,6 +101,11 @@ class ViewerServer:
                 timeout_graceful_shutdown=int(SHUTDOWN_GRACE),
             )
         )
+
+    @property
+    def token(self) -> str | None:
+        """The API token (:class:`Guard` holds it): None on loopback unless one was given."""
+        return self.guard.token
 
     @property
     def url(self) -> str:
