@@ -13,6 +13,11 @@ from dvao.samples import SAMPLE_VOLUME
     [
         (["denoiser", "items", "{tmp}/items", SAMPLE_VOLUME, "--shard", "0", "0"], "--shard"),
         (["denoiser", "items", "{tmp}/items", SAMPLE_VOLUME, "--shard", "2", "2"], "--shard"),
+        (["denoiser", "items", "{tmp}/items", SAMPLE_VOLUME, "--items", "1", "2"], "--items"),
+        (
+            ["denoiser", "items", "{tmp}/items", SAMPLE_VOLUME, "--items", "1", "0", "0", "-1"],
+            "--items",
+        ),
         (["bench", "quality", SAMPLE_VOLUME, "--only", "nope"], "--only"),
         (["bench", "quality", SAMPLE_VOLUME, "--plot", "{tmp}/b.txt"], "--plot"),
         (["bench", "quality", SAMPLE_VOLUME, "--max-tfs", "0"], "--max-tfs"),

@@ -241,6 +241,24 @@ def test_dvao_ao_and_predict_give_the_same_volume(model_dir, tmp_path):
     np.testing.assert_array_equal(np.load(tmp_path / "a.npy"), np.load(tmp_path / "b.npy"))
 
 
+def test_the_large_grid_range_numbers_its_items_apart_from_the_others():
+    from dvao.data.denoise import DEFAULT_PLAN, plan_items
+
+    sha = "ab" * 32
+    three = plan_items(DEFAULT_PLAN[:3], 0, sha)
+    large = DEFAULT_PLAN[3]
+    four = plan_items(DEFAULT_PLAN[:3] + (GridPlan(large.low, large.high, 2, large.first),), 0, sha)
+    assert four[: len(three)] == three and len(four) == len(three) + 2
+    assert [k for k, _ in four[len(three) :]] == [1000, 1001]
+    assert all(large.low <= g <= large.high for _, g in four[len(three) :])
+    assert plan_items(DEFAULT_PLAN, 0, sha) == three  # the default asks for none of the large
+    # Asked alone (the other counts 0), the large items keep their numbers: they can be added to
+    # a folder of the default items without colliding with item 0.
+    zero = tuple(GridPlan(g.low, g.high, 0) for g in DEFAULT_PLAN[:3])
+    alone = zero + (GridPlan(large.low, large.high, 2, large.first),)
+    assert plan_items(alone, 0, sha) == four[len(three) :]
+
+
 def test_a_run_inside_the_item_folder_is_refused(items):
     with pytest.raises(DvaoError, match="item folder"):
         train_denoiser(items / "train", items / "tune", items / "train" / "run", _settings())

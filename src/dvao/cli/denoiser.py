@@ -1,8 +1,8 @@
 """``dvao denoiser items|train``: build training items and train the AO denoiser on your volumes.
 
 ``items OUT VOLUME...`` builds whole-volume items (opacity, few-ray hints, 512-ray ground truth)
-on grids drawn from 48–144 voxels (:mod:`dvao.data.denoise`); ``train TRAIN TUNE RUN`` trains
-(:mod:`dvao.train.denoiser`); ``RUN/best`` is then a model folder for ``--method dvao:RUN/best``.
+on grids drawn from 48–144 voxels, and from 160–224 when a fourth ``--items`` count asks
+(:mod:`dvao.data.denoise`); ``train TRAIN TUNE RUN`` trains (:mod:`dvao.train.denoiser`); ``RUN/best`` is then a model folder for ``--method dvao:RUN/best``.
 Both resume: rerun the same command (``train`` with ``--resume``); ``train --init MODEL_DIR``
 starts a new run from a model folder's weights (e.g. the shipped ``denoiser``).
 """
@@ -27,11 +27,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     items.add_argument("--shard", nargs=2, type=int, default=(0, 1), metavar=("I", "N"))
     items.add_argument(
         "--items",
-        nargs=3,
+        nargs="+",
         type=int,
         default=None,
-        metavar=("SMALL", "MID", "LARGE"),
-        help="items per volume at 48–80, 80–112 and 112–144 voxels (default 10 3 1)",
+        metavar="N",
+        help="items per volume at 48–80, 80–112, 112–144 and 160–224 voxels: three or four counts"
+        " (default 10 3 1 0)",
     )
     items.add_argument("--seed", type=int, default=0)
     items.set_defaults(func=run_items)
@@ -109,7 +110,9 @@ def run_items(args: argparse.Namespace) -> int:
     check_output_folder(args.out, args.volumes)  # never on or inside an input
     plan = DEFAULT_PLAN
     if args.items:
-        plan = tuple(GridPlan(g.low, g.high, n) for g, n in zip(DEFAULT_PLAN, args.items))
+        if len(args.items) not in (3, 4) or min(args.items) < 0:
+            raise DvaoError(f"--items takes three or four counts ≥ 0, got {args.items}")
+        plan = tuple(GridPlan(g.low, g.high, n, g.first) for g, n in zip(DEFAULT_PLAN, args.items))
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     n = build_items(args.volumes, args.out, plan, args.seed, tuple(args.shard))
     print(f"{n} items written to {args.out}")

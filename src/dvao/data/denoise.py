@@ -55,10 +55,20 @@ class GridPlan:
     low: int
     high: int
     items: int
+    first: int | None = None
+    """Index of the range's first item; None: the one after the ranges before it."""
 
 
-DEFAULT_PLAN = (GridPlan(48, 80, 10), GridPlan(80, 112, 3), GridPlan(112, 144, 1))
-"""Per volume: 10 items at 48–80 voxels, 3 at 80–112, 1 at 112–144 (cost grows as grid⁴)."""
+DEFAULT_PLAN = (
+    GridPlan(48, 80, 10),
+    GridPlan(80, 112, 3),
+    GridPlan(112, 144, 1),
+    GridPlan(160, 224, 0, first=1000),
+)
+"""Per volume: 10 items at 48–80 voxels, 3 at 80–112, 1 at 112–144, none at 160–224 unless asked
+(cost grows as grid⁴: a 200-voxel item's ground truth takes about 6× a 130-voxel one's). The
+large range's items are numbered from 1000 whatever the counts before it, so they can join a
+folder of items of the other ranges, and a build that adds them leaves those as they are."""
 
 
 def item_rng(seed: int, sha256: str, k: int) -> np.random.Generator:
@@ -221,10 +231,14 @@ def plan_items(plan=DEFAULT_PLAN, seed: int = 0, sha256: str = "") -> list[tuple
     out = []
     k = 0
     for part in plan:
+        if part.first is not None:
+            k = part.first
         for _ in range(part.items):
             rng = item_rng(seed + 7919, sha256, k)
             out.append((k, int(rng.integers(part.low, part.high + 1))))
             k += 1
+    if len({k for k, _ in out}) != len(out):
+        raise DvaoError("the plan's ranges give two items the same index")
     return out
 
 
