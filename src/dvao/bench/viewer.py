@@ -1,8 +1,11 @@
 """Benchmark: from a TF edit to the new AO on screen in ``dvao view``, and the viewer's frame time.
 
-Method. The built-in 128³ micro-CT sample (min–max normalised) is served by a real viewer server
-on 127.0.0.1 with its AO grid at 64³ (the sample resized, trilinear, same box) and at 128³ (the
-sample's own grid). For each grid and each AO method that is installed (LAO-32, the 512-ray
+Method. The built-in 128³ micro-CT sample (or ``--volume``; min–max normalised) is served by a
+real viewer server on 127.0.0.1 with its AO grid at each ``--grids`` size (longest axis; the
+volume resized, trilinear, same box, never finer than the volume). Where that grid is finer than
+the session's 64-voxel preview grid, each edit's AO comes first on the preview grid and is then
+replaced by the AO grid's, as in ``dvao view``: *preview* is the time from the edit to the
+preview's AO bytes, the totals run to the final AO's. For each grid and each AO method that is installed (LAO-32, the 512-ray
 ground truth, DVAO), one warm-up edit and then ``repeats`` timed edits; each edit is a different
 TF (the base TF's opacities scaled by 0.90, 0.92, …) so that nothing can be cached. One edit is:
 
@@ -63,17 +66,24 @@ class _Client:
 
 
 def server_edit(client: _Client, tf: dict, method: str, after: int) -> tuple[dict, int]:
-    """One edit: (timings, last event seq)."""
+    """One edit: (timings, last event seq). Where the AO grid is finer than the preview grid,
+    ``preview_s`` is the time from the edit to the preview's AO bytes."""
     t0 = time.perf_counter()
     _, body = client.call(
         "POST", "/api/ao", json.dumps({"tf": tf, "method": method, "refine": False}).encode()
     )
     job = json.loads(body)["job"]
+    preview_s = None
     while True:
         _, body = client.call("GET", f"/api/ao/events?after={after}&timeout=30")
         reply = json.loads(body)
         after = reply["last"]
-        final = [e for e in reply["events"] if e["job"] == job and e["final"]]
+        mine = [e for e in reply["events"] if e["job"] == job]
+        for e in mine:
+            if e.get("preview") and e["state"] == "done" and preview_s is None:
+                client.call("GET", f"/api/ao/volume/{e['seq']}")
+                preview_s = time.perf_counter() - t0
+        final = [e for e in mine if e["final"]]
         if final:
             break
     event = final[0]
@@ -81,7 +91,10 @@ def server_edit(client: _Client, tf: dict, method: str, after: int) -> tuple[dic
         raise RuntimeError(f"{method}: {event['state']}: {event['message']}")
     status, data = client.call("GET", f"/api/ao/volume/{event['seq']}")
     total = time.perf_counter() - t0
-    return {"compute_s": event["seconds"], "total_s": total, "bytes": len(data)}, after
+    timing = {"compute_s": event["seconds"], "total_s": total, "bytes": len(data)}
+    if preview_s is not None:
+        timing["preview_s"] = preview_s
+    return timing, after
 
 
 def scaled_tf(base: dict, k: int) -> dict:
@@ -114,6 +127,7 @@ def run(
     model: str = "default",
     precision: str = DEFAULT_PRECISION,
     only: list[str] | None = None,
+    volume: str | None = None,
 ) -> dict:
     from dvao.viewer import server, session
     from dvao.viewer.protocol import tf_to_message
@@ -125,11 +139,12 @@ def run(
         "model": model,
         "dvao_precision": precision,
         "dvao_precision_resolved": resolve_precision(precision, "cpu"),
+        "volume": volume or "built-in sample",
         "grids": {},
     }
     for grid in grids:
         config = session.SessionConfig(max_ao=grid, model=model, precision=precision)
-        sess = session.Session.open(None, config)
+        sess = session.Session.open(volume, config)
         methods = [
             m
             for m in ("lao", "dvao", "mc")
@@ -137,7 +152,11 @@ def run(
         ]
         srv, _ = server.serve_in_thread(sess, server.ServerConfig(session=config))
         client = _Client(srv)
-        entry: dict = {"ao_shape": sess.info()["ao_shape"], "methods": {}}
+        entry: dict = {
+            "ao_shape": sess.info()["ao_shape"],
+            "preview_shape": sess.info().get("preview_shape"),
+            "methods": {},
+        }
         try:
             after = 0
             for method in methods:
@@ -151,6 +170,10 @@ def run(
                     "server_total_s": summary([r["total_s"] for r in runs]),
                     "bytes": runs[0]["bytes"],
                 }
+                if all("preview_s" in r for r in runs):
+                    entry["methods"][method]["server_preview_s"] = summary(
+                        [r["preview_s"] for r in runs]
+                    )
                 print(f"{grid}³ {method}: {entry['methods'][method]['server_total_s']}", flush=True)
             if browser:
                 entry["browser"] = browser_run(srv.url, methods, repeats)
@@ -191,6 +214,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--browser", action="store_true", help="also time the browser (Chromium)")
     p.add_argument("--grids", type=int, nargs="+", default=[64, 128])
+    p.add_argument("--volume", help="a volume file to serve (default: the built-in sample)")
     p.add_argument("--model", default="default", help="DVAO model (default: the installed one)")
     p.add_argument(
         "--precision", default=DEFAULT_PRECISION, choices=PRECISIONS, help=PRECISION_HELP
@@ -216,7 +240,9 @@ def main(argv: list[str] | None = None) -> int:
         model = untrained_model(
             Path(tempfile.mkdtemp(prefix="dvao-bench-model-")), args.untrained_dvao
         )
-    results = run(args.repeats, args.browser, args.grids, model, args.precision, args.methods)
+    results = run(
+        args.repeats, args.browser, args.grids, model, args.precision, args.methods, args.volume
+    )
     if args.untrained_dvao:
         results["model"] = f"untrained {args.untrained_dvao}³ network, seed 0 (timing only)"
     text = json.dumps(results, indent=2)
