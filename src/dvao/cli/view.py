@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
         raise DvaoError(
             f"cannot listen on {args.host}:{args.port}: {exc.strerror or exc}"
         ) from None
-    if not httpd.loopback:
+    if not httpd.guard.loopback:
         print(
             f"dvao: warning: listening on {args.host}: other machines can reach this viewer; "
             "every API call needs the token in the address below (keep it secret), and the "
