@@ -55,10 +55,13 @@ def test_the_hint_at_inference_is_the_training_items_hint(models):
     # an untrained denoiser returns its hint (its last convolution is zero)
     got = ambient_occlusion(volume, TF, f"dvao:{models['untrained']}").ao
     assert np.array_equal(got, want)
-    assert (16, 1.0, 2) in HINTS
-    items = compute_hints(volume, lut, [(16, 1.0, 2)])
-    assert list(items) == [hint_key(16, 1.0, 2)] == ["hint_16_step1_c2"]
+    assert (16, 1.0, 2) in HINTS and (32, 1.0, 4) in HINTS
+    items = compute_hints(volume, lut, [(16, 1.0, 2), (32, 1.0, 4)])
+    assert list(items) == [hint_key(16, 1.0, 2), hint_key(32, 1.0, 4)]
+    assert list(items) == ["hint_16_step1_c2", "hint_32_step1_c4"]
     assert np.array_equal(items["hint_16_step1_c2"], want)
+    four = monte_carlo_ao_coarse(volume.data, lut, volume.spacing, settings.replace(rays=32), 4)
+    assert np.array_equal(items["hint_32_step1_c4"], four)
 
 
 def test_bricks_give_the_one_piece_result(models):

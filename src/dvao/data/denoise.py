@@ -12,7 +12,7 @@ One item = one ``.safetensors`` file (atomic), tensors float16 ``[Z, Y, X]``:
 ``opacity``     ``lut(intensity)``: the TF's opacity at each voxel (reference step)
 ``hint_K``      Monte Carlo AO with K Fibonacci rays (K in 4, 8, 16), same settings otherwise
 ``hint_K_stepS`` the same with K rays at step S (16 and 32 at step 1, 24 at 1.5; :func:`hint_key`)
-``hint_K_stepS_c2`` the same marched on the grid twice as coarse (16 and 32 rays at step 1)
+``hint_K_stepS_cF`` marched on a grid F times as coarse: F = 2 (16, 32 rays), F = 4 (32, 64), step 1
 ``ao``          ground truth: 512 rays (``dvao.ao.GROUND_TRUTH``)
 =============== ====================================================================
 
@@ -40,7 +40,18 @@ from dvao.errors import DvaoError
 from dvao.serialize import json_default
 
 META_KEY = "dvao_denoise_item"
-HINTS = ((4, 0.5), (8, 0.5), (16, 0.5), (16, 1.0), (32, 1.0), (24, 1.5), (16, 1.0, 2), (32, 1.0, 2))
+HINTS = (
+    (4, 0.5),
+    (8, 0.5),
+    (16, 0.5),
+    (16, 1.0),
+    (32, 1.0),
+    (24, 1.5),
+    (16, 1.0, 2),
+    (32, 1.0, 2),
+    (32, 1.0, 4),
+    (64, 1.0, 4),
+)
 """``(rays, step[, coarsen])`` of the few-ray hints an item holds
 (:func:`dvao.nn.denoiser.hint_key`; ``coarsen``: marched on a grid that many times coarser,
 :mod:`dvao.ao.coarse`)."""
