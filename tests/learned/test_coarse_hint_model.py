@@ -113,4 +113,9 @@ def test_model_info_names_the_coarse_hint(capsys):
     assert main(["model", "info", "denoiser-c2"]) == 0
     assert "MC-32@1 hint on a 2× coarser grid" in capsys.readouterr().out
     assert main(["model", "info", "default"]) == 0
-    assert "MC-16@1 hint + fast network" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "MC-16@1 hint + fast network" in out and "resolution" not in out
+    assert main(["model", "info", "denoiser-large"]) == 0
+    assert (
+        "2× coarser grid + fast network [16, 32, 64] at 1/2 resolution" in capsys.readouterr().out
+    )

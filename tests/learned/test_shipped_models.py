@@ -6,8 +6,9 @@ benchmark's) at a 48-voxel grid, each shipped denoiser must beat the Monte Carlo
 starts from by a wide margin and stay above a fixed SSIM-2D floor, against the 512-ray ground
 truth on the same grid, in the default precision (auto: bf16 on a CPU with AMX, float32
 elsewhere). Measured when the models were shipped: default 0.988 (its MC-16@1 hint 0.931),
-denoiser-mc8 0.982 (its MC-8 hint 0.885), denoiser-c2 0.972 (its coarse MC-32@1 hint 0.938; a
-model for large grids, whose 24³ hint at this grid is its hardest case); the floors leave room for thread counts and bf16
+denoiser-mc8 0.982 (its MC-8 hint 0.885), denoiser-c2 0.972 and denoiser-large 0.964 (their
+coarse MC-32@1 hint 0.938; models for large grids, whose 24³ hint at this grid is their hardest
+case); the floors leave room for thread counts and bf16
 rounding but sit far above the hints. The paper's network (no hint) scores 0.924 there, above
 8-ray Monte Carlo (0.885) and LAO-16 (0.767); its floor keeps it above both.
 """
@@ -53,12 +54,14 @@ def test_a_shipped_denoiser_beats_its_hint(demo, model, hint, floor):
 
 
 @pytest.mark.isa
-def test_the_coarse_hint_denoiser_beats_its_hint(demo):
+@pytest.mark.parametrize(("model", "unshuffle"), [("denoiser-c2", 1), ("denoiser-large", 2)])
+def test_the_coarse_hint_denoisers_beat_their_hint(demo, model, unshuffle):
     from dvao.ao.coarse import monte_carlo_ao_coarse
 
     v, tf, gt = demo
-    out = ambient_occlusion(v, tf, "dvao:denoiser-c2")
+    out = ambient_occlusion(v, tf, f"dvao:{model}")
     assert out.record["model_config"]["hint_coarsen"] == 2 and out.record["rays"] == 32
+    assert out.record["model_config"]["unshuffle"] == unshuffle
     learned = ao_metrics(out.ao, gt)
     hint = GROUND_TRUTH.replace(rays=32, step=1.0)
     start = ao_metrics(monte_carlo_ao_coarse(v.data, tf.lookup_table(), v.spacing, hint, 2), gt)

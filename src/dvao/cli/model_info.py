@@ -80,7 +80,10 @@ def _denoiser_info(args: argparse.Namespace) -> int:
     hint = f"MC-{c['hint_rays']}@{c['hint_step']:g} hint"
     if c.get("hint_coarsen", 1) > 1:
         hint += f" on a {c['hint_coarsen']}× coarser grid"
-    print(f"  AO denoiser: {hint} + {c['arch']} network {c['filters']}, any grid")
+    net = f"{c['arch']} network {c['filters']}"
+    if c.get("unshuffle", 1) > 1:
+        net += f" at 1/{c['unshuffle']} resolution"
+    print(f"  AO denoiser: {hint} + {net}, any grid")
     print(f"  parameters : {info['parameters']:,} (float32, {info['file_mb']:.1f} MB file)")
     t = info["tune"] or {}
     if t:

@@ -25,7 +25,7 @@ METHOD_HELP = (
     "mc (ground truth, 512 rays), mc-N (Monte Carlo with N rays; mc-N@S: at step S, default "
     "0.5), mc-N+filter (then a guided "
     "filter), lao / lao-N (Hernell's LAO, spread light; default 32 rays), lao-boundary[-N] "
-    "(= mc-N), dvao[:MODEL] (learned; MODEL = default, denoiser, denoiser-c2, denoiser-mc8, paper or a path), auto "
+    "(= mc-N), dvao[:MODEL] (learned; MODEL = default, denoiser, denoiser-large, denoiser-c2, denoiser-mc8, paper or a path), auto "
     "(the fastest method whose benchmarked SSIM-2D ≥ 0.95 at the nearest grid)"
 )
 

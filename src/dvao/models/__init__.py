@@ -3,8 +3,11 @@
 Each shipped model is a folder beside this file (weights, ``config.json``, ``MODEL_CARD.md``):
 
 - ``denoiser/``: the default learned AO (:mod:`dvao.nn.denoiser`; what ``--method dvao`` runs);
-- ``denoiser-c2/``: the same network on a 32-ray hint marched on a grid twice as coarse
-  (:mod:`dvao.ao.coarse`; ``--method dvao:denoiser-c2``), for scans whose hint would dominate;
+- ``denoiser-large/``: for large scans (``--method dvao:denoiser-large``): a lighter network,
+  every convolution at half resolution, on a 32-ray hint marched on a grid twice as coarse
+  (:mod:`dvao.ao.coarse`);
+- ``denoiser-c2/``: the default network on that coarse hint, the previous large-scan model
+  (``--method dvao:denoiser-c2``; slower and larger in memory than ``denoiser-large``);
 - ``denoiser-mc8/``: the previous default, the same network on an 8-ray hint at the ground
   truth's step (``--method dvao:denoiser-mc8``; kept for the ablation on the validation set);
 - ``paper/``: the paper's DVAO network (Preclassified U-Net, 64³ crops; ``--method dvao:paper``).
@@ -28,7 +31,7 @@ from dvao.models.files import CONFIG_FILE, WEIGHTS_FILE
 DEFAULT_MODEL = "denoiser"
 """The shipped model that ``default`` names."""
 
-SHIPPED = ("denoiser", "denoiser-c2", "denoiser-mc8", "paper")
+SHIPPED = ("denoiser", "denoiser-large", "denoiser-c2", "denoiser-mc8", "paper")
 
 
 def shipped_model_dir(name: str) -> Path:
