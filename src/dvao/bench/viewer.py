@@ -5,9 +5,10 @@ real viewer server on 127.0.0.1 with its AO grid at each ``--grids`` size (longe
 volume resized, trilinear, same box, never finer than the volume). Where that grid is finer than
 the session's 64-voxel preview grid, each edit's AO comes first on the preview grid and is then
 replaced by the AO grid's, as in ``dvao view``: *preview* is the time from the edit to the
-preview's AO bytes, the totals run to the final AO's. For each grid and each AO method that is installed (LAO-32, the 512-ray
-ground truth, DVAO), one warm-up edit and then ``repeats`` timed edits; each edit is a different
-TF (the base TF's opacities scaled by 0.90, 0.92, …) so that nothing can be cached. One edit is:
+preview's AO bytes, the totals run to the final AO's. For each grid and each AO method that is
+installed (LAO-32, the 512-ray ground truth, DVAO), one warm-up edit and then ``repeats`` timed
+edits; each edit is a different TF (the base TF's opacities scaled by 0.90, 0.92, …) so that
+nothing can be cached. One edit is:
 
 * *server*: ``POST /api/ao`` → long-poll ``/api/ao/events`` until the job's ``done`` event →
   ``GET /api/ao/volume/<seq>`` (float16 bytes); we record the compute time the server measured
@@ -145,16 +146,17 @@ def run(
     for grid in grids:
         config = session.SessionConfig(max_ao=grid, model=model, precision=precision)
         sess = session.Session.open(volume, config)
+        info = sess.info()
         methods = [
             m
             for m in ("lao", "dvao", "mc")
-            if sess.info()["methods"][m] == "ok" and (not only or m in only)
+            if info["methods"][m] == "ok" and (not only or m in only)
         ]
         srv, _ = server.serve_in_thread(sess, server.ServerConfig(session=config))
         client = _Client(srv)
         entry: dict = {
-            "ao_shape": sess.info()["ao_shape"],
-            "preview_shape": sess.info().get("preview_shape"),
+            "ao_shape": info["ao_shape"],
+            "preview_shape": info["preview_shape"],
             "methods": {},
         }
         try:

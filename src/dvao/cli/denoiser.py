@@ -2,7 +2,8 @@
 
 ``items OUT VOLUME...`` builds whole-volume items (opacity, few-ray hints, 512-ray ground truth)
 on grids drawn from 48–144 voxels, and from 160–224 when a fourth ``--items`` count asks
-(:mod:`dvao.data.denoise`); ``train TRAIN TUNE RUN`` trains (:mod:`dvao.train.denoiser`); ``RUN/best`` is then a model folder for ``--method dvao:RUN/best``.
+(:mod:`dvao.data.denoise`); ``train TRAIN TUNE RUN`` trains (:mod:`dvao.train.denoiser`);
+``RUN/best`` is then a model folder for ``--method dvao:RUN/best``.
 Both resume: rerun the same command (``train`` with ``--resume``); ``train --init MODEL_DIR``
 starts a new run from a model folder's weights (e.g. the shipped ``denoiser``).
 """
@@ -94,10 +95,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_items(args: argparse.Namespace) -> int:
     import os
+    from dataclasses import replace
     from pathlib import Path
 
     from dvao.cli._common import check_output_folder
-    from dvao.data.denoise import DEFAULT_PLAN, GridPlan, build_items
+    from dvao.data.denoise import DEFAULT_PLAN, build_items
     from dvao.data.item import item_files
     from dvao.errors import DvaoError
 
@@ -112,7 +114,7 @@ def run_items(args: argparse.Namespace) -> int:
     if args.items:
         if len(args.items) not in (3, 4) or min(args.items) < 0:
             raise DvaoError(f"--items takes three or four counts ≥ 0, got {args.items}")
-        plan = tuple(GridPlan(g.low, g.high, n, g.first) for g, n in zip(DEFAULT_PLAN, args.items))
+        plan = tuple(replace(g, items=n) for g, n in zip(DEFAULT_PLAN, args.items))
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     n = build_items(args.volumes, args.out, plan, args.seed, tuple(args.shard))
     print(f"{n} items written to {args.out}")

@@ -11,7 +11,6 @@ import numpy as np
 
 from dvao.errors import DvaoError
 from dvao.infer.methods import resolve_device
-from dvao.models import resolve_model
 from dvao.nn.precision import DEFAULT_PRECISION
 from dvao.tf import TEXELS, TransferFunction
 from dvao.volume import Volume
@@ -63,9 +62,8 @@ class Denoiser:
                 raise DvaoError("the onnxruntime runtime runs float32; use --precision float32")
             precision = "float32"
         precision = resolve_precision(precision, self.device)  # once: "auto" becomes concrete
-        self.path = resolve_model(model)
-        loaded = load(self.path, self.device, DENOISER, "the learned AO's denoiser path")
-        self.model, self.doc = loaded.network, loaded.doc
+        loaded = load(model, self.device, DENOISER, "the learned AO's denoiser path")
+        self.path, self.model, self.doc = loaded.path, loaded.network, loaded.doc
         if self.runtime == "onnxruntime":
             graph = Path(self.path) / ONNX_FILE
             if not graph.is_file():
