@@ -38,6 +38,11 @@ a quiet machine; its exit status is 1 if any command fails the tolerance.
 Training part (``--train-data DATASET``): both trees train the paper's network 30 steps on the
 same items and their logs must be equal, bit for bit.
 
+Denoiser training part (``--denoiser-items FOLDER``, a folder of ``dvao denoiser items``, used as
+both training and tune items): each tree trains a small denoiser 8 steps in one go, and 4 steps
+then resumed to 8; every tune score it prints (wall minutes aside) and the bytes of both runs'
+``best/model.safetensors`` must be equal across trees.
+
 Usage (from the repository root; the old tree as a git worktree outside the repository)::
 
     git worktree add --detach /tmp/dvao-old OLD_COMMIT
@@ -688,6 +693,45 @@ def run_training(old: Tree, new: Tree, data: Path, work: Path, timeout: float) -
     }
 
 
+DENOISER_ARGS = [
+    "--steps", "8", "--eval-every", "4", "--batch", "2", "--patch", "24", "--filters", "8", "16",
+    "--lr", "1e-3", "--warmup", "2", "--threads", "1", "--seed", "0", "--precision", "float32",
+]  # fmt: skip
+
+
+def _steps(args: list[str], steps: int) -> list[str]:
+    i = args.index("--steps")
+    return [*args[: i + 1], str(steps), *args[i + 2 :]]
+
+
+def run_denoiser_training(old: Tree, new: Tree, items: Path, work: Path, timeout: float) -> dict:
+    """Both trees train the same small denoiser on the same items: 8 steps in one go, and 4 steps
+    then resumed to 8. The printed tune scores and the best weights must be equal, bit for bit."""
+    out: dict[str, dict] = {}
+    for tree in (old, new):
+        rec: dict[str, object] = {}
+        for name, legs in (("full", [(8, False)]), ("resumed", [(4, False), (8, True)])):
+            run = work / f"denoiser-{tree.label}-{name}"
+            shutil.rmtree(run, ignore_errors=True)
+            entries = []
+            for steps, resume in legs:
+                args = ["denoiser", "train", str(items), str(items), str(run)]
+                args += _steps(DENOISER_ARGS, steps) + (["--resume"] if resume else [])
+                r = tree.run(args, work, timeout)
+                if r.returncode != 0:
+                    raise SystemExit(f"{tree.label} tree: dvao denoiser train failed: {_tail(r.stderr)}")  # fmt: skip
+                for line in r.stdout.splitlines():
+                    if line.startswith("{"):
+                        entries.append(
+                            {k: v for k, v in json.loads(line).items() if k != "minutes"}
+                        )
+            weights = (run / "best" / "model.safetensors").read_bytes()
+            rec[name] = {"entries": entries, "best_sha256": hashlib.sha256(weights).hexdigest()}
+        out[tree.label] = rec
+    same = all(out["old"][n] == out["new"][n] for n in ("full", "resumed"))
+    return {"items": str(items), "args": DENOISER_ARGS, "trees": out, "identical": same}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--old", required=True, type=Path, help="checkout before the change")
@@ -716,6 +760,11 @@ def main(argv: list[str] | None = None) -> int:
         "--train-data",
         type=Path,
         help="also train 30 steps with each tree on this dataset folder and compare the logs",
+    )
+    p.add_argument(
+        "--denoiser-items",
+        type=Path,
+        help="also train a small denoiser with each tree on these items and compare, bit for bit",
     )
     p.add_argument("--only", nargs="*", help="identity cases whose name contains one of these")
     p.add_argument("--timeout", type=float, default=3600.0, help="seconds per command")
@@ -761,6 +810,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"training, 30 steps on {tr['data']}: {tr['entries'][1]} log entries, "
               f"{'identical' if tr['identical'] else 'DIFFERENT'}; JSON: {work / 'training.json'}")  # fmt: skip
         status |= 0 if tr["identical"] else 1
+    if a.denoiser_items:
+        print("denoiser training:", file=sys.stderr)
+        dn = run_denoiser_training(old, new, a.denoiser_items.resolve(), work, a.timeout)
+        (work / "denoiser-training.json").write_text(json.dumps({**common, **dn}, indent=1) + "\n")
+        n = len(dn["trees"]["new"]["full"]["entries"])
+        print(f"denoiser training on {dn['items']}: {n} scored steps, "
+              f"{'identical' if dn['identical'] else 'DIFFERENT'}; "
+              f"JSON: {work / 'denoiser-training.json'}")  # fmt: skip
+        status |= 0 if dn["identical"] else 1
     if a.timing:
         print("timing:", file=sys.stderr)
         tim = run_timing(old, new, work, a.pairs, a.tolerance, a.timing_input, a.timeout)

@@ -190,7 +190,7 @@ def determinism_rows(threads: int) -> dict:
 
     from dvao.nn import ModelConfig
     from dvao.train.config import TrainConfig
-    from dvao.train.loop import train
+    from dvao.train.paper import train
 
     spec = importlib.util.spec_from_file_location(
         "train_conftest", REPO / "tests/train/conftest.py"

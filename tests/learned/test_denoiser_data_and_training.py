@@ -96,36 +96,70 @@ def test_training_resumes_bit_for_bit(items, tmp_path):
         torch.testing.assert_close(wa[k], wb[k], rtol=0, atol=0)
 
 
-def test_a_kill_between_the_checkpoints_two_files_resumes_from_the_pair_before(
+def test_a_kill_between_a_checkpoint_and_last_json_resumes_from_the_one_before(
     items, tmp_path, monkeypatch
 ):
-    """The weights of step 6 are written, the process dies before last.json
-    says so; the resume starts from the complete step-3 pair and ends where a straight run does."""
-    from dvao.train import denoiser as trainer
+    """The checkpoint of step 6 is written, the process dies before last.json names it; the
+    resume starts from the complete step-3 checkpoint and ends where a straight run does."""
+    from dvao.train import checkpoint
 
     settings = _settings(steps=9)
     full = train_denoiser(items / "train", items / "tune", tmp_path / "a", settings, log=print)
-    real, calls = trainer.atomic_write_text, []
+    real, calls = checkpoint.atomic_write_text, []
 
     def dies_at_the_second_last_json(path, text):
         if Path(path).name == "last.json":
             calls.append(path)
             if len(calls) == 2:
-                raise KeyboardInterrupt("killed between the weights and last.json")
+                raise KeyboardInterrupt("killed between the checkpoint and last.json")
         return real(path, text)
 
-    monkeypatch.setattr(trainer, "atomic_write_text", dies_at_the_second_last_json)
+    monkeypatch.setattr(checkpoint, "atomic_write_text", dies_at_the_second_last_json)
     with pytest.raises(KeyboardInterrupt):
         train_denoiser(items / "train", items / "tune", tmp_path / "b", settings, log=print)
-    monkeypatch.setattr(trainer, "atomic_write_text", real)
-    assert json.loads((tmp_path / "b" / "last.json").read_text())["step"] == 3
-    rest = train_denoiser(
-        items / "train", items / "tune", tmp_path / "b", settings, resume=True, log=print
-    )
+    monkeypatch.setattr(checkpoint, "atomic_write_text", real)
+    run = tmp_path / "b"
+    assert json.loads((run / "last.json").read_text())["step"] == 3
+    assert (run / "checkpoints" / "step-00000006" / "state.json").is_file()  # complete, unnamed
+    rest = train_denoiser(items / "train", items / "tune", run, settings, resume=True, log=print)
     assert [h["loss"] for h in full["history"]] == [h["loss"] for h in rest["history"]]
-    assert sorted(p.name for p in (tmp_path / "b").glob("last*.safetensors")) == [
-        "last-00000009.safetensors"
+    assert full["best"] == rest["best"]
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == [
+        "step-00000006",
+        "step-00000009",
     ]
+    a = (tmp_path / "a" / "best" / "model.safetensors").read_bytes()
+    assert (run / "best" / "model.safetensors").read_bytes() == a
+
+
+def test_a_run_checkpoints_like_the_papers_network(items, tmp_path):
+    """One format for both kinds: checkpoints/step-N holds a denoiser model folder, Adam's moments
+    and the loop state; log.jsonl a line per step and per scoring; the run loads as a model."""
+    from dvao.models import DENOISER, load, model_kind
+
+    run = tmp_path / "run"
+    train_denoiser(items / "train", items / "tune", run, _settings(), log=print)
+    last = json.loads((run / "last.json").read_text())
+    assert last == {"checkpoint": "checkpoints/step-00000006", "step": 6}
+    ckpt = run / last["checkpoint"]
+    assert model_kind(ckpt) == DENOISER and load(run).kind == DENOISER
+    state = json.loads((ckpt / "state.json").read_text())
+    assert "slow" not in state["optimizer"] and set(state["optimizer"]["state"]) == {
+        str(i) for i in range(len(list(load(run).network.parameters())))
+    }
+    assert [h["step"] for h in state["loop"]["history"]] == [3, 6]
+    log = [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines()]
+    assert [e["step"] for e in log if "loss" in e] == [1, 2, 3, 4, 5, 6]
+    assert [e["step"] for e in log if "val" in e] == [3, 6]
+
+
+def test_a_run_in_the_former_checkpoint_format_is_refused_in_one_line(items, tmp_path):
+    (tmp_path / "last.json").write_text('{"weights": "last-00000003.safetensors", "step": 3}')
+    (tmp_path / "settings.json").write_text(json.dumps({}))
+    with pytest.raises(DvaoError, match="cannot continue"):
+        train_denoiser(
+            items / "train", items / "tune", tmp_path, _settings(), resume=True, log=print
+        )
 
 
 @pytest.mark.parametrize(

@@ -12,7 +12,7 @@ from safetensors.torch import load_file
 
 from dvao.nn import ModelConfig
 from dvao.train.config import TrainConfig
-from dvao.train.loop import train
+from dvao.train.paper import train
 
 
 @pytest.mark.skipif(

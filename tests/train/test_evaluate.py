@@ -9,7 +9,7 @@ from dvao.models.folder import load_model
 from dvao.nn import ModelConfig
 from dvao.train.config import TrainConfig
 from dvao.train.evaluate import LAO_METHODS, evaluate, format_table
-from dvao.train.loop import train
+from dvao.train.paper import train
 
 
 @pytest.fixture

@@ -8,7 +8,7 @@ from dvao.nn import ModelConfig
 from dvao.nn.precision import resolve_precision
 from dvao.train.config import TrainConfig
 from dvao.train.export import add_evaluation, export_model
-from dvao.train.loop import train
+from dvao.train.paper import train
 
 
 def test_export_half_precision_with_curves_and_info(synthetic_data, tmp_path):

@@ -6,7 +6,7 @@ from dvao.errors import DvaoError
 from dvao.models.folder import load_model
 from dvao.nn import ModelConfig
 from dvao.train.config import TrainConfig
-from dvao.train.loop import train
+from dvao.train.paper import train
 
 TINY = ModelConfig(filters=4, max_filters=8, size=16)
 

@@ -14,7 +14,7 @@ from dvao.models.folder import load_model, save_model_dir
 from dvao.nn import ModelConfig
 from dvao.nn.precision import resolve_precision
 from dvao.train.config import TrainConfig
-from dvao.train.loop import train
+from dvao.train.paper import train
 
 TINY = ModelConfig(filters=4, max_filters=8, size=16)
 

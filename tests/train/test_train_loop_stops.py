@@ -4,7 +4,7 @@ import json
 
 from dvao.nn import ModelConfig
 from dvao.train.config import TrainConfig
-from dvao.train.loop import LoopState, train
+from dvao.train.paper import train
 
 TINY = ModelConfig(filters=4, max_filters=8, size=16)
 
@@ -23,16 +23,17 @@ def last_state(run):
     return json.loads((run / last["checkpoint"] / "state.json").read_text())
 
 
-def test_loop_state_round_trip_keeps_the_checkpoint_keys():
-    state = LoopState(epoch=2, pos=1, best={"loss": 0.5}, bad=1, seconds=3.0)
-    d = state.to_dict()
-    assert list(d) == ["epoch", "pos", "best", "bad", "stopped", "seconds"]
-    other = LoopState()
-    other.restore({**d, "scheduler": {}, "unknown": 1})
-    assert other == state
-    partial = LoopState()
-    partial.restore({"epoch": 4})  # an older checkpoint without some counters
-    assert partial == LoopState(epoch=4)
+def test_a_checkpoint_holds_the_loops_and_the_tasks_counters(synthetic_data, tmp_path):
+    run = tmp_path / "run"
+    train(TINY, cfg(synthetic_data, steps=4), run, progress=False)
+    state = last_state(run)
+    assert state["step"] == 4
+    loop = state["loop"]
+    assert sorted(loop) == sorted(
+        ["best", "stopped", "seconds", "epoch", "pos", "bad", "scheduler", "scaler"]
+    )
+    assert loop["best"]["step"] == 4 and loop["stopped"] is None and loop["seconds"] > 0
+    assert "slow" in state["optimizer"]  # the Lookahead's slow weights beside RAdam's state
 
 
 def test_time_budget_validates_checkpoints_and_resumes(synthetic_data, tmp_path):
@@ -54,12 +55,11 @@ def test_early_stop_is_checkpointed_and_a_resume_returns_at_once(synthetic_data,
     assert last_state(run)["loop"]["stopped"] == "early-stop"
     before = (run / "log.jsonl").read_text()
     again = train(TINY, cfg(synthetic_data, steps=60, **kw), run, resume=True, progress=False)
-    assert again == {
-        "steps": s["steps"],
-        "stopped": "early-stop",
-        "best": s["best"],
-        "out": str(run),
-    }
+    assert (again["steps"], again["stopped"], again["best"]) == (
+        s["steps"],
+        "early-stop",
+        s["best"],
+    )
     assert (run / "log.jsonl").read_text() == before
 
 

@@ -127,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
     from dvao.errors import DvaoError
     from dvao.nn import ModelConfig
     from dvao.train.config import TrainConfig
-    from dvao.train.loop import train
+    from dvao.train.paper import train
 
     if not Path(args.data).is_dir():
         raise DvaoError(f"{args.data}: no such dataset folder")

@@ -11,7 +11,7 @@ __all__ = ["TrainConfig", "train"]
 
 def __getattr__(name: str):
     if name == "train":
-        from dvao.train.loop import train
+        from dvao.train.paper import train
 
         return train
     raise AttributeError(name)

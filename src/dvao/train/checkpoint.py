@@ -1,16 +1,19 @@
 """Resumable training checkpoints, without pickle. (Model folders, which ``best/`` and every
 checkpoint hold, are :mod:`dvao.models.folder`'s.)
 
-*Run folder* (``dvao train --out RUN``)::
+*Run folder* (``dvao train --out RUN``, ``dvao denoiser train ... RUN``)::
 
-    RUN/config.json            model + train config, dataset manifest hash, split
+    RUN/config.json            the paper's network: model + train config, manifest hash, split
+    RUN/settings.json          the denoiser: its training settings
     RUN/log.jsonl              one JSON object per logged step / validation
     RUN/best/                  a model folder: the weights with the best validation loss
     RUN/checkpoints/step-N/    model.safetensors, state.safetensors, state.json
     RUN/last.json              {"checkpoint": "checkpoints/step-N", "step": N}
 
-A checkpoint's tensors (weights, RAdam moments, Lookahead slow weights, torch RNG state) go to
-safetensors, everything else (step, epoch, scheduler, counters, numpy/python RNG) to JSON. Every file
+The same format for both model kinds: a checkpoint is a model folder of its kind (the paper's
+network, :func:`dvao.models.folder.save_model_dir`; the denoiser, :func:`dvao.models.save_denoiser`)
+plus the optimiser. Its tensors (weights, Adam/RAdam moments, Lookahead slow weights, torch RNG
+state) go to safetensors, everything else (step, scheduler, counters, numpy RNG) to JSON. Every file
 is written atomically, and ``last.json`` is replaced only after its checkpoint is complete, so a run
 killed at any moment resumes from the last complete checkpoint.
 """
@@ -20,6 +23,7 @@ from __future__ import annotations
 import json
 import shutil
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -34,21 +38,15 @@ from dvao.models.folder import (
     last_checkpoint,
     one_line,
     read_json_object,
-    save_model_dir,
 )
 
 
 def _flatten_optimizer(state: dict[str, Any]) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
-    """Split a :class:`~dvao.train.optim.Lookahead` state dict into tensors and JSON."""
+    """Split an optimiser's state dict into tensors and JSON: a torch optimiser's, or a
+    :class:`~dvao.train.optim.Lookahead`'s (its inner optimiser's, plus the slow weights)."""
     tensors: dict[str, torch.Tensor] = {}
-    inner = state["inner"]
-    json_state: dict[str, Any] = {
-        "param_groups": inner["param_groups"],
-        "state": {},
-        "counter": state["counter"],
-        "k": state["k"],
-        "alpha": state["alpha"],
-    }
+    inner = state.get("inner", state)
+    json_state: dict[str, Any] = {"param_groups": inner["param_groups"], "state": {}}
     for idx, entry in inner["state"].items():
         json_state["state"][str(idx)] = {}
         for key, value in entry.items():
@@ -57,9 +55,12 @@ def _flatten_optimizer(state: dict[str, Any]) -> tuple[dict[str, torch.Tensor], 
                 json_state["state"][str(idx)][key] = {"tensor": f"opt.{idx}.{key}"}
             else:
                 json_state["state"][str(idx)][key] = value
-    for i, s in enumerate(state["slow"]):
-        tensors[f"slow.{i}"] = s.detach().cpu().contiguous()
-    json_state["slow"] = len(state["slow"])
+    if "inner" in state:  # Lookahead
+        for i, s in enumerate(state["slow"]):
+            tensors[f"slow.{i}"] = s.detach().cpu().contiguous()
+        json_state.update(
+            counter=state["counter"], k=state["k"], alpha=state["alpha"], slow=len(state["slow"])
+        )
     return tensors, json_state
 
 
@@ -70,8 +71,11 @@ def _unflatten_optimizer(tensors: dict[str, torch.Tensor], js: dict[str, Any]) -
             key: tensors[v["tensor"]] if isinstance(v, dict) and "tensor" in v else v
             for key, v in entry.items()
         }
+    inner = {"state": inner_state, "param_groups": js["param_groups"]}
+    if "slow" not in js:
+        return inner
     return {
-        "inner": {"state": inner_state, "param_groups": js["param_groups"]},
+        "inner": inner,
         "counter": js["counter"],
         "k": js["k"],
         "alpha": js["alpha"],
@@ -96,22 +100,23 @@ def set_rng_state(tensors: dict[str, torch.Tensor], js: dict[str, Any]) -> None:
 def save_checkpoint(
     run: str | Path,
     step: int,
-    model: torch.nn.Module,
-    model_config,
+    save_model: Callable[[Path], Any],
     optimizer,
     state: dict[str, Any],
     keep: int = 2,
 ) -> Path:
     """Write ``RUN/checkpoints/step-N`` completely, then point ``last.json`` at it.
 
-    ``state`` holds the JSON-able loop state (epoch, scheduler, best loss, counters, ...).
-    Older checkpoints beyond ``keep`` are removed.
+    ``save_model(folder)`` writes the weights as a model folder of their kind (so that a
+    checkpoint loads like any model); ``state`` holds the JSON-able loop state (scheduler, best
+    scores, counters, numpy RNG...). Older checkpoints beyond ``keep`` are removed.
     """
     from safetensors.torch import save
 
     run = Path(run)
     ckpt = run / "checkpoints" / f"step-{step:08d}"
-    save_model_dir(ckpt, model, model_config)
+    ckpt.mkdir(parents=True, exist_ok=True)
+    save_model(ckpt)
     opt_tensors, opt_json = _flatten_optimizer(optimizer.state_dict())
     rng_tensors, rng_json = rng_state()
     atomic_write_bytes(ckpt / "state.safetensors", save({**opt_tensors, **rng_tensors}))

@@ -7,13 +7,13 @@ cosine learning-rate decay over a fixed step budget, loss ``DSSIM-2D + w · MSE`
 ``eval_every`` steps the model is scored on the tune items (whole volumes, never the validation
 set) in the same precision; the best weights are kept.
 
-Resumable: ``RUN/last-STEP.safetensors`` (weights and Adam moments) and ``RUN/last.json`` (the
-weights file's name, step, RNG states, history, ``precision_resolved``) are written every
-``eval_every`` steps, the weights first and ``last.json`` last, so that a kill between them leaves
-the previous pair; ``resume=True`` continues from them, with the run's own settings (only
-``steps``, ``threads`` and ``eval_every`` may change), bit for bit in the precision ``auto`` picks (bf16 asked for on
-a CPU without AMX warns that it continues within bf16's tolerance only). ``RUN/best/`` is an
-exported model folder (:func:`dvao.models.save_denoiser`) that records ``precision_resolved``.
+Trained in the one training loop (:func:`dvao.train.loop.fit`), with its run folder and
+checkpoint format (:mod:`dvao.train.checkpoint`): a checkpoint (a denoiser model folder, Adam's
+moments, the RNG states and the scores so far) at every scoring; ``resume=True`` continues from it,
+with the run's own settings (``RUN/settings.json``; only ``steps``, ``threads`` and ``eval_every``
+may change), bit for bit in the precision ``auto`` picks (bf16 asked for on a CPU without AMX warns
+that it continues within bf16's tolerance only). ``RUN/best/`` is a model folder
+(:func:`dvao.models.save_denoiser`) that records ``precision_resolved``.
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ import dataclasses
 import json
 import math
 import sys
-import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,8 +29,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from dvao.atomic import atomic_write_bytes, atomic_write_text
+from dvao.atomic import atomic_write_text
 from dvao.errors import DvaoError
+from dvao.models.folder import LAST_FILE
 from dvao.nn.denoiser import AODenoiser, DenoiserConfig, hint_key
 from dvao.nn.precision import (
     DEFAULT_PRECISION,
@@ -39,6 +39,8 @@ from dvao.nn.precision import (
     reproducibility_warning,
     resolve_precision,
 )
+from dvao.train.checkpoint import has_checkpoint
+from dvao.train.loop import Progress, Task, fit
 
 
 @dataclass
@@ -210,66 +212,14 @@ def _lr(settings: DenoiserTraining, step: int) -> float:
     return settings.lr_final + 0.5 * (settings.lr - settings.lr_final) * (1 + math.cos(math.pi * t))
 
 
-def _save_last(run: Path, model, opt, step: int, rng, history, best, precision: str) -> None:
-    from safetensors.torch import save
-
-    tensors = {f"model.{k}": v.detach().contiguous() for k, v in model.state_dict().items()}
-    for i, p in enumerate(model.parameters()):
-        st = opt.state.get(p, {})
-        for key in ("exp_avg", "exp_avg_sq"):
-            if key in st:
-                tensors[f"opt.{i}.{key}"] = st[key].contiguous()
-    # The pair is committed by last.json alone: the weights go to a file of their own step first,
-    # last.json names it, and only then are older weight files removed. A kill between any two
-    # writes leaves last.json naming a complete file of its own step.
-    weights = f"last-{step:08d}.safetensors"
-    atomic_write_bytes(run / weights, save(tensors))
-    state = {
-        "weights": weights,
-        "step": step,
-        "rng": rng.bit_generator.state,
-        "torch_rng": torch.get_rng_state().tolist(),
-        "opt_step": {
-            str(i): float(opt.state[p]["step"])
-            for i, p in enumerate(model.parameters())
-            if p in opt.state
-        },
-        "history": history,
-        "best": best,
-        "precision_resolved": precision,
-    }
-    atomic_write_text(run / "last.json", json.dumps(state) + "\n")
-    for old in run.glob("last*.safetensors"):
-        if old.name != weights:
-            old.unlink(missing_ok=True)
-
-
-def _load_last(run: Path, model, opt):
-    from safetensors.torch import load_file
-
-    state = json.loads((run / "last.json").read_text(encoding="utf-8"))
-    tensors = load_file(str(run / state.get("weights", "last.safetensors")))
-    model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
-    for i, p in enumerate(model.parameters()):
-        if str(i) in state["opt_step"]:
-            opt.state[p] = {
-                "step": torch.tensor(state["opt_step"][str(i)]),
-                "exp_avg": tensors[f"opt.{i}.exp_avg"].clone(),
-                "exp_avg_sq": tensors[f"opt.{i}.exp_avg_sq"].clone(),
-            }
-    rng = np.random.default_rng()
-    rng.bit_generator.state = state["rng"]
-    torch.set_rng_state(torch.tensor(state["torch_rng"], dtype=torch.uint8))
-    return state["step"], rng, state["history"], state["best"]
-
-
 RESUMABLE_CHANGES = ("steps", "threads", "eval_every")
 """Settings a resumed run may change: how far it goes, on how many threads, how often it scores."""
 
 
-def check_resume_settings(run: Path, settings: DenoiserTraining) -> None:
+def check_resume_settings(run: Path, settings: DenoiserTraining, precision: str) -> None:
     """Refuse to resume ``run`` with settings that differ from its own in anything but
-    :data:`RESUMABLE_CHANGES` (the learning rate, the model, the seed... make another run)."""
+    :data:`RESUMABLE_CHANGES` (the learning rate, the model, the seed... make another run), or
+    in another arithmetic than it trained in."""
     try:
         old = json.loads((run / "settings.json").read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
@@ -284,6 +234,25 @@ def check_resume_settings(run: Path, settings: DenoiserTraining) -> None:
         raise DvaoError(
             f"{run}: --resume continues a run with its own settings, and these differ: "
             f"{'; '.join(changed)}; drop them or train a new run (another --out)"
+        )
+    was = old.get("precision_resolved")
+    if was != precision:
+        raise DvaoError(
+            f"{run}: the run trained in {was}, but precision {settings.precision} is "
+            f"{precision} here; resume it with --precision {was}"
+        )
+
+
+def _check_checkpoint_format(run: Path) -> None:
+    """Refuse, in one line, a run folder whose ``last.json`` does not name a checkpoint folder
+    (a denoiser run of the ``last-STEP.safetensors`` format cannot be continued)."""
+    from dvao.models.folder import read_json_object
+
+    last = read_json_object(run / LAST_FILE)
+    if "checkpoint" not in last and "weights" in last:
+        raise DvaoError(
+            f"{run}: a denoiser run in the last-STEP.safetensors checkpoint format, which this "
+            "version cannot continue; its best/ model can start a new run (--init)"
         )
 
 
@@ -307,6 +276,77 @@ def check_patch(settings: DenoiserTraining, items: list[dict[str, Any]]) -> None
         )
 
 
+class DenoiserTask(Task):
+    """The denoiser in :func:`dvao.train.loop.fit`: random patches, Adam with the warm-up and
+    cosine schedule, tune-split SSIM-2D (higher is better), one printed line per scoring."""
+
+    evaluate_last = True
+
+    def __init__(self, model, settings: DenoiserTraining, items, tune, precision, fmt, doc, log):
+        self.model, self.settings, self.items, self.tune = model, settings, items, tune
+        self.precision, self.fmt, self.doc, self.echo = precision, fmt, doc, log
+        self.optimizer = torch.optim.Adam(model.parameters(), lr=settings.lr)
+        self.rng = np.random.default_rng(settings.seed)
+        self.losses: list[float] = []
+        """Training losses since the last scoring (their mean is printed)."""
+        self.history: list[dict[str, Any]] = []
+        """One printed line per scoring: step, mean loss, learning rate, minutes, scores."""
+
+    def batches(self):
+        s = self.settings
+        while True:
+            yield batch(self.items, s.patch, s.batch, self.rng, s.augment)
+
+    def step(self, batch: list[torch.Tensor], step: int) -> float:
+        for g in self.optimizer.param_groups:
+            g["lr"] = _lr(self.settings, step)
+        op, hint, gt = batch
+        with autocast("cpu", self.precision):
+            pred = self.model(op.to(memory_format=self.fmt), hint.to(memory_format=self.fmt))
+        loss = loss_fn(pred.float(), gt, self.settings.mse_weight)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+        self.losses.append(float(loss.detach()))
+        return self.losses[-1]
+
+    def evaluate(self) -> dict[str, float]:
+        return evaluate(self.model, self.tune, precision=self.precision)
+
+    def improved(self, scores: dict[str, float], best: dict[str, Any]) -> bool:
+        return scores["ssim2d"] > best["ssim2d"]
+
+    def after_evaluation(self, progress: Progress, scores, improved: bool) -> None:
+        entry = {
+            "step": progress.step,
+            "loss": float(np.mean(self.losses)),
+            "lr": _lr(self.settings, progress.step),
+            "minutes": progress.seconds / 60,
+            **scores,
+        }
+        self.losses = []
+        self.history.append(entry)
+        self.echo(json.dumps(entry))
+
+    def best_meta(self, step: int, scores: dict[str, float]) -> dict[str, Any]:
+        return {**self.doc, "tune": {"step": step, **scores}}
+
+    def save_model(self, folder: Path, meta: dict[str, Any] | None = None) -> None:
+        from dvao.models import save_denoiser
+
+        save_denoiser(folder, self.model, {**self.doc, **(meta or {})})
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"rng": self.rng.bit_generator.state, "history": self.history}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.rng.bit_generator.state = state["rng"]
+        self.history = list(state["history"])
+
+    def resumed(self, step: int) -> None:
+        self.echo(f"resumed at step {step}")
+
+
 def train_denoiser(
     train_dir: str | Path,
     tune_dir: str | Path,
@@ -317,13 +357,13 @@ def train_denoiser(
     log=print,
     init: str | Path | None = None,
 ) -> dict[str, Any]:
-    """Train to ``settings.steps`` (or ``max_minutes``); returns the run's summary.
+    """Train to ``settings.steps`` (or ``max_minutes`` of training over all sessions of the run);
+    returns the run's summary.
 
     ``init``: a model folder (e.g. the committed ``src/dvao/models/denoiser``) whose weights a new
     run starts from, so that training continues from an exported model rather than a checkpoint.
     Its architecture must equal ``settings.model``.
     """
-    from dvao.models import save_denoiser
     from dvao.nn.inference import keep_freed_memory, use_channels_last
 
     settings = DenoiserTraining() if settings is None else settings
@@ -336,8 +376,11 @@ def train_denoiser(
         d = Path(d).resolve()
         if run.resolve() == d or d in run.resolve().parents:
             raise DvaoError(f"{run}: the run folder would join the item folder {d}; pick another")
-    if (run / "last.json").exists() and not resume:
+    resumed = resume and has_checkpoint(run)
+    if has_checkpoint(run) and not resume:
         raise DvaoError(f"{run}: a run is already there; pass resume=True (--resume) to continue")
+    if resumed:
+        _check_checkpoint_format(run)
     torch.set_num_threads(settings.threads)
     torch.manual_seed(settings.seed)
     config = DenoiserConfig.from_dict(settings.model)
@@ -346,7 +389,6 @@ def train_denoiser(
     cl = use_channels_last(precision, "cpu", "denoiser")
     fmt = torch.channels_last_3d if cl else torch.contiguous_format
     model = AODenoiser(config).to(memory_format=fmt)
-    opt = torch.optim.Adam(model.parameters(), lr=settings.lr)
     hint = (config.hint_rays, config.hint_step, config.hint_coarsen)
     items = load_items(train_dir, *hint)
     tune = load_items(tune_dir, *hint)
@@ -357,8 +399,7 @@ def train_denoiser(
         # a shipped name, a model folder or a run
         init_folder = require_kind(init, DENOISER, "dvao denoiser train --init")
     run.mkdir(parents=True, exist_ok=True)  # only once the items and the model are known
-    step, rng, history, best = 0, np.random.default_rng(settings.seed), [], None
-    if init is not None and not (resume and (run / "last.json").exists()):
+    if init is not None and not resumed:
         from dvao.models import load_denoiser
 
         start, doc = load_denoiser(init_folder)
@@ -376,65 +417,26 @@ def train_denoiser(
             )
         model.load_state_dict(start.state_dict())
         log(f"starting from the weights of {init}")
-    if resume and (run / "settings.json").exists():
-        check_resume_settings(run, settings)
-    if resume and (run / "last.json").exists():
-        # runs written before the record trained in bf16, the one arithmetic of that time
-        was = json.loads((run / "last.json").read_text(encoding="utf-8")).get(
-            "precision_resolved", "bf16"
-        )
-        if was != precision:
-            raise DvaoError(
-                f"{run}: the run trained in {was}, but precision {settings.precision} is "
-                f"{precision} here; resume it with --precision {was}"
-            )
-        step, rng, history, best = _load_last(run, model, opt)
-        log(f"resumed at step {step}")
+    if resumed:
+        check_resume_settings(run, settings, precision)
     warning = reproducibility_warning(precision, "cpu")
     if warning:
         print(warning, file=sys.stderr, flush=True)
-    atomic_write_text(run / "settings.json", json.dumps(asdict(settings), indent=2) + "\n")
-    t_start = time.perf_counter()
-    model.train()
-    losses = []
-    while step < settings.steps:
-        for g in opt.param_groups:
-            g["lr"] = _lr(settings, step)
-        op, hint, gt = batch(items, settings.patch, settings.batch, rng, settings.augment)
-        with autocast("cpu", precision):
-            pred = model(op.to(memory_format=fmt), hint.to(memory_format=fmt))
-        loss = loss_fn(pred.float(), gt, settings.mse_weight)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        step += 1
-        losses.append(float(loss.detach()))
-        if step % settings.eval_every == 0 or step == settings.steps:
-            scores = evaluate(model, tune, precision=precision)
-            entry = {
-                "step": step,
-                "loss": float(np.mean(losses)),
-                "lr": _lr(settings, step),
-                "minutes": (time.perf_counter() - t_start) / 60,
-                **scores,
-            }
-            losses = []
-            history.append(entry)
-            log(json.dumps(entry))
-            if best is None or scores["ssim2d"] > best["ssim2d"]:
-                best = {"step": step, **scores}
-                save_denoiser(
-                    run / "best",
-                    model,
-                    {
-                        "training": asdict(settings),
-                        "precision_resolved": precision,
-                        "tune": best,
-                        "train_items": len(items),
-                    },
-                )
-            _save_last(run, model, opt, step, rng, history, best, precision)
-            if max_minutes is not None and (time.perf_counter() - t_start) / 60 > max_minutes:
-                log(f"stopped at step {step}: the {max_minutes}-minute budget is spent")
-                break
-    return {"step": step, "best": best, "history": history, "precision": precision}
+    doc = {"training": asdict(settings), "precision_resolved": precision, "train_items": len(items)}
+    task = DenoiserTask(model, settings, items, tune, precision, fmt, doc, log)
+    atomic_write_text(
+        run / "settings.json",
+        json.dumps({**asdict(settings), "precision_resolved": precision}, indent=2) + "\n",
+    )
+    p, stop = fit(
+        task,
+        run,
+        total=settings.steps,
+        eval_every=settings.eval_every,
+        max_minutes=max_minutes,
+        resume=resumed,
+        progress=False,
+    )
+    if stop == "time-budget":
+        log(f"stopped at step {p.step}: the {max_minutes}-minute budget is spent")
+    return {"step": p.step, "best": p.best, "history": task.history, "precision": precision}

@@ -15,7 +15,7 @@ import torch
 from dvao.atomic import atomic_path, atomic_write_text
 from dvao.errors import DvaoError
 from dvao.models import CONFIG_FILE, WEIGHTS_FILE
-from dvao.models.folder import load_model, save_model_dir
+from dvao.models.folder import LAST_FILE, last_checkpoint, load_model, save_model_dir
 from dvao.train.loop import LOG_FILE
 
 if TYPE_CHECKING:
@@ -182,8 +182,8 @@ CURVE_KEYS = ("step", "minutes", "loss", "lr", "ssim2d", "ssim3d", "mse", "hint_
 
 def export_denoiser_run(run: str | Path, out: str | Path) -> Path:
     """Write a denoiser run's best weights as a model folder ``out``: ``model.safetensors`` and
-    ``config.json`` of ``RUN/best``, ``curves.csv`` and ``curves.png`` from ``RUN/last.json``'s
-    history, and the ``MODEL_CARD.md`` an existing ``out`` holds (it is written by hand; a
+    ``config.json`` of ``RUN/best``, ``curves.csv`` and ``curves.png`` from the scores its last
+    checkpoint holds, and the ``MODEL_CARD.md`` an existing ``out`` holds (it is written by hand; a
     ``model.onnx`` of older weights is not kept). The folder is made beside ``out``, checked
     (it loads, and its weights are the run's bit for bit), then renamed into place: a failure
     leaves ``out`` as it was."""
@@ -201,13 +201,16 @@ def export_denoiser_run(run: str | Path, out: str | Path) -> Path:
             f"{out}: the model folder would replace or join the run {run}; pick another"
         )
     best = run / "best"
-    if not (best / WEIGHTS_FILE).is_file() or not (run / "last.json").is_file():
-        raise DvaoError(f"{run}: not a denoiser run with a best model (no best/ or last.json)")
+    if not (best / WEIGHTS_FILE).is_file() or not (run / LAST_FILE).is_file():
+        raise DvaoError(f"{run}: not a denoiser run with a best model (no best/ or {LAST_FILE})")
     config = load_denoiser(best)[0].config  # refuses a broken or foreign folder first
+    state = last_checkpoint(run) / "state.json"
     try:
-        history = json.loads((run / "last.json").read_text(encoding="utf-8"))["history"]
+        history = json.loads(state.read_text(encoding="utf-8"))["loop"]["history"]
+        if not isinstance(history, list):
+            raise TypeError("history is not a list")
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise DvaoError(f"{run / 'last.json'}: not a readable training record ({exc})") from None
+        raise DvaoError(f"{state}: not a readable training record ({exc})") from None
     card = out / "MODEL_CARD.md"
     card_text = card.read_text(encoding="utf-8") if card.is_file() else None
     sha = file_sha256(best / WEIGHTS_FILE)

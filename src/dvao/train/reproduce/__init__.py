@@ -25,7 +25,7 @@ file checksum, so a copy under another name is refused too).
 run folder under ``WORK/cells``; its result (settings, seeds, training summary, test scores) is
 written atomically to ``cell.json`` beside it once it is scored. A rerun returns finished cells from
 their ``cell.json`` (when the recorded settings equal the requested ones) without touching any
-file; a cell killed mid-training continues from its last checkpoint (:func:`dvao.train.loop.train`
+file; a cell killed mid-training continues from its last checkpoint (:func:`dvao.train.paper.train`
 ``resume=True``). Cells are shared between studies: Table 2's F of Table 1 and Sect. 4.4's all-data
 model are Table 1's cells. Each study writes ``WORK/<study>.json`` and ``WORK/<study>.md``.
 

@@ -72,7 +72,7 @@ def run_cell(study: Study, cell: Cell, data_dir: Path, progress: bool = False) -
     from dvao.nn import ModelConfig
     from dvao.train.checkpoint import has_checkpoint
     from dvao.train.config import TrainConfig
-    from dvao.train.loop import train
+    from dvao.train.paper import train
 
     folder = study.work_dir / "cells" / cell.rel
     result_path = folder / "cell.json"
