@@ -1,7 +1,8 @@
-"""Markdown tables of a quality-benchmark JSON: the summary per grid, the learned-AO target check
-(issue "A learned AO that beats Monte Carlo at equal time") and a per-volume breakdown.
+"""Markdown tables of a quality-benchmark JSON: the summary per grid, the learned AO against
+MC-64 and MC-16 (SSIM-2D ≥ MC-64's, MSE ≤ MC-16's, time ≤ half of MC-64's), its place on the
+Monte Carlo quality–time front, and a per-volume breakdown.
 
-    .venv/bin/python scripts/quality_tables.py docs/benchmarks/quality.json [METHOD]
+    .venv/bin/python docs/research/quality_tables.py docs/benchmarks/quality.json [METHOD]
 """
 
 from __future__ import annotations
