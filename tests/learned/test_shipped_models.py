@@ -6,7 +6,7 @@ benchmark's) at a 48-voxel grid, each shipped denoiser must beat the Monte Carlo
 starts from by a wide margin and stay above a fixed SSIM-2D floor, against the 512-ray ground
 truth on the same grid, in the default precision (auto: bf16 on a CPU with AMX, float32
 elsewhere). Measured when the models were shipped: default 0.988 (its MC-16@1 hint 0.931),
-denoiser-mc8 0.982 (its MC-8 hint 0.885), denoiser-c2 0.972 and denoiser-large 0.964 (their
+denoiser-mc8 0.982 (its MC-8 hint 0.885), denoiser-c2 0.972 and denoiser-large 0.974 (their
 coarse MC-32@1 hint 0.938; models for large grids, whose 24³ hint at this grid is their hardest
 case); the floors leave room for thread counts and bf16
 rounding but sit far above the hints. The paper's network (no hint) scores 0.924 there, above
