@@ -258,3 +258,39 @@ def test_the_mean_only_first_norm_sees_the_opacitys_scale():
         assert (net(opacity=opacity * 1.5) - base).abs().mean() > 1e-3
     with pytest.raises(DvaoError, match="first_norm"):
         ModelConfig(first_norm="group")
+
+
+def test_the_level_variant_gives_the_decoder_the_inputs_level():
+    """``level="adain"``: the input's mean and its log condition every decoder block, so a global
+    factor on the opacity changes the output, through the cached encoding too; the encoder's
+    weights keep the paper network's names and shapes."""
+    from dvao.nn import DVAONet, ModelConfig
+    from dvao.nn.unet import LEVEL_EPS, input_level
+
+    torch.manual_seed(0)
+    config = ModelConfig(injection="preclassified", filters=4, max_filters=16, size=16)
+    variant = ModelConfig(**{**config.to_dict(), "level": "adain"})
+    assert ModelConfig.from_dict(variant.to_dict()) == variant
+    old = config.to_dict()
+    del old["level"]  # a config written before the field existed reads as the paper's
+    assert ModelConfig.from_dict(old) == config
+    paper, net = DVAONet(config).eval(), DVAONet(variant).eval()
+    enc = {k: v.shape for k, v in paper.state_dict().items() if k.startswith("encoder.")}
+    assert {k: v.shape for k, v in net.state_dict().items() if k.startswith("encoder.")} == enc
+    # the AdaIN's last layer starts 100× scaled down: move it so the level matters at once
+    with torch.no_grad():
+        for block in net.decoder:
+            for norm in (block.norm1, block.norm2):
+                norm.mlp[-1].weight.mul_(100.0)
+    opacity = sample_inputs(16)["opacity"] * 0.5
+    level = input_level(opacity)
+    m = opacity.mean(dim=(1, 2, 3, 4))
+    torch.testing.assert_close(level, torch.stack([m, torch.log(m + LEVEL_EPS)], 1))
+    with torch.inference_mode():
+        base = net(opacity=opacity)
+        scaled = net(opacity=opacity * 1.5)
+        still = (paper(opacity=opacity * 1.5) - paper(opacity=opacity)).abs().mean()
+        assert still < 1e-4 and (scaled - base).abs().mean() > 1e-3 > 10 * still
+        torch.testing.assert_close(net.decode(net.encode(opacity=opacity)), base)
+    with pytest.raises(DvaoError, match="level"):
+        ModelConfig(level="film")

@@ -10,7 +10,15 @@ import argparse
 # The network's options default to None here and take dvao.nn.ModelConfig's defaults in run()
 # (importing dvao.nn loads torch, which the CLI's start does not); the training options read theirs
 # from dvao.train.TrainConfig (light).
-_MODEL_OPTIONS = ("injection", "filters", "max_filters", "downsample", "block_order", "first_norm")
+_MODEL_OPTIONS = (
+    "injection",
+    "filters",
+    "max_filters",
+    "downsample",
+    "block_order",
+    "first_norm",
+    "level",
+)
 
 
 def register(subparsers) -> None:
@@ -45,6 +53,13 @@ def register(subparsers) -> None:
         default=None,
         help="the first block's first normalisation: instance (paper) or mean (a variant that "
         "keeps the opacity's scale; docs/reproduction.md)",
+    )
+    p.add_argument(
+        "--level",
+        choices=("none", "adain"),
+        default=None,
+        help="tell the decoder the input's overall level: none (paper) or adain (a variant: the "
+        "input's mean and its log condition every decoder block; docs/reproduction.md)",
     )
     p.add_argument("--steps", type=int, default=d.steps, metavar="N", help="stop after N steps")
     p.add_argument("--epochs", type=int, default=d.epochs, metavar="E", help="stop after E epochs")

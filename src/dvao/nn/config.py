@@ -11,6 +11,7 @@ from dvao.errors import DvaoError
 RESAMPLING = ("trilinear", "nearest")
 BLOCK_ORDERS = ("paper", "authors")
 FIRST_NORMS = ("instance", "mean")
+LEVELS = ("none", "adain")
 """The first normalisation of the first encoder block: the paper's instance norm, or a variant
 that only removes the mean (docs/reproduction.md, "Why the level comes last")."""
 
@@ -67,6 +68,11 @@ class ModelConfig:
     """The first normalisation after the first convolution: "instance" (paper; divides out each
     channel's scale, so the network cannot see a global factor on the opacity) or "mean" (a
     variant: subtracts the mean only, so that factor reaches the first nonlinearity)."""
+    level: str = "none"
+    """Whether the decoder is told the input's overall level: "none" (paper) or "adain" (a
+    variant: the mean of the encoder's input volume and its logarithm, which every instance
+    norm divides out, condition the AdaIN of every decoder block, beside the TF descriptor of the
+    strategies that have one)."""
 
     def __post_init__(self) -> None:
         if self.injection not in INJECTIONS:
@@ -97,6 +103,8 @@ class ModelConfig:
             raise DvaoError(
                 f"model config: first_norm must be one of {FIRST_NORMS}, got {self.first_norm!r}"
             )
+        if self.level not in LEVELS:
+            raise DvaoError(f"model config: level must be one of {LEVELS}, got {self.level!r}")
         if self.tf_texels % 8 or self.tf_texels < 128:
             raise DvaoError(
                 f"model config: tf_texels must be a multiple of 8 and ≥ 128, got {self.tf_texels}"

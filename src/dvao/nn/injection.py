@@ -36,10 +36,13 @@ class Encoding:
     Attributes:
         skips: encoder ConvBlock outputs at levels N³, (N/2)³, …, 2³ (finest first).
         latent: the 1³ ConvBlock output ``[B, C, 1, 1, 1]``.
+        level: ``[B, 2]``, the input volume's mean and its logarithm (the ``level="adain"``
+            variant of :class:`~dvao.nn.config.ModelConfig`), else None.
     """
 
     skips: list[torch.Tensor]
     latent: torch.Tensor
+    level: torch.Tensor | None = None
 
 
 class Injection(nn.Module):

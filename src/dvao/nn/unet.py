@@ -14,6 +14,11 @@ Read top to bottom like Fig. 2:
    whatever the strategy added to it, goes straight to the 2³ block.)
 4. Head. 1×1×1 convolution to one channel and a sigmoid: ambient occlusion in (0, 1), 1 = unoccluded.
 
+A variant (``level="adain"``, not the paper's): every instance norm divides out the input's
+overall scale, so the paper's network cannot see how opaque the material is, only where it is
+(``docs/reproduction.md``). The variant gives the input volume's mean and its logarithm to the
+AdaIN of every decoder block.
+
 Mixed precision: run the model under :func:`torch.autocast` (bf16 on CPU, fp16/bf16 on CUDA);
 instance norms compute in float32 regardless, and the output is float32.
 """
@@ -29,6 +34,16 @@ from dvao.nn.config import ModelConfig
 from dvao.nn.injection import Encoding, Injection, build_injection
 
 VOLUME_INPUTS = ("intensity", "opacity")
+LEVEL_FEATURES = 2
+"""The ``level="adain"`` variant's features: the input's mean and its logarithm."""
+LEVEL_EPS = 1e-3
+"""Added to the mean before its logarithm (an empty volume's level stays finite)."""
+
+
+def input_level(x: torch.Tensor) -> torch.Tensor:
+    """``[B, 2]``: the mean of each input volume ``[B, 1, N, N, N]`` and its logarithm, in float32."""
+    m = x.float().mean(dim=tuple(range(1, x.ndim)))
+    return torch.stack([m, torch.log(m + LEVEL_EPS)], dim=1)
 
 
 class DVAONet(nn.Module):
@@ -57,6 +72,9 @@ class DVAONet(nn.Module):
             c_in = c
 
         # 3. Decoder: one ConvBlock per level, 2³ … N³ (stored finest first, run coarsest first).
+        descriptor_size = self.injection.descriptor_size
+        if config.level == "adain":
+            descriptor_size = (descriptor_size or 0) + LEVEL_FEATURES
         extra = self.injection.skip_channels
         below = filters[last] + extra + self.injection.latent_channels
         decoder = []
@@ -67,7 +85,7 @@ class DVAONet(nn.Module):
                     below + skip,
                     filters[level],
                     order,
-                    descriptor_size=self.injection.descriptor_size,
+                    descriptor_size=descriptor_size,
                 )
             )
             below = filters[level]
@@ -109,16 +127,20 @@ class DVAONet(nn.Module):
     # -- the computation -------------------------------------------------------------------------
 
     def _encode(self, x: torch.Tensor) -> Encoding:
+        overall = input_level(x) if self.config.level == "adain" else None
         skips = []
         for level, block in enumerate(self.encoder):
             if level:
                 x = downsample(x, self.config.downsample)
             x = block(x)
             skips.append(x)
-        return Encoding(skips[:-1], skips[-1])
+        return Encoding(skips[:-1], skips[-1], overall)
 
     def _decode(self, encoding: Encoding, tf: dict[str, torch.Tensor]) -> torch.Tensor:
+        overall = encoding.level
         encoding, descriptor = self.injection.inject(encoding, **tf)
+        if overall is not None:
+            descriptor = overall if descriptor is None else torch.cat([descriptor, overall], 1)
         x = encoding.latent
         for level in range(len(self.decoder) - 1, -1, -1):
             x = upsample(x, self.config.downsample)
