@@ -46,11 +46,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("tune", help="folder of tune items (best-step choice only)")
     train.add_argument("run", help="run folder (checkpoints, best/ model folder)")
     d = DenoiserTraining()
-    for name in ("steps", "batch", "patch", "eval_every", "seed", "threads", "warmup"):
-        train.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(d, name))
-    for name in ("lr", "lr_final", "mse_weight"):
-        train.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(d, name))
-    train.add_argument("--hint-rays", type=int, default=8)
+    helps = {
+        "steps": "optimisation steps in all (the cosine decay ends there)",
+        "batch": "patches per step",
+        "patch": "edge of a training patch, voxels",
+        "eval_every": "score the tune items and checkpoint every K steps",
+        "seed": "seed of the weights and of the patch draws",
+        "threads": "CPU threads",
+        "warmup": "steps of linear learning-rate warm-up",
+        "lr": "peak learning rate (Adam)",
+        "lr_final": "learning rate at the last step",
+        "mse_weight": "loss = DSSIM-2D + W · MSE",
+    }
+    for name, help_ in helps.items():
+        kind = float if name in ("lr", "lr_final", "mse_weight") else int
+        default = getattr(d, name)
+        train.add_argument(
+            "--" + name.replace("_", "-"), type=kind, default=default, help=f"{help_} ({default})"
+        )
+    train.add_argument("--hint-rays", type=int, default=8, help="rays of the Monte Carlo hint (8)")
     train.add_argument(
         "--hint-step", type=float, default=0.5, help="ray-marching step of the hint (default 0.5)"
     )
@@ -61,8 +75,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=(1, 2, 4),
         help="march the hint on a grid this many times coarser (default 1: the item's own)",
     )
-    train.add_argument("--filters", type=int, nargs="+", default=[8, 16, 32, 64])
-    train.add_argument("--unshuffle", type=int, default=1)
+    train.add_argument(
+        "--filters",
+        type=int,
+        nargs="+",
+        default=[8, 16, 32, 64],
+        help="channels per level, finest first (8 16 32 64)",
+    )
+    train.add_argument(
+        "--unshuffle",
+        type=int,
+        default=1,
+        help="run every convolution on a grid this many times coarser, the voxels of each "
+        "block as channels (1: the item's own)",
+    )
     train.add_argument("--norm", action="store_true", help="GroupNorm after each convolution")
     train.add_argument("--light-top", action="store_true", help="one conv at level 0 (cheaper)")
     train.add_argument("--arch", default="fast", choices=("fast", "unet"))
@@ -74,11 +100,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=d.precision,
         help=PRECISION_HELP + " (training runs on the CPU: not fp16)",
     )
-    train.add_argument("--resume", action="store_true")
+    train.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run's last checkpoint (only --steps, --threads, --eval-every may "
+        "change)",
+    )
     train.add_argument(
         "--init", metavar="MODEL_DIR", default=None, help="start from a model folder's weights"
     )
-    train.add_argument("--max-minutes", type=float, default=None)
+    train.add_argument(
+        "--max-minutes",
+        type=float,
+        default=None,
+        help="stop after this much training time over all sessions of the run (score and "
+        "checkpoint first; --resume continues)",
+    )
     train.set_defaults(func=run_train)
 
     export = sub.add_parser(
