@@ -271,6 +271,8 @@ def test_the_level_variant_gives_the_decoder_the_inputs_level():
     config = ModelConfig(injection="preclassified", filters=4, max_filters=16, size=16)
     variant = ModelConfig(**{**config.to_dict(), "level": "adain"})
     assert ModelConfig.from_dict(variant.to_dict()) == variant
+    assert variant.describe() == "DVAO preclassified, F=4, cap 16, 16³ input; variant: level adain"
+    assert config.describe() == "DVAO preclassified, F=4, cap 16, 16³ input"
     old = config.to_dict()
     del old["level"]  # a config written before the field existed reads as the paper's
     assert ModelConfig.from_dict(old) == config

@@ -173,10 +173,7 @@ def run_summary(args: argparse.Namespace) -> int:
     if args.json:
         print_json(info)
         return 0
-    print(
-        f"DVAO {config.injection}, F={config.filters}, cap {config.max_filters}, "
-        f"{config.size}³ input ({config.downsample}, {config.block_order} block order)"
-    )
+    print(f"{config.describe()} ({config.downsample}, {config.block_order} block order)")
     print(f"  filters per level : {' '.join(map(str, info['level_filters']))}")
     rerun = "the whole network" if config.injection == "preclassified" else "injection + decoder"
     print(f"  inputs            : {', '.join(info['inputs'])} (a TF change re-runs {rerun})")

@@ -29,6 +29,7 @@ def run_info(args: argparse.Namespace) -> int:
     from dvao.cli._common import print_json
     from dvao.models import DENOISER, model_kind, resolve_model
     from dvao.models.folder import model_info
+    from dvao.nn.config import ModelConfig
 
     args.model = resolve_model("default" if args.model is None else args.model)
     if model_kind(args.model) == DENOISER:
@@ -39,7 +40,7 @@ def run_info(args: argparse.Namespace) -> int:
         return 0
     c = info["config"]
     print(f"{info['path']}")
-    print(f"  DVAO {c['injection']}, F={c['filters']}, cap {c['max_filters']}, {c['size']}³ input")
+    print(f"  {ModelConfig.from_dict(c).describe()}")
     print(
         f"  parameters : {info['parameters']:,} ({info['weights_dtype']}, {info['file_mb']:.1f} MB file)"
     )

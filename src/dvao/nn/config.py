@@ -119,6 +119,16 @@ class ModelConfig:
         """Filters of the encoder ConvBlock at each level, finest (N³) first, 1³ last."""
         return [min(self.filters * 2**level, self.max_filters) for level in range(self.levels)]
 
+    def describe(self) -> str:
+        """One line: ``DVAO preclassified, F=16, cap 512, 128³ input``, and the variants it uses
+        beyond the paper's network (``first_norm``, ``level``)."""
+        text = (
+            f"DVAO {self.injection}, F={self.filters}, cap {self.max_filters}, {self.size}³ input"
+        )
+        variants = [f"first norm {self.first_norm}"] if self.first_norm != "instance" else []
+        variants += [f"level {self.level}"] if self.level != "none" else []
+        return text + (f"; variant: {', '.join(variants)}" if variants else "")
+
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
