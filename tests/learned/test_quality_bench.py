@@ -99,3 +99,22 @@ def test_an_output_pointed_at_the_input_volume_is_refused_and_the_volume_kept(sc
     assert main(["bench", "quality", str(scan), "--tfs", "1", "--grid", "32", flag, str(scan)]) == 2
     assert scan.read_bytes() == before
     assert "overwrite the input" in capsys.readouterr().err
+
+
+def test_a_large_ground_truth_is_marched_in_slabs_into_the_cache_and_read_back(scan, tmp_path):
+    """Above the size limit the cached ground truth is a ``.zarr`` store marched slab by slab
+    (resumable): the same AO as the one-piece run, bit for bit, and read from the cache after."""
+    from dvao.bench.quality import ground_truth
+    from dvao.tf import TransferFunction
+    from dvao.volume import load_volume
+
+    v = load_volume(scan)
+    tf = TransferFunction([(0.0, 0.0), (0.3, 0.0), (0.6, 0.4), (1.0, 0.8)], [])
+    whole, _ = ground_truth(v, tf, tmp_path / "small")
+    slabs, seconds = ground_truth(v, tf, tmp_path / "large", large=1000)
+    assert seconds is not None
+    assert sorted(p.suffix for p in (tmp_path / "large").glob("gt-*")) == [".json", ".zarr"]
+    np.testing.assert_array_equal(slabs, whole)
+    again, seconds = ground_truth(v, tf, tmp_path / "large", large=1000)
+    assert seconds is None
+    np.testing.assert_array_equal(again, whole)

@@ -78,19 +78,42 @@ def _digest(volume, tf) -> str:
     return h.hexdigest()[:24]
 
 
-def ground_truth(volume, tf, cache: Path | None) -> tuple[np.ndarray, float | None]:
-    """512-ray AO of ``volume`` (cached in ``cache`` by a digest of volume, spacing and TF)."""
+LARGE_GROUND_TRUTH = 256**3
+"""Above this many voxels the cached ground truth is marched slab by slab into a ``.zarr`` store
+(:func:`dvao.outofcore.ambient_occlusion_to_zarr`): a killed run resumes where it stopped."""
+
+
+def ground_truth(
+    volume, tf, cache: Path | None, large: int = LARGE_GROUND_TRUTH
+) -> tuple[np.ndarray, float | None]:
+    """512-ray AO of ``volume`` (cached in ``cache`` by a digest of volume, spacing and TF):
+    ``gt-DIGEST.npy``, or for volumes of more than ``large`` voxels ``gt-DIGEST.zarr``, computed
+    slab by slab and resumable. Returns the AO and the seconds it took (None when cached)."""
     from dvao.infer import ambient_occlusion
 
-    path = cache / f"gt-{_digest(volume, tf)}.npy" if cache is not None else None
-    if path is not None and path.exists():
-        return np.load(path), None
+    digest = _digest(volume, tf) if cache is not None else None
+    if cache is not None:
+        npy, zarr = cache / f"gt-{digest}.npy", cache / f"gt-{digest}.zarr"
+        if npy.exists():
+            return np.load(npy), None
+        if zarr.exists():
+            from dvao.volume import read_volume
+
+            return read_volume(zarr).data, None
+        if volume.data.size > large:
+            from dvao.infer import parse_method
+            from dvao.outofcore import ambient_occlusion_to_zarr
+            from dvao.volume import read_volume
+
+            cache.mkdir(parents=True, exist_ok=True)
+            record = ambient_occlusion_to_zarr(volume, tf, parse_method("mc"), zarr)
+            return read_volume(zarr).data, record["seconds"]
     r = ambient_occlusion(volume, tf, "mc")
-    if path is not None:
+    if cache is not None:
         from dvao.atomic import atomic_path
 
         cache.mkdir(parents=True, exist_ok=True)
-        with atomic_path(path) as tmp:
+        with atomic_path(npy) as tmp:
             np.save(tmp, r.ao)
     return r.ao, r.record["seconds"]
 
