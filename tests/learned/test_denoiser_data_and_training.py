@@ -423,3 +423,18 @@ def test_a_run_exports_as_a_model_folder_that_keeps_its_card(items, tmp_path, ca
     assert main(["denoiser", "export", str(items), str(tmp_path / "x")]) == 2
     assert "not a denoiser run" in capsys.readouterr().err
     assert run.is_dir() and (run / "best" / "model.safetensors").is_file()
+
+
+def test_a_resume_in_another_arithmetic_is_refused_in_one_line(items, tmp_path):
+    train_denoiser(
+        items / "train", items / "tune", tmp_path, _settings(steps=3, precision="float32")
+    )
+    with pytest.raises(DvaoError, match="trained in float32.*--precision float32"):
+        train_denoiser(
+            items / "train",
+            items / "tune",
+            tmp_path,
+            _settings(steps=6, precision="bf16"),
+            resume=True,
+            log=print,
+        )
