@@ -22,7 +22,7 @@ from dvao.resources import available_memory
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "ao",
-        help="compute an ambient occlusion volume (Monte Carlo ground truth or LAO)",
+        help="compute an ambient occlusion volume (Monte Carlo ground truth, LAO or the learned AO)",
         description="Per-voxel ambient occlusion for a volume and a transfer function "
         "(docs/ao.md). Output on the input's grid, float32 in [0, 1], 1 = unoccluded; "
         "settings in OUT.json beside it.",

@@ -1,4 +1,8 @@
-"""``dvao denoiser items|train``: build training items and train the AO denoiser on your volumes.
+"""``dvao denoiser phantoms|items|train``: build training items and train the AO denoiser on your
+volumes.
+
+``phantoms OUT`` writes synthetic volumes of known geometry (thin plates, rods, shells, a strut
+lattice, dense foam: :mod:`dvao.volume.phantoms`) to build items from where scans are scarce.
 
 ``items OUT VOLUME...`` builds whole-volume items (opacity, few-ray hints, 512-ray ground truth)
 on grids drawn from 48–144 voxels, and from 160–224 when a fourth ``--items`` count asks
@@ -37,6 +41,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     items.add_argument("--seed", type=int, default=0)
     items.set_defaults(func=run_items)
+
+    from dvao.volume.phantoms import PHANTOMS
+
+    ph = sub.add_parser("phantoms", help="write synthetic volumes of known geometry")
+    ph.add_argument("out", help="folder of volumes (created; existing files are kept)")
+    ph.add_argument(
+        "--kinds", nargs="+", choices=PHANTOMS, default=list(PHANTOMS), help="phantom kinds (all)"
+    )
+    ph.add_argument("--count", type=int, default=2, help="volumes per kind, seeds 0, 1, … (2)")
+    ph.add_argument("--size", type=int, default=128, help="edge of each cube, voxels (128)")
+    ph.add_argument(
+        "--thickness", type=float, default=2.0, help="plate, rod, wall, strut thickness (2)"
+    )
+    ph.add_argument("--porosity", type=float, default=0.6, help="foam: pore fraction (0.6)")
+    ph.add_argument("--seed", type=int, default=0, help="first seed (0)")
+    ph.set_defaults(func=run_phantoms)
 
     from dvao.nn.precision import PRECISION_HELP, PRECISIONS
     from dvao.train.denoiser import DenoiserTraining
@@ -157,6 +177,34 @@ def run_items(args: argparse.Namespace) -> int:
     print(f"{n} items written to {args.out}")
     if n == 0 and not item_files(args.out):
         raise DvaoError("no item could be built from these volumes")
+    return 0
+
+
+def run_phantoms(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from dvao.errors import DvaoError
+    from dvao.volume import write_volume
+    from dvao.volume.phantoms import phantom
+
+    if args.count < 1:
+        raise DvaoError(f"--count must be at least 1, got {args.count}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = 0
+    for kind in args.kinds:
+        for seed in range(args.seed, args.seed + args.count):
+            path = out / f"{kind}-{args.size}-t{args.thickness:g}-s{seed}.npz"
+            if kind == "foam":
+                path = out / f"foam-{args.size}-p{args.porosity:g}-s{seed}.npz"
+            if path.exists():
+                continue
+            v = phantom(
+                kind, args.size, thickness=args.thickness, porosity=args.porosity, seed=seed
+            )
+            write_volume(v, path)
+            written += 1
+    print(f"{written} phantoms written to {out}")
     return 0
 
 
