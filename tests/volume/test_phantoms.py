@@ -54,7 +54,8 @@ def test_lattice_struts_run_along_the_three_axes():
 def test_a_phantom_repeats_by_seed_and_is_the_mask_when_neither_blurred_nor_noisy(kind):
     a = phantom(kind, 32, seed=3)
     assert np.array_equal(a.data, phantom(kind, 32, seed=3).data)
-    assert not np.array_equal(a.data, phantom(kind, 32, seed=4).data) or kind == "lattice"
+    other = material_mask(kind, 32, seed=4)
+    assert not np.array_equal(material_mask(kind, 32, seed=3), other)  # the geometry is drawn
     plain = phantom(kind, 32, seed=3, blur=0.0, noise=0.0)
     assert np.array_equal(plain.data, material_mask(kind, 32, seed=3).astype(np.float32))
     assert plain.data.dtype == np.float32 and plain.spacing == (1.0, 1.0, 1.0)

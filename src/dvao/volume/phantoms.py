@@ -10,7 +10,7 @@ and given Gaussian noise of ``noise`` (in units of the material's value, 1), on 
 - ``rods``: straight cylinders of random direction, ``thickness`` voxels across;
 - ``shells``: hollow spheres, walls ``thickness`` voxels thick;
 - ``lattice``: a CAD-like periodic strut lattice, struts ``thickness`` voxels across along the
-  three axes with a period of ``size / 6``;
+  three axes, with a random period of ``size / 8`` to ``size / 4`` and a random phase;
 - ``foam``: dense porous material, a smoothed random field thresholded so that the material
   fills ``1 − porosity`` of the cube exactly (to the voxel).
 
@@ -72,11 +72,11 @@ def material_mask(
         mask[np.argsort(field, axis=None)[field.size - n_material :]] = True
         return mask.reshape(field.shape)
     p = _grid(size)
-    centre = (size - 1) / 2
     mask = np.zeros((size,) * 3, bool)
     if kind == "lattice":
-        period = max(size / 6, 2 * thickness + 1)
-        near = [np.abs((p[a] - centre) / period - np.round((p[a] - centre) / period)) * period
+        period = max(rng.uniform(size / 8, size / 4), 2 * thickness + 1)
+        phase = rng.uniform(0, period, size=3)
+        near = [np.abs((p[a] - phase[a]) / period - np.round((p[a] - phase[a]) / period)) * period
                 for a in range(3)]  # fmt: skip
         half = thickness / 2
         for a in range(3):  # struts along axis a: near a lattice line in the two other axes
