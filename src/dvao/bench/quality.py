@@ -106,7 +106,7 @@ def ground_truth(
             from dvao.volume import read_volume
 
             cache.mkdir(parents=True, exist_ok=True)
-            record = ambient_occlusion_to_zarr(volume, tf, parse_method("mc"), zarr)
+            record = ambient_occlusion_to_zarr(volume, tf, parse_method("mc"), zarr, progress=True)
             return read_volume(zarr).data, record["seconds"]
     r = ambient_occlusion(volume, tf, "mc")
     if cache is not None:
