@@ -90,20 +90,18 @@ def ground_truth(
     ``gt-DIGEST.npy``, or for volumes of more than ``large`` voxels ``gt-DIGEST.zarr``, computed
     slab by slab and resumable. Returns the AO and the seconds it took (None when cached)."""
     from dvao.infer import ambient_occlusion
+    from dvao.volume import read_volume
 
-    digest = _digest(volume, tf) if cache is not None else None
     if cache is not None:
+        digest = _digest(volume, tf)
         npy, zarr = cache / f"gt-{digest}.npy", cache / f"gt-{digest}.zarr"
         if npy.exists():
             return np.load(npy), None
         if zarr.exists():
-            from dvao.volume import read_volume
-
             return read_volume(zarr).data, None
         if volume.data.size > large:
             from dvao.infer import parse_method
             from dvao.outofcore import ambient_occlusion_to_zarr
-            from dvao.volume import read_volume
 
             cache.mkdir(parents=True, exist_ok=True)
             record = ambient_occlusion_to_zarr(volume, tf, parse_method("mc"), zarr, progress=True)

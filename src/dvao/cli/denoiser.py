@@ -194,9 +194,8 @@ def run_phantoms(args: argparse.Namespace) -> int:
     written = 0
     for kind in args.kinds:
         for seed in range(args.seed, args.seed + args.count):
-            path = out / f"{kind}-{args.size}-t{args.thickness:g}-s{seed}.npz"
-            if kind == "foam":
-                path = out / f"foam-{args.size}-p{args.porosity:g}-s{seed}.npz"
+            shape = f"p{args.porosity:g}" if kind == "foam" else f"t{args.thickness:g}"
+            path = out / f"{kind}-{args.size}-{shape}-s{seed}.npz"
             if path.exists():
                 continue
             v = phantom(

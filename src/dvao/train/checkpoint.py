@@ -132,6 +132,16 @@ def save_checkpoint(
     return ckpt
 
 
+def check_resume_precision(run: str | Path, was: str | None, asked: str, resolved: str) -> None:
+    """Refuse, in one line, to resume a run that trained in ``was`` in the arithmetic ``asked``
+    resolves to here (``resolved``)."""
+    if was != resolved:
+        raise DvaoError(
+            f"{run}: the run trained in {was}, but precision {asked} is {resolved} here; "
+            f"resume it with --precision {was}"
+        )
+
+
 def has_checkpoint(run: str | Path) -> bool:
     return (Path(run) / LAST_FILE).is_file()
 

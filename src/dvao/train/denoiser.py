@@ -39,7 +39,7 @@ from dvao.nn.precision import (
     reproducibility_warning,
     resolve_precision,
 )
-from dvao.train.checkpoint import has_checkpoint
+from dvao.train.checkpoint import check_resume_precision, has_checkpoint
 from dvao.train.loop import Progress, Task, fit
 
 
@@ -235,12 +235,7 @@ def check_resume_settings(run: Path, settings: DenoiserTraining, precision: str)
             f"{run}: --resume continues a run with its own settings, and these differ: "
             f"{'; '.join(changed)}; drop them or train a new run (another --out)"
         )
-    was = old.get("precision_resolved")
-    if was != precision:
-        raise DvaoError(
-            f"{run}: the run trained in {was}, but precision {settings.precision} is "
-            f"{precision} here; resume it with --precision {was}"
-        )
+    check_resume_precision(run, old.get("precision_resolved"), settings.precision, precision)
 
 
 def _check_checkpoint_format(run: Path) -> None:

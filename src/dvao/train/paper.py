@@ -36,7 +36,7 @@ from dvao.errors import DvaoError
 from dvao.models import CONFIG_FILE
 from dvao.models.folder import save_model_dir
 from dvao.nn.precision import autocast, reproducibility_warning, resolve_precision
-from dvao.train.checkpoint import has_checkpoint
+from dvao.train.checkpoint import check_resume_precision, has_checkpoint
 from dvao.train.config import TrainConfig
 from dvao.train.loop import Progress, Task, fit
 from dvao.train.optim import ranger
@@ -142,11 +142,9 @@ def _check_resume_config(run: Path, doc: dict[str, Any]) -> None:
             f"{run}: --resume with other training settings ({', '.join(diff)}){hint}; "
             f"only {', '.join(RESUME_MAY_CHANGE)} may change"
         )
-    was = old.get("precision_resolved")
-    if was is not None and was != doc["precision_resolved"]:
-        raise DvaoError(
-            f"{run}: the run trained in {was}, but precision {doc['train']['precision']} is "
-            f"{doc['precision_resolved']} here; resume it with --precision {was}"
+    if old.get("precision_resolved") is not None:
+        check_resume_precision(
+            run, old["precision_resolved"], doc["train"]["precision"], doc["precision_resolved"]
         )
     if old.get("manifest_hash") != doc["manifest_hash"]:
         raise DvaoError(

@@ -104,8 +104,24 @@ def _read_npz(path: Path, key: str | None) -> Volume:
 def write_numpy(volume: Volume, path: str | os.PathLike) -> None:
     """Write ``.npy`` (data only) or ``.npz`` (``data`` with ``spacing``, ``origin``, ``direction``)."""
     path = Path(path)
-    with atomic_path(path) as tmp:
-        if path.suffix.lower() == ".npy":
+    npz = path.suffix.lower() != ".npy"
+
+    def verify(tmp: Path) -> None:
+        """The written file reads back: the array's shape and type (``.npy``), every member's
+        checksum and the data's name (``.npz``)."""
+        if npz:
+            import zipfile
+
+            with zipfile.ZipFile(tmp) as z:
+                if z.testzip() is not None or "data.npy" not in z.namelist():
+                    raise DvaoError(f"{path}: the written file does not read back whole")
+            return
+        back = np.load(tmp, mmap_mode="r", allow_pickle=False)
+        if back.shape != volume.data.shape or back.dtype != volume.data.dtype:
+            raise DvaoError(f"{path}: the written file does not read back as written")
+
+    with atomic_path(path, verify) as tmp:
+        if not npz:
             with open(tmp, "wb") as f:
                 np.save(f, volume.data, allow_pickle=False)
         else:
