@@ -79,9 +79,11 @@ def compute_methods(
     """Ground truth and ``methods`` (names of :func:`dvao.infer.parse_method`, or ``auto``), each
     through the front door and timed on a second (warm) run; a learned method without a usable
     model is skipped with a note. ``model`` replaces the default of ``dvao``; ``lao`` names the
-    LAO preset of the default set."""
+    LAO preset of the default set. A denoiser that can report its confidence does
+    (:meth:`dvao.infer.denoiser.Denoiser.confidence`; not in its seconds), with a note where it
+    is not trusted."""
     from dvao.ao import LAO_PRESETS
-    from dvao.infer import Method, ambient_occlusion, parse_method
+    from dvao.infer import AUTO_FALLBACK, Method, ambient_occlusion, has_confidence, parse_method
     from dvao.metrics.evaluate import ao_metrics
 
     notes = notes if notes is not None else []
@@ -120,8 +122,17 @@ def compute_methods(
                 raise
             notes.append(f"{key} skipped: {exc}")
             continue
-        r = ambient_occlusion(volume, tf, m, device=device)
+        r = ambient_occlusion(volume, tf, m, device=device, confidence=has_confidence(m))
         info = {k: r.record[k] for k in ("rays", "model", "grid") if r.record.get(k) is not None}
+        c = r.record.get("confidence")
+        if c is not None:
+            info["disagreement"] = c["disagreement"]
+            if not c["trusted"]:
+                notes.append(
+                    f"{key} not trusted here: disagreement {c['disagreement']:.3f} > "
+                    f"{c['threshold']} (`dvao ao --method auto --confidence` takes "
+                    f"{AUTO_FALLBACK} for such a volume)"
+                )
         results[key] = MethodResult(key, r.ao, r.record["seconds"], info=info)
     for r in results.values():
         r.metrics = ao_metrics(r.ao, gt.ao)

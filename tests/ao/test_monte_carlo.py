@@ -46,6 +46,28 @@ def test_fast_matches_oracle_with_overrides_and_random_directions(rng):
     assert ray_geometry(vol.shape, (1.2, 0.9, 1.5), st, **kw).samples == 7  # ceil(0.1 · 50 / 0.8)
 
 
+def test_rotated_fibonacci_set_is_the_plain_set_turned(rng):
+    from dvao.ao import fibonacci_directions, ray_directions
+
+    plain = fibonacci_directions(64)
+    turned = ray_directions(AOSettings(rays=64, directions="rotated", seed=5))
+    # A rotation keeps every angle between two directions, and each direction's length.
+    assert np.allclose(turned @ turned.T, plain @ plain.T, atol=1e-12)
+    assert np.allclose(np.linalg.norm(turned, axis=1), 1.0)
+    assert np.abs(turned - plain).max() > 0.1  # turned indeed
+    again = ray_directions(AOSettings(rays=64, directions="rotated", seed=5))
+    other = ray_directions(AOSettings(rays=64, directions="rotated", seed=6))
+    assert np.array_equal(turned, again) and np.abs(turned - other).max() > 0.1
+    # The fast kernel marches the turned set as the oracle does.
+    vol = rng.random((9, 10, 11)).astype(np.float32)
+    lut = random_lut(rng, top=0.9)
+    st = AOSettings(rays=24, step=0.8, directions="rotated", seed=5)
+    fast = monte_carlo_ao(vol, lut, (1.0, 1.1, 0.9), st)
+    assert np.abs(fast - plain_monte_carlo_ao(vol, lut, (1.0, 1.1, 0.9), st)).max() <= 1e-4
+    with pytest.raises(DvaoError, match="needs an explicit seed"):
+        AOSettings(directions="rotated")
+
+
 def test_empty_volume_is_unoccluded(rng):
     vol = rng.random((8, 9, 10)).astype(np.float32)
     ao = monte_carlo_ao(vol, np.zeros(TEXELS, np.float32), (1.0, 2.0, 1.0), AOSettings(rays=64))

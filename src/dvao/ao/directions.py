@@ -32,8 +32,19 @@ def random_directions(n: int, seed: int) -> np.ndarray:
     return v / norm
 
 
+def rotated_fibonacci_directions(n: int, seed: int) -> np.ndarray:
+    """The ``n`` spherical-Fibonacci directions under one rotation drawn uniformly from SO(3)
+    with ``seed``: as evenly spread as the plain set, with errors that do not correlate with it
+    (a second, independent hint of the same quality)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.random(random_state=np.random.default_rng(seed)).apply(fibonacci_directions(n))
+
+
 def ray_directions(settings: AOSettings) -> np.ndarray:
     """The direction set that ``settings`` asks for, float64 ``(rays, 3)`` world ``(x, y, z)``."""
     if settings.directions == "random":
         return random_directions(settings.rays, int(settings.seed))
+    if settings.directions == "rotated":
+        return rotated_fibonacci_directions(settings.rays, int(settings.seed))
     return fibonacci_directions(settings.rays)

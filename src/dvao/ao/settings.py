@@ -34,9 +34,10 @@ class AOSettings:
     ray_length_factor: float = 0.1
     """Rays take ``ceil(factor · diagonal / step)`` samples at most (10 % of the diagonal)."""
     directions: str = "fibonacci"
-    """``"fibonacci"`` (spherical Fibonacci set) or ``"random"`` (uniform on the sphere, seeded)."""
+    """``"fibonacci"`` (spherical Fibonacci set), ``"rotated"`` (that set under a seeded random
+    rotation) or ``"random"`` (uniform on the sphere, seeded)."""
     seed: int | None = None
-    """Seed of the ``"random"`` direction set (required for it; ignored for Fibonacci)."""
+    """Seed of the ``"rotated"`` and ``"random"`` sets (required for them; ignored for Fibonacci)."""
     early_stop: float = 0.99
     """A ray stops before a sample once its accumulated occlusion is at least this value."""
     reference_step: float = 0.5
@@ -57,10 +58,14 @@ class AOSettings:
             )
         if not (math.isfinite(self.ray_length_factor) and self.ray_length_factor > 0):
             raise DvaoError(f"ray_length_factor must be positive, got {self.ray_length_factor!r}")
-        if self.directions not in ("fibonacci", "random"):
-            raise DvaoError(f"directions must be 'fibonacci' or 'random', got {self.directions!r}")
-        if self.directions == "random" and self.seed is None:
-            raise DvaoError("directions='random' needs an explicit seed (AOSettings(seed=...))")
+        if self.directions not in ("fibonacci", "rotated", "random"):
+            raise DvaoError(
+                f"directions must be 'fibonacci', 'rotated' or 'random', got {self.directions!r}"
+            )
+        if self.directions != "fibonacci" and self.seed is None:
+            raise DvaoError(
+                f"directions={self.directions!r} needs an explicit seed (AOSettings(seed=...))"
+            )
         if not (math.isfinite(self.early_stop) and 0 < self.early_stop <= 1):
             raise DvaoError(f"early_stop must lie in (0, 1], got {self.early_stop!r}")
         object.__setattr__(self, "rays", int(self.rays))

@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 
 from dvao.cli._volume_args import VOLUME_HELP, add_volume_arguments
-from dvao.infer import MAX_WORK, METHOD_HELP
+from dvao.infer import AUTO_FALLBACK, MAX_WORK, METHOD_HELP
 from dvao.nn.precision import PRECISION_HELP, PRECISIONS
 from dvao.resources import available_memory
 
@@ -111,6 +111,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="learned methods: the network runs on bricks of at most N³ voxels, halo included "
         "(default 256; the result does not depend on it, memory does)",
     )
+    p.add_argument(
+        "--confidence",
+        action="store_true",
+        help="learned AO: run the network again on an independent hint and record how far to "
+        "trust its AO (the record's confidence); with --method auto an untrusted learned AO is "
+        f"replaced by {AUTO_FALLBACK}'s (about twice the learned AO's time)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object with timings")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     add_volume_arguments(p)
@@ -186,6 +193,8 @@ def run(args: argparse.Namespace) -> int:
     if is_zarr(args.output) and _in_bricks(method):
         from dvao.outofcore import resume_folder
 
+        if args.confidence:
+            raise DvaoError("--confidence runs in memory; write a .npy, .nii.gz… output instead")
         # the work folder of a killed run is there to be continued: its journal is the output
         check_outputs(
             [*volume_output(args.output), resume_folder(args.output) / "journal.json"], inputs
@@ -238,8 +247,12 @@ def run(args: argparse.Namespace) -> int:
             engine=args.engine,
             address=args.address,
             runtime=args.runtime,
+            confidence=args.confidence,
+            fallback=AUTO_FALLBACK if auto is not None else None,
         )
         ao, record = result.ao, dict(result.record)
+        if "fallback" in record and not args.json:
+            print(record["fallback"])
     if auto is not None:
         record["auto"] = auto
     seconds = record["seconds"]

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from dvao.errors import DvaoError
-from dvao.infer.auto import AUTO_MIN_SSIM, FRONT_FILE, choose_method
+from dvao.infer.auto import AUTO_FALLBACK, AUTO_MIN_SSIM, FRONT_FILE, choose_method
 from dvao.infer.denoiser import DEFAULT_BRICK, Denoiser, _denoiser, check_brick
 from dvao.infer.methods import (
     MAX_WORK,
@@ -37,6 +37,7 @@ from dvao.volume import Volume, normalization_of
 
 __all__ = [
     "AOResult",
+    "AUTO_FALLBACK",
     "AUTO_MIN_SSIM",
     "DEFAULT_BRICK",
     "DEFAULT_PRECISION",
@@ -52,6 +53,7 @@ __all__ = [
     "check_brick",
     "check_work",
     "choose_method",
+    "has_confidence",
     "march_method",
     "parse_method",
     "resolve_device",
@@ -72,6 +74,21 @@ class AOResult:
     ``settings`` and, for learned methods, ``model`` and ``precision``."""
 
 
+def has_confidence(method: str | Method) -> bool:
+    """Whether ``method`` can report a confidence (``ambient_occlusion(..., confidence=True)``):
+    an AO denoiser whose hint is marched on the volume's own grid."""
+    from dvao.models import DENOISER, model_kind
+    from dvao.models.folder import read_json_object
+
+    m = parse_method(method) if not isinstance(method, Method) else method
+    if m.family != "dvao":
+        return False
+    path = resolve_model(m.model or "default")
+    if model_kind(path) != DENOISER:
+        return False
+    return read_json_object(path / "config.json").get("model", {}).get("hint_coarsen", 1) == 1
+
+
 def ambient_occlusion(
     volume: Volume,
     tf: TransferFunction,
@@ -90,6 +107,8 @@ def ambient_occlusion(
     address: str | None = None,
     allow_slow: bool = False,
     runtime: str = "torch",
+    confidence: bool = False,
+    fallback: str | None = None,
 ) -> AOResult:
     """AO of a normalised ``volume`` under a normalised-space ``tf`` by any method (default: the
     learned AO, :data:`dvao.models.DEFAULT_MODEL`).
@@ -102,7 +121,11 @@ def ambient_occlusion(
     :data:`MAX_WORK` samples run instead of being refused (:func:`check_work`); ``engine="dask"`` runs those bricks on the Dask
     scheduler at ``address`` (:meth:`Denoiser.__call__`). ``runtime``: where the denoiser's
     network runs (:data:`dvao.nn.onnx.RUNTIMES`: PyTorch, or onnxruntime on the model's exported
-    ``model.onnx``, the same result to :data:`dvao.nn.onnx.EXPORT_TOLERANCE`).
+    ``model.onnx``, the same result to :data:`dvao.nn.onnx.EXPORT_TOLERANCE`). ``confidence``:
+    the denoiser runs a second time on an independent hint and the record's ``confidence`` says
+    how far to trust its AO (:meth:`Denoiser.confidence`); an untrusted learned AO is then
+    replaced by the AO of method ``fallback`` when one is given (``method="auto"``:
+    :data:`AUTO_FALLBACK`), the record saying so.
 
     >>> import numpy as np
     >>> from dvao.volume import Volume, normalize
@@ -115,6 +138,7 @@ def ambient_occlusion(
     chosen = None
     if method == "auto":
         method, chosen = choose_method(volume.shape)
+        fallback = fallback or AUTO_FALLBACK
     m = parse_method(method, rays) if not isinstance(method, Method) else method
     normalization_of(volume)
     record: dict[str, Any] = {
@@ -128,6 +152,8 @@ def ambient_occlusion(
         record["auto"] = chosen
     if engine not in ("local", "dask"):
         raise DvaoError(f"unknown engine {engine!r}; use local or dask")
+    if confidence and m.family != "dvao":
+        raise DvaoError(f"--confidence is the learned AO's; {m.name} is not learned")
     if m.family == "dvao":
         if step is not None:
             raise DvaoError("--step does not apply to a learned method")
@@ -135,21 +161,36 @@ def ambient_occlusion(
         from dvao.models import DENOISER, model_kind
 
         kind = model_kind(path)
+        if confidence and kind != DENOISER:
+            raise DvaoError(f"--confidence is the AO denoiser's; {path} is {kind}")
         if kind == DENOISER:
             net = _denoiser(str(path), device, precision, runtime)
+            if confidence:
+                net.check_confidence()  # before any work
+            hint = np.empty(volume.shape, np.float32) if confidence else None
+            kw = dict(cancel=cancel, brick=brick, engine=engine, address=address)
             t0 = time.perf_counter()
-            ao = net(
-                volume,
-                tf,
-                progress=progress,
-                cancel=cancel,
-                brick=brick,
-                engine=engine,
-                address=address,
-            )
+            ao = net(volume, tf, progress=progress, hint=hint, **kw)
             seconds = time.perf_counter() - t0
             record.update(rays=net.hint_rays, model_config=net.model.config.to_dict())
             record["runtime"] = net.runtime
+            if confidence:
+                record["confidence"] = net.confidence(volume, tf, ao, hint, **kw)
+                if fallback is not None and not record["confidence"]["trusted"]:
+                    c = record["confidence"]
+                    why = (
+                        f"{m.name} not trusted here (disagreement {c['disagreement']:.3f} > "
+                        f"{c['threshold']}): {fallback} instead"
+                    )
+                    other = ambient_occlusion(
+                        volume, tf, fallback, device=device, progress=progress, cancel=cancel,
+                        allow_slow=allow_slow,
+                    )  # fmt: skip
+                    other.record.update(fallback=why, confidence=c)
+                    if chosen is not None:
+                        other.record["auto"] = chosen
+                    other.record["seconds"] += seconds + c["seconds"]
+                    return other
         else:
             if runtime != "torch":
                 raise DvaoError(f"the {runtime} runtime runs the AO denoiser; {path} is {kind}")

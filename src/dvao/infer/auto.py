@@ -20,6 +20,11 @@ AUTO_MIN_SSIM = 0.95
 visibly noisy) at grid 128, where the learned method gives 0.97 in 18 % more time."""
 
 
+AUTO_FALLBACK = "mc-64"
+"""What ``auto`` with ``--confidence`` runs instead of a learned AO that its confidence signal
+does not trust (:meth:`dvao.infer.denoiser.Denoiser.confidence`): Monte Carlo of the bar's class
+of quality, whatever the volume."""
+
 AUTO_TIME_TIE = 1.10
 """Benchmarked times within this factor of the fastest qualifying method count as a tie (the
 spread of warm medians between runs); among tied methods ``auto`` takes the best SSIM-2D."""

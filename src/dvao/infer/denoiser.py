@@ -22,6 +22,14 @@ NETWORK_NS = 800.0
 """Estimated nanoseconds per voxel of the denoiser's float32 forward pass on the CPU (13.6 s at
 256³ there): only the progress fractions use it."""
 
+CONFIDENCE_SEED = 1
+"""Seed of the rotation of the second hint's direction set (:meth:`Denoiser.confidence`)."""
+
+DISAGREEMENT_THRESHOLD = 0.17
+"""Above this disagreement (:meth:`Denoiser.confidence`) the learned AO is not trusted: the
+threshold at which falling back to MC-64 gave the best mean SSIM-2D over 21 tune items at 128
+voxels (NT, vase, five phantoms; any value in 0.152–0.185 does; ``docs/learned-ao.md`` §6.2.2)."""
+
 DEFAULT_BRICK = 256
 """Largest brick edge (voxels, halo included) of the learned AO's network; larger volumes run in
 bricks. In float32 on the CPU one piece takes about 220 bytes per voxel (BENCHMARKS.md, "Learned
@@ -99,12 +107,16 @@ class Denoiser:
         brick: int = DEFAULT_BRICK,
         engine: str = "local",
         address: str | None = None,
+        hint: np.ndarray | None = None,
+        hint_seed: int | None = None,
     ) -> np.ndarray:
         """AO on ``volume``'s grid (normalised volume, normalised-space TF): :meth:`run` with the
-        volume, the hint and the output in memory."""
+        volume, the hint and the output in memory (``hint``: an array of the volume's shape to
+        keep the hint in; ``hint_seed``: :meth:`run`'s)."""
         data = volume.data
         out = np.empty(volume.shape, np.float32)
-        hint = np.empty(volume.shape, np.float32) if self.hint_coarsen == 1 else None
+        if hint is None and self.hint_coarsen == 1:
+            hint = np.empty(volume.shape, np.float32)
         return self.run(
             lambda slices: data[slices],
             volume.shape,
@@ -117,7 +129,52 @@ class Denoiser:
             brick=brick,
             engine=engine,
             address=address,
+            hint_seed=hint_seed,
         )
+
+    def check_confidence(self) -> None:
+        """Refuses a model whose hint is not marched on the volume's own grid (no full-size
+        hint to compare): :meth:`confidence` needs one."""
+        if self.hint_coarsen != 1:
+            raise DvaoError(
+                "the confidence signal needs a model whose hint is marched on the volume's own "
+                f"grid; {self.path} marches it {self.hint_coarsen}× coarser"
+            )
+
+    def confidence(
+        self, volume: Volume, tf: TransferFunction, ao: np.ndarray, hint: np.ndarray, **kw
+    ) -> dict:
+        """How far to trust ``ao``, the learned AO of ``volume`` from its ``hint`` (both of the
+        volume's shape, from :meth:`__call__`): the network runs again on a second hint whose
+        rays are the same Fibonacci set under a random rotation (independent noise of the same
+        size), and the *disagreement* is how much of the hints' difference reaches the output,
+        ``mean((ao − ao₂)²) / mean((hint − hint₂)²)`` over the TF's box. Where the network is in
+        its element it removes most of the hints' noise (small values); where it is out of its
+        depth the two outputs differ nearly as much as the hints do. ``trusted`` is the
+        disagreement at most :data:`DISAGREEMENT_THRESHOLD` (chosen on tune volumes,
+        ``docs/learned-ao.md`` §6.2.2). ``kw``: :meth:`__call__`'s brick, engine, progress…"""
+        import time
+
+        from dvao.tf import lookup, opacity_bounding_box
+
+        self.check_confidence()
+        t0 = time.perf_counter()
+        hint2 = np.empty(volume.shape, np.float32)
+        ao2 = self(volume, tf, hint=hint2, hint_seed=CONFIDENCE_SEED, **kw)
+        box = opacity_bounding_box(lookup(tf.lookup_table(TEXELS), volume.data))
+        if box is None:  # nothing occludes: both passes are exact
+            value = 0.0
+        else:
+            sl = tuple(slice(lo, hi) for lo, hi in box)
+            noise = float(np.mean((hint[sl].astype(np.float64) - hint2[sl]) ** 2))
+            diff = float(np.mean((ao[sl].astype(np.float64) - ao2[sl]) ** 2))
+            value = diff / noise if noise > 0 else 0.0
+        return {
+            "disagreement": value,
+            "threshold": DISAGREEMENT_THRESHOLD,
+            "trusted": bool(value <= DISAGREEMENT_THRESHOLD),
+            "seconds": time.perf_counter() - t0,
+        }
 
     def run(
         self,
@@ -135,6 +192,7 @@ class Denoiser:
         address: str | None = None,
         journal=None,
         slab: int | None = None,
+        hint_seed: int | None = None,
     ):
         """AO of a volume read box by box, into ``out``.
 
@@ -155,7 +213,9 @@ class Denoiser:
         and bricks and says which are finished already (``slab_done(z0, z1)``,
         ``mark_slab(z0, z1)``, ``brick_done(brick)``, ``mark_brick(brick)``, ``opaque``): a
         resumed run does only the rest. ``slab``: slices per hint slab (default
-        :func:`dvao.ao.monte_carlo.slab_for`: the whole depth when it fits 1 GiB). Returns ``out``.
+        :func:`dvao.ao.monte_carlo.slab_for`: the whole depth when it fits 1 GiB). ``hint_seed``:
+        march the hint with the model's Fibonacci set turned by a random rotation of this seed
+        (``AOSettings(directions="rotated")``; :meth:`confidence`). Returns ``out``.
         """
         from dvao.ao import GROUND_TRUTH, Cancelled, monte_carlo_ao_in_slabs
         from dvao.ao._slabs import ProgressMeter
@@ -170,6 +230,8 @@ class Denoiser:
 
         lut = tf.lookup_table(TEXELS)
         settings = GROUND_TRUTH.replace(rays=self.hint_rays, step=self.hint_step)
+        if hint_seed is not None:
+            settings = settings.replace(directions="rotated", seed=hint_seed)
         factor = self.hint_coarsen
         low, high = self.model.brick_halo
         halo, align = max(low, high), self.model.multiple
