@@ -98,3 +98,34 @@ def test_numpy_wrapper_and_errors():
     bad[0, 0, 0] = np.nan
     with pytest.raises(DvaoError, match="NaN"):
         ao_metrics(p, bad)
+
+
+@pytest.mark.parametrize("voxels", [1, 700, 5000])
+def test_large_volumes_are_scored_in_slabs_with_the_whole_volume_values(voxels):
+    """Slabs of one slice, of a few and of many (the 3D windows read 10 slices beyond each slab):
+    the whole-volume means, and skimage's 3D SSIM, to rounding."""
+    from dvao.metrics.evaluate import _metrics_in_slabs
+
+    p, t = pair((23, 17, 19), seed=4)
+    whole = ao_metrics(p, t)
+    slabs = _metrics_in_slabs(p, t, voxels=voxels)
+    for key in ("ssim2d", "ssim3d", "mse"):
+        assert slabs[key] == pytest.approx(whole[key], rel=1e-12, abs=1e-15)
+    ref = structural_similarity(p, t, gaussian_weights=True, sigma=1.5, data_range=1.0)
+    assert slabs["ssim3d"] == pytest.approx(ref, abs=1e-6)
+    with pytest.raises(DvaoError, match="NaN"):
+        bad = t.copy()
+        bad[20, 3, 3] = np.nan
+        _metrics_in_slabs(p, bad, voxels=voxels)
+
+
+def test_a_large_volume_goes_through_the_slabs(monkeypatch):
+    import dvao.metrics.evaluate as ev
+
+    p, t = pair((30, 16, 16), seed=5)
+    whole = ao_metrics(p, t)
+    monkeypatch.setattr(ev, "CHUNK_VOXELS", 1000)  # 30 × 16 × 16 is now "large"
+    calls = []
+    real = ev._metrics_in_slabs
+    monkeypatch.setattr(ev, "_metrics_in_slabs", lambda a, b: calls.append(1) or real(a, b, 1000))
+    assert ev.ao_metrics(p, t) == pytest.approx(whole, rel=1e-12) and calls

@@ -146,20 +146,20 @@ def _widen(lo: int, hi: int, n: int) -> tuple[int, int]:
 
 
 def _metrics(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
-    """:func:`dvao.metrics.evaluate.ao_metrics`; SSIM-3D is NaN for volumes thinner than the
-    window (a few-slice MR), SSIM-2D needs only the slices' rows and columns."""
+    """:func:`dvao.metrics.evaluate.ao_metrics` (in slabs for large volumes); SSIM-3D is NaN for
+    volumes thinner than the window (a few-slice MR), SSIM-2D needs only the slices' rows and
+    columns."""
+    from dvao.metrics.evaluate import ao_metrics
+
+    if min(a.shape) >= SSIM_WINDOW:
+        return ao_metrics(a, b)
     import torch
 
-    from dvao.metrics.ssim import mse, ssim2d, ssim3d
+    from dvao.metrics.ssim import mse, ssim2d
 
     p = torch.from_numpy(np.ascontiguousarray(a, np.float64))[None, None]
     t = torch.from_numpy(np.ascontiguousarray(b, np.float64))[None, None]
-    thin = min(a.shape) < SSIM_WINDOW
-    return {
-        "ssim2d": float(ssim2d(p, t)),
-        "ssim3d": float("nan") if thin else float(ssim3d(p, t)),
-        "mse": float(mse(p, t)),
-    }
+    return {"ssim2d": float(ssim2d(p, t)), "ssim3d": float("nan"), "mse": float(mse(p, t))}
 
 
 def run_item(
