@@ -129,3 +129,22 @@ def test_a_large_volume_goes_through_the_slabs(monkeypatch):
     real = ev._metrics_in_slabs
     monkeypatch.setattr(ev, "_metrics_in_slabs", lambda a, b: calls.append(1) or real(a, b, 1000))
     assert ev.ao_metrics(p, t) == pytest.approx(whole, rel=1e-12) and calls
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+def test_the_shifted_sum_window_equals_the_convolution(monkeypatch, dtype):
+    """The window pass of large volumes (a sum of shifted copies) gives the convolution's values,
+    and its gradient."""
+    import dvao.metrics.ssim as ssim
+
+    p, t = pair((15, 18, 21), seed=6)
+    pt = torch.from_numpy(p).to(dtype)[None, None].requires_grad_()
+    tt = torch.from_numpy(t).to(dtype)[None, None]
+    tol = 1e-12 if dtype == torch.float64 else 1e-5
+    conv = [ssim2d(pt, tt), ssim3d(pt, tt)]
+    grads = [torch.autograd.grad(v, pt)[0] for v in conv]
+    monkeypatch.setattr(ssim, "SHIFTED_SUM_VOXELS", 0)
+    shifted = [ssim2d(pt, tt), ssim3d(pt, tt)]
+    for a, b, g in zip(conv, shifted, grads):
+        assert float(b.detach()) == pytest.approx(float(a.detach()), abs=tol)
+        assert torch.allclose(torch.autograd.grad(b, pt)[0], g, atol=tol)

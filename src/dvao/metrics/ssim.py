@@ -60,6 +60,25 @@ def _check_pair(p: torch.Tensor, t: torch.Tensor, axes: int) -> None:
         )
 
 
+SHIFTED_SUM_VOXELS = 1 << 22
+"""Above this many elements a window pass is a sum of shifted copies instead of a convolution:
+the same values to rounding, about 5× faster on large volumes (torch's CPU convolution with a
+one-axis kernel is slow there); below it, the convolution (training patches, volumes to 128³)."""
+
+
+def _filter(x: torch.Tensor, axis: int, w: torch.Tensor) -> torch.Tensor:
+    """``x`` correlated with the window ``w`` along ``axis``, 'valid' (no padding)."""
+    if x.numel() <= SHIFTED_SUM_VOXELS:
+        shape = [1] * x.ndim
+        shape[axis] = len(w)
+        return F.conv3d(x, w.reshape(shape))
+    n = x.shape[axis] - len(w) + 1
+    out = x.narrow(axis, 0, n) * w[0]
+    for i in range(1, len(w)):
+        out = out.add_(x.narrow(axis, i, n), alpha=float(w[i]))
+    return out
+
+
 def _ssim_map(p: torch.Tensor, t: torch.Tensor, axes: int, data_range: float) -> torch.Tensor:
     """SSIM per voxel of the valid region, ``[B, C, Z', Y', X']``, windows over the last ``axes``."""
     dtype = _working_dtype(p)
@@ -69,9 +88,7 @@ def _ssim_map(p: torch.Tensor, t: torch.Tensor, axes: int, data_range: float) ->
     x = stack.reshape(b * c * 5, 1, *p.shape[2:])
     w = gaussian_window(device=p.device, dtype=dtype)
     for axis in range(5 - axes, 5):  # the last `axes` of (N, 1, Z, Y, X)
-        shape = [1, 1, 1, 1, 1]
-        shape[axis] = WINDOW
-        x = F.conv3d(x, w.reshape(shape))
+        x = _filter(x, axis, w)
     mu_p, mu_t, pp, tt, pt = x.reshape(b, c, 5, *x.shape[2:]).unbind(2)
     var_p, var_t, cov = pp - mu_p * mu_p, tt - mu_t * mu_t, pt - mu_p * mu_t
     c1, c2 = (K1 * data_range) ** 2, (K2 * data_range) ** 2
