@@ -80,6 +80,12 @@ def register(subparsers) -> None:
         help="the AO mode the page starts in (default auto: the quality benchmark's pick, "
         "computed for the first TF without a click; none: AO off)",
     )
+    p.add_argument(
+        "--confidence",
+        action="store_true",
+        help="the learned AO also measures how far to trust itself (a second pass: about twice "
+        "its time); the page says when it is not trusted, and auto then shows MC-64's AO",
+    )
     p.add_argument("--device", default="cpu", help="where AO and DVAO run: cpu or cuda")
     p.set_defaults(func=run)
 
@@ -114,6 +120,7 @@ def run(args: argparse.Namespace) -> int:
             precision=args.precision,
             device=args.device,
             start_mode=args.ao_mode,
+            confidence=args.confidence,
         ),
     )
     if config.open_root is not None and not config.open_root.is_dir():

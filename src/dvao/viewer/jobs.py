@@ -33,9 +33,11 @@ from dvao.tf.transfer_function import TransferFunction
 from dvao.viewer.protocol import REFINABLE_MODES
 
 Compute = Callable[
-    [str, TransferFunction, Callable[[], bool], Callable[[int, int], None]], np.ndarray
+    [str, TransferFunction, Callable[[], bool], Callable[[int, int], None]],
+    np.ndarray | tuple[np.ndarray, dict[str, Any]],
 ]
-"""``compute(method, tf, cancel, progress) -> AO array [z, y, x]``; raises when ``cancel()``
+"""``compute(method, tf, cancel, progress) -> AO array [z, y, x]`` (or ``(AO, info)``: ``info``
+joins the stage's ``done`` event, its ``note`` the event's message); raises when ``cancel()``
 turns True; calls ``progress(done, total)`` as its work advances (it may never call it)."""
 
 KEEP_EVENTS = 256
@@ -284,7 +286,9 @@ class AOJobs:
             start = time.perf_counter()
             cancel, progress = self._progress(job, method, start)
             try:
-                ao = np.asarray(self._compute(method, tf, cancel, progress), dtype=np.float32)
+                out = self._compute(method, tf, cancel, progress)
+                out, info = out if isinstance(out, tuple) else (out, {})
+                ao = np.asarray(out, dtype=np.float32)
             except Exception as exc:
                 seconds = time.perf_counter() - start
                 with self._cond:
@@ -316,7 +320,9 @@ class AOJobs:
                     seconds=seconds,
                     grid=ao.shape,
                     message=f"{mode} AO in {seconds:.2f} s"
-                    + (" (preview grid)" if preview else ""),
+                    + (" (preview grid)" if preview else "")
+                    + info.get("note", ""),
                     final=last,
                     result=ao,
+                    extra={k: v for k, v in info.items() if k != "note"},
                 )

@@ -66,6 +66,10 @@ class SessionConfig:
     every learned method, is bf16 on a CPU with AMX or a GPU with bf16 and float32 elsewhere."""
     device: str = "cpu"
     """Where AO and DVAO run: ``cpu`` or ``cuda``."""
+    confidence: bool = False
+    """The learned AO of the AO grid also reports its confidence (a second pass on an independent
+    hint, :meth:`dvao.infer.denoiser.Denoiser.confidence`: about twice its time); an untrusted
+    AO's event says so, and ``auto`` then shows MC-64's instead."""
     start_mode: str = "auto"
     """The AO mode a page starts in (:data:`dvao.viewer.protocol.AO_MODES`): ``auto`` (the quality benchmark's pick)
     computes AO for the first TF without a click; ``none`` starts with AO off."""
@@ -315,10 +319,12 @@ class Session:
             return Method("mc", rays=self.config.gt_rays)
         raise DvaoError(f"unknown AO method {mode!r}")
 
-    def compute_ao(self, method: str, tf: TransferFunction, cancel, progress=False) -> np.ndarray:
+    def compute_ao(self, method: str, tf: TransferFunction, cancel, progress=False):
         """AO for ``tf`` in viewer mode ``method`` (a job stage: ``MODE`` on the AO grid,
         ``MODE/preview`` on the preview grid), through the one front door;
-        ``progress(done, total)`` hears the kernel's progress (:mod:`dvao.viewer.jobs`)."""
+        ``progress(done, total)`` hears the kernel's progress (:mod:`dvao.viewer.jobs`). With
+        ``config.confidence`` a learned AO of the AO grid comes as ``(AO, info)``: its confidence
+        and a note when it is not trusted (:data:`dvao.viewer.jobs.Compute`)."""
         from dvao.infer import ambient_occlusion
         from dvao.viewer.jobs import stage_mode
 
@@ -329,10 +335,26 @@ class Session:
         m = self.front_door_method(method)
         kw: dict[str, Any] = {"cancel": cancel, "progress": progress, "device": self.config.device}
         if m.family == "dvao":
+            from dvao.infer import AUTO_FALLBACK, has_confidence
+
             try:
-                return ambient_occlusion(grid, tf, m, precision=self.config.precision, **kw).ao
+                confidence = self.config.confidence and not preview and has_confidence(m)
+                fallback = AUTO_FALLBACK if method == "auto" else None
+                r = ambient_occlusion(
+                    grid, tf, m, precision=self.config.precision, confidence=confidence,
+                    fallback=fallback, **kw,
+                )  # fmt: skip
             except DvaoError as exc:
                 raise Unavailable(f"no model installed: {exc}") from None
+            c = r.record.get("confidence")
+            if c is None:
+                return r.ao
+            note = "" if c["trusted"] else (
+                f" · the learned AO is not trusted here (disagreement {c['disagreement']:.3f} > "
+                f"{c['threshold']})" + (f": {AUTO_FALLBACK} shown" if "fallback" in r.record else "")
+            )  # fmt: skip
+            shown = AUTO_FALLBACK if "fallback" in r.record else None
+            return r.ao, {"confidence": {**c, "fallback": shown}, "note": note}
         step = None
         if grid.shape != self.volume.shape:
             voxel = min(grid.spacing) / self.unit  # AO-grid voxel in world units

@@ -71,7 +71,11 @@ async function handleEvent(v: Viewer, e: api.AOEvent): Promise<void> {
       uploadMs: now - t0, onScreenMs: null };
     const grid = e.grid ? ` on ${e.grid.join("×")}` : "";
     const next = e.final ? "" : e.preview ? " (preview grid; the AO grid's follows)" : " (ground truth follows)";
-    const computed = `${name} AO: ${(e.seconds ?? 0).toFixed(2)} s to compute${grid}`;
+    const c = e.confidence;
+    const doubt = c && !c.trusted
+      ? ` — the learned AO is not trusted here (disagreement ${c.disagreement.toFixed(3)} > ${c.threshold})`
+        + (c.fallback ? `: ${c.fallback} shown` : "") : "";
+    const computed = `${name} AO: ${(e.seconds ?? 0).toFixed(2)} s to compute${grid}${doubt}`;
     show(`${computed}, drawing…${next}`);
     state.drawing = { job: e.job, method: e.method, editAt: state.editAt.get(e.job) ?? now, uploadedAt: now,
       line: (s) => `${computed}, on screen ${s.toFixed(2)} s after the edit${next}` };

@@ -22,6 +22,9 @@ export interface AOEvent {
   final: boolean;
   fraction?: number | null; // progress: the part of the stage done (null while unknown)
   estimate?: number | null; // running, progress: seconds the last finished run took
+  // done, with dvao view --confidence: how far to trust a learned AO (its message says it too)
+  confidence?: { disagreement: number; threshold: number; trusted: boolean; seconds: number;
+    fallback: string | null };
 }
 
 /** GET /api/info (also the answer to opening or uploading a volume): $defs/Info of the schema,
