@@ -41,13 +41,16 @@ def test_grid_32_with_one_random_tf(scan, tmp_path, capsys):
     out = tmp_path / "q.json"
     args = [
         "bench", "quality", str(scan), "--grid", "32", "--tfs", "1", "--repeats", "2",
-        "--methods", "mc-4", "mc-64", "mc-4+filter", "lao-16", "--json", str(out),
+        "--methods", "mc-4", "mc-64", "mc-4+filter", "lao-16", "dvao", "--json", str(out),
         "--plot", str(tmp_path / "q.png"), "--cache", str(tmp_path / "cache"),
     ]  # fmt: skip
     assert main(args) == 0
     doc = json.loads(out.read_text())
     recs = {r["method"]: r for r in doc["records"]}
-    assert set(recs) == {"mc-4", "mc-64", "mc-4+filter", "lao-16"}
+    assert set(recs) == {"mc-4", "mc-64", "mc-4+filter", "lao-16", "dvao"}
+    # the learned AO's confidence, from its scored run; Monte Carlo has none
+    assert recs["dvao"]["disagreement"] >= 0 and isinstance(recs["dvao"]["trusted"], bool)
+    assert "disagreement" not in recs["mc-64"]
     for r in recs.values():
         for k in ("volume", "tf", "grid", "method", "ssim2d", "ssim3d", "mse", "ssim2d_whole",
                   "seconds"):  # fmt: skip

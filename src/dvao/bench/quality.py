@@ -166,8 +166,9 @@ def run_item(
     volume, tf, methods, repeats: int, cache: Path | None, log, precision: str = "auto"
 ) -> list[dict]:
     """Records of every method on one (volume on its grid, TF); learned methods in
-    ``precision``."""
-    from dvao.infer import ambient_occlusion, parse_method
+    ``precision``. A denoiser that can report its confidence does, from its scored (untimed)
+    run: the record's ``disagreement`` and ``trusted`` (:meth:`Denoiser.confidence`)."""
+    from dvao.infer import ambient_occlusion, has_confidence, parse_method
     from dvao.tf import lookup
 
     opacity = lookup(tf.lookup_table(), volume.data)
@@ -175,7 +176,7 @@ def run_item(
     parsed = [parse_method(m) for m in methods]
     scores, times, records = {}, {m: [] for m in methods}, {}
     for name, m in zip(methods, parsed):  # warm-up run, scored
-        r = ambient_occlusion(volume, tf, m, precision=precision)
+        r = ambient_occlusion(volume, tf, m, precision=precision, confidence=has_confidence(m))
         scores[name] = score(r.ao, gt, opacity)
         records[name] = r.record
     for _ in range(repeats):  # interleaved timed runs
@@ -197,6 +198,9 @@ def run_item(
                 "precision": records[name].get("precision"),
             }
         )
+        c = records[name].get("confidence")
+        if c is not None:
+            out[-1].update(disagreement=c["disagreement"], trusted=c["trusted"])
         log(
             f"  {name:14s} SSIM-2D {scores[name]['ssim2d']:.4f}  MSE {scores[name]['mse']:.2e}  "
             f"{statistics.median(t):.3f} s"
