@@ -17,7 +17,13 @@ import numpy as np
 
 from dvao.errors import DvaoError
 from dvao.infer.auto import AUTO_FALLBACK, AUTO_MIN_SSIM, FRONT_FILE, choose_method
-from dvao.infer.denoiser import DEFAULT_BRICK, Denoiser, _denoiser, check_brick
+from dvao.infer.denoiser import (
+    DEFAULT_BRICK,
+    Denoiser,
+    _denoiser,
+    check_brick,
+    confidence_refusal,
+)
 from dvao.infer.methods import (
     MAX_WORK,
     METHOD_HELP,
@@ -86,7 +92,8 @@ def has_confidence(method: str | Method) -> bool:
     path = resolve_model(m.model or "default")
     if model_kind(path) != DENOISER:
         return False
-    return read_json_object(path / "config.json").get("model", {}).get("hint_coarsen", 1) == 1
+    coarsen = read_json_object(path / "config.json").get("model", {}).get("hint_coarsen", 1)
+    return confidence_refusal(path, coarsen) is None
 
 
 def ambient_occlusion(

@@ -30,6 +30,18 @@ DISAGREEMENT_THRESHOLD = 0.17
 threshold at which falling back to MC-64 gave the best mean SSIM-2D over 21 tune items at 128
 voxels (NT, vase, five phantoms; any value in 0.152–0.185 does; ``docs/learned-ao.md`` §6.2.2)."""
 
+
+def confidence_refusal(path, hint_coarsen: int) -> str | None:
+    """Why a denoiser at ``path`` whose hint is marched ``hint_coarsen`` times coarser cannot
+    report a confidence (:meth:`Denoiser.confidence` compares two full-size hints), or None."""
+    if hint_coarsen == 1:
+        return None
+    return (
+        "the confidence signal needs a model whose hint is marched on the volume's own grid; "
+        f"{path} marches it {hint_coarsen}× coarser"
+    )
+
+
 DEFAULT_BRICK = 256
 """Largest brick edge (voxels, halo included) of the learned AO's network; larger volumes run in
 bricks. In float32 on the CPU one piece takes about 220 bytes per voxel (BENCHMARKS.md, "Learned
@@ -134,12 +146,10 @@ class Denoiser:
 
     def check_confidence(self) -> None:
         """Refuses a model whose hint is not marched on the volume's own grid (no full-size
-        hint to compare): :meth:`confidence` needs one."""
-        if self.hint_coarsen != 1:
-            raise DvaoError(
-                "the confidence signal needs a model whose hint is marched on the volume's own "
-                f"grid; {self.path} marches it {self.hint_coarsen}× coarser"
-            )
+        hint to compare): :meth:`confidence` needs one (:func:`confidence_refusal`)."""
+        why = confidence_refusal(self.path, self.hint_coarsen)
+        if why is not None:
+            raise DvaoError(why)
 
     def confidence(
         self, volume: Volume, tf: TransferFunction, ao: np.ndarray, hint: np.ndarray, **kw
