@@ -278,3 +278,30 @@ def test_cells_recorded_with_the_former_amp_key_are_reused(done):
     result = r.table1(study)
     assert snapshot(study.work_dir / "cells") == before  # no cell trained or written again
     assert result["settings"]["precision"] == study.resolved_precision()
+
+
+def test_early_stopping_trains_each_cell_until_it_converges(tmp_path):
+    """--early-stop K: a cell stops K validations after its best one, well before the step cap,
+    and the table says how many steps each got and which seeds converged."""
+    study = tiny_study(
+        tmp_path,
+        steps=300,
+        early_stop=2,
+        val_every=1,
+        seeds=(0,),
+        strategies=("preclassified",),
+        losses=("mse",),
+    )
+    result = r.table1(study)
+    cell = result["cells"]["mse"]["preclassified"]
+    doc = json.loads((study.work_dir / "cells" / cell["cells"][0] / "cell.json").read_text())
+    assert doc["settings"]["early_stopping"] == 2
+    assert doc["train"]["stopped"] == "early-stop"
+    best = doc["train"]["best_validation"]["step"]
+    assert doc["train"]["steps"] == best + 2 < 300  # two validations (one step each) after the best
+    assert cell["converged"] == 1 and cell["steps"]["mean"] == doc["train"]["steps"]
+    text = (study.work_dir / "table1.md").read_text()
+    assert "early stopping after 2 validations without improvement (at most 300 steps)" in text
+    assert "| seeds stopped by early stopping | 1/1 |" in text
+    with pytest.raises(DvaoError, match="early-stop"):
+        tiny_study(tmp_path, early_stop=0)

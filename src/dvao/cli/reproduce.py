@@ -40,7 +40,20 @@ def register(subparsers) -> None:
     p.add_argument("--rays", type=int, default=512, help="ground-truth rays (paper 512)")
     p.add_argument("--tfs-per-volume", type=int, default=8, metavar="K")
     p.add_argument("--test-tfs", type=int, default=5, metavar="K", help="TFs per test volume")
-    p.add_argument("--steps", type=int, default=1000, help="optimiser steps of every model")
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=1000,
+        help="optimiser steps of every model (with --early-stop: the most a model gets)",
+    )
+    p.add_argument(
+        "--early-stop",
+        type=int,
+        default=None,
+        metavar="K",
+        help="train each model until K validations in a row bring no lower validation loss "
+        "(the authors' early stopping); default off: exactly --steps each",
+    )
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1], metavar="S")
     p.add_argument(
         "--filters", type=int, default=8, metavar="F", help="F of Tables 1, 3, Sect. 4.4"
@@ -148,6 +161,7 @@ def study_from_args(args: argparse.Namespace):
         test_tfs=args.test_tfs,
         dataset_seed=args.dataset_seed,
         steps=args.steps,
+        early_stop=args.early_stop,
         seeds=tuple(args.seeds),
         filters=args.filters,
         max_filters=args.max_filters,

@@ -29,9 +29,12 @@ file; a cell killed mid-training continues from its last checkpoint (:func:`dvao
 ``resume=True``). Cells are shared between studies: Table 2's F of Table 1 and Sect. 4.4's all-data
 model are Table 1's cells. Each study writes ``WORK/<study>.json`` and ``WORK/<study>.md``.
 
-**Equal step budgets.** Every cell trains for exactly ``steps`` optimiser steps (early stopping is
-off; ReduceLROnPlateau on the validation loss stays on, as in the authors' code); the weights
-scored are those with the best validation loss.
+**Equal step budgets, or trained until converged.** By default every cell trains for exactly
+``steps`` optimiser steps (early stopping off; ReduceLROnPlateau on the validation loss stays on, as
+in the authors' code). With ``early_stop`` (``--early-stop K``) a cell stops after K validations in a
+row without a lower validation loss, the authors' early stopping, and ``steps`` is only a cap; each
+cell records how many steps it trained and why it stopped. Either way the weights scored are those
+with the best validation loss.
 """
 
 from __future__ import annotations

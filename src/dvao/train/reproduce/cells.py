@@ -60,7 +60,7 @@ def cell_settings(study: Study, cell: Cell, data_hash: str, test_hash: str) -> d
         "device": study.device,
         "val_every": study.resolved_val_every(),
         "val_items": study.val_items,
-        "early_stopping": "off",
+        "early_stopping": "off" if study.early_stop is None else study.early_stop,
         "train_manifest": data_hash,
         "test_manifest": test_hash,
     }
@@ -96,7 +96,7 @@ def run_cell(study: Study, cell: Cell, data_dir: Path, progress: bool = False) -
         epochs=10**6,
         val_every=study.resolved_val_every(),
         val_items=study.val_items,
-        early_stop_patience=10**9,
+        early_stop_patience=study.early_stop or 10**9,
         precision=settings["precision"],
         seed=cell.seed,
         checkpoint_every=max(study.resolved_val_every(), 50),
@@ -104,7 +104,8 @@ def run_cell(study: Study, cell: Cell, data_dir: Path, progress: bool = False) -
         device=study.device,
     )
     run = folder / "run"
-    _log(f"cell {cell.rel}: training {study.steps} steps")
+    budget = f"{study.steps} steps" if study.early_stop is None else f"at most {study.steps} steps"
+    _log(f"cell {cell.rel}: training {budget}")
     t0 = time.perf_counter()
     summary = train(model_config, config, run, resume=has_checkpoint(run), progress=progress)
     wall = time.perf_counter() - t0

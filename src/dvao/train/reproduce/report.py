@@ -19,12 +19,19 @@ def _pm(s: dict[str, float], fmt: str) -> str:
     return f"{format(s['mean'], fmt)} [{format(s['min'], fmt)}–{format(s['max'], fmt)}]"
 
 
+def _budget(settings: dict[str, Any]) -> str:
+    k = settings.get("early_stop")
+    if k is None:
+        return f"{settings['steps']} steps"
+    return f"early stopping after {k} validations without improvement (at most {settings['steps']} steps)"
+
+
 def format_table1(r: dict[str, Any]) -> str:
     strategies = r["settings"]["strategies"]
     head = "| loss | " + " | ".join(strategies) + " |\n|---|" + "---|" * len(strategies)
     lines = [
         f"Table 1 at {r['settings']['size']}³, F = {r['settings']['filters']}, "
-        f"{r['settings']['steps']} steps, seeds {r['settings']['seeds']}: test SSIM-2D mean "
+        f"{_budget(r['settings'])}, seeds {r['settings']['seeds']}: test SSIM-2D mean "
         "[min–max over seeds] (paper's SSIM in brackets)",
         "",
         head,
@@ -50,6 +57,12 @@ def format_table1(r: dict[str, Any]) -> str:
         f"{first[s]['decode_ms']['mean']:.1f}" if first[s]["decode_ms"] else "—" for s in strategies
     ]
     step = [f"{first[s]['seconds_per_step']['mean']:.3f}" for s in strategies]
+    trained = [_pm(first[s]["steps"], ".0f") if "steps" in first[s] else "—" for s in strategies]
+    best = [
+        _pm(first[s]["best_step"], ".0f") if "best_step" in first[s] else "—" for s in strategies
+    ]
+    n = len(r["settings"]["seeds"])
+    converged = [f"{first[s].get('converged', 0)}/{n}" for s in strategies]
     lines += [
         "",
         "| | " + " | ".join(strategies) + " |",
@@ -57,6 +70,9 @@ def format_table1(r: dict[str, Any]) -> str:
         "| inference ms, full pass (paper) | " + " | ".join(ms) + " |",
         "| ms, decoder only (TF edit) | " + " | ".join(dec) + " |",
         "| training s/step | " + " | ".join(step) + " |",
+        "| steps trained | " + " | ".join(trained) + " |",
+        "| step of the best validation loss | " + " | ".join(best) + " |",
+        "| seeds stopped by early stopping | " + " | ".join(converged) + " |",
         "",
         "Kendall's τ of the strategies' SSIM order against the paper's, per loss:",
         "",
@@ -75,7 +91,7 @@ def format_table1(r: dict[str, Any]) -> str:
 def format_table2(r: dict[str, Any]) -> str:
     lines = [
         f"Table 2 ({r['settings']['strategy']}, {r['settings']['loss']}) at "
-        f"{r['settings']['size']}³, {r['settings']['steps']} steps, seeds {r['settings']['seeds']}",
+        f"{r['settings']['size']}³, {_budget(r['settings'])}, seeds {r['settings']['seeds']}",
         "",
         "| F | parameters | SSIM-2D | MSE | ms | s/step | paper SSIM | paper MSE | paper ms |",
         "|---|---|---|---|---|---|---|---|---|",
@@ -128,7 +144,7 @@ def format_generalization(r: dict[str, Any]) -> str:
     m = r["models"]
     lines = [
         f"Sect. 4.4 ({r['settings']['strategy']}, {r['settings']['loss']}, "
-        f"{r['settings']['size']}³, F = {r['settings']['filters']}, {r['settings']['steps']} steps, "
+        f"{r['settings']['size']}³, F = {r['settings']['filters']}, {_budget(r['settings'])}, "
         f"seeds {r['settings']['seeds']}); CT volumes with items: {', '.join(r['ct_training_volumes'])}"
         + (
             f" (no usable random TF: {', '.join(r['ct_volumes_without_items'])})"

@@ -76,7 +76,11 @@ class Study:
     """Random TFs per test (pinned) volume."""
     dataset_seed: int = 0
     steps: int = 1000
-    """Optimiser steps of every cell (equal budgets)."""
+    """Optimiser steps of every cell (equal budgets); with :attr:`early_stop`, the most a cell gets."""
+    early_stop: int | None = None
+    """Stop a cell after this many validations in a row without a lower validation loss (the
+    authors' early stopping; each cell then trains until it converges, at most :attr:`steps`);
+    None: off, every cell gets exactly :attr:`steps`."""
     seeds: tuple[int, ...] = (0, 1)
     filters: int = 8
     """F of Table 1, Table 3 and Sect. 4.4 (paper 16)."""
@@ -111,7 +115,7 @@ class Study:
         for seed in self.seeds:
             if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
                 raise DvaoError(f"seeds must be whole numbers ≥ 0, got {seed!r}")
-        for name in ("threads", "val_every", "val_items", "max_filters"):
+        for name in ("threads", "val_every", "val_items", "max_filters", "early_stop"):
             v = getattr(self, name)
             if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
                 raise DvaoError(f"{name.replace('_', '-')} must be a positive integer, got {v!r}")
@@ -164,6 +168,7 @@ class Study:
             "test_tfs": self.test_tfs,
             "dataset_seed": self.dataset_seed,
             "steps": self.steps,
+            "early_stop": self.early_stop,
             "seeds": list(self.seeds),
             "filters": self.filters,
             "max_filters": self.max_filters,

@@ -52,6 +52,9 @@ def _cells_summary(results: list[dict[str, Any]]) -> dict[str, Any]:
             else None
         ),
         "seconds_per_step": spread(r["train"]["seconds_per_step"] for r in results),
+        "steps": spread(r["train"]["steps"] for r in results),
+        "best_step": spread(r["train"]["best_validation"]["step"] for r in results),
+        "converged": sum(r["train"]["stopped"] == "early-stop" for r in results),
         "train_seconds": spread(r["train"]["seconds"] for r in results),
         "seeds": [r["settings"]["seed"] for r in results],
         "per_seed_ssim2d": [r["test"]["mean"]["ssim2d"] for r in results],
