@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 
 from dvao.cli._volume_args import VOLUME_HELP, add_volume_arguments
-from dvao.infer import AUTO_FALLBACK, MAX_WORK, METHOD_HELP
+from dvao.infer import AUTO_FALLBACK, DEFAULT_BRICK, MAX_WORK, METHOD_HELP
 from dvao.nn.precision import PRECISION_HELP, PRECISIONS
 from dvao.resources import available_memory
 
@@ -109,7 +109,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         metavar="N",
         help="learned methods: the network runs on bricks of at most N³ voxels, halo included "
-        "(default 256; the result does not depend on it, memory does)",
+        f"(default {DEFAULT_BRICK}; the result does not depend on it, memory does)",
     )
     p.add_argument(
         "--confidence",

@@ -42,10 +42,12 @@ def confidence_refusal(path, hint_coarsen: int) -> str | None:
     )
 
 
-DEFAULT_BRICK = 256
+DEFAULT_BRICK = 224
 """Largest brick edge (voxels, halo included) of the learned AO's network; larger volumes run in
-bricks. In float32 on the CPU one piece takes about 220 bytes per voxel (BENCHMARKS.md, "Learned
-AO at scale"), so a 256³ brick about 3.7 GB."""
+bricks. In float32 on the CPU one piece of the default model takes about 220 bytes per voxel
+(BENCHMARKS.md, "Learned AO at scale"). Bricks of 224³ rather than 256³ take a 256³ volume in
+about the same time with 30 % less memory, and a 512³ one with ``denoiser-large`` in 1.15× the
+time at 2.3 GiB instead of 3.1 GiB (BENCHMARKS.md, "The brick size")."""
 
 
 def check_brick(brick: int) -> int:
