@@ -53,6 +53,32 @@ def check_factor(factor: int) -> int:
     return int(factor)
 
 
+def check_coarsen(coarsen: int, hint_coarsen: int = 1) -> int:
+    """``coarsen`` when the AO may be computed on a grid that many times coarser (one of
+    :data:`FACTORS`) by a method whose hint is already ``hint_coarsen`` times coarser than the
+    grid it works on, so that the hint is marched ``coarsen · hint_coarsen`` times coarser than
+    the volume (at most ``max(FACTORS)``); else a one-line :class:`DvaoError`."""
+    if isinstance(coarsen, bool) or coarsen not in FACTORS:
+        raise DvaoError(f"the AO grid's coarsening must be one of {FACTORS}, got {coarsen!r}")
+    if coarsen * hint_coarsen not in FACTORS:
+        raise DvaoError(
+            f"this model marches its hint {hint_coarsen}× coarser than its grid, so a grid "
+            f"{coarsen}× coarser would march it {coarsen * hint_coarsen}× coarser than the volume "
+            f"(at most {max(FACTORS)}×): coarsen by {max(FACTORS) // hint_coarsen} at most"
+        )
+    return int(coarsen)
+
+
+def coarse_box(box: tuple[slice, slice, slice], factor: int, shape: tuple[int, int, int]):
+    """The fine voxels of a box of the coarse grid (slices with steps of 1): ``factor`` times
+    its bounds, cut at the fine grid's far faces, so that :func:`block_mean` of them is the box
+    of the whole grid's block means."""
+    return tuple(
+        slice(s.indices(m)[0] * factor, min(n, s.indices(m)[1] * factor))
+        for s, n, m in zip(box, shape, coarse_shape(shape, factor))
+    )
+
+
 def coarse_shape(shape: tuple[int, int, int], factor: int) -> tuple[int, int, int]:
     """The coarse grid of ``shape``: ``ceil(n / factor)`` per axis.
 

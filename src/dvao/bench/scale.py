@@ -54,11 +54,15 @@ _CHILD = (
 forked parent across ``exec``, so a child of a large parent reports the parent's size)."""
 
 
-def _run_once(volume: Path, tf: str, method: str, out: Path, brick: int | None) -> dict:
+def _run_once(
+    volume: Path, tf: str, method: str, out: Path, brick: int | None, coarsen: int = 1
+) -> dict:
     cmd = [sys.executable, "-c", _CHILD, "ao", str(volume), "--tf", str(tf), "--method", method]
     cmd += ["-o", str(out), "--json", "--no-progress", "--allow-slow"]
     if brick is not None and method.startswith("dvao"):
         cmd += ["--brick", str(brick)]
+    if coarsen > 1:
+        cmd += ["--coarsen", str(coarsen)]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
@@ -106,7 +110,8 @@ def run(args: argparse.Namespace) -> int:
             opacity = lookup(tf.lookup_table(), v.data)
         for method in args.methods:
             runs = [
-                _run_once(path, args.tf, method, out_path, args.brick) for _ in range(args.repeats)
+                _run_once(path, args.tf, method, out_path, args.brick, args.coarsen)
+                for _ in range(args.repeats)
             ]
             secs = [r["seconds"] for r in runs]
             row = {
@@ -114,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
                 "voxels": grid**3,
                 "method": method,
                 "brick": args.brick,
+                "coarsen": args.coarsen,
                 "seconds_median": statistics.median(secs),
                 "seconds_min": min(secs),
                 "seconds_max": max(secs),
@@ -148,6 +154,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grid", type=int, nargs="+", default=[128, 256], help="grid edges N (N³)")
     p.add_argument("--methods", nargs="+", default=["dvao", "mc-16@1", "mc-64"])
     p.add_argument("--repeats", type=int, default=3, help="runs per grid and method")
+    p.add_argument(
+        "--coarsen",
+        type=int,
+        choices=(1, 2, 4),
+        default=1,
+        help="dvao ao --coarsen for every method (the AO on a grid this many times coarser)",
+    )
     p.add_argument("--brick", type=int, default=None, help="dvao ao --brick for learned methods")
     p.add_argument(
         "--ground-truth",

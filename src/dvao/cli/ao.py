@@ -112,6 +112,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         f"(default {DEFAULT_BRICK}; the result does not depend on it, memory does)",
     )
     p.add_argument(
+        "--coarsen",
+        type=int,
+        choices=(1, 2, 4),
+        default=1,
+        metavar="F",
+        help="learned AO and mc-N: compute the AO on a grid F times coarser along each axis "
+        "(blocks of voxels averaged, then classified; the rays keep the volume's units) and read "
+        "it back on the volume's grid trilinearly: about F³ times less work (default 1)",
+    )
+    p.add_argument(
         "--confidence",
         action="store_true",
         help="learned AO: run the network again on an independent hint and record how far to "
@@ -193,8 +203,9 @@ def run(args: argparse.Namespace) -> int:
     if is_zarr(args.output) and _in_bricks(method):
         from dvao.outofcore import resume_folder
 
-        if args.confidence:
-            raise DvaoError("--confidence runs in memory; write a .npy, .nii.gz… output instead")
+        if args.confidence or args.coarsen > 1:
+            flag = "--confidence" if args.confidence else "--coarsen"
+            raise DvaoError(f"{flag} runs in memory; write a .npy, .nii.gz… output instead")
         # the work folder of a killed run is there to be continued: its journal is the output
         check_outputs(
             [*volume_output(args.output), resume_folder(args.output) / "journal.json"], inputs
@@ -249,6 +260,7 @@ def run(args: argparse.Namespace) -> int:
             runtime=args.runtime,
             confidence=args.confidence,
             fallback=AUTO_FALLBACK if auto is not None else None,
+            coarsen=args.coarsen,
         )
         ao, record = result.ao, dict(result.record)
         if "fallback" in record and not args.json:

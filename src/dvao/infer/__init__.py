@@ -116,6 +116,7 @@ def ambient_occlusion(
     runtime: str = "torch",
     confidence: bool = False,
     fallback: str | None = None,
+    coarsen: int = 1,
 ) -> AOResult:
     """AO of a normalised ``volume`` under a normalised-space ``tf`` by any method (default: the
     learned AO, :data:`dvao.models.DEFAULT_MODEL`).
@@ -132,7 +133,10 @@ def ambient_occlusion(
     the denoiser runs a second time on an independent hint and the record's ``confidence`` says
     how far to trust its AO (:meth:`Denoiser.confidence`); an untrusted learned AO is then
     replaced by the AO of method ``fallback`` when one is given (``method="auto"``:
-    :data:`AUTO_FALLBACK`), the record saying so.
+    :data:`AUTO_FALLBACK`), the record saying so. ``coarsen`` (1, 2 or 4): the denoiser or Monte
+    Carlo (``mc-N``) works on the grid that many times coarser, each block of voxels averaged,
+    then classified, the rays in the volume's own units, and the AO is read back on the volume's
+    grid trilinearly (:mod:`dvao.ao.coarse`; :meth:`Denoiser.run`); the record says ``coarsen``.
 
     >>> import numpy as np
     >>> from dvao.volume import Volume, normalize
@@ -161,6 +165,17 @@ def ambient_occlusion(
         raise DvaoError(f"unknown engine {engine!r}; use local or dask")
     if confidence and m.family != "dvao":
         raise DvaoError(f"--confidence is the learned AO's; {m.name} is not learned")
+    from dvao.ao.coarse import check_coarsen
+
+    coarsen = check_coarsen(coarsen)
+    if coarsen > 1:
+        if confidence:
+            raise DvaoError("--confidence needs the learned AO on the volume's own grid")
+        if m.family == "lao" or m.filter:
+            raise DvaoError(f"{m.name} runs on the volume's own grid only (coarsen 1)")
+        if unit is not None or diagonal is not None:
+            raise DvaoError("a coarser AO grid keeps the volume's own units: give no unit")
+        record["coarsen"] = coarsen
     if m.family == "dvao":
         if step is not None:
             raise DvaoError("--step does not apply to a learned method")
@@ -170,6 +185,8 @@ def ambient_occlusion(
         kind = model_kind(path)
         if confidence and kind != DENOISER:
             raise DvaoError(f"--confidence is the AO denoiser's; {path} is {kind}")
+        if kind != DENOISER and coarsen > 1:
+            raise DvaoError(f"{path} predicts on its own grid; coarsen applies to the denoiser")
         if kind == DENOISER:
             net = _denoiser(str(path), device, precision, runtime)
             if confidence:
@@ -177,7 +194,7 @@ def ambient_occlusion(
             hint = np.empty(volume.shape, np.float32) if confidence else None
             kw = dict(cancel=cancel, brick=brick, engine=engine, address=address)
             t0 = time.perf_counter()
-            ao = net(volume, tf, progress=progress, hint=hint, **kw)
+            ao = net(volume, tf, progress=progress, hint=hint, coarsen=coarsen, **kw)
             seconds = time.perf_counter() - t0
             record.update(rays=net.hint_rays, model_config=net.model.config.to_dict())
             record["runtime"] = net.runtime
@@ -217,12 +234,14 @@ def ambient_occlusion(
     if engine != "local":
         raise DvaoError("the dask engine runs the learned AO's bricks; use it with dvao")
 
+    from dvao.ao.coarse import coarse_settings, coarse_shape, monte_carlo_ao_coarse
+
     settings = settings_for(m, step)
     _, warning = check_work(
-        volume.shape,
-        volume.spacing,
-        settings,
-        unit=unit,
+        coarse_shape(volume.shape, coarsen),
+        tuple(s * coarsen for s in volume.spacing),
+        coarse_settings(settings, coarsen),
+        unit=unit if coarsen == 1 else min(volume.spacing),
         diagonal=diagonal,
         allow_slow=allow_slow,
         explicit_step=step is not None or m.step is not None,
@@ -233,8 +252,13 @@ def ambient_occlusion(
         warnings.warn(warning, stacklevel=2)
     t0 = time.perf_counter()
     lut = tf.lookup_table(TEXELS)
-    kw = dict(device=device, progress=progress, cancel=cancel, unit=unit, diagonal=diagonal)
-    ao = march_method(m, volume.data, lut, volume.spacing, settings, **kw)
+    if coarsen > 1:
+        ao = monte_carlo_ao_coarse(
+            volume.data, lut, volume.spacing, settings, coarsen, device=device, cancel=cancel
+        )
+    else:
+        kw = dict(device=device, progress=progress, cancel=cancel, unit=unit, diagonal=diagonal)
+        ao = march_method(m, volume.data, lut, volume.spacing, settings, **kw)
     if m.filter:
         record["filter"] = filter_of(m)
     record.update(seconds=time.perf_counter() - t0, settings=settings.to_dict())

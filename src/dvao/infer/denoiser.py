@@ -59,6 +59,11 @@ def check_brick(brick: int) -> int:
     return brick
 
 
+READBACK_SLICES = 16
+"""Slices of the volume's grid read back at a time from a coarser AO grid (``coarsen``): the
+interpolation's temporaries stay a few slices' size."""
+
+
 class Denoiser:
     """A loaded AO denoiser (:mod:`dvao.nn.denoiser`): few-ray Monte Carlo, then the network."""
 
@@ -123,13 +128,14 @@ class Denoiser:
         address: str | None = None,
         hint: np.ndarray | None = None,
         hint_seed: int | None = None,
+        coarsen: int = 1,
     ) -> np.ndarray:
         """AO on ``volume``'s grid (normalised volume, normalised-space TF): :meth:`run` with the
         volume, the hint and the output in memory (``hint``: an array of the volume's shape to
-        keep the hint in; ``hint_seed``: :meth:`run`'s)."""
+        keep the hint in; ``hint_seed``, ``coarsen``: :meth:`run`'s)."""
         data = volume.data
         out = np.empty(volume.shape, np.float32)
-        if hint is None and self.hint_coarsen == 1:
+        if hint is None and self.hint_coarsen == 1 and coarsen == 1:
             hint = np.empty(volume.shape, np.float32)
         return self.run(
             lambda slices: data[slices],
@@ -144,6 +150,7 @@ class Denoiser:
             engine=engine,
             address=address,
             hint_seed=hint_seed,
+            coarsen=coarsen,
         )
 
     def check_confidence(self) -> None:
@@ -205,6 +212,7 @@ class Denoiser:
         journal=None,
         slab: int | None = None,
         hint_seed: int | None = None,
+        coarsen: int = 1,
     ):
         """AO of a volume read box by box, into ``out``.
 
@@ -227,7 +235,13 @@ class Denoiser:
         resumed run does only the rest. ``slab``: slices per hint slab (default
         :func:`dvao.ao.monte_carlo.slab_for`: the whole depth when it fits 1 GiB). ``hint_seed``:
         march the hint with the model's Fibonacci set turned by a random rotation of this seed
-        (``AOSettings(directions="rotated")``; :meth:`confidence`). Returns ``out``.
+        (``AOSettings(directions="rotated")``; :meth:`confidence`). ``coarsen`` (1, 2 or 4): the
+        network works on the grid that many times coarser (each block of voxels averaged, then
+        classified, as the coarse hint's, :mod:`dvao.ao.coarse`), its hint marched
+        ``coarsen · hint_coarsen`` times coarser in the volume's own units, and its AO is read back
+        on the volume's grid trilinearly (:func:`dvao.ao.coarse.upsample`): AO is smooth within
+        its reach, so this costs little quality for ``coarsen³`` fewer voxels (``docs/scale.md``);
+        not with a ``journal``. Returns ``out``.
         """
         from dvao.ao import GROUND_TRUTH, Cancelled, monte_carlo_ao_in_slabs
         from dvao.ao._slabs import ProgressMeter
@@ -238,17 +252,29 @@ class Denoiser:
 
         if engine not in ("local", "dask"):
             raise DvaoError(f"unknown engine {engine!r}; use local or dask")
-        from dvao.ao.coarse import coarse_settings, coarse_shape, march_coarse, upsample
+        from dvao.ao.coarse import (
+            block_mean,
+            check_coarsen,
+            coarse_box,
+            coarse_settings,
+            coarse_shape,
+            march_coarse,
+            upsample,
+        )
 
+        coarsen = check_coarsen(coarsen, self.hint_coarsen)
+        if coarsen > 1 and journal is not None:
+            raise DvaoError("the AO on a coarser grid runs in memory: it cannot resume a journal")
         lut = tf.lookup_table(TEXELS)
         settings = GROUND_TRUTH.replace(rays=self.hint_rays, step=self.hint_step)
         if hint_seed is not None:
             settings = settings.replace(directions="rotated", seed=hint_seed)
-        factor = self.hint_coarsen
+        factor = self.hint_coarsen * coarsen  # the hint's grid, against the volume's
+        grid = coarse_shape(shape, coarsen)  # the network's grid
         low, high = self.model.brick_halo
         halo, align = max(low, high), self.model.multiple
-        core = brick_core_for(shape, halo, check_brick(brick) ** 3, align)
-        parts = bricks(shape, core, halo, align)
+        core = brick_core_for(grid, halo, check_brick(brick) ** 3, align)
+        parts = bricks(grid, core, halo, align)
         slab = slab or slab_for(shape, spacing, settings)
         slabs = -(-shape[0] // slab)
         # Progress in estimated milliseconds of work, so that it moves as the time does: a slab
@@ -342,10 +368,16 @@ class Denoiser:
                     journal.mark_brick(b)
 
             def inputs(b) -> tuple:
-                opacity = lookup(lut, np.asarray(read(b.outer_slices), np.float32))
+                if coarsen == 1:
+                    opacity = lookup(lut, np.asarray(read(b.outer_slices), np.float32))
+                else:  # the box's fine voxels averaged in blocks, then classified
+                    fine = np.asarray(read(coarse_box(b.outer_slices, coarsen, shape)), np.float32)
+                    opacity = lookup(lut, block_mean(fine, coarsen))
                 if coarse is not None:
-                    return opacity, upsample(coarse, factor, shape, b.outer_slices)
+                    return opacity, upsample(coarse, self.hint_coarsen, grid, b.outer_slices)
                 return opacity, np.ascontiguousarray(hint[b.outer_slices], np.float32)
+
+            net_out = out if coarsen == 1 else np.empty(grid, np.float32)
 
             if engine == "dask":
                 from dvao.data.distributed import run_bricks_on_dask
@@ -354,7 +386,7 @@ class Denoiser:
                     return (str(self.path), self.device, self.precision, self.runtime, *inputs(b))
 
                 run_bricks_on_dask(
-                    _denoise_brick, remote, todo, out, address, None, cancel, stored=stored
+                    _denoise_brick, remote, todo, net_out, address, None, cancel, stored=stored
                 )
             else:
 
@@ -373,8 +405,12 @@ class Denoiser:
                     return _finite(self.network(*inputs(b), step=step), self.path)
 
                 apply_in_bricks(
-                    run, todo, out, stored=stored
+                    run, todo, net_out, stored=stored
                 )  # progress: per stage and stored brick
+            if coarsen > 1:  # read back on the volume's grid, a few slices at a time
+                for z0 in range(0, shape[0], READBACK_SLICES):
+                    box = (slice(z0, min(shape[0], z0 + READBACK_SLICES)), *every)
+                    out[box] = upsample(net_out, coarsen, shape, box)
         finally:
             meter.close()
         return out
