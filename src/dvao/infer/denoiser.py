@@ -47,7 +47,7 @@ DEFAULT_BRICK = 224
 bricks. In float32 on the CPU one piece of the default model takes about 220 bytes per voxel
 (BENCHMARKS.md, "Learned AO at scale"). Bricks of 224³ rather than 256³ take a 256³ volume in
 about the same time with 30 % less memory, and a 512³ one with ``denoiser-large`` in 1.15× the
-time at 2.3 GiB instead of 3.1 GiB (BENCHMARKS.md, "The brick size")."""
+time at 2.3–2.5 GiB instead of 3.1 GiB (BENCHMARKS.md, "The brick size")."""
 
 
 def check_brick(brick: int) -> int:
