@@ -149,6 +149,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from dvao.ao.coarse import FACTORS
+
     p.add_argument("volume", metavar="VOLUME", help="the scan to resample to each grid")
     p.add_argument("--tf", required=True, help="TF file or preset name")
     p.add_argument("--grid", type=int, nargs="+", default=[128, 256], help="grid edges N (N³)")
@@ -157,7 +159,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--coarsen",
         type=int,
-        choices=(1, 2, 4),
+        choices=FACTORS,
         default=1,
         help="dvao ao --coarsen for every method (the AO on a grid this many times coarser)",
     )

@@ -20,6 +20,8 @@ from dvao.resources import available_memory
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from dvao.ao.coarse import FACTORS
+
     p = subparsers.add_parser(
         "ao",
         help="compute an ambient occlusion volume (Monte Carlo ground truth, LAO or the learned AO)",
@@ -114,7 +116,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--coarsen",
         type=int,
-        choices=(1, 2, 4),
+        choices=FACTORS,
         default=1,
         metavar="F",
         help="learned AO and mc-N: compute the AO on a grid F times coarser along each axis "
