@@ -294,17 +294,21 @@ def run(args: argparse.Namespace) -> int:
 
 def _checked_settings(args: argparse.Namespace, method, shape, spacing):
     """The ray marcher's settings after the work check (its warning printed): a learned method's
-    hint is costed as 16-ray Monte Carlo, above every shipped hint."""
+    hint is costed as 16-ray Monte Carlo, above every shipped hint, on the grid ``--coarsen``
+    times coarser."""
     import sys
 
+    from dvao.ao.coarse import coarse_settings, coarse_shape
     from dvao.infer import Method, check_work, settings_for
 
     marched = method if method.family != "dvao" else Method("mc", rays=16)
     settings = settings_for(marched, args.step)
+    f = args.coarsen  # the march on the grid f times coarser, in the volume's units
     _, warning = check_work(
-        shape,
-        spacing,
-        settings,
+        coarse_shape(shape, f),
+        tuple(s * f for s in spacing),
+        coarse_settings(settings, f),
+        unit=min(spacing) if f > 1 else None,
         allow_slow=args.allow_slow,
         explicit_step=method.family != "dvao"
         and (args.step is not None or method.step is not None),
