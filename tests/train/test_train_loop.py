@@ -190,10 +190,14 @@ def test_a_run_whose_config_says_amp_resumes(synthetic_data, tmp_path):
 
 
 def test_named_bf16_warns_once_on_a_cpu_without_amx(synthetic_data, tmp_path, monkeypatch, capsys):
+    """The warning and the recorded precision, dvao's part. The run's convolutions stay out of
+    oneDNN: its bf16 kernels on AVX-512 CPUs without AMX sometimes return NaN from finite inputs
+    (docs/precision.md), which would fail this test for a library fault it does not test."""
     monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: False)
-    summary = train(
-        TINY, cfg(synthetic_data, steps=2, precision="bf16"), tmp_path / "r", progress=False
-    )
+    with torch.backends.mkldnn.flags(enabled=False):
+        summary = train(
+            TINY, cfg(synthetic_data, steps=2, precision="bf16"), tmp_path / "r", progress=False
+        )
     assert capsys.readouterr().err.count("not bit-reproducible") == 1
     assert summary["precision"] == "bf16"
     assert json.loads((tmp_path / "r" / "config.json").read_text())["precision_resolved"] == "bf16"
