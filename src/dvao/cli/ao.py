@@ -298,17 +298,15 @@ def _checked_settings(args: argparse.Namespace, method, shape, spacing):
     times coarser."""
     import sys
 
-    from dvao.ao.coarse import coarse_settings, coarse_shape
     from dvao.infer import Method, check_work, settings_for
 
     marched = method if method.family != "dvao" else Method("mc", rays=16)
     settings = settings_for(marched, args.step)
-    f = args.coarsen  # the march on the grid f times coarser, in the volume's units
     _, warning = check_work(
-        coarse_shape(shape, f),
-        tuple(s * f for s in spacing),
-        coarse_settings(settings, f),
-        unit=min(spacing) if f > 1 else None,
+        shape,
+        spacing,
+        settings,
+        coarsen=args.coarsen,
         allow_slow=args.allow_slow,
         explicit_step=method.family != "dvao"
         and (args.step is not None or method.step is not None),

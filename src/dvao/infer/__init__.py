@@ -234,15 +234,16 @@ def ambient_occlusion(
     if engine != "local":
         raise DvaoError("the dask engine runs the learned AO's bricks; use it with dvao")
 
-    from dvao.ao.coarse import coarse_settings, coarse_shape, monte_carlo_ao_coarse
+    from dvao.ao.coarse import monte_carlo_ao_coarse
 
     settings = settings_for(m, step)
     _, warning = check_work(
-        coarse_shape(volume.shape, coarsen),
-        tuple(s * coarsen for s in volume.spacing),
-        coarse_settings(settings, coarsen),
-        unit=unit if coarsen == 1 else min(volume.spacing),
+        volume.shape,
+        volume.spacing,
+        settings,
+        unit=unit,
         diagonal=diagonal,
+        coarsen=coarsen,
         allow_slow=allow_slow,
         explicit_step=step is not None or m.step is not None,
     )

@@ -149,13 +149,22 @@ def check_work(
     diagonal: float | None = None,
     allow_slow: bool = False,
     explicit_step: bool = False,
+    coarsen: int = 1,
 ) -> tuple[float, str | None]:
     """``(samples, warning)`` of marching ``settings`` on a grid: refuses more than
     :data:`MAX_WORK` samples unless ``allow_slow``, and an explicit step so long that every ray
     takes one sample (binary AO); the warning (None below ten 128³ ground truths) says how much
-    work it is."""
+    work it is. ``coarsen``: the march on the grid that many times coarser, in the volume's own
+    units (:func:`dvao.ao.coarse.march_coarse`)."""
     from dvao.ao import ray_geometry
+    from dvao.ao.coarse import coarse_settings, coarse_shape
     from dvao.ao.monte_carlo import nominal_samples
+
+    if coarsen > 1:
+        unit = unit or min(spacing)
+        shape = coarse_shape(shape, coarsen)
+        spacing = tuple(s * coarsen for s in spacing)
+        settings = coarse_settings(settings, coarsen)
 
     geo = ray_geometry(shape, spacing, settings, unit, diagonal)
     if explicit_step and geo.samples < 2:
