@@ -287,13 +287,15 @@ def test_a_reload_shows_no_earlier_pages_ao_in_headless_chromium():
     # A 48³ AO grid whose 128-ray ground truth takes a few seconds: it finishes after the reload.
     config = session.SessionConfig(max_ao=48, gt_rays=128, start_mode="none")
     out, events = _run_page_script("e2e_reload.mjs", config, "reload", timeout=300)
-    assert out["errors"] == [], out["errors"]
+    assert out["errors"] == [], (out["errors"], out.get("diagnosis"), events[-12:])
     assert out["steps"]["before"]["shown"]["method"] == "lao"
     after = out["steps"]["after"]
     assert after["mode"] == "none" and after["shown"] is None and after["uploads"] == 0, after
     assert "gone" not in after["error"] and "computing" not in after["status"], after
-    # The earlier page's ground truth did finish after the reload (the case being tested).
-    assert any(e["method"] == "mc" and e["state"] == "done" for e in events), events
+    # The earlier page's ground truth, started just before the reload, did finish (on a CPU after
+    # the reload: the case being tested).
+    mc_job = out["steps"]["mc_job"]
+    assert any(e["job"] == mc_job and e["method"] == "mc" and e["state"] == "done" for e in events)
 
 
 @pytest.mark.e2e
