@@ -218,7 +218,9 @@ def test_inference_leaves_inputs_and_skips_intact():
         assert torch.equal(x[k], copies[k])
     torch.testing.assert_close(a, b, atol=0, rtol=0)
     model.train()
-    torch.testing.assert_close(model(**x).detach(), a, atol=1e-6, rtol=0)
+    # Inference convolves with oneDNN at every size (dvao.nn.blocks.Conv3d), training with
+    # torch's choice of kernel: float32 rounding apart, the same.
+    torch.testing.assert_close(model(**x).detach(), a, atol=1e-5, rtol=0)
 
 
 def test_the_preclassified_network_cannot_see_the_opacitys_scale():

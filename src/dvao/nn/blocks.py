@@ -1,4 +1,5 @@
-"""Building blocks of the DVAO network: normalisation (IN / AdaIN), ConvBlock, resampling.
+"""Building blocks of the DVAO network: the 3D convolution, normalisation (IN / AdaIN), ConvBlock,
+resampling.
 
 Instance normalisation is always computed in float32 (paper Sect. 3.5: half precision everywhere
 except instance normalisation, for numerical stability); its output keeps the input's dtype so
@@ -7,11 +8,93 @@ that mixed-precision activations stay small.
 
 from __future__ import annotations
 
+import math
+
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 EPS = 1e-5
+
+GENERIC_KERNEL_SIZE = 20_480
+"""PyTorch's bound on ``N·C·D·H`` of a float32 3D convolution (kernel at most 3 wide, batch of
+one) up to which it takes its generic kernel instead of oneDNN."""
+
+
+def _onednn_inference(x: torch.Tensor) -> bool:
+    """Float32 CPU inference outside autocast and tracing, with oneDNN on: where :class:`Conv3d`
+    calls oneDNN itself."""
+    return (
+        x.device.type == "cpu"
+        and x.dtype == torch.float32
+        and not torch.is_grad_enabled()
+        and torch.backends.mkldnn.is_available()
+        and torch.backends.mkldnn.enabled
+        and not torch.is_autocast_enabled("cpu")
+        and not torch.compiler.is_compiling()
+        and not torch.jit.is_tracing()
+    )
+
+
+class Conv3d(nn.Conv3d):
+    """``nn.Conv3d`` that runs oneDNN's convolution in float32 CPU inference at every size.
+
+    For a batch of one, PyTorch sends a 3D convolution whose ``N·C·D·H`` is at most
+    :data:`GENERIC_KERNEL_SIZE` and
+    whose kernel is at most 3 wide to its generic kernel (``slow_conv3d``) instead of oneDNN: the
+    coarse levels of a U-Net on a 64³ or 128³ grid, and the two-channel input of a 64³ one, where
+    that kernel is 5–23× slower than oneDNN on one thread. This class calls oneDNN
+    directly, with the same weights (the default learned AO of a 64³ grid, hint included: 0.05 s
+    instead of 0.19 s on two cores; BENCHMARKS.md, "Small grids"). Training, autocast (bf16 always goes to oneDNN),
+    other devices and export keep ``nn.Conv3d``'s own choice.
+    """
+
+    def _conv_forward(self, input, weight, bias):
+        if self.padding_mode == "zeros" and not isinstance(self.padding, str):
+            if _onednn_inference(input):
+                return torch.mkldnn_convolution(
+                    input, weight, bias, self.padding, self.stride, self.dilation, self.groups
+                )
+        return super()._conv_forward(input, weight, bias)
+
+
+class ConvTranspose3d(nn.ConvTranspose3d):
+    """``nn.ConvTranspose3d`` whose non-overlapping case (kernel = stride, no padding, one
+    group) runs as one matrix product and a depth-to-space copy in float32 CPU inference.
+
+    Each input voxel then writes its own ``k³`` block: ``y[o, k·z + i, …] = b[o] + Σ_c x[c, z, …]
+    · w[c, o, i, …]``, a product of the channels-last voxels with the weights as a
+    ``C × (O·k³)`` matrix. Only up to :data:`GENERIC_KERNEL_SIZE`, where PyTorch takes its
+    generic kernel (``slow_conv_transpose3d``, a quarter of a 64³ denoiser's time); above it
+    PyTorch's oneDNN path is about twice as fast as the product and its copy.
+    """
+
+    def forward(self, input, output_size=None):
+        if (
+            output_size is None
+            and self.kernel_size == self.stride
+            and not any(self.padding)
+            and not any(self.output_padding)
+            and self.dilation == (1, 1, 1)
+            and self.groups == 1
+            and input.ndim == 5
+            and math.prod(input.shape[:4]) <= GENERIC_KERNEL_SIZE
+            and _onednn_inference(input)
+        ):
+            return _blocks_to_space(input, self.weight, self.bias, self.kernel_size)
+        return super().forward(input, output_size)
+
+
+def _blocks_to_space(x, weight, bias, k) -> torch.Tensor:
+    """The non-overlapping transposed convolution of :class:`ConvTranspose3d`; channels-last out."""
+    b, c, d, h, w = x.shape
+    o = weight.shape[1]
+    kd, kh, kw = k
+    n = kd * kh * kw
+    bias = None if bias is None else bias.repeat_interleave(n)
+    y = F.linear(x.permute(0, 2, 3, 4, 1), weight.reshape(c, o * n).t(), bias)
+    y = y.view(b, d, h, w, o, kd, kh, kw).permute(0, 1, 5, 2, 6, 3, 7, 4)
+    return y.reshape(b, d * kd, h * kh, w * kw, o).permute(0, 4, 1, 2, 3)
 
 
 def instance_norm(
@@ -134,8 +217,8 @@ class ConvBlock(nn.Module):
             raise ValueError(f"unknown block order {order!r}")
         self.order = order
         kernel, padding = (1, 0) if pointwise else (3, 1)
-        self.conv1 = nn.Conv3d(in_channels, out_channels, kernel, padding=padding)
-        self.conv2 = nn.Conv3d(out_channels, out_channels, kernel, padding=padding)
+        self.conv1 = Conv3d(in_channels, out_channels, kernel, padding=padding)
+        self.conv2 = Conv3d(out_channels, out_channels, kernel, padding=padding)
         norm_in = (
             (in_channels, out_channels) if order == "authors" else (out_channels, out_channels)
         )

@@ -32,6 +32,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from dvao.errors import DvaoError
+from dvao.nn.blocks import Conv3d, ConvTranspose3d
 
 KIND = "denoiser"
 """The ``kind`` of a model folder holding an :class:`AODenoiser`."""
@@ -160,7 +161,7 @@ def pointwise(conv: nn.Conv3d, x: torch.Tensor) -> torch.Tensor:
 
 
 def _conv_act(c: int, act: type[nn.Module]) -> list[nn.Module]:
-    return [nn.Conv3d(c, c, 3, padding=1), act()]
+    return [Conv3d(c, c, 3, padding=1), act()]
 
 
 def _block(
@@ -168,7 +169,7 @@ def _block(
 ) -> nn.Sequential:
     layers: list[nn.Module] = []
     for i in range(convs):
-        layers.append(nn.Conv3d(cin if i == 0 else cout, cout, 3, padding=1))
+        layers.append(Conv3d(cin if i == 0 else cout, cout, 3, padding=1))
         if norm:
             layers.append(nn.GroupNorm(max(1, cout // 8), cout))
         layers.append(act())
@@ -204,21 +205,21 @@ class AODenoiser(nn.Module):
         decoders: list[nn.Module] = []
         for i in range(len(f) - 1):
             if light and i == 0:
-                decoders.append(nn.Sequential(nn.Conv3d(f[1] + f[0], f[0], 1), act()))
+                decoders.append(nn.Sequential(Conv3d(f[1] + f[0], f[0], 1), act()))
             else:
                 decoders.append(_block(f[i + 1] + f[i], f[i], act, convs=1, norm=config.norm))
         self.decoders = nn.ModuleList(decoders)
-        self.head = nn.Conv3d(f[0], r**3, 1)
+        self.head = Conv3d(f[0], r**3, 1)
         nn.init.zeros_(self.head.weight)
         nn.init.zeros_(self.head.bias)
 
     def _build_fast(self, config: DenoiserConfig, act) -> None:
         f, r = config.filters, config.unshuffle
-        self.stem = nn.Sequential(nn.Conv3d(2 * r**3, f[0], 3, padding=1), act())
+        self.stem = nn.Sequential(Conv3d(2 * r**3, f[0], 3, padding=1), act())
         self.downs = nn.ModuleList(
             [
                 nn.Sequential(
-                    nn.Conv3d(f[i - 1], f[i], 2, stride=2),
+                    Conv3d(f[i - 1], f[i], 2, stride=2),
                     act(),
                     *[m for _ in range(2 if i == len(f) - 1 else 1) for m in _conv_act(f[i], act)],
                 )
@@ -226,7 +227,7 @@ class AODenoiser(nn.Module):
             ]
         )
         self.ups = nn.ModuleList(
-            [nn.ConvTranspose3d(f[i + 1], f[i], 2, stride=2) for i in range(len(f) - 1)]
+            [ConvTranspose3d(f[i + 1], f[i], 2, stride=2) for i in range(len(f) - 1)]
         )
         self.refine = nn.ModuleList(
             [
@@ -234,7 +235,7 @@ class AODenoiser(nn.Module):
                 for i in range(len(f) - 1)
             ]
         )
-        self.head = nn.Conv3d(f[0], r**3, 1)
+        self.head = Conv3d(f[0], r**3, 1)
         nn.init.zeros_(self.head.weight)
         nn.init.zeros_(self.head.bias)
 

@@ -29,7 +29,7 @@ import torch
 from torch import nn
 
 from dvao.errors import DvaoError
-from dvao.nn.blocks import ConvBlock, downsample, upsample
+from dvao.nn.blocks import Conv3d, ConvBlock, downsample, upsample
 from dvao.nn.config import ModelConfig
 from dvao.nn.injection import Encoding, Injection, build_injection
 
@@ -92,7 +92,7 @@ class DVAONet(nn.Module):
         self.decoder = nn.ModuleList(reversed(decoder))
 
         # 4. Head.
-        self.head = nn.Conv3d(filters[0], 1, kernel_size=1)
+        self.head = Conv3d(filters[0], 1, kernel_size=1)
 
     @property
     def inputs(self) -> tuple[str, ...]:
