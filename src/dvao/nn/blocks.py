@@ -40,13 +40,13 @@ class Conv3d(nn.Conv3d):
     """``nn.Conv3d`` that runs oneDNN's convolution in float32 CPU inference at every size.
 
     For a batch of one, PyTorch sends a 3D convolution whose ``N·C·D·H`` is at most
-    :data:`GENERIC_KERNEL_SIZE` and
-    whose kernel is at most 3 wide to its generic kernel (``slow_conv3d``) instead of oneDNN: the
-    coarse levels of a U-Net on a 64³ or 128³ grid, and the two-channel input of a 64³ one, where
-    that kernel is 5–23× slower than oneDNN on one thread. This class calls oneDNN
-    directly, with the same weights (the default learned AO of a 64³ grid, hint included: 0.05 s
-    instead of 0.19 s on two cores; BENCHMARKS.md, "Small grids"). Training, autocast (bf16 always goes to oneDNN),
-    other devices and export keep ``nn.Conv3d``'s own choice.
+    :data:`GENERIC_KERNEL_SIZE` and whose kernel is at most 3 wide to its generic kernel
+    (``slow_conv3d``) instead of oneDNN: the coarse levels of a U-Net on a 64³ or 128³ grid, and
+    the two-channel input of a 64³ one, where that kernel is 5–23× slower than oneDNN on one
+    thread. This class calls oneDNN directly, with the same weights (the default learned AO of a
+    64³ grid, hint included: 0.05 s instead of 0.19 s on two cores; BENCHMARKS.md, "Small
+    grids"). Training, autocast (bf16 always goes to oneDNN), other devices and export keep
+    ``nn.Conv3d``'s own choice.
     """
 
     def _conv_forward(self, input, weight, bias):
