@@ -27,11 +27,9 @@ def _pair(cls, ref, cin, cout, **kw):
     return ours, theirs
 
 
-@pytest.mark.parametrize("shape", SHAPES)
-@pytest.mark.parametrize("layout", ["contiguous", "channels-last"])
-@pytest.mark.parametrize("kw", [dict(kernel_size=3, padding=1), dict(kernel_size=2, stride=2)])
-def test_conv3d_is_torch_conv3d(shape, layout, kw):
-    ours, theirs = _pair(Conv3d, nn.Conv3d, shape[1], 16, **kw)
+def _assert_same_inference(ours, theirs, shape, layout) -> torch.Tensor:
+    """Both layers on one random input of ``shape`` in ``layout``, without gradients: the same
+    shape and values within 1e-5. Returns our output."""
     x = torch.randn(shape)
     if layout == "channels-last":
         x = x.contiguous(memory_format=torch.channels_last_3d)
@@ -39,20 +37,22 @@ def test_conv3d_is_torch_conv3d(shape, layout, kw):
         got, want = ours(x), theirs(x)
     assert got.shape == want.shape
     torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
+    return got
+
+
+@pytest.mark.parametrize("shape", SHAPES)
+@pytest.mark.parametrize("layout", ["contiguous", "channels-last"])
+@pytest.mark.parametrize("kw", [dict(kernel_size=3, padding=1), dict(kernel_size=2, stride=2)])
+def test_conv3d_is_torch_conv3d(shape, layout, kw):
+    _assert_same_inference(*_pair(Conv3d, nn.Conv3d, shape[1], 16, **kw), shape, layout)
 
 
 @pytest.mark.parametrize("shape", SHAPES)
 @pytest.mark.parametrize("layout", ["contiguous", "channels-last"])
 @pytest.mark.parametrize("k", [2, (1, 2, 3)])
 def test_nonoverlapping_transposed_conv3d_is_torchs(shape, layout, k):
-    ours, theirs = _pair(ConvTranspose3d, nn.ConvTranspose3d, shape[1], 8, kernel_size=k, stride=k)
-    x = torch.randn(shape)
-    if layout == "channels-last":
-        x = x.contiguous(memory_format=torch.channels_last_3d)
-    with torch.no_grad():
-        got, want = ours(x), theirs(x)
-    assert got.shape == want.shape
-    torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
+    pair = _pair(ConvTranspose3d, nn.ConvTranspose3d, shape[1], 8, kernel_size=k, stride=k)
+    got = _assert_same_inference(*pair, shape, layout)
     assert got.is_contiguous(memory_format=torch.channels_last_3d)
 
 
