@@ -13,6 +13,9 @@ OME-Zarr image on the input's grid:
   a model whose hint is marched on a coarser grid, holds that grid in memory: ``1/f³`` of the
   volume), then runs the network brick by brick (:meth:`dvao.infer.Denoiser.run`); the output's
   chunks are the bricks' cores.
+- **On a coarser grid** (``coarsen``, :mod:`dvao.ao.coarse`), either of them works on the grid
+  that many times coarser, into an array of the work folder, and the AO is then read back on the
+  volume's grid a few slices at a time (the output's chunks: that many slices).
 
 Memory is one slab's (with its reach) or one brick's (with its halo), whatever the volume's size.
 The work happens in a folder beside the output, ``.OUT.zarr.resume``, with a journal of finished
@@ -62,6 +65,8 @@ class Journal:
     fingerprint: str
     slabs: set[tuple[int, int]] = field(default_factory=set)
     bricks: set[tuple[tuple[int, int], ...]] = field(default_factory=set)
+    readback: set[tuple[int, int]] = field(default_factory=set)
+    """Slices of the volume's grid read back from a coarser AO grid (``coarsen``)."""
     opaque: bool = False
     resumed: int = 0
     """Parts found finished when the run started."""
@@ -79,7 +84,8 @@ class Journal:
                 j = cls(folder, fingerprint, opaque=bool(doc.get("opaque")))
                 j.slabs = {tuple(s) for s in doc.get("slabs", [])}
                 j.bricks = {tuple(tuple(a) for a in b) for b in doc.get("bricks", [])}
-                j.resumed = len(j.slabs) + len(j.bricks)
+                j.readback = {tuple(s) for s in doc.get("readback", [])}
+                j.resumed = len(j.slabs) + len(j.bricks) + len(j.readback)
                 return j
         if folder.exists():
             shutil.rmtree(folder)  # another run's leftovers: nothing of it can be reused
@@ -96,18 +102,22 @@ class Journal:
             "opaque": self.opaque,
             "slabs": sorted(self.slabs),
             "bricks": sorted(self.bricks),
+            "readback": sorted(self.readback),
         }
         atomic_write_text(self.folder / JOURNAL, json.dumps(doc) + "\n")
 
-    def forget(self, *, slabs: bool = False, bricks: bool = False) -> None:
-        """Mark the slabs or bricks as not done (the array that held them was made afresh)."""
-        if not ((slabs and self.slabs) or (bricks and self.bricks)):
+    def forget(self, *, slabs: bool = False, bricks: bool = False, readback: bool = False) -> None:
+        """Mark the slabs, bricks or read-back slices as not done (the array that held them was
+        made afresh)."""
+        if not ((slabs and self.slabs) or (bricks and self.bricks) or (readback and self.readback)):
             return  # nothing was done: nothing to write
         if slabs:
             self.slabs.clear()
         if bricks:
             self.bricks.clear()
-        self.resumed = len(self.slabs) + len(self.bricks)
+        if readback:
+            self.readback.clear()
+        self.resumed = len(self.slabs) + len(self.bricks) + len(self.readback)
         self.save()
 
     def slab_done(self, z0: int, z1: int) -> bool:
@@ -123,6 +133,13 @@ class Journal:
 
     def mark_brick(self, brick) -> None:
         self.bricks.add(tuple(brick.core))
+        self.save()
+
+    def readback_done(self, z0: int, z1: int) -> bool:
+        return (z0, z1) in self.readback
+
+    def mark_readback(self, z0: int, z1: int) -> None:
+        self.readback.add((z0, z1))
         self.save()
 
 
@@ -174,6 +191,7 @@ def ambient_occlusion_to_zarr(
     record: dict[str, Any] | None = None,
     slab: int | None = None,
     runtime: str = "torch",
+    coarsen: int = 1,
 ) -> dict[str, Any]:
     """AO of a normalised ``source`` under a normalised-space ``tf`` into the OME-Zarr image
     ``output`` (module docstring); returns the record written beside it.
@@ -182,8 +200,13 @@ def ambient_occlusion_to_zarr(
     :class:`~dvao.volume.zarr_store.ChunkedVolume` whose ``meta["normalization"]`` is set.
     ``record``: fields to add to the record (the input's name, the TF's). ``slab``: slices per
     slab (default :func:`dvao.ao.monte_carlo.slab_for`). ``runtime``: where the denoiser's
-    network runs (:func:`dvao.infer.ambient_occlusion`).
+    network runs (:func:`dvao.infer.ambient_occlusion`). ``coarsen`` (1, 2 or 4): the AO on the
+    grid that many times coarser (:mod:`dvao.ao.coarse`; :meth:`dvao.infer.Denoiser.run`), held
+    in an array of the work folder (``1/coarsen³`` of the volume) and read back on the volume's
+    grid slice by slice; the journal records the coarse grid's bricks or slabs and the slices
+    read back.
     """
+    from dvao.ao.coarse import READBACK_SLICES, check_coarsen, coarse_shape, march_slab
     from dvao.ao.monte_carlo import monte_carlo_ao_in_slabs, slab_for
     from dvao.atomic import atomic_path, commit_folder, set_aside
     from dvao.volume.bricks import brick_core_for
@@ -209,6 +232,10 @@ def ambient_occlusion_to_zarr(
         "step": step,
         "device": device,
     }
+    coarsen = check_coarsen(coarsen)
+    if coarsen > 1:
+        fingerprint_doc["coarsen"] = coarsen
+    grid = coarse_shape(shape, coarsen)  # the grid the method works on
     rec: dict[str, Any] = {"method": method.name, "rays": method.rays, "device": device}
     rec.update(shape=list(shape), grid=int(max(shape)), spacing=list(spacing))
     net = None
@@ -225,9 +252,10 @@ def ambient_occlusion_to_zarr(
         if step is not None:
             raise DvaoError("--step does not apply to a learned method")
         net = _denoiser(str(path), device, precision or DEFAULT_PRECISION, runtime)
+        check_coarsen(coarsen, net.hint_coarsen)
         settings = settings_for(Method("mc", rays=net.hint_rays, step=net.hint_step))
         low, high = net.model.brick_halo
-        core = brick_core_for(shape, max(low, high), brick**3, net.model.multiple)
+        core = brick_core_for(grid, max(low, high), brick**3, net.model.multiple)
         fingerprint_doc.update(
             model=_sha256_of_files(Path(path).rglob("*.safetensors")),
             precision=net.precision,
@@ -242,6 +270,15 @@ def ambient_occlusion_to_zarr(
         rec["settings"] = settings.to_dict()
     slab = slab or slab_for(shape, spacing, settings)
     fingerprint_doc["slab"] = slab
+    if coarsen > 1:
+        rec["coarsen"] = coarsen
+        # the coarse grid's parts: the network's bricks (chunks: their cores) or Monte Carlo's
+        # slabs (chunks: one slab deep); the read-back writes READBACK_SLICES-deep chunks
+        coarse_chunks = core if net is not None else (march_slab(shape, spacing, settings, coarsen),
+                                                     128, 128)  # fmt: skip
+        chunks = (READBACK_SLICES, 128, 128)
+    else:
+        chunks = core if net is not None else (slab, 128, 128)
     fingerprint = hashlib.sha256(json.dumps(fingerprint_doc, sort_keys=True).encode()).hexdigest()
     folder = resume_folder(output)
     journal = Journal.open(folder, fingerprint)
@@ -251,15 +288,37 @@ def ambient_occlusion_to_zarr(
         out = open_image_for_writing(image)
     else:  # new, or killed while it was being created: made afresh, and nothing in it is done
         shutil.rmtree(image, ignore_errors=True)
-        out = create_image(image, *geometry, chunks=core if net is not None else (slab, 128, 128))
-        journal.forget(bricks=True, slabs=net is None)
+        out = create_image(image, *geometry, chunks=chunks)
+        if coarsen > 1:
+            journal.forget(readback=True)
+        else:
+            journal.forget(bricks=True, slabs=net is None)
+    coarse = None
+    if coarsen > 1:
+        import zarr
+
+        coarse_path = folder / "coarse"
+        if (coarse_path / ".zarray").exists():
+            coarse = zarr.open_array(str(coarse_path), mode="r+")
+        else:
+            shutil.rmtree(coarse_path, ignore_errors=True)
+            journal.forget(slabs=True, bricks=True, readback=True)  # all of it lived in there
+            coarse = zarr.create_array(
+                str(coarse_path),
+                shape=grid,
+                chunks=tuple(max(1, min(c, n)) for c, n in zip(coarse_chunks, grid)),
+                dtype="float32",
+                compressors=None,
+                fill_value=1.0,
+                zarr_format=2,
+            )
     read = _reader(source)
     t0 = time.perf_counter()
     if net is not None:
         import zarr
 
         hint_path = folder / "hint"
-        if net.hint_coarsen > 1:  # the coarse hint is held in memory and marched again on resume
+        if net.hint_coarsen > 1 or coarsen > 1:  # a coarse hint: in memory, marched on resume
             hint = None
         elif (hint_path / ".zarray").exists():
             hint = zarr.open_array(str(hint_path), mode="r+")
@@ -289,7 +348,12 @@ def ambient_occlusion_to_zarr(
             address=address,
             journal=journal,
             slab=slab,
+            coarsen=coarsen,
+            coarse_out=coarse,
         )
+    elif coarsen > 1:
+        _monte_carlo_coarse(read, shape, lut, spacing, settings, coarsen, coarse, out, journal,
+                            device, progress, cancel)  # fmt: skip
     else:
         from dvao.ao._slabs import ProgressMeter
 
@@ -335,6 +399,40 @@ def ambient_occlusion_to_zarr(
             commit_folder(image, output)
     shutil.rmtree(folder, ignore_errors=True)
     return rec
+
+
+def _monte_carlo_coarse(read, shape, lut, spacing, settings, factor, coarse, out, journal,
+                        device, progress, cancel) -> None:  # fmt: skip
+    """Monte Carlo on the grid ``factor`` times coarser into the array ``coarse``, slab by slab,
+    then read back into ``out``; the journal's slabs are the coarse grid's."""
+    from dvao.ao._slabs import ProgressMeter
+    from dvao.ao.coarse import march_coarse, march_slab, upsample_into
+
+    every = (slice(None), slice(None))
+    depth = coarse.shape[0]
+    slab = march_slab(shape, spacing, settings, factor)
+    parts = [(z, min(depth, z + slab)) for z in range(0, depth, slab)]
+    meter = ProgressMeter(progress, len(parts), desc="AO slabs (coarse grid)", unit="slab")
+    meter.update(sum(journal.slab_done(*z) for z in parts))
+    try:
+        if not all(journal.slab_done(*z) for z in parts):
+            march_coarse(
+                lambda z0, z1: np.ascontiguousarray(read((slice(z0, z1), *every)), np.float32),
+                shape,
+                lut,
+                spacing,
+                settings,
+                factor,
+                device=device,
+                cancel=cancel,
+                out=coarse,
+                skip=journal.slab_done,
+                done=lambda z0, z1: (journal.mark_slab(z0, z1), meter.update(1)),
+            )
+    finally:
+        meter.close()
+    upsample_into(coarse, factor, out, skip=journal.readback_done, done=journal.mark_readback,
+                  cancel=cancel)  # fmt: skip
 
 
 def _check_output(out, output: Path) -> None:

@@ -16,7 +16,7 @@ from dvao.errors import DvaoError
 from dvao.infer import ambient_occlusion
 from dvao.infer.denoiser import _denoiser
 from dvao.tf import TEXELS, TransferFunction, lookup
-from dvao.volume import Volume, normalize, write_volume
+from dvao.volume import Volume, normalize, read_volume, write_volume
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -99,17 +99,17 @@ def test_what_cannot_run_on_a_coarser_grid_is_refused(method, kwargs, message):
         ambient_occlusion(v, TF, method, **({"coarsen": 2} | kwargs))
 
 
-def test_cli_coarsen_writes_the_volumes_grid_and_refuses_a_zarr_output(tmp_path, capsys):
+def test_cli_coarsen_writes_the_volumes_grid_also_into_zarr(tmp_path, capsys):
     v = _volume((40, 36, 32))
     src, out = tmp_path / "v.npy", tmp_path / "ao.npy"
     write_volume(v, src)
-    rc = main(["ao", str(src), "--tf", "ramp", "--method", "dvao", "--coarsen", "2"]
-              + ["-o", str(out), "--json", "--no-progress"])  # fmt: skip
-    assert rc == 0
+    base = ["ao", str(src), "--tf", "ramp", "--method", "dvao", "--coarsen", "2", "--json"]
+    assert main([*base, "-o", str(out), "--no-progress"]) == 0
     record = json.loads(capsys.readouterr().out)
     assert record["coarsen"] == 2 and np.load(out).shape == v.shape
-    rc = main(["ao", str(src), "--tf", "ramp", "--method", "dvao", "--coarsen", "2"]
-              + ["-o", str(tmp_path / "ao.zarr"), "--no-progress"])  # fmt: skip
-    assert rc != 0
-    assert "--coarsen runs in memory" in capsys.readouterr().err
-    assert not (tmp_path / "ao.zarr").exists()
+    assert main([*base, "-o", str(tmp_path / "ao.zarr"), "--no-progress"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert record["coarsen"] == 2 and record["format"] == "OME-Zarr 0.4"
+    ao = read_volume(tmp_path / "ao.zarr")
+    assert ao.shape == v.shape
+    np.testing.assert_allclose(ao.data, np.load(out), rtol=0, atol=1e-6)

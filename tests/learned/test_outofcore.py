@@ -177,3 +177,67 @@ def test_a_half_made_image_is_made_afresh_on_resume(scan, in_memory, tmp_path, m
     record = ambient_occlusion_to_zarr(_chunked(scan), TF, parse_method("mc-8"), out, slab=16)
     assert record["resumed_parts"] == 0  # the slabs were in the image made afresh
     np.testing.assert_array_equal(read_volume(out).data, in_memory["mc-8"])
+
+
+@pytest.fixture(scope="module")
+def tall(tmp_path_factory):
+    """A 320 × 40 × 32 int16 scan as a zarr store: on the grid twice as coarse, deep enough for
+    bricks of 32³ to split it along z (the network's halo is 31 voxels)."""
+    z, y, x = np.mgrid[:320, :40, :32].astype(np.float32)
+    data = (np.sin(z / 7.0) * np.cos(y / 5.0) * np.sin(x / 6.0) + 0.002 * z) * 1000
+    path = tmp_path_factory.mktemp("tall") / "tall.zarr"
+    write_volume(Volume(data.astype(np.int16), spacing=(1.2, 1.0, 1.0)), path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def coarse_in_memory(tall):
+    """The in-memory AO on the grid twice as coarse (``coarsen=2``), one torch thread."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    volume = normalize(read_volume(tall))
+    try:
+        return {
+            m: ambient_occlusion(volume, TF, m, brick=32, coarsen=2).ao
+            for m in ("dvao", "dvao:denoiser-large", "mc-8")
+        }
+    finally:
+        torch.set_num_threads(threads)
+
+
+@pytest.mark.parametrize("method", ["dvao", "dvao:denoiser-large", "mc-8"])
+def test_the_ao_on_a_coarser_grid_into_zarr_is_the_in_memory_one(tall, coarse_in_memory,
+                                                                 tmp_path, method):  # fmt: skip
+    """``coarsen=2`` into ``.zarr``: the coarse grid's bricks (or slabs) in the work folder, then
+    read back slice by slice; the in-memory values (Monte Carlo bit for bit)."""
+    out = tmp_path / "ao.zarr"
+    record = ambient_occlusion_to_zarr(
+        _chunked(tall), TF, parse_method(method), out, brick=32, coarsen=2
+    )
+    ao = read_volume(out).data
+    ref = coarse_in_memory[method]
+    assert ref.min() < 0.9 and record["coarsen"] == 2
+    if method == "mc-8":
+        np.testing.assert_array_equal(ao, ref)
+    else:
+        np.testing.assert_allclose(ao, ref, rtol=0, atol=1e-6)
+    assert open_chunked(out).array.chunks[0] == 16  # the read-back's parts are whole chunks
+    assert not resume_folder(out).exists()
+
+
+@pytest.mark.parametrize(("method", "n", "done"), [("dvao", 3, 1), ("dvao", 9, 7), ("mc-8", 6, 4)])
+def test_a_kill_on_a_coarser_grid_resumes_to_the_same_volume(tall, coarse_in_memory, tmp_path,
+                                                             monkeypatch, method, n, done):  # fmt: skip
+    """Killed during the coarse grid's bricks (n = 3) or its read-back (n = 9, mc: 6), the same
+    call again does only the rest and gives the uninterrupted result."""
+    out = tmp_path / "ao.zarr"
+    call = (_chunked(tall), TF, parse_method(method), out)
+    monkeypatch.setattr(atomic_module, "os", KillAtCommit(n))
+    with pytest.raises(Killed):
+        ambient_occlusion_to_zarr(*call, brick=32, coarsen=2)
+    monkeypatch.setattr(atomic_module, "os", os)
+    record = ambient_occlusion_to_zarr(*call, brick=32, coarsen=2)
+    assert record["resumed_parts"] == done == n - 2
+    np.testing.assert_allclose(read_volume(out).data, coarse_in_memory[method], rtol=0, atol=1e-6)

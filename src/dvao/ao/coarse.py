@@ -140,9 +140,15 @@ def upsample(
     ranges = [s.indices(n)[:2] for s, n in zip(box, shape)]
     if factor == 1:
         return np.array(coarse[tuple(slice(a, b) for a, b in ranges)], np.float32)
-    out = np.asarray(coarse, np.float32)
-    for axis, (a, b) in enumerate(ranges):
-        lo, hi, w = _axis_weights(a, b, factor, coarse.shape[axis])
+    weights = [_axis_weights(a, b, factor, m) for (a, b), m in zip(ranges, coarse.shape)]
+    if any(len(w) == 0 for _, _, w in weights):
+        return np.empty(tuple(b - a for a, b in ranges), np.float32)
+    # only the coarse slices this box reads (``coarse`` may be a zarr array or a memory map)
+    first = int(weights[0][0].min())
+    out = np.asarray(coarse[first : int(weights[0][1].max()) + 1], np.float32)
+    for axis, (lo, hi, w) in enumerate(weights):
+        if axis == 0:
+            lo, hi = lo - first, hi - first
         view = [None, None, None]
         view[axis] = slice(None)
         w = w[tuple(view)]
@@ -150,10 +156,67 @@ def upsample(
     return out
 
 
+READBACK_SLICES = 16
+"""Slices of the fine grid :func:`upsample_into` writes at a time: the interpolation's
+temporaries stay a few slices' size, and an output chunked this deep gets whole chunks."""
+
+
+def upsample_into(
+    coarse,
+    factor: int,
+    out,
+    *,
+    skip: Callable[[int, int], bool] | None = None,
+    done: Callable[[int, int], None] | None = None,
+    cancel: Callable[[], bool] | None = None,
+) -> None:
+    """:func:`upsample` of ``coarse`` into ``out`` (the fine grid; anything that takes slice
+    assignment: an array, a memory map, a zarr array), :data:`READBACK_SLICES` slices at a
+    time. ``skip(z0, z1)``: slices already written (a resumed run); ``done(z0, z1)``: called
+    after each part is written; ``cancel()``: stop between parts (:class:`dvao.ao.Cancelled`)."""
+    from dvao.ao._slabs import Cancelled
+
+    shape = tuple(out.shape)
+    every = (slice(None), slice(None))
+    for z0 in range(0, shape[0], READBACK_SLICES):
+        z1 = min(shape[0], z0 + READBACK_SLICES)
+        if skip is not None and skip(z0, z1):
+            continue
+        if cancel is not None and cancel():
+            raise Cancelled("cancelled")
+        out[z0:z1] = upsample(coarse, factor, shape, (slice(z0, z1), *every))
+        if done is not None:
+            done(z0, z1)
+
+
 def coarse_settings(settings: AOSettings, factor: int) -> AOSettings:
     """``settings`` marched ``factor`` times coarser: a step ``factor`` times longer and the first
     sample ``factor − 1`` units further out (in the fine grid's AO units; module docstring)."""
     return settings.replace(step=settings.step * factor, offset=settings.offset + factor - 1)
+
+
+def _coarse_march(shape, spacing, settings: AOSettings, factor: int):
+    """The coarse grid's spacing, the fine grid's AO unit and diagonal, and the settings the
+    coarse grid is marched with."""
+    grid = tuple(float(s) * factor for s in spacing)
+    unit = float(min(spacing))
+    diagonal = math.sqrt(sum((n * s) ** 2 for n, s in zip(shape, spacing)))
+    return grid, unit, diagonal, coarse_settings(settings, factor)
+
+
+def march_slab(
+    shape: tuple[int, int, int],
+    spacing: tuple[float, float, float],
+    settings: AOSettings,
+    factor: int,
+) -> int:
+    """Slices of the coarse grid :func:`march_coarse` marches at a time
+    (:func:`dvao.ao.monte_carlo.slab_for` of that grid): an output chunked this deep gets whole
+    chunks from each slab."""
+    from dvao.ao.monte_carlo import slab_for
+
+    grid, unit, diagonal, marched = _coarse_march(shape, spacing, settings, factor)
+    return slab_for(coarse_shape(shape, factor), grid, marched, unit=unit, diagonal=diagonal)
 
 
 def march_coarse(
@@ -167,6 +230,9 @@ def march_coarse(
     device: str = "cpu",
     cancel: Callable[[], bool] | None = None,
     slab_slices: int = 64,
+    out=None,
+    skip: Callable[[int, int], bool] | None = None,
+    done: Callable[[int, int], None] | None = None,
 ) -> np.ndarray:
     """Monte Carlo AO of a volume on the grid ``factor`` times coarser (module docstring).
 
@@ -178,12 +244,17 @@ def march_coarse(
         lut: the opacity lookup table (as for :func:`dvao.ao.monte_carlo_ao`).
         settings: the estimate's rays and step (in the fine grid's units).
         factor: one of :data:`FACTORS`.
+        out: where the coarse AO goes (anything of the coarse shape that takes slice assignment,
+            e.g. a zarr array; default a new array), slab by slab of the coarse grid.
+        skip, done: ``skip(z0, z1)`` says a slab of the coarse grid is in ``out`` already (a
+            resumed run); ``done(z0, z1)`` is called after each slab is stored
+            (:func:`dvao.ao.monte_carlo_ao_in_slabs`).
 
     Returns:
-        float32 AO on :func:`coarse_shape` ``(shape, factor)``; :func:`upsample` reads it on the
-        fine grid.
+        ``out``: float32 AO on :func:`coarse_shape` ``(shape, factor)``; :func:`upsample` reads it
+        on the fine grid.
     """
-    from dvao.ao.monte_carlo import monte_carlo_ao_in_slabs, slab_for
+    from dvao.ao.monte_carlo import monte_carlo_ao_in_slabs
     from dvao.tf import lookup
 
     factor = check_factor(factor)
@@ -196,11 +267,11 @@ def march_coarse(
         if part.shape != (z1 - z0, *shape[1:]):
             raise DvaoError(f"the volume reader gave shape {part.shape} for slices {z0}…{z1}")
         opacity[z0 // factor : -(-z1 // factor)] = lookup(lut, block_mean(part, factor))
-    grid = tuple(float(s) * factor for s in spacing)
-    unit = float(min(spacing))
-    diagonal = math.sqrt(sum((n * s) ** 2 for n, s in zip(shape, spacing)))
-    marched = coarse_settings(settings, factor)
-    out = np.empty(small, np.float32)
+    grid, unit, diagonal, marched = _coarse_march(shape, spacing, settings, factor)
+    if out is None:
+        out = np.empty(small, np.float32)
+    elif tuple(out.shape) != small:
+        raise DvaoError(f"the coarse AO's array has shape {tuple(out.shape)}, not {small}")
     monte_carlo_ao_in_slabs(
         lambda z0, z1: opacity[z0:z1],
         small,
@@ -208,9 +279,11 @@ def march_coarse(
         grid,
         marched,
         out,
-        slab=slab_for(small, grid, marched, unit=unit, diagonal=diagonal),
+        slab=march_slab(shape, spacing, settings, factor),
         unit=unit,
         diagonal=diagonal,
+        skip=skip,
+        done=done,
         cancel=cancel,
         device=device,
     )

@@ -205,9 +205,8 @@ def run(args: argparse.Namespace) -> int:
     if is_zarr(args.output) and _in_bricks(method):
         from dvao.outofcore import resume_folder
 
-        if args.confidence or args.coarsen > 1:
-            flag = "--confidence" if args.confidence else "--coarsen"
-            raise DvaoError(f"{flag} runs in memory; write a .npy, .nii.gz… output instead")
+        if args.confidence:
+            raise DvaoError("--confidence runs in memory; write a .npy, .nii.gz… output instead")
         # the work folder of a killed run is there to be continued: its journal is the output
         check_outputs(
             [*volume_output(args.output), resume_folder(args.output) / "journal.json"], inputs
@@ -398,6 +397,7 @@ def _run_to_zarr(args: argparse.Namespace, method, brick: int, backend: str) -> 
         engine=args.engine,
         address=args.address,
         runtime=args.runtime,
+        coarsen=args.coarsen,
         progress=not args.no_progress and not args.json,
         record={
             "backend": backend,

@@ -59,11 +59,6 @@ def check_brick(brick: int) -> int:
     return brick
 
 
-READBACK_SLICES = 16
-"""Slices of the volume's grid read back at a time from a coarser AO grid (``coarsen``): the
-interpolation's temporaries stay a few slices' size."""
-
-
 class Denoiser:
     """A loaded AO denoiser (:mod:`dvao.nn.denoiser`): few-ray Monte Carlo, then the network."""
 
@@ -213,6 +208,7 @@ class Denoiser:
         slab: int | None = None,
         hint_seed: int | None = None,
         coarsen: int = 1,
+        coarse_out=None,
     ):
         """AO of a volume read box by box, into ``out``.
 
@@ -240,8 +236,11 @@ class Denoiser:
         classified, as the coarse hint's, :mod:`dvao.ao.coarse`), its hint marched
         ``coarsen · hint_coarsen`` times coarser in the volume's own units, and its AO is read back
         on the volume's grid trilinearly (:func:`dvao.ao.coarse.upsample`): AO is smooth within
-        its reach, so this costs little quality for ``coarsen³`` fewer voxels (``docs/scale.md``);
-        not with a ``journal``. Returns ``out``.
+        its reach, so this costs little quality for ``coarsen³`` fewer voxels (``docs/scale.md``).
+        ``coarse_out``: where the coarse grid's AO goes before it is read back (anything of that
+        shape taking slice assignment, e.g. a zarr array beside a ``journal``, which then records
+        its bricks and the read-back slices as ``readback``; default an array in memory).
+        Returns ``out``.
         """
         from dvao.ao import GROUND_TRUTH, Cancelled, monte_carlo_ao_in_slabs
         from dvao.ao._slabs import ProgressMeter
@@ -260,11 +259,12 @@ class Denoiser:
             coarse_shape,
             march_coarse,
             upsample,
+            upsample_into,
         )
 
         coarsen = check_coarsen(coarsen, self.hint_coarsen)
-        if coarsen > 1 and journal is not None:
-            raise DvaoError("the AO on a coarser grid runs in memory: it cannot resume a journal")
+        if coarsen > 1 and journal is not None and coarse_out is None:
+            raise DvaoError("a journal of the AO on a coarser grid needs its coarse_out array")
         lut = tf.lookup_table(TEXELS)
         settings = GROUND_TRUTH.replace(rays=self.hint_rays, step=self.hint_step)
         if hint_seed is not None:
@@ -322,8 +322,13 @@ class Denoiser:
                 journal.mark_slab(z0, z1, opaque[0])
 
         coarse = None
+        todo = [b for b in parts if journal is None or not journal.brick_done(b)]
+        # a resumed run whose bricks are all done needs no hint (a coarse hint is not kept)
+        hint_needed = journal is None or factor == 1 or bool(todo) or not journal.bricks
         try:
-            if factor == 1:
+            if not hint_needed:
+                meter.update(total)
+            elif factor == 1:
                 monte_carlo_ao_in_slabs(
                     read_slab,
                     shape,
@@ -351,12 +356,11 @@ class Denoiser:
                 release_freed_memory()
                 meter.update(total)
             if journal is not None:
-                opaque[0] = opaque[0] or bool(journal.opaque)
+                opaque[0] = opaque[0] or bool(journal.opaque) or not hint_needed
             if not opaque[0]:  # nothing occludes: the hint is exact (AO = 1)
                 for z0 in range(0, shape[0], slab):
                     out[z0 : z0 + slab] = 1.0 if coarse is not None else hint[z0 : z0 + slab]
                 return out
-            todo = [b for b in parts if journal is None or not journal.brick_done(b)]
             meter.update(sum(brick_ms(b) for b in parts if b not in todo))
             credited = {}  # brick → the units its network stages reported
 
@@ -377,7 +381,14 @@ class Denoiser:
                     return opacity, upsample(coarse, self.hint_coarsen, grid, b.outer_slices)
                 return opacity, np.ascontiguousarray(hint[b.outer_slices], np.float32)
 
-            net_out = out if coarsen == 1 else np.empty(grid, np.float32)
+            if coarsen == 1:
+                net_out = out
+            elif coarse_out is not None:
+                if tuple(coarse_out.shape) != grid:
+                    raise DvaoError(f"coarse_out has shape {tuple(coarse_out.shape)}, not {grid}")
+                net_out = coarse_out
+            else:
+                net_out = np.empty(grid, np.float32)
 
             if engine == "dask":
                 from dvao.data.distributed import run_bricks_on_dask
@@ -408,9 +419,14 @@ class Denoiser:
                     run, todo, net_out, stored=stored
                 )  # progress: per stage and stored brick
             if coarsen > 1:  # read back on the volume's grid, a few slices at a time
-                for z0 in range(0, shape[0], READBACK_SLICES):
-                    box = (slice(z0, min(shape[0], z0 + READBACK_SLICES)), *every)
-                    out[box] = upsample(net_out, coarsen, shape, box)
+                upsample_into(
+                    net_out,
+                    coarsen,
+                    out,
+                    skip=journal.readback_done if journal is not None else None,
+                    done=journal.mark_readback if journal is not None else None,
+                    cancel=cancel,
+                )
         finally:
             meter.close()
         return out
