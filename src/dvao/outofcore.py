@@ -350,6 +350,11 @@ def ambient_occlusion_to_zarr(
             slab=slab,
             coarsen=coarsen,
             coarse_out=coarse,
+            # chunks of the slices the hint's march reads at a time (march_coarse's 64), so that
+            # each of its writes fills whole chunks
+            coarse_means=None
+            if coarse is None
+            else _scratch(folder / "means", grid, (64 // coarsen, 128, 128)),
         )
     elif coarsen > 1:
         _monte_carlo_coarse(read, shape, lut, spacing, settings, coarsen, coarse, out, journal,
@@ -435,13 +440,41 @@ def _monte_carlo_coarse(read, shape, lut, spacing, settings, factor, coarse, out
                   cancel=cancel)  # fmt: skip
 
 
-def _check_output(out, output: Path) -> None:
-    """Read the written AO back chunk by chunk: finite and in ``[0, 1]``, or a one-line error."""
-    import dask.array as da
+def _scratch(path: Path, shape: tuple[int, int, int], chunks: tuple[int, int, int]):
+    """A new uncompressed float32 zarr array at ``path`` for one run's intermediate values (made
+    again on a resume)."""
+    import zarr
 
-    d = da.from_array(out, chunks=out.chunks)
-    bad = int(da.count_nonzero(~da.isfinite(d)).compute())
-    lo, hi = (float(v) for v in da.compute(d.min(), d.max()))
+    shutil.rmtree(path, ignore_errors=True)
+    return zarr.create_array(
+        str(path),
+        shape=shape,
+        chunks=tuple(max(1, min(c, n)) for c, n in zip(chunks, shape)),
+        dtype="float32",
+        compressors=None,
+        fill_value=0.0,
+        zarr_format=2,
+    )
+
+
+CHECK_BYTES = 256 << 20
+"""The most of the output :func:`_check_output` reads back at a time."""
+
+
+def _check_output(out, output: Path) -> None:
+    """Read the written AO back, whole chunks of slices at a time (at most
+    :data:`CHECK_BYTES`): finite and in ``[0, 1]``, or a one-line error."""
+    depth, plane = out.chunks[0], int(out.shape[1]) * int(out.shape[2])
+    step = max(1, CHECK_BYTES // (4 * plane * depth)) * depth
+    bad, lo, hi = 0, np.inf, -np.inf
+    for z0 in range(0, out.shape[0], step):
+        part = np.asarray(out[z0 : z0 + step])
+        finite = np.isfinite(part)
+        here = int(part.size - np.count_nonzero(finite))
+        if here:
+            bad, part = bad + here, part[finite]
+        if part.size:
+            lo, hi = min(lo, float(part.min())), max(hi, float(part.max()))
     if bad or lo < 0.0 or hi > 1.0:
         raise DvaoError(
             f"cannot write {output}: the AO read back holds {bad} non-finite voxel(s) and spans "

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from dvao.ao import GROUND_TRUTH, monte_carlo_ao
-from dvao.ao.coarse import block_mean, coarse_box, upsample
+from dvao.ao.coarse import block_mean, upsample
 from dvao.cli.main import main
 from dvao.errors import DvaoError
 from dvao.infer import ambient_occlusion
@@ -29,14 +29,6 @@ def _volume(shape=(96, 80, 72)) -> Volume:
     r = np.sqrt((z - shape[0] / 2) ** 2 + (y - shape[1] / 2) ** 2 + (x - shape[2] / 2) ** 2)
     data = np.cos(r / 4.0) * np.exp(-r / 40.0) + 0.3 * np.sin(x / 9.0) * np.cos(z / 11.0)
     return normalize(Volume(data, spacing=(1.0, 1.1, 0.9)))
-
-
-def test_coarse_box_is_the_box_of_the_whole_grids_block_means():
-    rng = np.random.default_rng(0)
-    a = rng.random((23, 18, 15), np.float32)
-    whole = block_mean(a, 2)
-    box = (slice(3, 12), slice(0, 9), slice(5, 8))
-    np.testing.assert_array_equal(block_mean(a[coarse_box(box, 2, a.shape)], 2), whole[box])
 
 
 def test_the_learned_ao_in_bricks_equals_one_piece():
@@ -113,3 +105,19 @@ def test_cli_coarsen_writes_the_volumes_grid_also_into_zarr(tmp_path, capsys):
     ao = read_volume(tmp_path / "ao.zarr")
     assert ao.shape == v.shape
     np.testing.assert_allclose(ao.data, np.load(out), rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("shape", "factor"), [((45, 37, 29), 2), ((64, 64, 64), 4), ((33, 70, 17), 2)]
+)
+def test_the_fast_read_back_gives_numpys_bits(shape, factor, monkeypatch):
+    """The numba read-back (large boxes) against the NumPy passes (small boxes), forced both
+    ways on the same boxes: the same float32 values to the bit."""
+    from dvao.ao import coarse
+
+    c = np.random.default_rng(0).random(coarse.coarse_shape(shape, factor), dtype=np.float32)
+    for box in (None, (slice(3, 20), slice(0, 30), slice(5, 17))):
+        monkeypatch.setattr(coarse, "FAST_UPSAMPLE", 1)
+        fast = upsample(c, factor, shape, box)
+        monkeypatch.setattr(coarse, "FAST_UPSAMPLE", 1 << 62)
+        np.testing.assert_array_equal(fast, upsample(c, factor, shape, box))

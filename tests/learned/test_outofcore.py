@@ -12,6 +12,7 @@ import pytest
 
 from dvao import atomic as atomic_module
 from dvao.cli.main import main
+from dvao.errors import DvaoError
 from dvao.infer import ambient_occlusion, parse_method
 from dvao.outofcore import ambient_occlusion_to_zarr, resume_folder
 from dvao.tf import TransferFunction
@@ -241,3 +242,25 @@ def test_a_kill_on_a_coarser_grid_resumes_to_the_same_volume(tall, coarse_in_mem
     record = ambient_occlusion_to_zarr(*call, brick=32, coarsen=2)
     assert record["resumed_parts"] == done == n - 2
     np.testing.assert_allclose(read_volume(out).data, coarse_in_memory[method], rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("value", "words"), [(np.nan, "1 non-finite"), (1.5, "0…1.5"), (0.5, None)]
+)
+def test_the_output_is_read_back_before_it_counts_as_written(tmp_path, monkeypatch, value, words):
+    """The check reads every slice back (here in parts of 16 slices): one bad voxel anywhere
+    refuses the output."""
+    import zarr
+
+    from dvao import outofcore
+
+    monkeypatch.setattr(outofcore, "CHECK_BYTES", 16 * 8 * 8 * 4)
+    out = zarr.create_array(str(tmp_path / "a"), shape=(40, 8, 8), chunks=(8, 8, 8),
+                            dtype="float32", zarr_format=2)  # fmt: skip
+    out[:] = np.linspace(0, 1, 40 * 64, dtype=np.float32).reshape(40, 8, 8)
+    out[37, 3, 5] = value
+    if words is None:
+        outofcore._check_output(out, tmp_path / "ao.zarr")
+        return
+    with pytest.raises(DvaoError, match=words):
+        outofcore._check_output(out, tmp_path / "ao.zarr")

@@ -69,16 +69,6 @@ def check_coarsen(coarsen: int, hint_coarsen: int = 1) -> int:
     return int(coarsen)
 
 
-def coarse_box(box: tuple[slice, slice, slice], factor: int, shape: tuple[int, int, int]):
-    """The fine voxels of a box of the coarse grid (slices with steps of 1): ``factor`` times
-    its bounds, cut at the fine grid's far faces, so that :func:`block_mean` of them is the box
-    of the whole grid's block means."""
-    return tuple(
-        slice(s.indices(m)[0] * factor, min(n, s.indices(m)[1] * factor))
-        for s, n, m in zip(box, shape, coarse_shape(shape, factor))
-    )
-
-
 def coarse_shape(shape: tuple[int, int, int], factor: int) -> tuple[int, int, int]:
     """The coarse grid of ``shape``: ``ceil(n / factor)`` per axis.
 
@@ -98,20 +88,15 @@ def block_mean(a: np.ndarray, factor: int) -> np.ndarray:
     a = np.asarray(a, np.float32)
     if factor == 1:
         return a.copy()
-    true = a.shape
-    shape = coarse_shape(true, factor)
-    full = tuple(n * factor for n in shape)
-    if full != true:
-        padded = np.zeros(full, np.float32)
-        padded[: true[0], : true[1], : true[2]] = a
-        a = padded
-    z, y, x = shape
-    sums = a.reshape(z, factor, y, factor, x, factor).sum(axis=(1, 3, 5), dtype=np.float32)
-    n = [
-        np.minimum(factor, t - factor * np.arange(m)).astype(np.float32)
-        for t, m in zip(true, shape)
-    ]
-    return sums / (n[0][:, None, None] * n[1][None, :, None] * n[2][None, None, :])
+    from dvao.ao._coarse_kernels import block_mean_float32
+
+    return block_mean_float32(a, factor, coarse_shape(a.shape, factor))
+
+
+FAST_UPSAMPLE = 1 << 16
+"""Boxes of at least this many fine voxels are read back by a parallel numba kernel
+(:mod:`dvao.ao._coarse_kernels`: the same float32 operations in the same order, so the same bits);
+smaller ones by NumPy, without a compilation."""
 
 
 def _axis_weights(start: int, stop: int, factor: int, coarse: int):
@@ -146,9 +131,12 @@ def upsample(
     # only the coarse slices this box reads (``coarse`` may be a zarr array or a memory map)
     first = int(weights[0][0].min())
     out = np.asarray(coarse[first : int(weights[0][1].max()) + 1], np.float32)
+    weights[0] = (weights[0][0] - first, weights[0][1] - first, weights[0][2])
+    if math.prod(len(w) for _, _, w in weights) >= FAST_UPSAMPLE:
+        from dvao.ao._coarse_kernels import upsample_float32
+
+        return upsample_float32(out, weights)
     for axis, (lo, hi, w) in enumerate(weights):
-        if axis == 0:
-            lo, hi = lo - first, hi - first
         view = [None, None, None]
         view[axis] = slice(None)
         w = w[tuple(view)]

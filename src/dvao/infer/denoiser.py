@@ -209,6 +209,7 @@ class Denoiser:
         hint_seed: int | None = None,
         coarsen: int = 1,
         coarse_out=None,
+        coarse_means=None,
     ):
         """AO of a volume read box by box, into ``out``.
 
@@ -239,8 +240,10 @@ class Denoiser:
         its reach, so this costs little quality for ``coarsen³`` fewer voxels (``docs/scale.md``).
         ``coarse_out``: where the coarse grid's AO goes before it is read back (anything of that
         shape taking slice assignment, e.g. a zarr array beside a ``journal``, which then records
-        its bricks and the read-back slices as ``readback``; default an array in memory).
-        Returns ``out``.
+        its bricks and the read-back slices as ``readback``; default an array in memory);
+        ``coarse_means``: where the coarse grid's block means go as the hint's march reads the
+        volume (the network's bricks read them there instead of the volume again; same shape and
+        kinds of array). Returns ``out``.
         """
         from dvao.ao import GROUND_TRUTH, Cancelled, monte_carlo_ao_in_slabs
         from dvao.ao._slabs import ProgressMeter
@@ -254,7 +257,6 @@ class Denoiser:
         from dvao.ao.coarse import (
             block_mean,
             check_coarsen,
-            coarse_box,
             coarse_settings,
             coarse_shape,
             march_coarse,
@@ -309,9 +311,19 @@ class Denoiser:
         opaque = [bool(journal.opaque) if journal is not None else False]
         every = (slice(None), slice(None))
 
+        means = None  # the network's grid's block means, kept from the hint's one read
+        if coarsen > 1:
+            means = np.empty(grid, np.float32) if coarse_means is None else coarse_means
+            if tuple(means.shape) != grid:
+                raise DvaoError(f"coarse_means has shape {tuple(means.shape)}, not {grid}")
+
         def read_slab(z0: int, z1: int) -> np.ndarray:
             part = np.ascontiguousarray(read((slice(z0, z1), *every)), np.float32)
             opaque[0] = opaque[0] or bool(lookup(lut, part).any())
+            if means is not None:  # the hint reads whole blocks of the coarser grids
+                if z0 % coarsen or (z1 % coarsen and z1 != shape[0]):
+                    raise DvaoError(f"slices {z0}…{z1} cut the {coarsen}³ blocks")
+                means[z0 // coarsen : -(-z1 // coarsen)] = block_mean(part, coarsen)
             return part
 
         def slab_stored(z0: int, z1: int) -> None:
@@ -374,9 +386,8 @@ class Denoiser:
             def inputs(b) -> tuple:
                 if coarsen == 1:
                     opacity = lookup(lut, np.asarray(read(b.outer_slices), np.float32))
-                else:  # the box's fine voxels averaged in blocks, then classified
-                    fine = np.asarray(read(coarse_box(b.outer_slices, coarsen, shape)), np.float32)
-                    opacity = lookup(lut, block_mean(fine, coarsen))
+                else:  # the box's block means (kept from the hint's read), classified
+                    opacity = lookup(lut, np.asarray(means[b.outer_slices], np.float32))
                 if coarse is not None:
                     return opacity, upsample(coarse, self.hint_coarsen, grid, b.outer_slices)
                 return opacity, np.ascontiguousarray(hint[b.outer_slices], np.float32)
