@@ -81,6 +81,10 @@ def _dvao_ao(tmp_path, volume, out, *extra) -> np.ndarray:
     cmd += ["--method", "dvao", "--brick", "80", "-o", str(out), "--no-progress", *extra]
     run = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
+    if out.suffix == ".zarr":
+        from dvao.volume import read_volume
+
+        return read_volume(out).data
     return np.load(out)
 
 
@@ -100,6 +104,22 @@ def test_bricks_on_real_dask_workers_equal_the_local_result_bit_for_bit(cluster,
         cluster,
     )
     assert local.min() < 0.9  # the TF occludes: the network's correction is at work
+    assert np.array_equal(local, remote)
+
+
+def test_coarse_bricks_into_zarr_on_real_dask_workers_equal_the_local_result(cluster, tmp_path):
+    """``--coarsen 2`` from ``.zarr`` to ``.zarr``: the coarse grid's five bricks go to the
+    workers, the read-back stays here; bit for bit the local run."""
+    from dvao.volume.io import write_volume
+
+    z, y, x = np.mgrid[:320, :40, :32].astype(np.float32)
+    data = np.sin(z / 7.0) * np.cos(y / 5.0) * np.sin(x / 6.0) + 0.002 * z
+    write_volume(Volume(data), tmp_path / "tall.zarr")
+    args = ("--brick", "32", "--coarsen", "2")
+    local = _dvao_ao(tmp_path, tmp_path / "tall.zarr", tmp_path / "local.zarr", *args)
+    remote = _dvao_ao(tmp_path, tmp_path / "tall.zarr", tmp_path / "remote.zarr", *args,
+                      "--engine", "dask", "--address", cluster)  # fmt: skip
+    assert local.shape == (320, 40, 32) and local.min() < 0.9
     assert np.array_equal(local, remote)
 
 
