@@ -121,3 +121,21 @@ def test_the_fast_read_back_gives_numpys_bits(shape, factor, monkeypatch):
         fast = upsample(c, factor, shape, box)
         monkeypatch.setattr(coarse, "FAST_UPSAMPLE", 1 << 62)
         np.testing.assert_array_equal(fast, upsample(c, factor, shape, box))
+
+
+def test_progress_on_a_coarser_grid_counts_the_read_back():
+    """The meter's total holds the hint, the bricks and the read-back: its last steps are the
+    read-back's parts, one by one, and it reaches the total only with the last of them."""
+    from dvao.ao.coarse import READBACK_SLICES
+    from dvao.infer.denoiser import READBACK_NS
+
+    v = _volume((96, 40, 32))
+    heard = []
+    ambient_occlusion(v, TF, "dvao", coarsen=2, progress=lambda d, t: heard.append((d, t)))
+    (total,) = {t for _, t in heard}
+    done = [d for d, _ in heard]
+    assert done == sorted(done) and done[-1] == total
+    part = max(1, round(READBACK_SLICES * 40 * 32 * READBACK_NS * 1e-6))
+    parts = -(-96 // READBACK_SLICES)
+    steps = sorted(set(done))
+    assert steps[-parts - 1 :] == [total - k * part for k in range(parts, -1, -1)]

@@ -21,6 +21,10 @@ HINT_NS = 0.76
 NETWORK_NS = 800.0
 """Estimated nanoseconds per voxel of the denoiser's float32 forward pass on the CPU (13.6 s at
 256³ there): only the progress fractions use it."""
+READBACK_NS = 25.0
+"""Estimated nanoseconds per voxel of the volume's grid read back from a coarser AO grid and
+written (1024³ into a blosc-compressed ``.zarr``: 26 s; BENCHMARKS.md, "1024³ in 3 minutes"):
+only the progress fractions use it."""
 
 CONFIDENCE_SEED = 1
 """Seed of the rotation of the second hint's direction set (:meth:`Denoiser.confidence`)."""
@@ -255,6 +259,7 @@ class Denoiser:
         if engine not in ("local", "dask"):
             raise DvaoError(f"unknown engine {engine!r}; use local or dask")
         from dvao.ao.coarse import (
+            READBACK_SLICES,
             block_mean,
             check_coarsen,
             coarse_settings,
@@ -300,14 +305,24 @@ class Denoiser:
             fine_unit = min(spacing)
             n = ray_geometry(small, tuple(s * factor for s in spacing), marched, fine_unit)
             total = max(1, round(math.prod(small) * settings.rays * n.samples * HINT_NS * 1e-6))
+
+        def readback_ms(z0: int, z1: int) -> int:
+            return max(1, round((z1 - z0) * plane * READBACK_NS * 1e-6))
+
+        readback = 0
+        if coarsen > 1:
+            readback = sum(readback_ms(z, min(shape[0], z + READBACK_SLICES))
+                           for z in range(0, shape[0], READBACK_SLICES))  # fmt: skip
         meter = ProgressMeter(
             progress,
-            total + sum(brick_ms(b) for b in parts),
-            desc="learned AO (hint, then network)",
+            total + sum(brick_ms(b) for b in parts) + readback,
+            desc="learned AO (hint, network, read-back)" if coarsen > 1 else
+            "learned AO (hint, then network)",
             unit="ms (est.)",
-        )
+        )  # fmt: skip
         if journal is not None:
-            meter.update(sum(slab_ms(*z) for z in journal.slabs))
+            meter.update(sum(slab_ms(*z) for z in journal.slabs)
+                         + sum(readback_ms(*z) for z in journal.readback))  # fmt: skip
         opaque = [bool(journal.opaque) if journal is not None else False]
         every = (slice(None), slice(None))
 
@@ -430,12 +445,18 @@ class Denoiser:
                     run, todo, net_out, stored=stored
                 )  # progress: per stage and stored brick
             if coarsen > 1:  # read back on the volume's grid, a few slices at a time
+
+                def read_back(z0: int, z1: int) -> None:
+                    meter.update(readback_ms(z0, z1))
+                    if journal is not None:
+                        journal.mark_readback(z0, z1)
+
                 upsample_into(
                     net_out,
                     coarsen,
                     out,
                     skip=journal.readback_done if journal is not None else None,
-                    done=journal.mark_readback if journal is not None else None,
+                    done=read_back,
                     cancel=cancel,
                 )
         finally:
