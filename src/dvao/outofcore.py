@@ -301,17 +301,8 @@ def ambient_occlusion_to_zarr(
         if (coarse_path / ".zarray").exists():
             coarse = zarr.open_array(str(coarse_path), mode="r+")
         else:
-            shutil.rmtree(coarse_path, ignore_errors=True)
             journal.forget(slabs=True, bricks=True, readback=True)  # all of it lived in there
-            coarse = zarr.create_array(
-                str(coarse_path),
-                shape=grid,
-                chunks=tuple(max(1, min(c, n)) for c, n in zip(coarse_chunks, grid)),
-                dtype="float32",
-                compressors=None,
-                fill_value=1.0,
-                zarr_format=2,
-            )
+            coarse = _work_array(coarse_path, grid, coarse_chunks, fill_value=1.0)
     read = _reader(source)
     t0 = time.perf_counter()
     if net is not None:
@@ -323,17 +314,8 @@ def ambient_occlusion_to_zarr(
         elif (hint_path / ".zarray").exists():
             hint = zarr.open_array(str(hint_path), mode="r+")
         else:
-            shutil.rmtree(hint_path, ignore_errors=True)
             journal.forget(slabs=True)  # the hint's slabs are in this array
-            hint = zarr.create_array(
-                str(hint_path),
-                shape=shape,
-                chunks=(slab, 64, 64),
-                dtype="float32",
-                compressors=None,
-                fill_value=1.0,
-                zarr_format=2,
-            )
+            hint = _work_array(hint_path, shape, (slab, 64, 64), fill_value=1.0)
         net.run(
             read,
             shape,
@@ -354,7 +336,7 @@ def ambient_occlusion_to_zarr(
             # each of its writes fills whole chunks
             coarse_means=None
             if coarse is None
-            else _scratch(folder / "means", grid, (64 // coarsen, 128, 128)),
+            else _work_array(folder / "means", grid, (64 // coarsen, 128, 128)),
         )
     elif coarsen > 1:
         _monte_carlo_coarse(read, shape, lut, spacing, settings, coarsen, coarse, out, journal,
@@ -440,9 +422,11 @@ def _monte_carlo_coarse(read, shape, lut, spacing, settings, factor, coarse, out
                   cancel=cancel)  # fmt: skip
 
 
-def _scratch(path: Path, shape: tuple[int, int, int], chunks: tuple[int, int, int]):
-    """A new uncompressed float32 zarr array at ``path`` for one run's intermediate values (made
-    again on a resume)."""
+def _work_array(
+    path: Path, shape: tuple[int, int, int], chunks: tuple[int, int, int], fill_value: float = 0.0
+):
+    """A new uncompressed float32 zarr array at ``path`` in the work folder (whatever was there
+    removed), its chunks cut to the shape."""
     import zarr
 
     shutil.rmtree(path, ignore_errors=True)
@@ -452,7 +436,7 @@ def _scratch(path: Path, shape: tuple[int, int, int], chunks: tuple[int, int, in
         chunks=tuple(max(1, min(c, n)) for c, n in zip(chunks, shape)),
         dtype="float32",
         compressors=None,
-        fill_value=0.0,
+        fill_value=fill_value,
         zarr_format=2,
     )
 

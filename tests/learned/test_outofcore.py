@@ -28,10 +28,15 @@ TF = TransferFunction([(0.0, 0.0), (0.55, 0.0), (0.75, 0.6), (1.0, 0.9)], [])
 @pytest.fixture(scope="module")
 def scan(tmp_path_factory):
     """A 160 × 64 × 64 int16 scan as a zarr store, its chunked and its in-memory view."""
-    z, y, x = np.mgrid[:160, :64, :64].astype(np.float32)
-    data = (np.sin(z / 7.0) * np.cos(y / 5.0) * np.sin(x / 6.0) + 0.002 * z) * 1000
     path = tmp_path_factory.mktemp("scan") / "scan.zarr"
-    write_volume(Volume(data.astype(np.int16), spacing=(1.2, 1.0, 1.0), origin=(4, 5, 6)), path)
+    return _store(path, (160, 64, 64), spacing=(1.2, 1.0, 1.0), origin=(4, 5, 6))
+
+
+def _store(path, shape, **geometry):
+    """An int16 test scan of ``shape`` (smooth waves and a slow ramp along z) written at ``path``."""
+    z, y, x = np.mgrid[tuple(slice(n) for n in shape)].astype(np.float32)
+    data = (np.sin(z / 7.0) * np.cos(y / 5.0) * np.sin(x / 6.0) + 0.002 * z) * 1000
+    write_volume(Volume(data.astype(np.int16), **geometry), path)
     return path
 
 
@@ -184,11 +189,9 @@ def test_a_half_made_image_is_made_afresh_on_resume(scan, in_memory, tmp_path, m
 def tall(tmp_path_factory):
     """A 320 × 40 × 32 int16 scan as a zarr store: on the grid twice as coarse, deep enough for
     bricks of 32³ to split it along z (the network's halo is 31 voxels)."""
-    z, y, x = np.mgrid[:320, :40, :32].astype(np.float32)
-    data = (np.sin(z / 7.0) * np.cos(y / 5.0) * np.sin(x / 6.0) + 0.002 * z) * 1000
-    path = tmp_path_factory.mktemp("tall") / "tall.zarr"
-    write_volume(Volume(data.astype(np.int16), spacing=(1.2, 1.0, 1.0)), path)
-    return path
+    return _store(
+        tmp_path_factory.mktemp("tall") / "tall.zarr", (320, 40, 32), spacing=(1.2, 1.0, 1.0)
+    )
 
 
 @pytest.fixture(scope="module")
