@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 
@@ -31,12 +32,28 @@ def one_torch_thread():
 
     Modules that want it say ``pytestmark = pytest.mark.usefixtures("one_torch_thread")``.
     """
+    with _torch_threads(1):
+        yield
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread_for_module():
+    """:func:`one_torch_thread` for a module-scoped fixture (results computed once per module
+    with the thread count its tests run with: float32 sums depend on it)."""
+    with _torch_threads(1):
+        yield
+
+
+@contextlib.contextmanager
+def _torch_threads(n: int):
     import torch
 
     threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
 
 
 class FullDisk:

@@ -206,7 +206,13 @@ def ambient_occlusion_to_zarr(
     grid slice by slice; the journal records the coarse grid's bricks or slabs and the slices
     read back.
     """
-    from dvao.ao.coarse import READBACK_SLICES, check_coarsen, coarse_shape, march_slab
+    from dvao.ao.coarse import (
+        READ_SLICES,
+        READBACK_SLICES,
+        check_coarsen,
+        coarse_shape,
+        march_slab,
+    )
     from dvao.ao.monte_carlo import monte_carlo_ao_in_slabs, slab_for
     from dvao.atomic import atomic_path, commit_folder, set_aside
     from dvao.volume.bricks import brick_core_for
@@ -332,11 +338,11 @@ def ambient_occlusion_to_zarr(
             slab=slab,
             coarsen=coarsen,
             coarse_out=coarse,
-            # chunks of the slices the hint's march reads at a time (march_coarse's 64), so that
-            # each of its writes fills whole chunks
+            # chunks of the slices the hint's march reads at a time, so that each of its writes
+            # fills whole chunks
             coarse_means=None
             if coarse is None
-            else _work_array(folder / "means", grid, (64 // coarsen, 128, 128)),
+            else _work_array(folder / "means", grid, (READ_SLICES // coarsen, 128, 128)),
         )
     elif coarsen > 1:
         _monte_carlo_coarse(read, shape, lut, spacing, settings, coarsen, coarse, out, journal,

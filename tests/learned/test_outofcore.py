@@ -48,21 +48,14 @@ def _chunked(path):
 
 
 @pytest.fixture(scope="module")
-def in_memory(scan):
+def in_memory(scan, one_torch_thread_for_module):
     """The in-memory results, with one torch thread as the tests (float32 sums depend on it)."""
-    import torch
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
     volume = normalize(read_volume(scan))
-    try:
-        return {
-            "whole": ambient_occlusion(volume, TF, "dvao", brick=256).ao,
-            "bricks": ambient_occlusion(volume, TF, "dvao", brick=80).ao,
-            "mc-8": ambient_occlusion(volume, TF, "mc-8").ao,
-        }
-    finally:
-        torch.set_num_threads(threads)
+    return {
+        "whole": ambient_occlusion(volume, TF, "dvao", brick=256).ao,
+        "bricks": ambient_occlusion(volume, TF, "dvao", brick=80).ao,
+        "mc-8": ambient_occlusion(volume, TF, "mc-8").ao,
+    }
 
 
 def test_the_learned_ao_in_slabs_and_bricks_is_the_whole_volumes(scan, in_memory, tmp_path):
@@ -195,20 +188,13 @@ def tall(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def coarse_in_memory(tall):
+def coarse_in_memory(tall, one_torch_thread_for_module):
     """The in-memory AO on the grid twice as coarse (``coarsen=2``), one torch thread."""
-    import torch
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
     volume = normalize(read_volume(tall))
-    try:
-        return {
-            m: ambient_occlusion(volume, TF, m, brick=32, coarsen=2).ao
-            for m in ("dvao", "dvao:denoiser-large", "mc-8")
-        }
-    finally:
-        torch.set_num_threads(threads)
+    return {
+        m: ambient_occlusion(volume, TF, m, brick=32, coarsen=2).ao
+        for m in ("dvao", "dvao:denoiser-large", "mc-8")
+    }
 
 
 @pytest.mark.parametrize("method", ["dvao", "dvao:denoiser-large", "mc-8"])

@@ -42,6 +42,9 @@ from dvao.errors import DvaoError
 FACTORS = (1, 2, 4)
 """Coarsening factors a hint may use (1 = the volume's own grid)."""
 
+READ_SLICES = 64
+"""Fine slices :func:`march_coarse` reads at a time by default (a multiple of every factor)."""
+
 IDENTITY = np.linspace(0.0, 1.0, 4096, dtype=np.float32)
 """The table through which the coarse opacity is marched (texel ``t`` reads ``t / 4095``)."""
 
@@ -217,7 +220,7 @@ def march_coarse(
     *,
     device: str = "cpu",
     cancel: Callable[[], bool] | None = None,
-    slab_slices: int = 64,
+    slab_slices: int = READ_SLICES,
     out=None,
     skip: Callable[[int, int], bool] | None = None,
     done: Callable[[int, int], None] | None = None,
