@@ -52,3 +52,27 @@ def test_init_refuses_another_architecture_and_a_denoiser(synthetic_data, tmp_pa
             TINY, cfg(synthetic_data, init=str(tmp_path / "nope")), tmp_path / "d", progress=False
         )
     assert not any((tmp_path / name).exists() for name in "bcd")  # refused before any write
+
+
+def test_head_bias_mean_starts_at_the_training_splits_mean_ao(synthetic_data, tmp_path):
+    import json
+    import math
+
+    import numpy as np
+
+    from dvao.data.item import read_item
+
+    run = tmp_path / "mean"
+    tiny_lr = dict(steps=1, val_every=1, lr=1e-12)
+    train(TINY, cfg(synthetic_data, head_bias="mean", **tiny_lr), run, progress=False)
+    names = json.loads((run / "config.json").read_text())["split"]["train"]
+    level = np.mean([read_item(synthetic_data / f"{n}.safetensors").ao.mean() for n in names])
+    bias = load_model(run)[0].head.bias.item()
+    assert bias == pytest.approx(math.log(level / (1 - level)), abs=1e-5)
+    plain = tmp_path / "plain"
+    train(TINY, cfg(synthetic_data, **tiny_lr), plain, progress=False)
+    assert abs(load_model(plain)[0].head.bias.item() - bias) > 1e-3
+    with pytest.raises(DvaoError, match="head_bias and init"):
+        cfg(synthetic_data, head_bias="mean", init=str(run))
+    with pytest.raises(DvaoError, match="head_bias must be one of"):
+        cfg(synthetic_data, head_bias="zero")

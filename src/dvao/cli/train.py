@@ -23,7 +23,7 @@ _MODEL_OPTIONS = (
 
 def register(subparsers) -> None:
     from dvao.nn.precision import PRECISION_HELP, PRECISIONS
-    from dvao.train.config import TrainConfig
+    from dvao.train.config import HEAD_BIASES, TrainConfig
 
     d = TrainConfig()
     p = subparsers.add_parser(
@@ -105,6 +105,13 @@ def register(subparsers) -> None:
         help="start from the weights of an exported model (shipped name such as 'paper', model "
         "folder or run); the architecture must match",
     )
+    p.add_argument(
+        "--head-bias",
+        choices=HEAD_BIASES,
+        default=d.head_bias,
+        help="the head's bias at the start: default (PyTorch's, the paper's) or mean (the logit "
+        "of the training split's mean AO; docs/reproduction.md)",
+    )
     p.add_argument("--device", choices=("cpu", "cuda"), default=d.device)
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("--no-progress", action="store_true")
@@ -174,6 +181,7 @@ def run(args: argparse.Namespace) -> int:
         device=args.device,
         max_minutes=args.max_minutes,
         init=args.init,
+        head_bias=args.head_bias,
     )
     summary = train(
         model_config, config, args.out, resume=args.resume, progress=not args.no_progress

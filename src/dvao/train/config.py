@@ -10,6 +10,9 @@ from dvao.ao.devices import training_device
 from dvao.errors import DvaoError
 from dvao.nn.precision import DEFAULT_PRECISION, parse_precision
 
+HEAD_BIASES = ("default", "mean")
+"""How a new run's head bias starts (:attr:`TrainConfig.head_bias`)."""
+
 
 @dataclass
 class TrainConfig:
@@ -65,6 +68,10 @@ class TrainConfig:
     """A model (shipped name, model folder or run) whose weights a new run starts from, so that
     training continues from an exported model rather than from a checkpoint. Its architecture
     must equal the run's; a resumed run ignores it."""
+    head_bias: str = "default"
+    """The head's bias at the start: "default" (PyTorch's initialisation, the paper's) or "mean"
+    (the logit of the training split's mean AO, so the first prediction has the data's level;
+    docs/reproduction.md, "The target's offset"). A resumed or ``init`` run keeps its weights."""
 
     def __post_init__(self) -> None:
         self.precision = parse_precision(self.precision)
@@ -88,6 +95,12 @@ class TrainConfig:
         if not 0 < self.lookahead_alpha <= 1:
             raise DvaoError(f"lookahead alpha must be in (0, 1], got {self.lookahead_alpha}")
         training_device(self.device)
+        if self.head_bias not in HEAD_BIASES:
+            raise DvaoError(
+                f"train config: head_bias must be one of {HEAD_BIASES}, got {self.head_bias!r}"
+            )
+        if self.head_bias != "default" and self.init is not None:
+            raise DvaoError("train config: head_bias and init both set the weights; give one")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -20,6 +20,7 @@ writes files.
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 from collections.abc import Iterator
@@ -217,6 +218,16 @@ def _init_weights(model_config, init: str) -> dict[str, torch.Tensor]:
     return start.state_dict()
 
 
+def set_head_bias_to_mean(model, items) -> float:
+    """Set ``model``'s head bias to the logit of the mean AO of ``items`` (each item weighs the
+    same, as in the loss), so the untrained network predicts the data's level; returns it."""
+    mean = sum(float(items[i]["ao"].double().mean()) for i in range(len(items))) / len(items)
+    mean = min(max(mean, 1e-4), 1 - 1e-4)  # a constant-AO split keeps a finite logit
+    with torch.no_grad():
+        model.head.bias.fill_(math.log(mean / (1 - mean)))
+    return mean
+
+
 def _run_doc(
     model_config, config: TrainConfig, precision: str, manifest, split, dist: Dist
 ) -> dict[str, Any]:
@@ -402,6 +413,8 @@ def train(
     task = PaperTask(model_config, config, doc, split, dist, device, loss_fn)
     if init_weights is not None:
         task.model.load_state_dict(init_weights)
+    if config.head_bias == "mean":
+        set_head_bias_to_mean(task.model, task.train_set)
     task.wrap()
     total = config.steps or task.steps_per_epoch * config.epochs
     p, stop = fit(
