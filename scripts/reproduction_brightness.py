@@ -24,6 +24,7 @@ import torch
 
 def main(argv: list[str] | None = None) -> int:
     from dvao.data.item import item_files, read_item
+    from dvao.metrics import level_fit
     from dvao.models import resolve_model
     from dvao.models.folder import load_model
 
@@ -56,13 +57,13 @@ def main(argv: list[str] | None = None) -> int:
             pred.append(p_.mean())
             mse.append(np.mean((p_ - t) ** 2))
             mse_shifted.append(np.mean((p_ - p_.mean() + t.mean() - t) ** 2))
-        truth, pred = np.array(truth), np.array(pred)
-        slope = float(np.polyfit(truth, pred, 1)[0])
+        fit = level_fit(truth, pred)
+        slope = fit["slope"]
         out[cell] = {
             "items": len(items),
-            "truth_mean_range": [float(truth.min()), float(truth.max())],
-            "prediction_mean_range": [float(pred.min()), float(pred.max())],
-            "correlation": float(np.corrcoef(truth, pred)[0, 1]),
+            "truth_mean_range": fit["truth_levels"],
+            "prediction_mean_range": fit["predicted_levels"],
+            "correlation": fit["correlation"],
             "slope": slope,
             "mse": float(np.mean(mse)),
             "mse_with_the_true_level": float(np.mean(mse_shifted)),

@@ -5,7 +5,8 @@
 # validation set and its same-subject files are refused), then exported and scored.
 #     scripts/train_paper_model.sh dataset            # 64³ items, 12 TFs per volume (~15 min, 1 core)
 #     MINUTES=100 scripts/train_paper_model.sh train  # one stretch; RESUME=1 continues the run,
-#                                                     # INIT=paper starts a new run from the model
+#                                                     # INIT=paper starts a new run from the model,
+#                                                     # LR sets its learning rate (default 1e-3)
 #     scripts/train_paper_model.sh export [OUT]       # float16 weights, config, curves, evaluation
 # WORK (default runs/paper64) holds the dataset and the run (ignored by git). One torch/numba
 # thread, low priority: the other core stays free for other work. PRECISION (default bf16, the
@@ -24,7 +25,7 @@ dataset)
     --test-tfs 5 --workers 1 --threads 1
   ;;
 train)
-  exec nice -n 5 "$DVAO" train --data "$DATA" --out "$RUN" ${RESUME:+--resume} ${INIT:+--init "$INIT"} \
+  exec nice -n 5 "$DVAO" train --data "$DATA" --out "$RUN" ${RESUME:+--resume} ${INIT:+--init "$INIT"} ${LR:+--lr "$LR"} \
     --injection preclassified --loss dssim2d+mse --filters 16 --max-filters 128 --epochs 100 \
     --val-items 24 --threads 1 --precision "${PRECISION:-bf16}" --seed 0 --checkpoint-every 100 \
     --max-minutes "${MINUTES:-100}" --no-progress --json

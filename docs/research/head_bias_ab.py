@@ -26,6 +26,7 @@ import torch
 
 def level_slope(model_dir: Path, test_dir: Path) -> dict:
     from dvao.data.item import item_files, read_item
+    from dvao.metrics import level_fit
     from dvao.models.folder import load_model
 
     model, _, _ = load_model(model_dir)
@@ -36,13 +37,7 @@ def level_slope(model_dir: Path, test_dir: Path) -> dict:
             p = model(opacity=torch.from_numpy(it.opacity)[None, None]).float()[0, 0]
         truth.append(float(it.ao.astype(np.float64).mean()))
         pred.append(float(p.double().mean()))
-    t, p = np.array(truth), np.array(pred)
-    return {
-        "slope": float(np.polyfit(t, p, 1)[0]),
-        "correlation": float(np.corrcoef(t, p)[0, 1]),
-        "predicted_levels": [float(p.min()), float(p.max())],
-        "truth_levels": [float(t.min()), float(t.max())],
-    }
+    return level_fit(truth, pred)
 
 
 def main(argv: list[str] | None = None) -> int:

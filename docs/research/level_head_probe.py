@@ -36,6 +36,7 @@ LEVEL, REACH = slice(0, 2), slice(2, 4)
 
 def main(argv: list[str] | None = None) -> int:
     from dvao.data.item import item_files, read_item
+    from dvao.metrics import level_fit
     from dvao.models import resolve_model
     from dvao.models.folder import load_model
 
@@ -128,15 +129,16 @@ def main(argv: list[str] | None = None) -> int:
             truth.append(t.mean())
             pred.append(ao.mean())
             mse.append(np.mean((ao - t) ** 2))
-        truth, pred, mse = np.array(truth), np.array(pred), np.array(mse)
+        mse = np.array(mse)
+        fit = level_fit(truth, pred)
         r = {
-            "slope": float(np.polyfit(truth, pred, 1)[0]),
-            "correlation": float(np.corrcoef(truth, pred)[0, 1]),
+            "slope": fit["slope"],
+            "correlation": fit["correlation"],
             "mse": float(np.mean(mse)),
             "mse_small_reach": float(np.mean(mse[small])),
             "mse_large_reach": float(np.mean(mse[~small])),
-            "truth_levels": [float(truth.min()), float(truth.max())],
-            "predicted_levels": [float(pred.min()), float(pred.max())],
+            "truth_levels": fit["truth_levels"],
+            "predicted_levels": fit["predicted_levels"],
             "extra_weights": dict(zip(EXTRA_NAMES, (float(v) for v in u))),
         }
         out["heads"][name] = r

@@ -87,3 +87,25 @@ def _metrics_in_slabs(a: np.ndarray, b: np.ndarray, voxels: int = CHUNK_VOXELS) 
             f"SSIM needs at least {WINDOW} voxels along each windowed axis, got shape {list(a.shape)}"
         )
     return {"ssim2d": s2 / n2, "ssim3d": s3 / n3, "mse": se / a.size}
+
+
+def level_fit(truth_levels, predicted_levels) -> dict[str, float | list[float]]:
+    """How well predictions follow each item's overall AO level (its mean, its brightness).
+
+    Over items: the slope of the predicted on the true mean AO by least squares (1: the level is
+    followed; 0: one level for every item), their Pearson correlation, and the range of each.
+    ``docs/reproduction.md``, "Why the absolute scores are low"."""
+    t = np.asarray(truth_levels, dtype=np.float64)
+    p = np.asarray(predicted_levels, dtype=np.float64)
+    if t.shape != p.shape or t.ndim != 1 or t.size < 2:
+        raise DvaoError(f"level fit: needs two 1-D series of ≥ 2 items, got {t.shape}, {p.shape}")
+    if not (np.isfinite(t).all() and np.isfinite(p).all()):
+        raise DvaoError("level fit: NaN or infinite levels")
+    if np.ptp(t) == 0:
+        raise DvaoError("level fit: every true level is the same; no slope to fit")
+    return {
+        "slope": float(np.polyfit(t, p, 1)[0]),
+        "correlation": float(np.corrcoef(t, p)[0, 1]) if np.ptp(p) > 0 else float("nan"),
+        "truth_levels": [float(t.min()), float(t.max())],
+        "predicted_levels": [float(p.min()), float(p.max())],
+    }
