@@ -218,14 +218,13 @@ def _init_weights(model_config, init: str) -> dict[str, torch.Tensor]:
     return start.state_dict()
 
 
-def set_head_bias_to_mean(model, items) -> float:
+def set_head_bias_to_mean(model, items) -> None:
     """Set ``model``'s head bias to the logit of the mean AO of ``items`` (each item weighs the
-    same, as in the loss), so the untrained network predicts the data's level; returns it."""
+    same, as in the loss) instead of PyTorch's random draw."""
     mean = sum(float(items[i]["ao"].double().mean()) for i in range(len(items))) / len(items)
     mean = min(max(mean, 1e-4), 1 - 1e-4)  # a constant-AO split keeps a finite logit
     with torch.no_grad():
         model.head.bias.fill_(math.log(mean / (1 - mean)))
-    return mean
 
 
 def _run_doc(
@@ -403,8 +402,9 @@ def train(
     manifest, split = _open_data(config, model_config, dist)
     doc = _run_doc(model_config, config, precision, manifest, split, dist)
     # Checked before anything is written; a resumed run continues its own weights instead.
+    fresh = not (resume and has_checkpoint(out))
     init_weights = None
-    if config.init is not None and not (resume and has_checkpoint(out)):
+    if config.init is not None and fresh:
         init_weights = _init_weights(model_config, config.init)
     _write_run_config(out, doc, resume, dist)
     warning = reproducibility_warning(precision, device)
@@ -413,7 +413,7 @@ def train(
     task = PaperTask(model_config, config, doc, split, dist, device, loss_fn)
     if init_weights is not None:
         task.model.load_state_dict(init_weights)
-    if config.head_bias == "mean":
+    if config.head_bias == "mean" and fresh:
         set_head_bias_to_mean(task.model, task.train_set)
     task.wrap()
     total = config.steps or task.steps_per_epoch * config.epochs
