@@ -76,7 +76,9 @@ def main(argv: list[str] | None = None) -> int:
             f"with the true level {r['mse_with_the_true_level']:.3e}"
         )
     if args.json:
-        args.json.write_text(json.dumps(out, indent=2) + "\n")
+        from dvao.atomic import atomic_write_text
+
+        atomic_write_text(args.json, json.dumps(out, indent=2) + "\n")
     return 0
 
 

@@ -90,7 +90,9 @@ def main(argv: list[str] | None = None) -> int:
     }
     print(json.dumps({k: result[k] for k in ("arm", "steps", "test", "level")}, indent=1))
     if args.json:
-        args.json.write_text(json.dumps(result, indent=2) + "\n")
+        from dvao.atomic import atomic_write_text
+
+        atomic_write_text(args.json, json.dumps(result, indent=2) + "\n")
     return 0
 
 

@@ -150,7 +150,9 @@ def main(argv: list[str] | None = None) -> int:
             flush=True,
         )
     if args.json:
-        args.json.write_text(json.dumps(out, indent=2) + "\n")
+        from dvao.atomic import atomic_write_text
+
+        atomic_write_text(args.json, json.dumps(out, indent=2) + "\n")
     return 0
 
 
