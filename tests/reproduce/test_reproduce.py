@@ -157,6 +157,8 @@ def test_table1_cells_hold_their_settings_and_seeds(done):
     assert result["best_strategy"] in ("preclassified", "global-concat")
     text = (study.work_dir / "table1.md").read_text()
     assert "Kendall" in text and "(0.875)" in text
+    assert "Per strategy, the dssim2d+mse cells:" in text  # the rows of one loss say which
+    assert "Best strategy (mean SSIM-2D, dssim2d+mse):" in text
     # the test items are the pinned volumes only; training never saw them
     record = json.loads((study.work_dir / "dataset.json").read_text())
     roles = {v["name"]: v["role"] for v in record["volumes"]}
@@ -303,5 +305,7 @@ def test_early_stopping_trains_each_cell_until_it_converges(tmp_path):
     text = (study.work_dir / "table1.md").read_text()
     assert "early stopping after 2 validations without improvement (at most 300 steps)" in text
     assert "| seeds stopped by early stopping | 1/1 |" in text
+    assert "Best strategy (mean SSIM-2D, mse): preclassified" in text  # the loss it ran
+    assert "Per strategy" not in text  # one loss: the rows need no label
     with pytest.raises(DvaoError, match="early-stop"):
         tiny_study(tmp_path, early_stop=0)

@@ -51,7 +51,7 @@ def format_table1(r: dict[str, Any]) -> str:
             p = f" ({paper[1]:.3f})" if paper else ""
             cells.append(_pm(by[s]["mse"], ".2e") + p)
         lines.append(f"| {loss} | " + " | ".join(cells) + " |")
-    first = next(iter(r["cells"].values()))
+    first_loss, first = next(iter(r["cells"].items()))
     ms = [f"{first[s]['ms']['mean']:.1f} ({PAPER_TABLE1_MS[s]})" for s in strategies]
     dec = [
         f"{first[s]['decode_ms']['mean']:.1f}" if first[s]["decode_ms"] else "—" for s in strategies
@@ -63,6 +63,8 @@ def format_table1(r: dict[str, Any]) -> str:
     ]
     n = len(r["settings"]["seeds"])
     converged = [f"{first[s].get('converged', 0)}/{n}" for s in strategies]
+    if len(r["cells"]) > 1:
+        lines += ["", f"Per strategy, the {first_loss} cells:"]
     lines += [
         "",
         "| | " + " | ".join(strategies) + " |",
@@ -84,7 +86,8 @@ def format_table1(r: dict[str, Any]) -> str:
         lines.append(
             f"| {loss} | {a['tau_of_means']:.2f} | {per} | {_pm(a['tau_spread'], '.2f')} |"
         )
-    lines += ["", f"Best strategy (mean SSIM-2D, {BEST_LOSS}): {r['best_strategy']}"]
+    best_loss = BEST_LOSS if BEST_LOSS in r["cells"] else first_loss  # as best_strategy chooses
+    lines += ["", f"Best strategy (mean SSIM-2D, {best_loss}): {r['best_strategy']}"]
     return "\n".join(lines) + "\n"
 
 
