@@ -1,0 +1,246 @@
+"""Does a decorrelated hint pay? The fast kernel casts one shared direction set from every voxel,
+so the hint's error is a smooth, structured function of the opacity that the network must
+unlearn; with a direction set drawn per voxel (one of K rotations of the same 16 Fibonacci
+rays, the rotation picked at random per voxel) the error turns into noise that neighbouring
+voxels do not share, which a convolutional denoiser can average away. Measured here without
+kernel support: a one-ray-at-a-time marcher (the oracle's arithmetic, ``dvao.ao.reference``,
+with a per-voxel direction set) writes the hints, the default network is fine-tuned on them,
+and both hints are scored on whole-grid tune items.
+
+    # 1. items: the same training items with ``hint_16_step1`` replaced by the decorrelated hint
+    python docs/research/decorrelated_hints.py items data-build/denoise/train-mix2 OUT
+    # 2. train: dvao denoiser train OUT ... --init src/dvao/models/denoiser (as the control)
+    # 3. score: whole-grid tune items, each model on its own kind of hint
+    python docs/research/decorrelated_hints.py score VOLUME ... --tfs 3 --grid 128 \\
+        --cache data-build/gt-cache --model shared=MODEL --model decorrelated=MODEL --json OUT
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from numba import njit, prange
+
+from dvao.ao.reference import _lookup, _trilinear
+
+ROTATIONS = 64
+"""Rotations of the 16-ray set drawn from SO(3); each voxel uses one of them."""
+
+
+@njit(parallel=True, cache=True)
+def _per_voxel_kernel(vol, lut, dirs, which, s, box, offset, step, n_samples, early_stop):
+    Z, Y, X = vol.shape
+    sz, sy, sx = s
+    bz, by, bx = box
+    out = np.empty((Z, Y, X), np.float32)
+    for k in prange(Z):
+        for j in range(Y):
+            for i in range(X):
+                cx = (i + 0.5) * sx
+                cy = (j + 0.5) * sy
+                cz = (k + 0.5) * sz
+                d = dirs[which[k, j, i]]
+                total = 0.0
+                for r in range(d.shape[0]):
+                    dx, dy, dz = d[r, 0], d[r, 1], d[r, 2]
+                    occ = 0.0
+                    for m in range(n_samples):
+                        if occ >= early_stop:
+                            break
+                        t = offset + m * step
+                        px = cx + t * dx
+                        py = cy + t * dy
+                        pz = cz + t * dz
+                        if not (0.0 < px < bx and 0.0 < py < by and 0.0 < pz < bz):
+                            break
+                        v = _trilinear(vol, pz / sz - 0.5, py / sy - 0.5, px / sx - 0.5)
+                        occ = occ + (1.0 - occ) * _lookup(lut, v)
+                    total += 1.0 - occ
+                out[k, j, i] = total / d.shape[0]
+    return out
+
+
+def per_voxel_hint(
+    intensity, lut, spacing, rays=16, step=1.0, rotations=ROTATIONS, seed=0, pattern="voxel"
+):
+    """MC-``rays`` at ``step`` (the ground truth's settings otherwise) with the direction set of
+    each voxel one of ``rotations`` rotations of the Fibonacci set, picked at random per voxel
+    (``pattern="voxel"``), per group of 4 rows ``(k, j … j+3)`` (``"rows"``: the unit the fast
+    kernel's row groups share tables in) or per tile of 4 rows × 16 voxels along x (``"tiles"``,
+    the fast kernel's SIMD tile); ``rotations=1``: the plain Fibonacci set, the fast
+    kernel's hint."""
+    from dvao.ao import GROUND_TRUTH
+    from dvao.ao.directions import fibonacci_directions, rotated_fibonacci_directions
+    from dvao.ao.settings import check_inputs, corrected_lut, ray_geometry
+
+    settings = GROUND_TRUTH.replace(rays=rays, step=step)
+    intensity, lut = check_inputs(intensity, lut)
+    geo = ray_geometry(intensity.shape, spacing, settings)
+    if rotations == 1:
+        dirs = fibonacci_directions(rays)[None]
+    else:
+        dirs = np.stack(
+            [rotated_fibonacci_directions(rays, seed * 1000 + r) for r in range(rotations)]
+        )
+    rng = np.random.default_rng(seed)
+    if pattern == "voxel":
+        which = rng.integers(0, len(dirs), intensity.shape).astype(np.int32)
+    elif pattern in ("rows", "tiles"):
+        Z, Y, X = intensity.shape
+        wide = 1 if pattern == "rows" else -(-X // 16)
+        groups = rng.integers(0, len(dirs), (Z, -(-Y // 4), wide)).astype(np.int32)
+        groups = np.repeat(groups, 4, axis=1)[:, :Y]
+        if pattern == "rows":
+            which = np.broadcast_to(groups, (Z, Y, X))
+        else:
+            which = np.repeat(groups, 16, axis=2)[:, :, :X]
+        which = np.ascontiguousarray(which)
+    else:
+        raise ValueError(f"unknown pattern {pattern!r}")
+    return _per_voxel_kernel(
+        intensity,
+        corrected_lut(lut, settings),
+        np.ascontiguousarray(dirs, dtype=np.float64),
+        which,
+        np.array(geo.world_spacing),
+        np.array(geo.box),
+        geo.offset,
+        geo.step,
+        geo.samples,
+        float(settings.early_stop),
+    )
+
+
+def items(src: Path, out: Path, pattern: str = "voxel") -> int:
+    """Copy every item of ``src`` into ``out`` with ``hint_16_step1`` decorrelated (the item's
+    intensities rebuilt from its source, checked against its stored opacity)."""
+    from dvao.data.denoise import read_item, write_item
+    from dvao.tf import lookup
+    from dvao.tf.formats import tf_from_document
+    from dvao.volume import load_volume
+    from dvao.volume.grid import resample_to_grid
+
+    out.mkdir(parents=True, exist_ok=True)
+    cache: dict[str, object] = {}
+    for n, path in enumerate(sorted(src.glob("*.safetensors"))):
+        target = out / path.name
+        if target.exists():
+            continue
+        item = read_item(path)
+        meta = item["meta"]
+        if meta["source"] not in cache:
+            cache.clear()
+            cache[meta["source"]] = load_volume(meta["source"])
+        v = resample_to_grid(cache[meta["source"]], int(meta["grid"]))
+        lut = tf_from_document(meta["tf"]).lookup_table()
+        opacity = item["arrays"]["opacity"].astype(np.float32)
+        if v.data.shape != opacity.shape or np.abs(lookup(lut, v.data) - opacity).max() > 2e-3:
+            raise SystemExit(f"{path.name}: the rebuilt volume does not give the item's opacity")
+        arrays = dict(item["arrays"])
+        arrays["hint_16_step1"] = per_voxel_hint(
+            v.data, lut, v.spacing, seed=n, pattern=pattern
+        ).astype(np.float16)
+        meta = {
+            **meta,
+            "hint_16_step1": f"decorrelated: {ROTATIONS} rotations per {pattern}, seed {n}",
+        }
+        write_item(target, {"arrays": arrays, "meta": meta})
+        print(f"{path.name}: {v.data.shape}", flush=True)
+    return 0
+
+
+def score_items(args) -> int:
+    from dvao.atomic import atomic_write_text
+    from dvao.bench.quality import _grid_volume, ground_truth, items_from_args, score
+    from dvao.infer.denoiser import Denoiser
+    from dvao.tf import lookup
+    from dvao.volume.io import load_volume
+
+    models = dict(m.split("=", 1) for m in args.model)
+    nets = {k: Denoiser(v, precision="float32") for k, v in models.items()}
+    rows = []
+    for name, path, tfs in items_from_args(args.volumes, [], args.tfs):
+        volume = _grid_volume(load_volume(path), args.grid)
+        for tf_name, tf in tfs:
+            gt, _ = ground_truth(volume, tf, args.cache)
+            lut = tf.lookup_table()
+            opacity = lookup(lut, volume.data)
+            kinds = {label.split("-")[0] for label in nets} | {"shared"}
+            hints = {
+                kind: per_voxel_hint(
+                    volume.data,
+                    lut,
+                    volume.spacing,
+                    rotations=1 if kind == "shared" else ROTATIONS,
+                    seed=1,
+                    pattern=kind if kind in ("rows", "tiles") else "voxel",
+                )
+                for kind in sorted(kinds)
+            }
+            row = {"volume": name, "tf": tf_name}
+            for kind, h in hints.items():
+                row[f"hint {kind}"] = score(h, gt, opacity)
+            for label, net in nets.items():
+                kind = label.split("-")[0]
+                row[label] = score(net.network(opacity, hints[kind]), gt, opacity)
+            rows.append(row)
+            print(
+                f"{name:>12s} {tf_name:>9s} "
+                + "  ".join(
+                    f"{k} {v['ssim2d']:.4f}/{v['mse']:.1e}"
+                    for k, v in row.items()
+                    if isinstance(v, dict)
+                ),
+                flush=True,
+            )
+    keys = [k for k in rows[0] if isinstance(rows[0][k], dict)]
+    summary = {
+        k: {m: float(np.mean([r[k][m] for r in rows])) for m in ("ssim2d", "mse")} for k in keys
+    }
+    for k, s in summary.items():
+        print(f"{k:>24s}: SSIM-2D {s['ssim2d']:.4f}  MSE {s['mse']:.2e}")
+    if args.json:
+        out = {
+            "command": " ".join(sys.argv),
+            "models": models,
+            "grid": args.grid,
+            "items": len(rows),
+            "summary": summary,
+            "rows": rows,
+        }
+        atomic_write_text(args.json, json.dumps(out, indent=2) + "\n")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    a = sub.add_parser("items")
+    a.add_argument("src", type=Path)
+    a.add_argument("out", type=Path)
+    a.add_argument("--pattern", choices=("voxel", "rows", "tiles"), default="voxel")
+    b = sub.add_parser("score")
+    b.add_argument("volumes", nargs="+")
+    b.add_argument("--tfs", type=int, default=3)
+    b.add_argument("--grid", default="128")
+    b.add_argument("--cache", type=Path)
+    b.add_argument(
+        "--model",
+        action="append",
+        default=[],
+        help="LABEL=MODEL; a label starting 'shared' reads the shared-set hint, "
+        "'decorrelated' the per-voxel one, 'rows' and 'tiles' those patterns",
+    )
+    b.add_argument("--json", type=Path)
+    args = p.parse_args(argv)
+    if args.cmd == "items":
+        return items(args.src, args.out, args.pattern)
+    return score_items(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
