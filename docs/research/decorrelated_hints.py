@@ -3,8 +3,8 @@ so the hint's error is a smooth, structured function of the opacity that the net
 unlearn; with a direction set drawn per voxel (one of K rotations of the same 16 Fibonacci
 rays, the rotation picked at random per voxel) the error turns into noise that neighbouring
 voxels do not share, which a convolutional denoiser can average away. Measured here without
-kernel support: a one-ray-at-a-time marcher (the oracle's arithmetic, ``dvao.ao.reference``,
-with a per-voxel direction set) writes the hints, the default network is fine-tuned on them,
+fast-kernel support: the one-ray-at-a-time oracle (``dvao.ao.reference.plain_monte_carlo_ao``
+with ``direction_sets``) writes the hints, the default network is fine-tuned on them,
 and both hints are scored on whole-grid tune items.
 
     # 1. items: the same training items with ``hint_16_step1`` replaced by the decorrelated hint
@@ -23,45 +23,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from numba import njit, prange
-
-from dvao.ao.reference import _lookup, _trilinear
 
 ROTATIONS = 64
 """Rotations of the 16-ray set drawn from SO(3); each voxel uses one of them."""
-
-
-@njit(parallel=True, cache=True)
-def _per_voxel_kernel(vol, lut, dirs, which, s, box, offset, step, n_samples, early_stop):
-    Z, Y, X = vol.shape
-    sz, sy, sx = s
-    bz, by, bx = box
-    out = np.empty((Z, Y, X), np.float32)
-    for k in prange(Z):
-        for j in range(Y):
-            for i in range(X):
-                cx = (i + 0.5) * sx
-                cy = (j + 0.5) * sy
-                cz = (k + 0.5) * sz
-                d = dirs[which[k, j, i]]
-                total = 0.0
-                for r in range(d.shape[0]):
-                    dx, dy, dz = d[r, 0], d[r, 1], d[r, 2]
-                    occ = 0.0
-                    for m in range(n_samples):
-                        if occ >= early_stop:
-                            break
-                        t = offset + m * step
-                        px = cx + t * dx
-                        py = cy + t * dy
-                        pz = cz + t * dz
-                        if not (0.0 < px < bx and 0.0 < py < by and 0.0 < pz < bz):
-                            break
-                        v = _trilinear(vol, pz / sz - 0.5, py / sy - 0.5, px / sx - 0.5)
-                        occ = occ + (1.0 - occ) * _lookup(lut, v)
-                    total += 1.0 - occ
-                out[k, j, i] = total / d.shape[0]
-    return out
 
 
 def per_voxel_hint(
@@ -75,11 +39,9 @@ def per_voxel_hint(
     kernel's hint."""
     from dvao.ao import GROUND_TRUTH
     from dvao.ao.directions import fibonacci_directions, rotated_fibonacci_directions
-    from dvao.ao.settings import check_inputs, corrected_lut, ray_geometry
+    from dvao.ao.reference import plain_monte_carlo_ao
 
     settings = GROUND_TRUTH.replace(rays=rays, step=step)
-    intensity, lut = check_inputs(intensity, lut)
-    geo = ray_geometry(intensity.shape, spacing, settings)
     if rotations == 1:
         dirs = fibonacci_directions(rays)[None]
     else:
@@ -101,18 +63,7 @@ def per_voxel_hint(
         which = np.ascontiguousarray(which)
     else:
         raise ValueError(f"unknown pattern {pattern!r}")
-    return _per_voxel_kernel(
-        intensity,
-        corrected_lut(lut, settings),
-        np.ascontiguousarray(dirs, dtype=np.float64),
-        which,
-        np.array(geo.world_spacing),
-        np.array(geo.box),
-        geo.offset,
-        geo.step,
-        geo.samples,
-        float(settings.early_stop),
-    )
+    return plain_monte_carlo_ao(intensity, lut, spacing, settings, direction_sets=(dirs, which))
 
 
 def items(src: Path, out: Path, pattern: str = "voxel") -> int:
@@ -155,7 +106,13 @@ def items(src: Path, out: Path, pattern: str = "voxel") -> int:
 
 def score_items(args) -> int:
     from dvao.atomic import atomic_write_text
-    from dvao.bench.quality import _grid_volume, ground_truth, items_from_args, score
+    from dvao.bench.quality import (
+        _grid_volume,
+        ground_truth,
+        items_from_args,
+        items_from_set,
+        score,
+    )
     from dvao.infer.denoiser import Denoiser
     from dvao.tf import lookup
     from dvao.volume.io import load_volume
@@ -163,7 +120,11 @@ def score_items(args) -> int:
     models = dict(m.split("=", 1) for m in args.model)
     nets = {k: Denoiser(v, precision="float32") for k, v in models.items()}
     rows = []
-    for name, path, tfs in items_from_args(args.volumes, [], args.tfs):
+    if args.volumes:
+        chosen = items_from_args(args.volumes, [], args.tfs)
+    else:  # the pinned validation set, its own TFs
+        chosen, _ = items_from_set(args.set, args.data, None)
+    for name, path, tfs in chosen:
         volume = _grid_volume(load_volume(path), args.grid)
         for tf_name, tf in tfs:
             gt, _ = ground_truth(volume, tf, args.cache)
@@ -224,7 +185,9 @@ def main(argv: list[str] | None = None) -> int:
     a.add_argument("out", type=Path)
     a.add_argument("--pattern", choices=("voxel", "rows", "tiles"), default="voxel")
     b = sub.add_parser("score")
-    b.add_argument("volumes", nargs="+")
+    b.add_argument("volumes", nargs="*", help="volumes with --tfs random TFs (default: the set)")
+    b.add_argument("--data", type=Path, default=Path("../shared/data"))
+    b.add_argument("--set", type=Path, default=Path("docs/benchmarks/validation.json"))
     b.add_argument("--tfs", type=int, default=3)
     b.add_argument("--grid", default="128")
     b.add_argument("--cache", type=Path)

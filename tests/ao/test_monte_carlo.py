@@ -68,6 +68,36 @@ def test_rotated_fibonacci_set_is_the_plain_set_turned(rng):
         AOSettings(directions="rotated")
 
 
+def test_oracle_casts_a_direction_set_per_voxel(rng):
+    """``direction_sets=(sets, which)``: each voxel's AO is the one its own set gives (the fast
+    kernel marching that set for the whole grid), and bad sets or indices are refused."""
+    from dvao.ao import ray_directions
+
+    vol = rng.random((8, 9, 10)).astype(np.float32)
+    lut = random_lut(rng, top=0.9)
+    st = AOSettings(rays=12, step=0.8)
+    seeds = (3, 8, 11)
+    sets = np.stack([ray_directions(st.replace(directions="rotated", seed=s)) for s in seeds])
+    which = rng.integers(0, 3, vol.shape)
+    mixed = plain_monte_carlo_ao(vol, lut, (1.0, 1.2, 0.9), st, direction_sets=(sets, which))
+    for r, s in enumerate(seeds):
+        whole = monte_carlo_ao(vol, lut, (1.0, 1.2, 0.9), st.replace(directions="rotated", seed=s))
+        assert np.abs(mixed - whole)[which == r].max() <= 1e-5
+        assert np.abs(mixed - whole)[which != r].max() > 1e-3  # the other voxels differ
+    one = plain_monte_carlo_ao(vol, lut, (1.0, 1.2, 0.9), st)
+    same = plain_monte_carlo_ao(
+        vol, lut, (1.0, 1.2, 0.9), st, direction_sets=(ray_directions(st)[None], 0 * which)
+    )
+    assert np.array_equal(one, same)  # one set for every voxel: the plain oracle, bit for bit
+    for bad, match in [
+        ((sets[:, :5], which), "direction sets must be"),
+        ((sets, which[:, :4]), "which must be integers of shape"),
+        ((sets, which + 1), "which must index"),
+    ]:
+        with pytest.raises(DvaoError, match=match):
+            plain_monte_carlo_ao(vol, lut, (1.0, 1.2, 0.9), st, direction_sets=bad)
+
+
 def test_empty_volume_is_unoccluded(rng):
     vol = rng.random((8, 9, 10)).astype(np.float32)
     ao = monte_carlo_ao(vol, np.zeros(TEXELS, np.float32), (1.0, 2.0, 1.0), AOSettings(rays=64))

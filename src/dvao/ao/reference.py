@@ -14,6 +14,7 @@ from numba import njit
 
 from dvao.ao.directions import ray_directions
 from dvao.ao.settings import GROUND_TRUTH, AOSettings, check_inputs, corrected_lut, ray_geometry
+from dvao.errors import DvaoError
 
 
 @njit(cache=True)
@@ -51,7 +52,8 @@ def _lookup(lut, v):
 
 
 @njit(cache=True)
-def _plain_kernel(vol, lut, dirs, s, box, offset, step, n_samples, early_stop, spread):
+def _plain_kernel(vol, lut, sets, which, s, box, offset, step, n_samples, early_stop, spread):
+    """``sets`` float64 ``[K, D, 3]``: direction sets; voxel ``(k, j, i)`` casts ``sets[which[k, j, i]]``."""
     Z, Y, X = vol.shape
     sz, sy, sx = s
     bz, by, bx = box
@@ -62,6 +64,7 @@ def _plain_kernel(vol, lut, dirs, s, box, offset, step, n_samples, early_stop, s
                 cx = (i + 0.5) * sx
                 cy = (j + 0.5) * sy
                 cz = (k + 0.5) * sz
+                dirs = sets[which[k, j, i]]
                 total = 0.0
                 for r in range(dirs.shape[0]):
                     dx, dy, dz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
@@ -98,12 +101,17 @@ def plain_monte_carlo_ao(
     *,
     unit: float | None = None,
     diagonal: float | None = None,
+    direction_sets: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Ground-truth AO, one ray at a time (slow; for checking and for small volumes).
 
-    Same arguments and result as :func:`dvao.ao.monte_carlo_ao`.
+    Same arguments and result as :func:`dvao.ao.monte_carlo_ao`. ``direction_sets = (sets,
+    which)``: instead of ``settings``' one set, voxel ``(k, j, i)`` casts the directions
+    ``sets[which[k, j, i]]`` (``sets`` ``[K, settings.rays, 3]``, unit vectors; ``which`` integers
+    in ``[0, K)`` of the volume's shape): Monte Carlo AO whose error neighbouring voxels do not
+    share (``docs/learned-ao.md`` §5.2).
     """
-    return _plain(intensity, lut, spacing, settings, False, unit, diagonal)
+    return _plain(intensity, lut, spacing, settings, False, unit, diagonal, direction_sets)
 
 
 def plain_local_ambient_occlusion(
@@ -120,14 +128,26 @@ def plain_local_ambient_occlusion(
     return _plain(intensity, lut, spacing, settings, light == "spread", unit, diagonal)
 
 
-def _plain(intensity, lut, spacing, settings, spread, unit, diagonal) -> np.ndarray:
+def _plain(intensity, lut, spacing, settings, spread, unit, diagonal, direction_sets=None):
     intensity, lut = check_inputs(intensity, lut)
     geo = ray_geometry(intensity.shape, spacing, settings, unit, diagonal)
-    dirs = np.ascontiguousarray(ray_directions(settings), dtype=np.float64)
+    if direction_sets is None:
+        sets = ray_directions(settings)[None]
+        which = np.broadcast_to(np.zeros(1, np.int32), intensity.shape)  # every voxel: set 0
+    else:
+        sets, which = (np.asarray(a) for a in direction_sets)
+        if sets.ndim != 3 or sets.shape[1:] != (settings.rays, 3):
+            raise DvaoError(f"direction sets must be [K, {settings.rays}, 3], got {sets.shape}")
+        if which.shape != intensity.shape or not np.issubdtype(which.dtype, np.integer):
+            raise DvaoError(f"which must be integers of shape {intensity.shape}, got {which.shape}")
+        if which.size and not 0 <= int(which.min()) <= int(which.max()) < len(sets):
+            raise DvaoError(f"which must index the {len(sets)} direction sets")
+        which = which.astype(np.int32)
     return _plain_kernel(
         intensity,
         corrected_lut(lut, settings),
-        dirs,
+        np.ascontiguousarray(sets, dtype=np.float64),
+        which,
         np.array(geo.world_spacing),
         np.array(geo.box),
         geo.offset,
