@@ -10,7 +10,9 @@ and both hints are scored on whole-grid tune items.
     # 1. items: the same training items with ``hint_16_step1`` replaced by the decorrelated hint
     python docs/research/decorrelated_hints.py items data-build/denoise/train-mix2 OUT
     # 2. train: dvao denoiser train OUT ... --init src/dvao/models/denoiser (as the control)
-    # 3. score: whole-grid tune items, each model on its own kind of hint
+    # 3. curves: the runs' tune validations
+    python docs/research/decorrelated_hints.py curves shipped=runs/denoiser-ph2 voxel=RUN ... --json OUT
+    # 4. score: whole-grid tune items, each model on its own kind of hint
     python docs/research/decorrelated_hints.py score VOLUME ... --tfs 3 --grid 128 \\
         --cache data-build/gt-cache --model shared=MODEL --model decorrelated=MODEL --json OUT
 """
@@ -177,6 +179,31 @@ def score_items(args) -> int:
     return 0
 
 
+def curves(runs: list[str], out: Path | None) -> int:
+    """The tune validations of fine-tune runs (``LABEL=RUN_FOLDER``), from their ``log.jsonl``."""
+    from dvao.atomic import atomic_write_text
+
+    doc = {"command": " ".join(sys.argv), "runs": {}}
+    for spec in runs:
+        label, folder = spec.split("=", 1)
+        lines = (json.loads(line) for line in (Path(folder) / "log.jsonl").open())
+        doc["runs"][label] = [
+            {
+                "step": r["step"],
+                **{k: r["val"][k] for k in ("ssim2d", "mse", "hint_ssim2d", "hint_mse")},
+            }
+            for r in lines
+            if "val" in r
+        ]
+        best = max(doc["runs"][label], key=lambda r: r["ssim2d"])
+        print(
+            f"{label:>12s}: best step {best['step']}, SSIM-2D {best['ssim2d']:.4f}, MSE {best['mse']:.2e}"
+        )
+    if out:
+        atomic_write_text(out, json.dumps(doc, indent=1) + "\n")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -199,7 +226,12 @@ def main(argv: list[str] | None = None) -> int:
         "'decorrelated' the per-voxel one, 'rows' and 'tiles' those patterns",
     )
     b.add_argument("--json", type=Path)
+    c = sub.add_parser("curves")
+    c.add_argument("runs", nargs="+", help="LABEL=RUN_FOLDER")
+    c.add_argument("--json", type=Path)
     args = p.parse_args(argv)
+    if args.cmd == "curves":
+        return curves(args.runs, args.json)
     if args.cmd == "items":
         return items(args.src, args.out, args.pattern)
     return score_items(args)
