@@ -53,7 +53,8 @@ def _lookup(lut, v):
 
 @njit(cache=True)
 def _plain_kernel(vol, lut, sets, which, s, box, offset, step, n_samples, early_stop, spread):
-    """``sets`` float64 ``[K, D, 3]``: direction sets; voxel ``(k, j, i)`` casts ``sets[which[k, j, i]]``."""
+    """``sets`` float64 ``[K, D, 3]``: direction sets; voxel ``(k, j, i)`` casts
+    ``sets[which[k, j, i]]``."""
     Z, Y, X = vol.shape
     sz, sy, sx = s
     bz, by, bx = box

@@ -10,7 +10,7 @@ from dvao.paper import (
     PAPER_TABLE2,
     PAPER_TABLE3,
 )
-from dvao.train.reproduce.study import BEST_LOSS
+from dvao.train.reproduce.study import ranking_loss
 
 
 def _pm(s: dict[str, float], fmt: str) -> str:
@@ -86,8 +86,7 @@ def format_table1(r: dict[str, Any]) -> str:
         lines.append(
             f"| {loss} | {a['tau_of_means']:.2f} | {per} | {_pm(a['tau_spread'], '.2f')} |"
         )
-    best_loss = BEST_LOSS if BEST_LOSS in r["cells"] else first_loss  # as best_strategy chooses
-    lines += ["", f"Best strategy (mean SSIM-2D, {best_loss}): {r['best_strategy']}"]
+    lines += ["", f"Best strategy (mean SSIM-2D, {ranking_loss(r['cells'])}): {r['best_strategy']}"]
     return "\n".join(lines) + "\n"
 
 

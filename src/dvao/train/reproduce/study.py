@@ -58,6 +58,11 @@ BEST_LOSS = "dssim2d+mse"
 """The paper's chosen loss (Sect. 4.1): Tables 2, 3 and Sect. 4.4 use it."""
 
 
+def ranking_loss(losses) -> str:
+    """The loss Table 1's best strategy is chosen by: the paper's, or the first one run."""
+    return BEST_LOSS if BEST_LOSS in losses else next(iter(losses))
+
+
 @dataclass(frozen=True)
 class Study:
     """Settings shared by every study of one work folder (recorded in every result)."""

@@ -37,7 +37,7 @@ from dvao.train.reproduce.report import (
     format_table2,
     format_table3,
 )
-from dvao.train.reproduce.study import BEST_LOSS, Study
+from dvao.train.reproduce.study import BEST_LOSS, Study, ranking_loss
 
 
 def _cells_summary(results: list[dict[str, Any]]) -> dict[str, Any]:
@@ -103,7 +103,7 @@ def table1(study: Study, progress: bool = False) -> dict[str, Any]:
 
 def best_strategy(cells: dict[str, dict[str, Any]]) -> str:
     """Highest mean test SSIM-2D with the paper's loss (or the first loss run)."""
-    loss = BEST_LOSS if BEST_LOSS in cells else next(iter(cells))
+    loss = ranking_loss(cells)
     return max(cells[loss], key=lambda s: cells[loss][s]["ssim2d"]["mean"])
 
 
