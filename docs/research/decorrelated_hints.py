@@ -68,6 +68,131 @@ def per_voxel_hint(
     return plain_monte_carlo_ao(intensity, lut, spacing, settings, direction_sets=(dirs, which))
 
 
+def _scalar_kernel():
+    """A per-voxel marcher in float32 over a zero-padded copy (no bounds checks, ``prange`` over
+    slices): what a plain scalar kernel costs, against the fast kernel's shared-direction tiles."""
+    from numba import njit, prange
+
+    @njit(parallel=True, fastmath=False, cache=True)
+    def kernel(vp, lut, sets, which, s, box, offset, step, n_samples, early_stop):
+        Z, Y, X = vp.shape[0] - 2, vp.shape[1] - 2, vp.shape[2] - 2
+        n = lut.shape[0]
+        top = np.float32(n - 1)
+        out = np.empty((Z, Y, X), np.float32)
+        one = np.float32(1.0)
+        for k in prange(Z):
+            for j in range(Y):
+                for i in range(X):
+                    dirs = sets[which[k, j, i]]
+                    total = np.float32(0.0)
+                    for r in range(dirs.shape[0]):
+                        # index-space position of sample m: (centre + t d) / s - 0.5, padded + 1
+                        ux = np.float32(dirs[r, 0] / s[2])
+                        uy = np.float32(dirs[r, 1] / s[1])
+                        uz = np.float32(dirs[r, 2] / s[0])
+                        occ = np.float32(0.0)
+                        for m in range(n_samples):
+                            if occ >= early_stop:
+                                break
+                            t = offset + m * step
+                            px = (i + 0.5) * s[2] + t * dirs[r, 0]
+                            py = (j + 0.5) * s[1] + t * dirs[r, 1]
+                            pz = (k + 0.5) * s[0] + t * dirs[r, 2]
+                            if not (0.0 < px < box[2] and 0.0 < py < box[1] and 0.0 < pz < box[0]):
+                                break
+                            qx = np.float32(i + 1) + np.float32(t) * ux
+                            qy = np.float32(j + 1) + np.float32(t) * uy
+                            qz = np.float32(k + 1) + np.float32(t) * uz
+                            x0, y0, z0 = int(qx), int(qy), int(qz)
+                            fx, fy, fz = qx - x0, qy - y0, qz - z0
+                            c00 = vp[z0, y0, x0] + fx * (vp[z0, y0, x0 + 1] - vp[z0, y0, x0])
+                            c01 = vp[z0, y0 + 1, x0] + fx * (
+                                vp[z0, y0 + 1, x0 + 1] - vp[z0, y0 + 1, x0]
+                            )
+                            c10 = vp[z0 + 1, y0, x0] + fx * (
+                                vp[z0 + 1, y0, x0 + 1] - vp[z0 + 1, y0, x0]
+                            )
+                            c11 = vp[z0 + 1, y0 + 1, x0] + fx * (
+                                vp[z0 + 1, y0 + 1, x0 + 1] - vp[z0 + 1, y0 + 1, x0]
+                            )
+                            c0 = c00 + fy * (c01 - c00)
+                            c1 = c10 + fy * (c11 - c10)
+                            v = min(max(c0 + fz * (c1 - c0), np.float32(0.0)), one)
+                            pos = v * top
+                            tt = min(int(pos), n - 2)
+                            a = lut[tt] + (pos - tt) * (lut[tt + 1] - lut[tt])
+                            occ = occ + (one - occ) * a
+                        total += one - occ
+                    out[k, j, i] = total / dirs.shape[0]
+        return out
+
+    return kernel
+
+
+def scalar_hint(intensity, lut, spacing, sets, which, rays=16, step=1.0):
+    """:func:`per_voxel_hint`'s AO with :func:`_scalar_kernel` (float32) instead of the oracle."""
+    from dvao.ao import GROUND_TRUTH
+    from dvao.ao.settings import check_inputs, corrected_lut, ray_geometry
+
+    settings = GROUND_TRUTH.replace(rays=rays, step=step)
+    intensity, lut = check_inputs(intensity, lut)
+    geo = ray_geometry(intensity.shape, spacing, settings)
+    vp = np.pad(intensity, 1)
+    return _scalar_kernel()(
+        vp,
+        corrected_lut(lut, settings),
+        np.ascontiguousarray(sets, dtype=np.float64),
+        np.ascontiguousarray(which, dtype=np.int32),
+        np.array(geo.world_spacing),
+        np.array(geo.box),
+        geo.offset,
+        geo.step,
+        geo.samples,
+        np.float32(settings.early_stop),
+    )
+
+
+def time_kernels(volume_path: str, grid: str, repeats: int) -> int:
+    """Seconds of the shared-direction fast kernel, the oracle's and the scalar float32 per-voxel
+    march of the same MC-16@1 (a random TF), and the largest difference of the two per-voxel ones."""
+    import time
+
+    from dvao.ao import GROUND_TRUTH, monte_carlo_ao
+    from dvao.ao.directions import rotated_fibonacci_directions
+    from dvao.ao.reference import plain_monte_carlo_ao
+    from dvao.bench.quality import _grid_volume
+    from dvao.tf import random_transfer_function
+    from dvao.volume.io import load_volume
+
+    v = _grid_volume(load_volume(volume_path), grid)
+    lut = random_transfer_function(v.data, 1).lookup_table()
+    st = GROUND_TRUTH.replace(rays=16, step=1.0)
+    sets = np.stack([rotated_fibonacci_directions(16, 1000 + r) for r in range(ROTATIONS)])
+    which = np.random.default_rng(1).integers(0, ROTATIONS, v.shape)
+
+    def med(f):
+        f()  # warm-up (compilation)
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            f()
+            ts.append(time.perf_counter() - t0)
+        return float(np.median(ts))
+
+    fast = med(lambda: monte_carlo_ao(v.data, lut, v.spacing, st))
+    scalar = med(lambda: scalar_hint(v.data, lut, v.spacing, sets, which))
+    t0 = time.perf_counter()
+    oracle = plain_monte_carlo_ao(v.data, lut, v.spacing, st, direction_sets=(sets, which))
+    t_oracle = time.perf_counter() - t0
+    diff = float(np.abs(scalar_hint(v.data, lut, v.spacing, sets, which) - oracle).max())
+    print(
+        f"{v.shape}: fast (shared set) {fast:.3f} s, scalar per-voxel {scalar:.3f} s "
+        f"({scalar / fast:.1f}x), oracle per-voxel {t_oracle:.2f} s (one run); "
+        f"scalar vs oracle max |diff| {diff:.1e}"
+    )
+    return 0
+
+
 def items(src: Path, out: Path, pattern: str = "voxel") -> int:
     """Copy every item of ``src`` into ``out`` with ``hint_16_step1`` decorrelated (the item's
     intensities rebuilt from its source, checked against its stored opacity)."""
@@ -226,10 +351,16 @@ def main(argv: list[str] | None = None) -> int:
         "'decorrelated' the per-voxel one, 'rows' and 'tiles' those patterns",
     )
     b.add_argument("--json", type=Path)
+    t = sub.add_parser("time")
+    t.add_argument("volume")
+    t.add_argument("--grid", default="128")
+    t.add_argument("--repeats", type=int, default=3)
     c = sub.add_parser("curves")
     c.add_argument("runs", nargs="+", help="LABEL=RUN_FOLDER")
     c.add_argument("--json", type=Path)
     args = p.parse_args(argv)
+    if args.cmd == "time":
+        return time_kernels(args.volume, args.grid, args.repeats)
     if args.cmd == "curves":
         return curves(args.runs, args.json)
     if args.cmd == "items":
