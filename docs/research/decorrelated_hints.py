@@ -152,14 +152,18 @@ def scalar_hint(intensity, lut, spacing, sets, which, rays=16, step=1.0):
     )
 
 
-def time_kernels(volume_path: str, grid: str, repeats: int) -> int:
-    """Seconds of the shared-direction fast kernel, the oracle's and the scalar float32 per-voxel
-    march of the same MC-16@1 (a random TF), and the largest difference of the two per-voxel ones."""
+def time_kernels(volume_path: str, grid: str, repeats: int, out: Path | None) -> int:
+    """Seconds of the shared-direction fast kernel and of the scalar float32 per-voxel march of
+    the same MC-16@1 (a random TF; ``dvao.bench``'s harness: one warm-up, median and range of
+    ``repeats``, one after the other in one process), the oracle's per-voxel march once, and the largest
+    difference of the two per-voxel ones."""
+    import os
     import time
 
     from dvao.ao import GROUND_TRUTH, monte_carlo_ao
     from dvao.ao.directions import rotated_fibonacci_directions
     from dvao.ao.reference import plain_monte_carlo_ao
+    from dvao.bench._method import machine_info, measure, write_json
     from dvao.bench.quality import _grid_volume
     from dvao.tf import random_transfer_function
     from dvao.volume.io import load_volume
@@ -169,27 +173,33 @@ def time_kernels(volume_path: str, grid: str, repeats: int) -> int:
     st = GROUND_TRUTH.replace(rays=16, step=1.0)
     sets = np.stack([rotated_fibonacci_directions(16, 1000 + r) for r in range(ROTATIONS)])
     which = np.random.default_rng(1).integers(0, ROTATIONS, v.shape)
-
-    def med(f):
-        f()  # warm-up (compilation)
-        ts = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            f()
-            ts.append(time.perf_counter() - t0)
-        return float(np.median(ts))
-
-    fast = med(lambda: monte_carlo_ao(v.data, lut, v.spacing, st))
-    scalar = med(lambda: scalar_hint(v.data, lut, v.spacing, sets, which))
+    fast = measure(lambda: monte_carlo_ao(v.data, lut, v.spacing, st), repeats=repeats)
+    scalar = measure(lambda: scalar_hint(v.data, lut, v.spacing, sets, which), repeats=repeats)
     t0 = time.perf_counter()
     oracle = plain_monte_carlo_ao(v.data, lut, v.spacing, st, direction_sets=(sets, which))
     t_oracle = time.perf_counter() - t0
     diff = float(np.abs(scalar_hint(v.data, lut, v.spacing, sets, which) - oracle).max())
     print(
-        f"{v.shape}: fast (shared set) {fast:.3f} s, scalar per-voxel {scalar:.3f} s "
-        f"({scalar / fast:.1f}x), oracle per-voxel {t_oracle:.2f} s (one run); "
+        f"{v.shape}: fast (shared set) {fast.median:.3f} s ({fast.min:.3f}–{fast.max:.3f}), "
+        f"scalar per-voxel {scalar.median:.3f} s ({scalar.min:.3f}–{scalar.max:.3f}; "
+        f"{scalar.median / fast.median:.1f}x), oracle per-voxel {t_oracle:.2f} s (one run); "
         f"scalar vs oracle max |diff| {diff:.1e}"
     )
+    if out:
+        write_json(
+            out,
+            {
+                "command": " ".join(sys.argv),
+                "machine": machine_info(),
+                "threads": os.environ.get("NUMBA_NUM_THREADS"),
+                "shape": list(v.shape),
+                "fast_shared_set": fast.to_dict(),
+                "scalar_per_voxel": scalar.to_dict(),
+                "oracle_per_voxel_seconds": t_oracle,
+                "ratio_scalar_to_fast": scalar.median / fast.median,
+                "scalar_vs_oracle_max_abs": diff,
+            },
+        )
     return 0
 
 
@@ -355,12 +365,13 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("volume")
     t.add_argument("--grid", default="128")
     t.add_argument("--repeats", type=int, default=3)
+    t.add_argument("--json", type=Path)
     c = sub.add_parser("curves")
     c.add_argument("runs", nargs="+", help="LABEL=RUN_FOLDER")
     c.add_argument("--json", type=Path)
     args = p.parse_args(argv)
     if args.cmd == "time":
-        return time_kernels(args.volume, args.grid, args.repeats)
+        return time_kernels(args.volume, args.grid, args.repeats, args.json)
     if args.cmd == "curves":
         return curves(args.runs, args.json)
     if args.cmd == "items":
