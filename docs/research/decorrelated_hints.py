@@ -339,6 +339,38 @@ def curves(runs: list[str], out: Path | None) -> int:
     return 0
 
 
+def compare(score_json: Path, mc64_json: Path, grid: str) -> int:
+    """Per model of a ``score`` JSON: mean SSIM-2D and MSE, the worst item, and the items below
+    its own hint and below MC-64 on that item (MC-64 read from a ``dvao bench quality`` JSON's
+    records at ``grid``, or from the rows of ``denoiser_confidence.py``'s JSON)."""
+    doc = json.loads(score_json.read_text())
+    ref = json.loads(mc64_json.read_text())
+    if "records" in ref:
+        mc = {
+            (r["volume"], r["tf"]): r["ssim2d"]
+            for r in ref["records"]
+            if r["method"] == "mc-64" and str(r["grid"]) == grid
+        }
+    else:
+        mc = {(r["volume"], r["tf"]): r["mc-64"] for r in ref["rows"]}
+    rows = doc["rows"]
+    models = [k for k in rows[0] if isinstance(rows[0][k], dict) and not k.startswith("hint ")]
+    for m in models:
+        hint = "hint " + m.split("-")[0]  # each model reads its kind of hint
+        s = [r[m]["ssim2d"] for r in rows]
+        below_hint = [
+            f"{r['volume']}/{r['tf']}" for r in rows if r[m]["ssim2d"] < r[hint]["ssim2d"]
+        ]
+        below_mc = [r for r in rows if r[m]["ssim2d"] < mc[(r["volume"], r["tf"])]]
+        print(
+            f"{m:>12s}: SSIM-2D {np.mean(s):.4f}, MSE {np.mean([r[m]['mse'] for r in rows]):.2e}, "
+            f"worst {min(s):.3f}, below its hint {len(below_hint)} {below_hint}, "
+            f"below MC-64 {len(below_mc)} of {len(rows)}"
+        )
+    print(f"{'MC-64':>12s}: SSIM-2D {np.mean([mc[(r['volume'], r['tf'])] for r in rows]):.4f}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -366,12 +398,18 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--grid", default="128")
     t.add_argument("--repeats", type=int, default=3)
     t.add_argument("--json", type=Path)
+    q = sub.add_parser("compare")
+    q.add_argument("score_json", type=Path)
+    q.add_argument("mc64_json", type=Path)
+    q.add_argument("--grid", default="128")
     c = sub.add_parser("curves")
     c.add_argument("runs", nargs="+", help="LABEL=RUN_FOLDER")
     c.add_argument("--json", type=Path)
     args = p.parse_args(argv)
     if args.cmd == "time":
         return time_kernels(args.volume, args.grid, args.repeats, args.json)
+    if args.cmd == "compare":
+        return compare(args.score_json, args.mc64_json, args.grid)
     if args.cmd == "curves":
         return curves(args.runs, args.json)
     if args.cmd == "items":

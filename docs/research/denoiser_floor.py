@@ -54,6 +54,32 @@ def parts(residual: np.ndarray) -> dict[str, float]:
     }
 
 
+def error_summary(rows: list[dict]) -> dict:
+    """Medians over the items of each part's share of the learned AO's MSE, and per bin of the
+    hint's value: the voxels' and the squared error's mean shares, the median MSEs."""
+    out = {"parts": {}, "bins": []}
+    for k in ("level", "smooth", "fine", "parity"):
+        shares = [r["learned"][k] / r["learned"]["mse"] for r in rows]
+        out["parts"][k] = {"median": float(np.median(shares)), "max": float(max(shares))}
+        print(f"{k:>7s} share of the MSE: median {np.median(shares):.3f}, max {max(shares):.3f}")
+    for i in range(len(rows[0]["bins"])):
+        b = [r["bins"][i] for r in rows]
+        entry = {
+            "hint_range": b[0]["hint_range"],
+            "voxels": float(np.mean([x["share"] for x in b])),
+            "squared_error": float(np.mean([x["learned_sse_share"] for x in b])),
+            "learned_mse": float(np.median([x["learned_mse"] for x in b if x["learned_mse"]])),
+            "hint_mse": float(np.median([x["hint_mse"] for x in b if x["hint_mse"]])),
+        }
+        out["bins"].append(entry)
+        print(
+            f"hint in {entry['hint_range']}: {entry['voxels']:.0%} of the voxels, "
+            f"{entry['squared_error']:.0%} of the squared error, MSE learned "
+            f"{entry['learned_mse']:.1e} hint {entry['hint_mse']:.1e} (medians)"
+        )
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     from dvao.atomic import atomic_write_text
     from dvao.bench.quality import (
@@ -77,7 +103,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--grid", default="128")
     p.add_argument("--cache", type=Path, default=None)
     p.add_argument("--json", type=Path)
+    p.add_argument("--summarize", type=Path, help="only summarise this script's JSON (rewritten)")
     args = p.parse_args(argv)
+    if args.summarize:
+        doc = json.loads(args.summarize.read_text())
+        doc["error_summary"] = error_summary(doc["rows"])
+        atomic_write_text(args.summarize, json.dumps(doc, indent=2) + "\n")
+        return 0
     if args.volumes:
         items = items_from_args(args.volumes, [], args.tfs)
     else:
@@ -137,12 +169,14 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"c = {c:g}: SSIM-2D {s['ssim2d']:.4f}  MSE {s['mse']:.2e}  below hint {s['below_hint']}"
         )
+    error = error_summary(rows)
     out = {
         "command": " ".join(sys.argv),
         "method": args.method,
         "grid": args.grid,
         "items": len(rows),
         "summary": {str(c): s for c, s in summary.items()},
+        "error_summary": error,
         "rows": rows,
     }
     if args.json:
