@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from _items import add_item_arguments, chosen_items
 
 ROTATIONS = 64
 """Rotations of the 16-ray set drawn from SO(3); each voxel uses one of them."""
@@ -246,8 +247,6 @@ def score_items(args) -> int:
     from dvao.bench.quality import (
         _grid_volume,
         ground_truth,
-        items_from_args,
-        items_from_set,
         score,
     )
     from dvao.infer.denoiser import Denoiser
@@ -257,11 +256,7 @@ def score_items(args) -> int:
     models = dict(m.split("=", 1) for m in args.model)
     nets = {k: Denoiser(v, precision="float32") for k, v in models.items()}
     rows = []
-    if args.volumes:
-        chosen = items_from_args(args.volumes, [], args.tfs)
-    else:  # the pinned validation set, its own TFs
-        chosen, _ = items_from_set(args.set, args.data, None)
-    for name, path, tfs in chosen:
+    for name, path, tfs in chosen_items(args):
         volume = _grid_volume(load_volume(path), args.grid)
         for tf_name, tf in tfs:
             gt, _ = ground_truth(volume, tf, args.cache)
@@ -379,12 +374,7 @@ def main(argv: list[str] | None = None) -> int:
     a.add_argument("out", type=Path)
     a.add_argument("--pattern", choices=("voxel", "rows", "tiles"), default="voxel")
     b = sub.add_parser("score")
-    b.add_argument("volumes", nargs="*", help="volumes with --tfs random TFs (default: the set)")
-    b.add_argument("--data", type=Path, default=Path("../shared/data"))
-    b.add_argument("--set", type=Path, default=Path("docs/benchmarks/validation.json"))
-    b.add_argument("--tfs", type=int, default=3)
-    b.add_argument("--grid", default="128")
-    b.add_argument("--cache", type=Path)
+    add_item_arguments(b)
     b.add_argument(
         "--model",
         action="append",

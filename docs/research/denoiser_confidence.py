@@ -29,6 +29,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from _items import add_item_arguments, chosen_items
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -38,8 +39,6 @@ def main(argv: list[str] | None = None) -> int:
     from dvao.bench.quality import (
         _grid_volume,
         ground_truth,
-        items_from_args,
-        items_from_set,
         score,
     )
     from dvao.infer import ambient_occlusion
@@ -49,19 +48,11 @@ def main(argv: list[str] | None = None) -> int:
     from dvao.volume.io import load_volume
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("volumes", nargs="*", help="volumes with --tfs random TFs (default: the set)")
-    p.add_argument("--tfs", type=int, default=3, help="random TFs per given volume")
+    add_item_arguments(p)
     p.add_argument("--model", default="default", help="the denoiser (a model name or folder)")
-    p.add_argument("--data", type=Path, default=Path("../shared/data"))
-    p.add_argument("--set", type=Path, default=Path("docs/benchmarks/validation.json"))
-    p.add_argument("--grid", default="128")
-    p.add_argument("--cache", type=Path, default=None)
     p.add_argument("--json", type=Path)
     args = p.parse_args(argv)
-    if args.volumes:
-        items = items_from_args(args.volumes, [], args.tfs)
-    else:
-        items, _ = items_from_set(args.set, args.data, None)
+    items = chosen_items(args)
     net = Denoiser(args.model, precision="float32")
     method = "dvao" if args.model == "default" else f"dvao:{args.model}"
     rows = []

@@ -26,6 +26,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from _items import add_item_arguments, chosen_items
 
 BLENDS = (0.0, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3)
 BINS = ((0.0, 0.05), (0.05, 0.5), (0.5, 0.95), (0.95, 1.0001))
@@ -86,8 +87,6 @@ def main(argv: list[str] | None = None) -> int:
         _grid_volume,
         _widen,
         ground_truth,
-        items_from_args,
-        items_from_set,
         score,
     )
     from dvao.infer import ambient_occlusion
@@ -95,13 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     from dvao.volume.io import load_volume
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("volumes", nargs="*", help="volumes with --tfs random TFs (default: the set)")
-    p.add_argument("--tfs", type=int, default=3, help="random TFs per given volume")
+    add_item_arguments(p)
     p.add_argument("--method", default="dvao", help="the learned method (dvao or dvao:MODEL)")
-    p.add_argument("--data", type=Path, default=Path("../shared/data"))
-    p.add_argument("--set", type=Path, default=Path("docs/benchmarks/validation.json"))
-    p.add_argument("--grid", default="128")
-    p.add_argument("--cache", type=Path, default=None)
     p.add_argument("--json", type=Path)
     p.add_argument("--summarize", type=Path, help="only summarise this script's JSON (rewritten)")
     args = p.parse_args(argv)
@@ -110,10 +104,7 @@ def main(argv: list[str] | None = None) -> int:
         doc["error_summary"] = error_summary(doc["rows"])
         atomic_write_text(args.summarize, json.dumps(doc, indent=2) + "\n")
         return 0
-    if args.volumes:
-        items = items_from_args(args.volumes, [], args.tfs)
-    else:
-        items, _ = items_from_set(args.set, args.data, None)
+    items = chosen_items(args)
     rows = []
     for name, path, tfs in items:
         volume = _grid_volume(load_volume(path), args.grid)
